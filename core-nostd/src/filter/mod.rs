@@ -1,0 +1,550 @@
+//! The target-state particle filter (paper Sec. III.B), fixed capacity, f32.
+//!
+//! A [`ParticleFilter<N, D>`] holds up to `N` particles (a compile-time capacity,
+//! checked `0 < N <= 65535`) of a `D`-dimensional state (default 2: the target's
+//! position in the plane; axes 0 and 1 are always the position, so a third axis such
+//! as a beacon's orientation adds a component without changing the filter). The
+//! active count `n <= N` is chosen at run time.
+//!
+//! Weights are kept as natural logarithms, normalized after every update so that
+//! `log_sum_exp(log_weights) = 0`. The Bayes update (Eq. 12) adds a per-particle
+//! log-likelihood and renormalizes with log-sum-exp; zero likelihood is `-inf`, a
+//! legitimate value that gives the particle zero weight.
+//!
+//! Invariants, held after every call, `Ok` or `Err`:
+//! - every active state is finite and inside the [`Domain`];
+//! - every log-weight is finite or `-inf`, at least one is finite, and the weights
+//!   sum to 1 (to f32 rounding, about `n * 2^-24`);
+//! - an `Err` leaves the filter bit-identical to before the call.
+//!
+//! Memory: `size_of::<ParticleFilter<1000>>()` is 12 040 bytes (8 000 of states,
+//! 4 000 of log-weights, 40 of bookkeeping), asserted by a unit test; the update and
+//! resampling use a caller-provided [`FilterScratch<N>`] of `6 N` bytes (6 000 bytes
+//! at N = 1000), which a caller can share with other per-step work.
+
+mod domain;
+mod error;
+pub mod resample;
+mod roughen;
+mod summary;
+
+pub use domain::Domain;
+pub use error::FilterError;
+pub use resample::Resampler;
+
+use crate::math::{self, LogSumExp};
+use crate::rng::Rng;
+use nalgebra::SVector;
+
+/// A particle's state: a D-vector whose first two components are the position.
+pub type State<const D: usize> = SVector<f32, D>;
+
+/// Default Neff threshold as a fraction of n: resample when Neff < n / 2 (the paper).
+pub const DEFAULT_NEFF_FRACTION: f32 = 0.5;
+/// Default Gordon roughening constant K.
+pub const DEFAULT_ROUGHENING: f32 = 0.2;
+
+/// Prior distribution the particles are drawn from.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Prior<const D: usize> {
+    /// Uniform over the box `[lo, hi]`, which must lie inside the domain (`lo <= hi`;
+    /// `lo == hi` on an axis puts every particle at that coordinate).
+    Uniform {
+        /// Lower corner.
+        lo: State<D>,
+        /// Upper corner.
+        hi: State<D>,
+    },
+    /// Independent Gaussian per axis, mean inside the domain, `std >= 0`. Draws that
+    /// land outside the domain are folded back by reflection ([`Domain::fold`]), so
+    /// this is exactly the Gaussian only when the domain holds nearly all its mass.
+    Gaussian {
+        /// Mean.
+        mean: State<D>,
+        /// Per-axis standard deviation.
+        std: State<D>,
+    },
+}
+
+/// Tunable behaviour of the filter, validated when the filter is built.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct FilterConfig {
+    /// Resampling scheme.
+    pub resampler: Resampler,
+    /// Resample when Neff < `neff_fraction * n`; in (0, 1].
+    pub neff_fraction: f32,
+    /// Gordon roughening constant K >= 0 (0 turns roughening off).
+    pub roughening: f32,
+}
+
+impl Default for FilterConfig {
+    fn default() -> Self {
+        Self {
+            resampler: Resampler::Residual,
+            neff_fraction: DEFAULT_NEFF_FRACTION,
+            roughening: DEFAULT_ROUGHENING,
+        }
+    }
+}
+
+impl FilterConfig {
+    fn validate(&self) -> Result<(), FilterError> {
+        let f = self.neff_fraction;
+        let k = self.roughening;
+        if f > 0.0 && f <= 1.0 && k.is_finite() && k >= 0.0 {
+            Ok(())
+        } else {
+            Err(FilterError::InvalidConfig)
+        }
+    }
+}
+
+/// Caller-provided working memory for [`ParticleFilter::update`], resampling and
+/// [`ParticleFilter::entropy`]: `6 N` bytes. Its contents between calls mean nothing.
+#[derive(Debug, Clone)]
+pub struct FilterScratch<const N: usize> {
+    values: [f32; N],
+    counts: [u16; N],
+}
+
+impl<const N: usize> FilterScratch<N> {
+    /// Zeroed scratch.
+    pub const fn new() -> Self {
+        Self {
+            values: [0.0; N],
+            counts: [0; N],
+        }
+    }
+}
+
+impl<const N: usize> Default for FilterScratch<N> {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+/// What one Bayes update did.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct UpdateReport {
+    /// `ln sum_k w_k p(z | theta_k)`: log of the measurement's predictive density.
+    pub log_evidence: f32,
+    /// Effective sample size after the update (Eq. 13).
+    pub neff: f32,
+}
+
+/// Particle filter over a D-dimensional target state with capacity N.
+#[derive(Debug, Clone)]
+pub struct ParticleFilter<const N: usize, const D: usize = 2> {
+    states: [State<D>; N],
+    log_weights: [f32; N],
+    len: usize,
+    domain: Domain<D>,
+    config: FilterConfig,
+}
+
+impl<const N: usize, const D: usize> ParticleFilter<N, D> {
+    /// Compile-time capacity check: `0 < N <= 65535` (copy counts are `u16`) and
+    /// `2 <= D <= 8` (axes 0 and 1 are the position).
+    const CAPACITY_OK: () = assert!(N > 0 && N <= u16::MAX as usize && D >= 2 && D <= 8);
+
+    /// The compile-time capacity N.
+    pub const CAPACITY: usize = N;
+
+    /// A filter of `n` particles drawn from `prior` with `rng`.
+    pub fn new(
+        domain: Domain<D>,
+        config: FilterConfig,
+        n: usize,
+        prior: &Prior<D>,
+        rng: &mut Rng,
+    ) -> Result<Self, FilterError> {
+        let () = Self::CAPACITY_OK;
+        config.validate()?;
+        let mut f = Self {
+            states: [State::<D>::zeros(); N],
+            log_weights: [f32::NEG_INFINITY; N],
+            len: 0,
+            domain,
+            config,
+        };
+        f.reinitialize(n, prior, rng)?;
+        Ok(f)
+    }
+
+    /// A filter holding the given particles, weights proportional to `weights`
+    /// (linear, not necessarily normalized; zero is allowed, all zero is not).
+    pub fn from_particles(
+        domain: Domain<D>,
+        config: FilterConfig,
+        states: &[State<D>],
+        weights: &[f32],
+    ) -> Result<Self, FilterError> {
+        let () = Self::CAPACITY_OK;
+        config.validate()?;
+        let mut f = Self {
+            states: [State::<D>::zeros(); N],
+            log_weights: [f32::NEG_INFINITY; N],
+            len: 0,
+            domain,
+            config,
+        };
+        f.set_particles(states, weights)?;
+        Ok(f)
+    }
+
+    /// Redraws `n` particles from `prior`, equally weighted.
+    pub fn reinitialize(
+        &mut self,
+        n: usize,
+        prior: &Prior<D>,
+        rng: &mut Rng,
+    ) -> Result<(), FilterError> {
+        self.check_count(n)?;
+        self.check_prior(prior)?;
+        for s in &mut self.states[..n] {
+            *s = match prior {
+                Prior::Uniform { lo, hi } => State::from_fn(|a, _| rng.uniform_in(lo[a], hi[a])),
+                Prior::Gaussian { mean, std } => {
+                    let mut x = State::from_fn(|a, _| mean[a] + std[a] * rng.normal());
+                    self.domain.fold(&mut x);
+                    x
+                }
+            };
+            if let Prior::Uniform { lo, hi } = prior {
+                // `uniform_in` cannot return hi, but lo == hi must give exactly lo.
+                for a in 0..D {
+                    if lo[a] == hi[a] {
+                        s[a] = lo[a];
+                    }
+                }
+            }
+        }
+        self.len = n;
+        self.set_uniform_weights();
+        Ok(())
+    }
+
+    /// Replaces the particle set (see [`ParticleFilter::from_particles`]).
+    pub fn set_particles(
+        &mut self,
+        states: &[State<D>],
+        weights: &[f32],
+    ) -> Result<(), FilterError> {
+        if states.len() != weights.len() {
+            return Err(FilterError::LengthMismatch);
+        }
+        let n = states.len();
+        self.check_count(n)?;
+        if let Some(index) = states.iter().position(|s| !self.domain.contains(s)) {
+            return Err(FilterError::InvalidParticle { index });
+        }
+        if let Some(index) = weights.iter().position(|w| !(w.is_finite() && *w >= 0.0)) {
+            return Err(FilterError::InvalidWeight { index });
+        }
+        // Work in logs from the start so tiny (subnormal) weights keep their ratios.
+        let logs = |k: usize| math::ln(weights[k]);
+        let mut max = f32::NEG_INFINITY;
+        for k in 0..n {
+            max = max.max(logs(k));
+        }
+        if max == f32::NEG_INFINITY {
+            return Err(FilterError::InvalidWeight { index: usize::MAX });
+        }
+        self.states[..n].copy_from_slice(states);
+        for k in 0..n {
+            self.log_weights[k] = logs(k);
+        }
+        self.len = n;
+        self.normalize_in_place();
+        Ok(())
+    }
+
+    /// Bayes update (Eq. 12): `w_k <- w_k p(z | theta_k) / sum`, given
+    /// `log_likelihood(theta_k) = ln p(z | theta_k)`, called once per active particle
+    /// in index order.
+    ///
+    /// `-inf` (zero likelihood) is allowed per particle. Errors, with the filter
+    /// unchanged: [`FilterError::NonFiniteLikelihood`] for NaN or +inf,
+    /// [`FilterError::ZeroLikelihood`] when every particle gets zero weight.
+    pub fn update<F>(
+        &mut self,
+        mut log_likelihood: F,
+        scratch: &mut FilterScratch<N>,
+    ) -> Result<UpdateReport, FilterError>
+    where
+        F: FnMut(&State<D>) -> f32,
+    {
+        let n = self.len;
+        let staged = &mut scratch.values[..n];
+        for k in 0..n {
+            let ll = log_likelihood(&self.states[k]);
+            if ll.is_nan() || ll == f32::INFINITY {
+                return Err(FilterError::NonFiniteLikelihood { index: k });
+            }
+            staged[k] = self.log_weights[k] + ll;
+        }
+        let lse = match math::log_sum_exp(staged) {
+            LogSumExp::Finite(v) => v,
+            LogSumExp::AllNegInfinite => return Err(FilterError::ZeroLikelihood),
+            // Unreachable: weights <= 0 plus a finite or -inf likelihood cannot be NaN/+inf.
+            LogSumExp::NonFinite(index) => return Err(FilterError::NonFiniteLikelihood { index }),
+        };
+        for k in 0..n {
+            self.log_weights[k] = staged[k] - lse;
+        }
+        Ok(UpdateReport {
+            log_evidence: lse,
+            neff: self.neff(),
+        })
+    }
+
+    /// Effective sample size `1 / sum w_k^2` (Eq. 13), in [1, n].
+    pub fn neff(&self) -> f32 {
+        let s: f32 = self.weights().map(|w| w * w).sum();
+        if s > 0.0 {
+            (1.0 / s).clamp(1.0, self.len as f32)
+        } else {
+            1.0
+        }
+    }
+
+    /// Resamples (with the configured scheme) and roughens when
+    /// Neff < `neff_fraction * n`. Returns whether it did.
+    pub fn resample_if_needed(&mut self, rng: &mut Rng, scratch: &mut FilterScratch<N>) -> bool {
+        if self.neff() >= self.config.neff_fraction * self.len as f32 {
+            return false;
+        }
+        self.resample(self.config.resampler, rng, scratch);
+        self.roughen(rng);
+        true
+    }
+
+    /// Resamples now with `scheme`, leaving n equally weighted particles. Does not roughen.
+    pub fn resample(&mut self, scheme: Resampler, rng: &mut Rng, scratch: &mut FilterScratch<N>) {
+        let n = self.len;
+        let FilterScratch { values, counts } = scratch;
+        // Linear weights: values[k] = w_k.
+        for (v, &lw) in values[..n].iter_mut().zip(&self.log_weights[..n]) {
+            *v = math::exp(lw);
+        }
+        match scheme {
+            Resampler::Systematic => {
+                resample::systematic_counts(&values[..n], rng.uniform(), &mut counts[..n]);
+            }
+            Resampler::Residual => {
+                resample::residual_counts(&mut values[..n], rng, &mut counts[..n]);
+            }
+        }
+        resample::apply_counts(&mut self.states[..n], &counts[..n]);
+        self.set_uniform_weights();
+    }
+
+    /// Active particle count n.
+    pub fn len(&self) -> usize {
+        self.len
+    }
+
+    /// Always false: a filter holds at least one particle.
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+
+    /// The active particle states.
+    pub fn states(&self) -> &[State<D>] {
+        &self.states[..self.len]
+    }
+
+    /// The active normalized log-weights.
+    pub fn log_weights(&self) -> &[f32] {
+        &self.log_weights[..self.len]
+    }
+
+    /// The active normalized linear weights.
+    pub fn weights(&self) -> impl Iterator<Item = f32> + '_ {
+        self.log_weights().iter().map(|&lw| math::exp(lw))
+    }
+
+    /// The search domain.
+    pub fn domain(&self) -> &Domain<D> {
+        &self.domain
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &FilterConfig {
+        &self.config
+    }
+
+    fn check_count(&self, n: usize) -> Result<(), FilterError> {
+        if n == 0 || n > N {
+            Err(FilterError::InvalidCount {
+                requested: n,
+                capacity: N,
+            })
+        } else {
+            Ok(())
+        }
+    }
+
+    fn check_prior(&self, prior: &Prior<D>) -> Result<(), FilterError> {
+        let ok = match prior {
+            Prior::Uniform { lo, hi } => {
+                self.domain.contains(lo)
+                    && self.domain.contains(hi)
+                    && (0..D).all(|a| lo[a] <= hi[a])
+            }
+            Prior::Gaussian { mean, std } => {
+                self.domain.contains(mean) && std.iter().all(|s| s.is_finite() && *s >= 0.0)
+            }
+        };
+        if ok {
+            Ok(())
+        } else {
+            Err(FilterError::InvalidPrior)
+        }
+    }
+
+    fn set_uniform_weights(&mut self) {
+        let lw = -math::ln(self.len as f32);
+        self.log_weights[..self.len].fill(lw);
+    }
+
+    /// Renormalizes log-weights known to contain a finite maximum.
+    fn normalize_in_place(&mut self) {
+        if let LogSumExp::Finite(lse) = math::log_sum_exp(&self.log_weights[..self.len]) {
+            for lw in &mut self.log_weights[..self.len] {
+                *lw -= lse;
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn field() -> Domain<2> {
+        Domain::new([0.0, 0.0], [40.0, 40.0]).unwrap()
+    }
+
+    fn uniform() -> Prior<2> {
+        Prior::Uniform {
+            lo: State::<2>::new(0.0, 0.0),
+            hi: State::<2>::new(40.0, 40.0),
+        }
+    }
+
+    #[test]
+    fn size_of_filter_1000_is_as_documented() {
+        assert_eq!(core::mem::size_of::<ParticleFilter<1000>>(), 12_040);
+        assert!(core::mem::size_of::<ParticleFilter<1000>>() <= 16 * 1024);
+        assert_eq!(core::mem::size_of::<FilterScratch<1000>>(), 6_000);
+    }
+
+    #[test]
+    fn rejects_bad_counts_priors_and_configs() {
+        let mut rng = Rng::new(1);
+        let cfg = FilterConfig::default();
+        for n in [0, 65] {
+            let e = ParticleFilter::<64>::new(field(), cfg, n, &uniform(), &mut rng).unwrap_err();
+            assert_eq!(
+                e,
+                FilterError::InvalidCount {
+                    requested: n,
+                    capacity: 64
+                }
+            );
+        }
+        let bad = Prior::Uniform {
+            lo: State::<2>::new(f32::NAN, 0.0),
+            hi: State::<2>::new(1.0, 1.0),
+        };
+        assert_eq!(
+            ParticleFilter::<64>::new(field(), cfg, 10, &bad, &mut rng).unwrap_err(),
+            FilterError::InvalidPrior
+        );
+        let bad_cfg = FilterConfig {
+            neff_fraction: 0.0,
+            ..cfg
+        };
+        assert_eq!(
+            ParticleFilter::<64>::new(field(), bad_cfg, 10, &uniform(), &mut rng).unwrap_err(),
+            FilterError::InvalidConfig
+        );
+    }
+
+    #[test]
+    fn rejected_update_leaves_filter_bit_identical() {
+        let mut rng = Rng::new(2);
+        let mut f =
+            ParticleFilter::<64>::new(field(), FilterConfig::default(), 50, &uniform(), &mut rng)
+                .unwrap();
+        let mut scratch = FilterScratch::new();
+        f.update(|s| -0.1 * s[0], &mut scratch).unwrap();
+        let before = f.clone();
+        let same = |a: &ParticleFilter<64>, b: &ParticleFilter<64>| {
+            a.states() == b.states()
+                && a.log_weights()
+                    .iter()
+                    .map(|x| x.to_bits())
+                    .eq(b.log_weights().iter().map(|x| x.to_bits()))
+        };
+        let mut calls = 0;
+        let e = f
+            .update(
+                |_| {
+                    calls += 1;
+                    if calls == 30 {
+                        f32::NAN
+                    } else {
+                        0.0
+                    }
+                },
+                &mut scratch,
+            )
+            .unwrap_err();
+        assert_eq!(e, FilterError::NonFiniteLikelihood { index: 29 });
+        assert!(same(&f, &before));
+        assert_eq!(
+            f.update(|_| f32::NEG_INFINITY, &mut scratch),
+            Err(FilterError::ZeroLikelihood)
+        );
+        assert!(same(&f, &before));
+        assert_eq!(
+            f.update(|_| f32::INFINITY, &mut scratch).unwrap_err(),
+            FilterError::NonFiniteLikelihood { index: 0 }
+        );
+        assert!(same(&f, &before));
+    }
+
+    #[test]
+    fn single_particle_and_identical_particles_are_handled() {
+        let mut rng = Rng::new(3);
+        let mut scratch = FilterScratch::new();
+        let point = Prior::Uniform {
+            lo: State::<2>::new(7.0, 8.0),
+            hi: State::<2>::new(7.0, 8.0),
+        };
+        let mut f =
+            ParticleFilter::<16>::new(field(), FilterConfig::default(), 1, &point, &mut rng)
+                .unwrap();
+        f.update(|_| -3.0, &mut scratch).unwrap();
+        assert_eq!(f.neff(), 1.0);
+        f.resample(Resampler::Residual, &mut rng, &mut scratch);
+        f.roughen(&mut rng);
+        assert_eq!(f.states()[0], State::<2>::new(7.0, 8.0));
+
+        f.reinitialize(16, &point, &mut rng).unwrap();
+        assert!(!f.resample_if_needed(&mut rng, &mut scratch));
+        f.update(|s| -s[0], &mut scratch).unwrap();
+        assert!((f.neff() - 16.0).abs() < 1e-3);
+        assert_eq!(f.covariance(), nalgebra::Matrix2::zeros());
+        assert_eq!(f.prob_near_estimate(2.0).unwrap(), 1.0);
+        let h = f.entropy(1.0, &mut scratch).unwrap();
+        assert!(
+            h.abs() < 1e-6,
+            "all mass in one 1 m cell: H = ln(1) = 0, got {h}"
+        );
+    }
+}

@@ -1,0 +1,158 @@
+//! The single door to transcendental functions.
+//!
+//! Every `exp`, `ln`, `sqrt`, trigonometric call in core goes through here, so the
+//! backend (pure-Rust `libm`, bit-identical on every target because it never uses
+//! the platform's C library or fused multiply-add) can be changed in one place.
+//! Also holds the numerically careful reductions used by the filter and the MI
+//! engine: log-sum-exp and angle wrapping.
+//!
+//! Invariants: functions are total (no panics); they return NaN only where the
+//! mathematical function does (e.g. `ln` of a negative number).
+
+/// pi as f32.
+pub const PI: f32 = core::f32::consts::PI;
+/// 2 pi as f32.
+pub const TAU: f32 = core::f32::consts::TAU;
+
+/// e^x.
+#[inline]
+pub fn exp(x: f32) -> f32 {
+    libm::expf(x)
+}
+
+/// Natural logarithm.
+#[inline]
+pub fn ln(x: f32) -> f32 {
+    libm::logf(x)
+}
+
+/// Square root.
+#[inline]
+pub fn sqrt(x: f32) -> f32 {
+    libm::sqrtf(x)
+}
+
+/// Sine.
+#[inline]
+pub fn sin(x: f32) -> f32 {
+    libm::sinf(x)
+}
+
+/// Cosine.
+#[inline]
+pub fn cos(x: f32) -> f32 {
+    libm::cosf(x)
+}
+
+/// Four-quadrant arctangent of `y / x`, in [-pi, pi].
+#[inline]
+pub fn atan2(y: f32, x: f32) -> f32 {
+    libm::atan2f(y, x)
+}
+
+/// x raised to the power y.
+#[inline]
+pub fn powf(x: f32, y: f32) -> f32 {
+    libm::powf(x, y)
+}
+
+/// Largest integer value not greater than x.
+#[inline]
+pub fn floor(x: f32) -> f32 {
+    libm::floorf(x)
+}
+
+/// Wraps an angle into [-pi, pi). Non-finite input gives NaN.
+#[inline]
+pub fn wrap_angle(a: f32) -> f32 {
+    if !a.is_finite() {
+        return f32::NAN;
+    }
+    let w = a - TAU * floor((a + PI) / TAU);
+    // Rounding can land exactly on +pi (or a hair outside) for inputs near odd multiples of pi.
+    if w >= PI {
+        w - TAU
+    } else if w < -PI {
+        w + TAU
+    } else {
+        w
+    }
+}
+
+/// Result of [`log_sum_exp`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum LogSumExp {
+    /// `ln(sum exp(x_k))`, finite.
+    Finite(f32),
+    /// Every term was -inf (or the slice was empty): the sum is zero.
+    AllNegInfinite,
+    /// Some term was NaN or +inf; the index of the first one.
+    NonFinite(usize),
+}
+
+/// `ln(sum_k exp(x_k))` computed stably by factoring out the maximum.
+///
+/// Terms equal to -inf contribute zero. The sum is taken in f32 after the shift,
+/// so each term is in (0, 1] and the relative error is about `n * f32::EPSILON`.
+pub fn log_sum_exp(xs: &[f32]) -> LogSumExp {
+    let mut max = f32::NEG_INFINITY;
+    for (k, &x) in xs.iter().enumerate() {
+        if x.is_nan() || x == f32::INFINITY {
+            return LogSumExp::NonFinite(k);
+        }
+        if x > max {
+            max = x;
+        }
+    }
+    if max == f32::NEG_INFINITY {
+        return LogSumExp::AllNegInfinite;
+    }
+    let sum: f32 = xs.iter().map(|&x| exp(x - max)).sum();
+    LogSumExp::Finite(max + ln(sum))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn wrap_angle_lands_in_half_open_interval() {
+        for &a in &[
+            0.0,
+            PI,
+            -PI,
+            3.0 * PI,
+            -3.0 * PI,
+            1e6,
+            -1e6,
+            7.0,
+            -7.0,
+            1e-30,
+        ] {
+            let w = wrap_angle(a);
+            assert!((-PI..PI).contains(&w), "{a} -> {w}");
+        }
+        assert_eq!(wrap_angle(PI), -PI);
+        assert!(wrap_angle(f32::NAN).is_nan());
+        assert!(wrap_angle(f32::INFINITY).is_nan());
+    }
+
+    #[test]
+    fn log_sum_exp_handles_extremes() {
+        assert_eq!(log_sum_exp(&[]), LogSumExp::AllNegInfinite);
+        assert_eq!(
+            log_sum_exp(&[f32::NEG_INFINITY, f32::NEG_INFINITY]),
+            LogSumExp::AllNegInfinite
+        );
+        assert_eq!(log_sum_exp(&[0.0, f32::NAN]), LogSumExp::NonFinite(1));
+        assert_eq!(log_sum_exp(&[f32::INFINITY]), LogSumExp::NonFinite(0));
+        match log_sum_exp(&[-1e30, -1e30]) {
+            LogSumExp::Finite(v) => assert!((v - (-1e30 + core::f32::consts::LN_2)).abs() < 1e24),
+            other => panic!("{other:?}"),
+        }
+        match log_sum_exp(&[0.0, f32::NEG_INFINITY, 0.0]) {
+            LogSumExp::Finite(v) => assert!((v - core::f32::consts::LN_2).abs() < 1e-6),
+            other => panic!("{other:?}"),
+        }
+    }
+}
