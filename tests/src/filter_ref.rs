@@ -1,0 +1,1 @@
+//! f64 reference of the particle-filter steps (filled in by the filter tests).
