@@ -1,0 +1,41 @@
+#!/usr/bin/env bash
+# The whole test suite, from a fresh machine: installs what is missing, then runs
+# formatting, lints, every host test and the no_std builds. The README's test
+# command and CI's .ci/run both call exactly this.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+step() { printf '\n==> %s\n' "$*"; }
+
+# --- toolchain pieces -------------------------------------------------------
+NOSTD_TARGETS=(thumbv7em-none-eabihf thumbv6m-none-eabi)
+if command -v rustup >/dev/null 2>&1; then
+  installed_targets=$(rustup target list --installed)
+  for t in "${NOSTD_TARGETS[@]}"; do
+    grep -qx "$t" <<<"$installed_targets" || { step "rustup target add $t"; rustup target add "$t"; }
+  done
+  installed_components=$(rustup component list --installed)
+  for c in rustfmt clippy; do
+    grep -q "^$c" <<<"$installed_components" || { step "rustup component add $c"; rustup component add "$c"; }
+  done
+fi
+
+# --- checks -----------------------------------------------------------------
+step "cargo fmt --check"
+cargo fmt --all -- --check
+
+step "cargo clippy (all targets, warnings are errors)"
+cargo clippy --workspace --all-targets -- -D warnings
+
+step "host tests"
+cargo test --workspace
+
+step "no_std: cosearch-core alone for Cortex-M4F and Cortex-M0 (soft-float)"
+for t in "${NOSTD_TARGETS[@]}"; do
+  cargo build -p cosearch-core --release --target "$t"
+done
+
+step "no_std + no alloc: link the bare-metal probe that runs the filter"
+cargo build -p cosearch-firmware --release --target thumbv7em-none-eabihf --bin nostd-probe
+
+step "all checks passed"
