@@ -10,17 +10,24 @@
 //! - [`rng`]: seedable xoshiro128++ with uniform and normal draws, the same stream on
 //!   every target.
 //! - [`filter`]: the target-state particle filter (paper Sec. III.B, Eqs. 12-13).
+//! - [`sensor`]: bearings-only sensor models (Eq. 29): bounded modified Gaussian and
+//!   wrapped Gaussian with clutter.
+//! - [`info`]: mutual information from the particle set (Eqs. 14-21), direct and fast.
 
 #![no_std]
 #![forbid(unsafe_code)]
 #![deny(missing_docs)]
 
 pub mod filter;
+pub mod info;
 pub mod math;
 pub mod rng;
+pub mod sensor;
 
 pub use filter::{
     Domain, FilterConfig, FilterError, FilterScratch, ParticleFilter, Prior, Resampler, State,
     UpdateReport,
 };
+pub use info::{Mi, MiError, MiMethod, MiResult, MiScratch, Quadrature};
 pub use rng::Rng;
+pub use sensor::{BearingSensor, NoiseModel, Sensor, SensorError};

@@ -56,6 +56,24 @@ pub fn powf(x: f32, y: f32) -> f32 {
     libm::powf(x, y)
 }
 
+/// Complementary error function `1 - erf(x)`.
+#[inline]
+pub fn erfc(x: f32) -> f32 {
+    libm::erfcf(x)
+}
+
+/// Smallest integer value not less than x.
+#[inline]
+pub fn ceil(x: f32) -> f32 {
+    libm::ceilf(x)
+}
+
+/// `ceil(x)` as a count: saturating, 0 for NaN and negatives.
+#[inline]
+pub fn ceil_to_usize(x: f32) -> usize {
+    ceil(x) as usize
+}
+
 /// Largest integer value not greater than x.
 #[inline]
 pub fn floor(x: f32) -> f32 {

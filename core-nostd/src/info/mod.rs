@@ -1,0 +1,642 @@
+//! Mutual information between future measurements and the target, straight from
+//! the particle set (paper Sec. III.C-D, Eqs. 14-21).
+//!
+//! For one vehicle at x, with particle predictions `psi_k = h(x, theta_k)`:
+//!
+//! - `H(z) = -int p(z) ln p(z) dz`, `p(z) = sum_k w_k p(z | psi_k)` (Eqs. 14-15),
+//!   by the midpoint rule on the Q bins of a [`Quadrature`];
+//! - `H(z | theta) = sum_k w_k c(psi_k)` (Eqs. 16-17), with `c` the noise model's
+//!   conditional entropy (exact up to its table, not the Q-bin rule);
+//! - `I = H(z) - H(z | theta)` (Eq. 18) in nats.
+//!
+//! Because the two entropies come from different rules, quadrature error can make
+//! I slightly negative when the cloud carries no information (collapsed on a point):
+//! `mi` is clamped at 0, while `h_z` and `h_z_given_theta` are reported as computed.
+//!
+//! Team objectives: single-vehicle `V_s = I(z_i; theta)` (Eq. 19); the pairwise
+//! term `I(z_i, z_j; theta) = H(z_i, z_j) - H(z_i|theta) - H(z_j|theta)` on a Q x Q
+//! grid (sensors are conditionally independent given theta); the pairwise objective
+//! `V_p = -(n - 2) I(z_i; theta) + sum_{j != i} I(z_i, z_j; theta)` (Eq. 21); and the
+//! full joint MI for up to 3 vehicles on the Q^n grid ([`Mi::joint`]).
+//!
+//! Two paths, selected by [`MiMethod`], both allocation-free:
+//!
+//! | path | single | pairwise | needs |
+//! | --- | --- | --- | --- |
+//! | direct | O(N Q) kernel evaluations | O(N Q^2) | 2 N f32 (single), 3 N f32 (pair) |
+//! | fast | O(N + Q R) | O(N R + Q^2 R) | 2 Q f32 (single); 3 N f32 + N u16 + 4 Q f32 + Q u16 (pair) |
+//!
+//! with R the kernel half-width in bins ([`Quadrature`]). The fast path deposits
+//! predictions on the grid by linear (cloud-in-cell) weights with a curvature
+//! correction and convolves with the tabulated kernel (see [`quadrature`]). The fast
+//! pairwise path never holds the Q x Q grid: it sweeps it row by row, with the
+//! particles counting-sorted by their first bearing bin so each row visits only the
+//! particles within the kernel's reach, and holds one row (O(N + Q) memory).
+//! [`MiScratch`] holds all of it; at N = 1000, Q = 256 it is 22 528 bytes.
+//!
+//! Invariants: results are finite for finite inputs; `mi >= 0`; an `Err` is
+//! returned for a non-finite vehicle position, a bad team size or index, or a
+//! [`Quadrature`] built for a different noise model.
+
+pub mod quadrature;
+
+pub use quadrature::Quadrature;
+
+use crate::filter::ParticleFilter;
+use crate::math;
+use crate::sensor::{NoiseModel, Sensor};
+use core::fmt;
+use nalgebra::Vector2;
+use quadrature::Deposit;
+
+/// Why an MI evaluation was rejected.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum MiError {
+    /// The bin count must be in `4..=capacity`.
+    InvalidBins {
+        /// Bins asked for.
+        requested: usize,
+        /// The compile-time capacity.
+        capacity: usize,
+    },
+    /// The [`Quadrature`] was tabulated for another noise model.
+    QuadratureMismatch,
+    /// A vehicle position is NaN or infinite.
+    NonFinitePosition,
+    /// Team size outside what the call supports (1..=3 for the joint MI, >= 1 otherwise).
+    TeamSize,
+    /// Vehicle index not in the team, or a pair of one vehicle with itself.
+    VehicleIndex,
+}
+
+impl fmt::Display for MiError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match *self {
+            Self::InvalidBins {
+                requested,
+                capacity,
+            } => write!(
+                f,
+                "bin count {requested} is outside {}..={capacity}",
+                quadrature::MIN_BINS
+            ),
+            Self::QuadratureMismatch => {
+                f.write_str("quadrature was tabulated for a different noise model")
+            }
+            Self::NonFinitePosition => f.write_str("vehicle position is not finite"),
+            Self::TeamSize => f.write_str("team size not supported by this MI call"),
+            Self::VehicleIndex => f.write_str("vehicle index out of range or paired with itself"),
+        }
+    }
+}
+
+impl core::error::Error for MiError {}
+
+/// Which quadrature path to take.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum MiMethod {
+    /// Kernel evaluated for every particle at every bin.
+    Direct,
+    /// Binned deposit and convolution with the tabulated kernel.
+    #[default]
+    Fast,
+}
+
+/// An MI value with the two entropies it is the difference of (nats).
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct MiResult {
+    /// `max(0, h_z - h_z_given_theta)`.
+    pub mi: f32,
+    /// Entropy of the predicted measurement(s), `H(z)` (joint for several vehicles).
+    pub h_z: f32,
+    /// `H(z | theta)`, the expected entropy of the sensor noise.
+    pub h_z_given_theta: f32,
+}
+
+impl MiResult {
+    fn new(h_z: f32, h_z_given_theta: f32) -> Self {
+        Self {
+            mi: (h_z - h_z_given_theta).max(0.0),
+            h_z,
+            h_z_given_theta,
+        }
+    }
+}
+
+/// Working memory for MI evaluations over up to N particles and QMAX bins.
+#[derive(Debug, Clone)]
+pub struct MiScratch<const N: usize, const QMAX: usize> {
+    weight: [f32; N],
+    psi: [[f32; N]; 3],
+    order: [u16; N],
+    bin_start: [u16; QMAX],
+    mass: [f32; QMAX],
+    var: [f32; QMAX],
+    marg_a: [f32; QMAX],
+    marg_b: [f32; QMAX],
+}
+
+impl<const N: usize, const QMAX: usize> MiScratch<N, QMAX> {
+    /// Zeroed scratch.
+    pub const fn new() -> Self {
+        Self {
+            weight: [0.0; N],
+            psi: [[0.0; N]; 3],
+            order: [0; N],
+            bin_start: [0; QMAX],
+            mass: [0.0; QMAX],
+            var: [0.0; QMAX],
+            marg_a: [0.0; QMAX],
+            marg_b: [0.0; QMAX],
+        }
+    }
+}
+
+impl<const N: usize, const QMAX: usize> Default for MiScratch<N, QMAX> {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+/// `-p ln p` for the entropy sums; 0 for p <= 0 (the corrected fast kernel can dip a
+/// hair below 0 in far tails, where the true density is ~0 too).
+#[inline]
+fn neg_p_ln_p(p: f32) -> f32 {
+    if p > 0.0 {
+        -p * math::ln(p)
+    } else {
+        0.0
+    }
+}
+
+/// The MI engine for one sensor model (shared by the team) on one grid.
+#[derive(Debug, Clone, Copy)]
+pub struct Mi<'a, S: Sensor, const QMAX: usize> {
+    sensor: &'a S,
+    quad: &'a Quadrature<QMAX>,
+    method: MiMethod,
+}
+
+impl<'a, S: Sensor, const QMAX: usize> Mi<'a, S, QMAX> {
+    /// An engine; `Err(QuadratureMismatch)` if `quad` was built for another noise model.
+    pub fn new(sensor: &'a S, quad: &'a Quadrature<QMAX>, method: MiMethod) -> Result<Self, MiError> {
+        if !quad.matches(sensor.noise()) {
+            return Err(MiError::QuadratureMismatch);
+        }
+        Ok(Self { sensor, quad, method })
+    }
+
+    /// The path this engine takes.
+    pub fn method(&self) -> MiMethod {
+        self.method
+    }
+
+    /// Single-vehicle MI `I(z; theta)` for a vehicle measuring from `at` (Eq. 19).
+    pub fn single<const N: usize, const D: usize>(
+        &self,
+        filter: &ParticleFilter<N, D>,
+        at: Vector2<f32>,
+        scratch: &mut MiScratch<N, QMAX>,
+    ) -> Result<MiResult, MiError> {
+        check_position(&at)?;
+        Ok(match self.method {
+            MiMethod::Fast => self.single_fast(filter, &at, scratch),
+            MiMethod::Direct => self.single_direct(filter, &at, scratch),
+        })
+    }
+
+    /// Pairwise MI `I(z_i, z_j; theta)` for vehicles at `a` and `b`; `h_z` is the joint
+    /// entropy `H(z_i, z_j)`.
+    pub fn pair<const N: usize, const D: usize>(
+        &self,
+        filter: &ParticleFilter<N, D>,
+        a: Vector2<f32>,
+        b: Vector2<f32>,
+        scratch: &mut MiScratch<N, QMAX>,
+    ) -> Result<MiResult, MiError> {
+        check_position(&a)?;
+        check_position(&b)?;
+        Ok(match self.method {
+            MiMethod::Fast => self.pair_fast(filter, &a, &b, scratch),
+            MiMethod::Direct => self.pair_direct(filter, &a, &b, scratch),
+        })
+    }
+
+    /// The pairwise objective `V_p` of vehicle `i` in a team at `team` (Eq. 21). For a
+    /// team of one it is the single MI.
+    pub fn pairwise_objective<const N: usize, const D: usize>(
+        &self,
+        filter: &ParticleFilter<N, D>,
+        team: &[Vector2<f32>],
+        i: usize,
+        scratch: &mut MiScratch<N, QMAX>,
+    ) -> Result<f32, MiError> {
+        if team.is_empty() {
+            return Err(MiError::TeamSize);
+        }
+        let own = *team.get(i).ok_or(MiError::VehicleIndex)?;
+        for x in team {
+            check_position(x)?;
+        }
+        let single = self.single(filter, own, scratch)?.mi;
+        let n = team.len();
+        if n == 1 {
+            return Ok(single);
+        }
+        let mut v = -((n - 2) as f32) * single;
+        for (j, other) in team.iter().enumerate() {
+            if j != i {
+                v += self.pair(filter, own, *other, scratch)?.mi;
+            }
+        }
+        Ok(v)
+    }
+
+    /// The joint MI `I(z_1, ..., z_n; theta)` of a team of 1 to 3 vehicles on the
+    /// Q^n grid (Eq. 11 with Eqs. 15-18). For n = 3 the fast path is exact in the
+    /// first two measurements and binned in the third: O(Q^2 (N + Q R)).
+    pub fn joint<const N: usize, const D: usize>(
+        &self,
+        filter: &ParticleFilter<N, D>,
+        team: &[Vector2<f32>],
+        scratch: &mut MiScratch<N, QMAX>,
+    ) -> Result<MiResult, MiError> {
+        for x in team {
+            check_position(x)?;
+        }
+        match team {
+            [a] => self.single(filter, *a, scratch),
+            [a, b] => self.pair(filter, *a, *b, scratch),
+            [a, b, c] => Ok(self.joint3(filter, [a, b, c], scratch)),
+            _ => Err(MiError::TeamSize),
+        }
+    }
+
+    fn noise(&self) -> &S::Noise {
+        self.sensor.noise()
+    }
+
+    /// Fills `weight[..m]` and `psi[v][..m]` for each vehicle `v` in `at`, keeping only
+    /// particles of non-zero weight; returns m.
+    fn prepare<const N: usize, const D: usize>(
+        &self,
+        filter: &ParticleFilter<N, D>,
+        at: &[&Vector2<f32>],
+        scratch: &mut MiScratch<N, QMAX>,
+    ) -> usize {
+        let mut m = 0;
+        for (s, &lw) in filter.states().iter().zip(filter.log_weights()) {
+            let w = math::exp(lw);
+            if w <= 0.0 {
+                continue;
+            }
+            scratch.weight[m] = w;
+            for (v, x) in at.iter().enumerate() {
+                scratch.psi[v][m] = self.sensor.predict(x, s);
+            }
+            m += 1;
+        }
+        m
+    }
+
+    /// `p(z | psi)` split as in the noise model: the peak at bin centre `q`.
+    #[inline]
+    fn peak_at(&self, q: usize, psi: f32) -> f32 {
+        let noise = self.noise();
+        noise.peak(noise.offset(self.quad.center(q), psi))
+    }
+
+    /// Full density `p(z_q | psi)`.
+    #[inline]
+    fn density_at(&self, q: usize, psi: f32) -> f32 {
+        self.peak_at(q, psi) + self.noise().floor(psi)
+    }
+
+    fn single_fast<const N: usize, const D: usize>(
+        &self,
+        filter: &ParticleFilter<N, D>,
+        at: &Vector2<f32>,
+        scratch: &mut MiScratch<N, QMAX>,
+    ) -> MiResult {
+        let quad = self.quad;
+        let noise = self.noise();
+        let q = quad.bins();
+        let mut dep = Deposit::new(&mut scratch.mass[..q], &mut scratch.var[..q]);
+        let (mut floor, mut h_cond) = (0.0f32, 0.0f32);
+        for (s, &lw) in filter.states().iter().zip(filter.log_weights()) {
+            let w = math::exp(lw);
+            if w <= 0.0 {
+                continue;
+            }
+            let psi = self.sensor.predict(at, s);
+            dep.put(quad, psi, w);
+            floor += w * noise.floor(psi);
+            h_cond += w * noise.conditional_entropy(psi);
+        }
+        let h: f32 = (0..q).map(|b| neg_p_ln_p(floor + dep.density_at(quad, b))).sum();
+        MiResult::new(h * quad.bin_width(), h_cond)
+    }
+
+    fn single_direct<const N: usize, const D: usize>(
+        &self,
+        filter: &ParticleFilter<N, D>,
+        at: &Vector2<f32>,
+        scratch: &mut MiScratch<N, QMAX>,
+    ) -> MiResult {
+        let m = self.prepare(filter, &[at], scratch);
+        let noise = self.noise();
+        let (w, psi) = (&scratch.weight[..m], &scratch.psi[0][..m]);
+        let floor: f32 = w.iter().zip(psi).map(|(w, &p)| w * noise.floor(p)).sum();
+        let h_cond: f32 = w.iter().zip(psi).map(|(w, &p)| w * noise.conditional_entropy(p)).sum();
+        let h: f32 = (0..self.quad.bins())
+            .map(|b| {
+                let p: f32 = w.iter().zip(psi).map(|(w, &p)| w * self.peak_at(b, p)).sum();
+                neg_p_ln_p(floor + p)
+            })
+            .sum();
+        MiResult::new(h * self.quad.bin_width(), h_cond)
+    }
+
+    fn pair_direct<const N: usize, const D: usize>(
+        &self,
+        filter: &ParticleFilter<N, D>,
+        a: &Vector2<f32>,
+        b: &Vector2<f32>,
+        scratch: &mut MiScratch<N, QMAX>,
+    ) -> MiResult {
+        let m = self.prepare(filter, &[a, b], scratch);
+        let noise = self.noise();
+        let q = self.quad.bins();
+        let [psi_a, psi_b, row] = &mut scratch.psi;
+        let w = &scratch.weight[..m];
+        let h_cond: f32 = (0..m)
+            .map(|k| w[k] * (noise.conditional_entropy(psi_a[k]) + noise.conditional_entropy(psi_b[k])))
+            .sum();
+        let mut h = 0.0f32;
+        for qa in 0..q {
+            let mut row_floor = 0.0f32;
+            for k in 0..m {
+                row[k] = w[k] * self.density_at(qa, psi_a[k]);
+                row_floor += row[k] * noise.floor(psi_b[k]);
+            }
+            for qb in 0..q {
+                let p: f32 = (0..m).map(|k| row[k] * self.peak_at(qb, psi_b[k])).sum();
+                h += neg_p_ln_p(row_floor + p);
+            }
+        }
+        let cell = self.quad.bin_width() * self.quad.bin_width();
+        MiResult::new(h * cell, h_cond)
+    }
+
+    fn pair_fast<const N: usize, const D: usize>(
+        &self,
+        filter: &ParticleFilter<N, D>,
+        a: &Vector2<f32>,
+        b: &Vector2<f32>,
+        scratch: &mut MiScratch<N, QMAX>,
+    ) -> MiResult {
+        let m = self.prepare(filter, &[a, b], scratch);
+        let quad = self.quad;
+        let noise = self.noise();
+        let q = quad.bins();
+        let MiScratch {
+            weight,
+            psi,
+            order,
+            bin_start,
+            mass,
+            var,
+            marg_a,
+            marg_b,
+        } = scratch;
+        let (w, psi_a, psi_b) = (&weight[..m], &psi[0][..m], &psi[1][..m]);
+
+        // p(z_a, z_b) = S(a, b) + A(a) + B(b) + C, splitting each density into peak
+        // and floor: S = sum w g g, A = sum w f_b g_a, B = sum w f_a g_b, C = sum w f_a f_b.
+        let mut h_cond = 0.0f32;
+        let mut c = 0.0f32;
+        let mut any_floor = false;
+        for k in 0..m {
+            h_cond += w[k] * (noise.conditional_entropy(psi_a[k]) + noise.conditional_entropy(psi_b[k]));
+            let (fa, fb) = (noise.floor(psi_a[k]), noise.floor(psi_b[k]));
+            c += w[k] * fa * fb;
+            any_floor |= fa > 0.0 || fb > 0.0;
+        }
+        for (marg, (along, other)) in [(&mut *marg_a, (psi_a, psi_b)), (&mut *marg_b, (psi_b, psi_a))] {
+            marg[..q].fill(0.0);
+            if any_floor {
+                let mut dep = Deposit::new(&mut mass[..q], &mut var[..q]);
+                for k in 0..m {
+                    dep.put(quad, along[k], w[k] * noise.floor(other[k]));
+                }
+                for (i, v) in marg[..q].iter_mut().enumerate() {
+                    *v = dep.density_at(quad, i);
+                }
+            }
+        }
+
+        // Counting sort of the particles by the bin of their first prediction.
+        bin_start[..q].fill(0);
+        let bin_of = |psi: f32| {
+            let x = (psi - quad.domain().lo) / quad.bin_width();
+            (math::floor(x).max(0.0) as usize).min(q - 1)
+        };
+        for &p in psi_a {
+            bin_start[bin_of(p)] += 1;
+        }
+        let mut acc = 0u16;
+        for s in &mut bin_start[..q] {
+            let count = *s;
+            *s = acc;
+            acc += count;
+        }
+        {
+            // Scatter, using `mass` as the per-bin fill cursor (integers < 2^24 are exact in f32).
+            let cursor = &mut mass[..q];
+            cursor.fill(0.0);
+            for k in 0..m {
+                let bin = bin_of(psi_a[k]);
+                let slot = usize::from(bin_start[bin]) + cursor[bin] as usize;
+                order[slot] = k as u16;
+                cursor[bin] += 1.0;
+            }
+        }
+        let bin_end = |bin: usize| if bin + 1 < q { usize::from(bin_start[bin + 1]) } else { m };
+
+        let r = quad.radius();
+        let reach = (r as f32 + 0.5) * quad.bin_width();
+        let periodic = quad.domain().periodic;
+        let window = 2 * r + 3;
+        let mut h = 0.0f32;
+        for qa in 0..q {
+            let za = quad.center(qa);
+            let mut dep = Deposit::new(&mut mass[..q], &mut var[..q]);
+            let visit = |bin: usize, dep: &mut Deposit<'_>| {
+                for &k in &order[usize::from(bin_start[bin])..bin_end(bin)] {
+                    let k = usize::from(k);
+                    let d = noise.offset(za, psi_a[k]);
+                    if d.abs() <= reach {
+                        dep.put(quad, psi_b[k], w[k] * noise.peak(d));
+                    }
+                }
+            };
+            if periodic && window >= q {
+                (0..q).for_each(|bin| visit(bin, &mut dep));
+            } else if periodic {
+                for t in 0..window {
+                    visit((qa + q + t - r - 1) % q, &mut dep);
+                }
+            } else {
+                let lo = qa.saturating_sub(r + 1);
+                let hi = (qa + r + 1).min(q - 1);
+                (lo..=hi).for_each(|bin| visit(bin, &mut dep));
+            }
+            let support = dep.support(quad);
+            let base = marg_a[qa] + c;
+            for qb in 0..q {
+                let s = match support {
+                    Some((lo, hi)) if (lo..=hi).contains(&qb) => dep.density_at(quad, qb),
+                    _ => 0.0,
+                };
+                h += neg_p_ln_p(s + base + marg_b[qb]);
+            }
+        }
+        let cell = quad.bin_width() * quad.bin_width();
+        MiResult::new(h * cell, h_cond)
+    }
+
+    fn joint3<const N: usize, const D: usize>(
+        &self,
+        filter: &ParticleFilter<N, D>,
+        at: [&Vector2<f32>; 3],
+        scratch: &mut MiScratch<N, QMAX>,
+    ) -> MiResult {
+        let m = self.prepare(filter, &at, scratch);
+        let quad = self.quad;
+        let noise = self.noise();
+        let q = quad.bins();
+        let MiScratch {
+            weight,
+            psi,
+            mass,
+            var,
+            ..
+        } = scratch;
+        let w = &weight[..m];
+        let [p0, p1, p2] = psi;
+        let (p0, p1, p2) = (&p0[..m], &p1[..m], &p2[..m]);
+        let h_cond: f32 = (0..m)
+            .map(|k| {
+                w[k] * (noise.conditional_entropy(p0[k])
+                    + noise.conditional_entropy(p1[k])
+                    + noise.conditional_entropy(p2[k]))
+            })
+            .sum();
+        let mut h = 0.0f32;
+        for qa in 0..q {
+            for qb in 0..q {
+                let v = |k: usize| w[k] * self.density_at(qa, p0[k]) * self.density_at(qb, p1[k]);
+                match self.method {
+                    MiMethod::Fast => {
+                        let mut dep = Deposit::new(&mut mass[..q], &mut var[..q]);
+                        let mut floor = 0.0f32;
+                        for k in 0..m {
+                            let vk = v(k);
+                            if vk > 0.0 {
+                                dep.put(quad, p2[k], vk);
+                                floor += vk * noise.floor(p2[k]);
+                            }
+                        }
+                        for qc in 0..q {
+                            h += neg_p_ln_p(floor + dep.density_at(quad, qc));
+                        }
+                    }
+                    MiMethod::Direct => {
+                        for qc in 0..q {
+                            let p: f32 = (0..m).map(|k| v(k) * self.density_at(qc, p2[k])).sum();
+                            h += neg_p_ln_p(p);
+                        }
+                    }
+                }
+            }
+        }
+        let cell = quad.bin_width() * quad.bin_width() * quad.bin_width();
+        MiResult::new(h * cell, h_cond)
+    }
+}
+
+fn check_position(x: &Vector2<f32>) -> Result<(), MiError> {
+    if x.iter().all(|c| c.is_finite()) {
+        Ok(())
+    } else {
+        Err(MiError::NonFinitePosition)
+    }
+}
+
+/// The entropy `-sum_k w_k ln w_k` of the particle weights: an upper bound (up to
+/// quadrature error) on any MI the set can carry, since theta takes N values.
+pub fn weight_entropy<const N: usize, const D: usize>(filter: &ParticleFilter<N, D>) -> f32 {
+    filter
+        .log_weights()
+        .iter()
+        .map(|&lw| {
+            let w = math::exp(lw);
+            if w > 0.0 {
+                -w * lw
+            } else {
+                0.0
+            }
+        })
+        .sum()
+}
+
+#[cfg(test)]
+mod tests {
+    extern crate std;
+    use super::*;
+    use crate::filter::{Domain, FilterConfig, Prior, State};
+    use crate::rng::Rng;
+    use crate::sensor::BearingSensor;
+    use std::boxed::Box;
+
+    type Pf = ParticleFilter<2000>;
+
+    fn cloud(seed: u64, center: (f32, f32), spread: f32, n: usize) -> Box<Pf> {
+        let domain = Domain::new([0.0, 0.0], [40.0, 40.0]).unwrap();
+        let prior = Prior::Gaussian {
+            mean: State::<2>::new(center.0, center.1),
+            std: State::<2>::new(spread, spread),
+        };
+        let mut f = Box::new(Pf::new(domain, FilterConfig::default(), n, &prior, &mut Rng::new(seed)).unwrap());
+        let mut s = Box::new(crate::filter::FilterScratch::new());
+        f.update(|x| -0.05 * (x[0] - center.0), &mut s).unwrap();
+        f
+    }
+
+    #[test]
+    fn fast_and_direct_agree_on_varied_clouds() {
+        let mut scratch = Box::new(MiScratch::<2000, 256>::new());
+        for sensor in [BearingSensor::bounded(0.1).unwrap(), BearingSensor::wrapped(0.1, 0.05).unwrap()] {
+            let quad = Quadrature::<256>::new(sensor.noise(), 256).unwrap();
+            let fast = Mi::new(&sensor, &quad, MiMethod::Fast).unwrap();
+            let direct = Mi::new(&sensor, &quad, MiMethod::Direct).unwrap();
+            for (seed, c, sp) in [(1, (20.0, 20.0), 8.0), (2, (30.0, 30.0), 1.0), (3, (30.0, 30.0), 0.01), (4, (5.0, 20.0), 3.0)] {
+                let f = cloud(seed, c, sp, 1000);
+                for at in [Vector2::new(5.0, 5.0), Vector2::new(35.0, 20.0), Vector2::new(20.0, 21.0)] {
+                    let a = fast.single(&f, at, &mut scratch).unwrap();
+                    let b = direct.single(&f, at, &mut scratch).unwrap();
+                    // Third-order CIC residual, bounded by ~(h/sigma)^3/50 = 3e-4 (seen: 1e-5).
+                    assert!((a.h_z - b.h_z).abs() < 3e-4, "{seed} {at:?}: {a:?} vs {b:?}");
+                    assert_eq!(a.h_z_given_theta, b.h_z_given_theta);
+                }
+                let (x, y) = (Vector2::new(5.0, 5.0), Vector2::new(35.0, 10.0));
+                let a = fast.pair(&f, x, y, &mut scratch).unwrap();
+                let b = direct.pair(&f, x, y, &mut scratch).unwrap();
+                assert!((a.h_z - b.h_z).abs() < 3e-4, "{seed}: {a:?} vs {b:?}");
+            }
+        }
+    }
+}

@@ -1,0 +1,265 @@
+//! The measurement grid and the tabulated noise kernel for the fast MI path.
+//!
+//! Grid: Q midpoint bins over Z, `z_q = lo + (q + 1/2) h`, `h = |Z| / Q`.
+//!
+//! Fast path (cloud-in-cell with a curvature correction): a particle whose
+//! prediction psi sits a fraction `f` of the way from bin centre `j` to `j + 1` is
+//! deposited as mass `(1 - f) w` at `j` and `f w` at `j + 1` (linear deposit). The
+//! density the grid then represents is, to second order in h,
+//! `w [g(z - psi) + f (1 - f) h^2 / 2 g''(z - psi)]`: linear deposit keeps the mean
+//! and adds variance `f (1 - f) h^2`. That extra variance, which would bias H(z)
+//! by up to `h^2 / (12 sigma^2)` nats (0.005 at sigma Q = 25.6), is removed by also
+//! depositing `w f (1 - f)` and subtracting its convolution with
+//! `h^2 / 2 g''`. What remains is the third-order term, about `(h / sigma)^3 / 50`
+//! nats (4e-4 at sigma Q = 25.6 for a cloud collapsed on one point, far less for a
+//! spread cloud).
+//!
+//! The kernel tables hold `g(t h)` and `h^2 / 2 g''(t h)` for `t = 0..=R`, with
+//! `R = ceil(7 sigma / h)` (the Gaussian is below 2e-11 of its peak there), capped
+//! at Q/2 for a periodic Z (the table is then the whole circle) and at
+//! `min(Q, QMAX - 1)` otherwise (a kernel wider than the grid is truncated at its
+//! span; this only happens for sigma comparable to |Z|).
+//!
+//! Invariants: `4 <= Q <= QMAX`; all table entries finite.
+
+use super::MiError;
+use crate::math;
+use crate::sensor::{MeasurementDomain, NoiseModel};
+
+/// Kernel reach in standard deviations.
+const REACH_SIGMAS: f32 = 7.0;
+
+/// The smallest grid accepted.
+pub const MIN_BINS: usize = 4;
+
+/// Measurement grid plus the noise kernel tabulated on it, for one noise model.
+/// `QMAX` is the compile-time capacity; the bin count Q is chosen at run time.
+#[derive(Debug, Clone)]
+pub struct Quadrature<const QMAX: usize> {
+    q: usize,
+    domain: MeasurementDomain,
+    h: f32,
+    sigma: f32,
+    radius: usize,
+    peak: [f32; QMAX],
+    curvature: [f32; QMAX],
+}
+
+impl<const QMAX: usize> Quadrature<QMAX> {
+    const CAPACITY_OK: () = assert!(QMAX >= MIN_BINS && QMAX <= u16::MAX as usize);
+
+    /// Tabulates `noise` on `q` bins.
+    pub fn new(noise: &impl NoiseModel, q: usize) -> Result<Self, MiError> {
+        let () = Self::CAPACITY_OK;
+        if !(MIN_BINS..=QMAX).contains(&q) {
+            return Err(MiError::InvalidBins {
+                requested: q,
+                capacity: QMAX,
+            });
+        }
+        let domain = noise.domain();
+        let h = domain.width() / q as f32;
+        let sigma = noise.sigma();
+        let cap = if domain.periodic {
+            q / 2
+        } else {
+            q.min(QMAX - 1)
+        };
+        let want = math::ceil_to_usize(REACH_SIGMAS * sigma / h);
+        let radius = want.min(cap);
+        let mut peak = [0.0; QMAX];
+        let mut curvature = [0.0; QMAX];
+        for t in 0..=radius {
+            let d = t as f32 * h;
+            peak[t] = noise.peak(d);
+            curvature[t] = 0.5 * h * h * noise.peak_curvature(d);
+        }
+        if peak.iter().chain(&curvature).any(|v| !v.is_finite()) {
+            return Err(MiError::InvalidBins {
+                requested: q,
+                capacity: QMAX,
+            });
+        }
+        Ok(Self {
+            q,
+            domain,
+            h,
+            sigma,
+            radius,
+            peak,
+            curvature,
+        })
+    }
+
+    /// Number of bins Q.
+    pub fn bins(&self) -> usize {
+        self.q
+    }
+
+    /// Bin width h.
+    pub fn bin_width(&self) -> f32 {
+        self.h
+    }
+
+    /// Centre of bin q.
+    pub fn center(&self, q: usize) -> f32 {
+        self.domain.lo + (q as f32 + 0.5) * self.h
+    }
+
+    /// Kernel half-width R in bins.
+    pub fn radius(&self) -> usize {
+        self.radius
+    }
+
+    /// The measurement domain the grid covers.
+    pub fn domain(&self) -> MeasurementDomain {
+        self.domain
+    }
+
+    /// Whether this grid was tabulated for `noise`.
+    pub(super) fn matches(&self, noise: &impl NoiseModel) -> bool {
+        self.sigma == noise.sigma() && self.domain == noise.domain()
+    }
+
+    /// The bin `j` (possibly -1 or Q for a bounded domain; wrapped for a periodic
+    /// one) left of `psi` and the fraction `f` in [0, 1) towards `j + 1`.
+    #[inline]
+    pub(super) fn locate(&self, psi: f32) -> (isize, f32) {
+        let x = (psi - self.domain.lo) / self.h - 0.5;
+        if !x.is_finite() {
+            return (0, 0.0);
+        }
+        let q = self.q as isize;
+        // Predictions lie in Z; the clamp only guards against rounding at its ends.
+        let x = x.clamp(-1.0, q as f32 - 1e-3);
+        let jf = math::floor(x);
+        (jf as isize, x - jf)
+    }
+
+    /// Kernel offset in bins between deposit bin `j` and output bin `q`, or `None`
+    /// beyond the kernel's reach.
+    #[inline]
+    fn offset(&self, j: isize, q: isize) -> Option<usize> {
+        let mut t = (q - j).unsigned_abs();
+        if self.domain.periodic {
+            t %= self.q;
+            t = t.min(self.q - t);
+        }
+        (t <= self.radius).then_some(t)
+    }
+}
+
+/// A deposit of linear (cloud-in-cell) masses and their variance correction on Q
+/// bins, with one guard bin beyond each end of a bounded domain.
+#[derive(Debug)]
+pub(super) struct Deposit<'a> {
+    pub mass: &'a mut [f32],
+    pub var: &'a mut [f32],
+    pub guard_lo: (f32, f32),
+    pub guard_hi: (f32, f32),
+    /// Lowest and highest bins touched (guards included), for restricted sweeps.
+    pub touched: Option<(isize, isize)>,
+}
+
+impl<'a> Deposit<'a> {
+    /// A cleared deposit over the first Q entries of the two arrays.
+    pub fn new(mass: &'a mut [f32], var: &'a mut [f32]) -> Self {
+        mass.fill(0.0);
+        var.fill(0.0);
+        Self {
+            mass,
+            var,
+            guard_lo: (0.0, 0.0),
+            guard_hi: (0.0, 0.0),
+            touched: None,
+        }
+    }
+
+    fn add<const QMAX: usize>(&mut self, quad: &Quadrature<QMAX>, j: isize, m: f32, v: f32) {
+        let q = quad.q as isize;
+        let j = if quad.domain.periodic { j.rem_euclid(q) } else { j };
+        let cell = if j < 0 {
+            &mut self.guard_lo
+        } else if j >= q {
+            &mut self.guard_hi
+        } else {
+            let i = j as usize;
+            self.mass[i] += m;
+            self.var[i] += v;
+            self.touch(j);
+            return;
+        };
+        cell.0 += m;
+        cell.1 += v;
+        self.touch(j);
+    }
+
+    fn touch(&mut self, j: isize) {
+        self.touched = Some(match self.touched {
+            None => (j, j),
+            Some((a, b)) => (a.min(j), b.max(j)),
+        });
+    }
+
+    /// Deposits weight `w` at prediction `psi`.
+    #[inline]
+    pub fn put<const QMAX: usize>(&mut self, quad: &Quadrature<QMAX>, psi: f32, w: f32) {
+        let (j, f) = quad.locate(psi);
+        let v = w * f * (1.0 - f);
+        self.add(quad, j, (1.0 - f) * w, (1.0 - f) * v);
+        self.add(quad, j + 1, f * w, f * v);
+    }
+
+    /// The deposit convolved with the corrected kernel at output bin `q`:
+    /// `sum_j mass_j g(z_q - c_j) - var_j h^2/2 g''(z_q - c_j)`.
+    pub fn density_at<const QMAX: usize>(&self, quad: &Quadrature<QMAX>, q: usize) -> f32 {
+        let Some((lo, hi)) = self.touched else {
+            return 0.0;
+        };
+        let qi = q as isize;
+        let n = quad.q as isize;
+        let r = quad.radius as isize;
+        let mut s = 0.0;
+        let mut term = |j: isize, (m, v): (f32, f32)| {
+            if let Some(t) = quad.offset(j, qi) {
+                s += m * quad.peak[t] - v * quad.curvature[t];
+            }
+        };
+        if quad.domain.periodic {
+            if 2 * r + 1 >= n {
+                for j in 0..n {
+                    term(j, (self.mass[j as usize], self.var[j as usize]));
+                }
+            } else {
+                for dj in -r..=r {
+                    let j = (qi + dj).rem_euclid(n);
+                    term(j, (self.mass[j as usize], self.var[j as usize]));
+                }
+            }
+        } else {
+            let (a, b) = ((qi - r).max(lo).max(0), (qi + r).min(hi).min(n - 1));
+            for j in a..=b {
+                term(j, (self.mass[j as usize], self.var[j as usize]));
+            }
+            if lo < 0 {
+                term(-1, self.guard_lo);
+            }
+            if hi >= n {
+                term(n, self.guard_hi);
+            }
+        }
+        s
+    }
+
+    /// Output bins that can be non-zero: the touched span widened by R, clipped to
+    /// the grid (the whole grid when periodic wrap makes the span ambiguous).
+    pub fn support<const QMAX: usize>(&self, quad: &Quadrature<QMAX>) -> Option<(usize, usize)> {
+        let (lo, hi) = self.touched?;
+        let n = quad.q as isize;
+        let r = quad.radius as isize;
+        if quad.domain.periodic && (hi - lo + 2 * r + 1 >= n || lo - r < 0 || hi + r >= n) {
+            return Some((0, quad.q - 1));
+        }
+        Some(((lo - r).max(0) as usize, (hi + r).min(n - 1) as usize))
+    }
+}

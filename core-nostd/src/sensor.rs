@@ -1,0 +1,576 @@
+//! Sensor models: what a vehicle at `x` measures about a target at `theta`.
+//!
+//! A sensor is a noise-free prediction `psi = h(x, theta)` (for the bearings-only
+//! sensor of Eq. 29, `psi = atan2(theta_y - x_y, theta_x - x_x)`) plus a scalar
+//! [`NoiseModel`] `p(z | psi)` on a bounded measurement domain Z. Every noise model
+//! here has the "peak plus floor" shape the MI engine relies on:
+//!
+//! `p(z | psi) = g(z - psi) + f(psi)`
+//!
+//! with `g` a peak kernel that depends only on the offset (wrapped onto the circle
+//! when Z is periodic) and `f(psi)` a density constant in z. Two bearing models:
+//!
+//! - [`BoundedGaussian`] (the paper's modified Gaussian, Eq. 29): on Z = [-pi, pi),
+//!   `g = N(0, sigma^2)` not wrapped, and `f(psi) = (1 - mass of N(psi, sigma^2) in Z)
+//!   / (2 pi)`: the tails cut off by the bounded domain spread uniformly. Its
+//!   conditional entropy `c(psi)` depends on psi near the ends of Z; it is tabulated
+//!   at construction against the distance to the nearest end (129 points over
+//!   `min(8 sigma, pi)`, cubic interpolation) by a 2048-point midpoint rule.
+//! - [`WrappedGaussian`]: `g = (1 - eps) sum_m N(2 pi m, sigma^2)` wrapped onto the
+//!   circle, `f = eps / (2 pi)` (clutter). `c` is a constant, computed once.
+//!
+//! Invariants: constructors reject `sigma <= 0`, non-finite values and `eps` outside
+//! [0, 1) with a [`SensorError`]; densities are finite and > 0 on Z for finite
+//! inputs (the bounded model's floor can underflow to 0 far from the ends of Z;
+//! log-likelihoods are then `-inf`, which the filter accepts).
+
+use crate::filter::State;
+use crate::math::{self, PI, TAU};
+use crate::rng::Rng;
+use core::fmt;
+use nalgebra::Vector2;
+
+/// Why a sensor could not be built.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum SensorError {
+    /// `sigma` must be finite and > 0.
+    InvalidSigma,
+    /// The outlier weight must be finite and in [0, 1).
+    InvalidOutlier,
+}
+
+impl fmt::Display for SensorError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::InvalidSigma => f.write_str("noise sigma must be finite and > 0"),
+            Self::InvalidOutlier => f.write_str("outlier weight must be finite and in [0, 1)"),
+        }
+    }
+}
+
+impl core::error::Error for SensorError {}
+
+/// The measurement domain Z = [lo, hi), periodic or not.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct MeasurementDomain {
+    /// Lower end (included).
+    pub lo: f32,
+    /// Upper end (excluded).
+    pub hi: f32,
+    /// Whether z wraps around (offsets are taken modulo `hi - lo`).
+    pub periodic: bool,
+}
+
+impl MeasurementDomain {
+    /// Width `hi - lo`.
+    pub fn width(&self) -> f32 {
+        self.hi - self.lo
+    }
+}
+
+/// The bearing domain [-pi, pi).
+const BEARINGS: (f32, f32) = (-PI, PI);
+
+/// A scalar noise model of "peak plus floor" shape (see the module docs).
+pub trait NoiseModel {
+    /// The measurement domain Z.
+    fn domain(&self) -> MeasurementDomain;
+    /// Scale of the peak kernel (its standard deviation), for sizing kernel tables.
+    fn sigma(&self) -> f32;
+    /// Peak kernel `g(d)` at offset `d = z - psi` (already wrapped if Z is periodic).
+    fn peak(&self, d: f32) -> f32;
+    /// Second derivative `g''(d)` of the peak kernel.
+    fn peak_curvature(&self, d: f32) -> f32;
+    /// Floor density `f(psi)`, constant in z.
+    fn floor(&self, psi: f32) -> f32;
+    /// Conditional entropy `c(psi) = -int_Z p(z|psi) ln p(z|psi) dz`, nats.
+    fn conditional_entropy(&self, psi: f32) -> f32;
+    /// Draws z from `p(. | psi)`.
+    fn sample(&self, psi: f32, rng: &mut Rng) -> f32;
+
+    /// The offset `z - psi`, wrapped into [-w/2, w/2) when Z is periodic.
+    fn offset(&self, z: f32, psi: f32) -> f32 {
+        let dom = self.domain();
+        if dom.periodic {
+            // Scaled to the circle so one wrap routine serves any periodic width.
+            let s = TAU / dom.width();
+            math::wrap_angle((z - psi) * s) / s
+        } else {
+            z - psi
+        }
+    }
+
+    /// `p(z | psi)`; 0 outside Z.
+    fn density(&self, z: f32, psi: f32) -> f32 {
+        let dom = self.domain();
+        if !(z >= dom.lo && z < dom.hi) {
+            return 0.0;
+        }
+        self.peak(self.offset(z, psi)) + self.floor(psi)
+    }
+
+    /// `ln p(z | psi)`; `-inf` where the density is 0, NaN for NaN input.
+    fn log_density(&self, z: f32, psi: f32) -> f32 {
+        if z.is_nan() || psi.is_nan() {
+            return f32::NAN;
+        }
+        math::ln(self.density(z, psi))
+    }
+}
+
+/// `N(d; 0, sigma^2)` and its second derivative, shared by both bearing models.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Gaussian {
+    sigma: f32,
+    inv_two_var: f32,
+    norm: f32,
+}
+
+impl Gaussian {
+    fn new(sigma: f32) -> Result<Self, SensorError> {
+        if !(sigma.is_finite() && sigma > 0.0) {
+            return Err(SensorError::InvalidSigma);
+        }
+        let inv_two_var = 0.5 / (sigma * sigma);
+        let norm = 1.0 / (sigma * math::sqrt(TAU));
+        if !(inv_two_var.is_finite() && norm.is_finite()) {
+            return Err(SensorError::InvalidSigma);
+        }
+        Ok(Self {
+            sigma,
+            inv_two_var,
+            norm,
+        })
+    }
+
+    fn pdf(&self, d: f32) -> f32 {
+        self.norm * math::exp(-d * d * self.inv_two_var)
+    }
+
+    /// d^2/dd^2 of the pdf: `pdf(d) (d^2 - sigma^2) / sigma^4`.
+    fn curvature(&self, d: f32) -> f32 {
+        let s2 = self.sigma * self.sigma;
+        self.pdf(d) * (d * d - s2) / (s2 * s2)
+    }
+
+    /// Mass of N(psi, sigma^2) outside [-pi, pi).
+    fn mass_outside_bearings(&self, psi: f32) -> f32 {
+        let k = 1.0 / (self.sigma * core::f32::consts::SQRT_2);
+        0.5 * (math::erfc((PI - psi) * k) + math::erfc((PI + psi) * k))
+    }
+}
+
+/// `-integral of p ln p` for `p(z) = gauss.pdf(z - center) * scale + floor` over
+/// [lo, hi), by a midpoint rule on `steps` cells over the peak's +-10 sigma support
+/// (clipped to [lo, hi)) and the exact constant-floor value elsewhere.
+fn entropy_of_peak_plus_floor(
+    pdf: impl Fn(f32) -> f32,
+    support: (f32, f32),
+    domain: (f32, f32),
+    floor: f32,
+    steps: usize,
+) -> f32 {
+    let (a, b) = (support.0.max(domain.0), support.1.min(domain.1));
+    let neg_p_ln_p = |p: f32| if p > 0.0 { -p * math::ln(p) } else { 0.0 };
+    let h = (b - a) / steps as f32;
+    // Kahan summation: 2048 terms of mixed sign would otherwise lose ~1e-5.
+    let (mut sum, mut comp) = (0.0f32, 0.0f32);
+    for i in 0..steps {
+        let z = a + (i as f32 + 0.5) * h;
+        let term = neg_p_ln_p(pdf(z) + floor) * h - comp;
+        let t = sum + term;
+        comp = (t - sum) - term;
+        sum = t;
+    }
+    let rest = (domain.1 - domain.0) - (b - a);
+    sum + rest.max(0.0) * neg_p_ln_p(floor)
+}
+
+/// Midpoint cells for the construction-time entropy integrals.
+const ENTROPY_STEPS: usize = 2048;
+/// Points of the bounded model's entropy/floor tables.
+const TABLE_POINTS: usize = 129;
+
+/// The paper's bounded modified Gaussian on [-pi, pi) (Eq. 29); see the module docs.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BoundedGaussian {
+    gauss: Gaussian,
+    /// Table spacing in distance-to-nearest-end d.
+    step: f32,
+    entropy: [f32; TABLE_POINTS],
+    floor: [f32; TABLE_POINTS],
+}
+
+impl BoundedGaussian {
+    /// The model with bearing noise standard deviation `sigma` (radians).
+    pub fn new(sigma: f32) -> Result<Self, SensorError> {
+        let gauss = Gaussian::new(sigma)?;
+        let d_max = (8.0 * sigma).min(PI);
+        let step = d_max / (TABLE_POINTS - 1) as f32;
+        let mut entropy = [0.0; TABLE_POINTS];
+        let mut floor = [0.0; TABLE_POINTS];
+        for i in 0..TABLE_POINTS {
+            let psi = PI - i as f32 * step;
+            let f = gauss.mass_outside_bearings(psi) / TAU;
+            floor[i] = f;
+            entropy[i] = entropy_of_peak_plus_floor(
+                |z| gauss.pdf(z - psi),
+                (psi - 10.0 * sigma, psi + 10.0 * sigma),
+                BEARINGS,
+                f,
+                ENTROPY_STEPS,
+            );
+        }
+        Ok(Self {
+            gauss,
+            step,
+            entropy,
+            floor,
+        })
+    }
+
+    /// Catmull-Rom interpolation of `table` at distance-to-end `d = pi - |psi|`.
+    fn lookup(&self, table: &[f32; TABLE_POINTS], psi: f32) -> f32 {
+        let d = (PI - psi.abs()).max(0.0);
+        let x = d / self.step;
+        let last = TABLE_POINTS - 1;
+        if !(x < last as f32) {
+            // Beyond 8 sigma from both ends the model no longer changes with psi
+            // (and NaN lands here too, giving a finite value).
+            return table[last];
+        }
+        let i = x as usize;
+        let t = x - i as f32;
+        let at = |j: isize| table[j.clamp(0, last as isize) as usize];
+        let i = i as isize;
+        let (p0, p1, p2, p3) = (at(i - 1), at(i), at(i + 1), at(i + 2));
+        let t2 = t * t;
+        let t3 = t2 * t;
+        0.5 * (2.0 * p1 + (p2 - p0) * t + (2.0 * p0 - 5.0 * p1 + 4.0 * p2 - p3) * t2 + (3.0 * (p1 - p2) + p3 - p0) * t3)
+    }
+}
+
+impl NoiseModel for BoundedGaussian {
+    fn domain(&self) -> MeasurementDomain {
+        MeasurementDomain {
+            lo: BEARINGS.0,
+            hi: BEARINGS.1,
+            periodic: false,
+        }
+    }
+
+    fn sigma(&self) -> f32 {
+        self.gauss.sigma
+    }
+
+    fn peak(&self, d: f32) -> f32 {
+        self.gauss.pdf(d)
+    }
+
+    fn peak_curvature(&self, d: f32) -> f32 {
+        self.gauss.curvature(d)
+    }
+
+    fn floor(&self, psi: f32) -> f32 {
+        self.lookup(&self.floor, psi).max(0.0)
+    }
+
+    fn conditional_entropy(&self, psi: f32) -> f32 {
+        self.lookup(&self.entropy, psi)
+    }
+
+    fn sample(&self, psi: f32, rng: &mut Rng) -> f32 {
+        // The modified Gaussian is the mixture "N(psi, sigma^2) if it lands in Z,
+        // otherwise uniform on Z", which is exactly this draw.
+        let z = psi + self.gauss.sigma * rng.normal();
+        if (BEARINGS.0..BEARINGS.1).contains(&z) {
+            z
+        } else {
+            rng.uniform_in(BEARINGS.0, BEARINGS.1)
+        }
+    }
+}
+
+/// Wrapped Gaussian bearing noise with a uniform outlier (clutter) weight `eps`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct WrappedGaussian {
+    gauss: Gaussian,
+    eps: f32,
+    /// Images `m` in `-images..=images` of the wrapped sum that can matter.
+    images: i32,
+    entropy: f32,
+}
+
+impl WrappedGaussian {
+    /// The model with standard deviation `sigma` (radians) and outlier weight `eps`.
+    pub fn new(sigma: f32, eps: f32) -> Result<Self, SensorError> {
+        let gauss = Gaussian::new(sigma)?;
+        if !(eps.is_finite() && (0.0..1.0).contains(&eps)) {
+            return Err(SensorError::InvalidOutlier);
+        }
+        // Beyond 10 sigma an image contributes < e^-50 of the peak.
+        let images = (10.0 * sigma / TAU).min(64.0) as i32 + 1;
+        let mut m = Self {
+            gauss,
+            eps,
+            images,
+            entropy: 0.0,
+        };
+        let half = (10.0 * sigma).min(PI);
+        m.entropy = entropy_of_peak_plus_floor(
+            |z| m.peak(z),
+            (-half, half),
+            BEARINGS,
+            eps / TAU,
+            ENTROPY_STEPS,
+        );
+        Ok(m)
+    }
+
+    /// The outlier weight eps.
+    pub fn outlier(&self) -> f32 {
+        self.eps
+    }
+
+    fn wrapped(&self, d: f32, value: impl Fn(f32) -> f32) -> f32 {
+        let d = math::wrap_angle(d);
+        let reach = 10.0 * self.gauss.sigma;
+        let mut s = 0.0;
+        for m in -self.images..=self.images {
+            let x = d + TAU * m as f32;
+            if x.abs() <= reach {
+                s += value(x);
+            }
+        }
+        (1.0 - self.eps) * s
+    }
+}
+
+impl NoiseModel for WrappedGaussian {
+    fn domain(&self) -> MeasurementDomain {
+        MeasurementDomain {
+            lo: BEARINGS.0,
+            hi: BEARINGS.1,
+            periodic: true,
+        }
+    }
+
+    fn sigma(&self) -> f32 {
+        self.gauss.sigma
+    }
+
+    fn peak(&self, d: f32) -> f32 {
+        self.wrapped(d, |x| self.gauss.pdf(x))
+    }
+
+    fn peak_curvature(&self, d: f32) -> f32 {
+        self.wrapped(d, |x| self.gauss.curvature(x))
+    }
+
+    fn floor(&self, _psi: f32) -> f32 {
+        self.eps / TAU
+    }
+
+    fn conditional_entropy(&self, _psi: f32) -> f32 {
+        self.entropy
+    }
+
+    fn sample(&self, psi: f32, rng: &mut Rng) -> f32 {
+        // Draw the mixture component first, so the stream use is fixed per call (2 + 2 draws).
+        let u = rng.uniform();
+        let clutter = rng.uniform_in(BEARINGS.0, BEARINGS.1);
+        let z = math::wrap_angle(psi + self.gauss.sigma * rng.normal());
+        if u < self.eps {
+            clutter
+        } else {
+            z
+        }
+    }
+}
+
+/// Either bearing noise model, so a team or a scenario can pick one at run time.
+#[derive(Debug, Clone, PartialEq)]
+pub enum BearingNoise {
+    /// The paper's bounded modified Gaussian.
+    Bounded(BoundedGaussian),
+    /// Wrapped Gaussian with outlier weight.
+    Wrapped(WrappedGaussian),
+}
+
+macro_rules! delegate {
+    ($self:ident, $m:ident => $e:expr) => {
+        match $self {
+            BearingNoise::Bounded($m) => $e,
+            BearingNoise::Wrapped($m) => $e,
+        }
+    };
+}
+
+impl NoiseModel for BearingNoise {
+    fn domain(&self) -> MeasurementDomain {
+        delegate!(self, m => m.domain())
+    }
+    fn sigma(&self) -> f32 {
+        delegate!(self, m => m.sigma())
+    }
+    fn peak(&self, d: f32) -> f32 {
+        delegate!(self, m => m.peak(d))
+    }
+    fn peak_curvature(&self, d: f32) -> f32 {
+        delegate!(self, m => m.peak_curvature(d))
+    }
+    fn floor(&self, psi: f32) -> f32 {
+        delegate!(self, m => m.floor(psi))
+    }
+    fn conditional_entropy(&self, psi: f32) -> f32 {
+        delegate!(self, m => m.conditional_entropy(psi))
+    }
+    fn sample(&self, psi: f32, rng: &mut Rng) -> f32 {
+        delegate!(self, m => m.sample(psi, rng))
+    }
+}
+
+/// A sensor: a noise-free prediction from vehicle and target plus a noise model.
+pub trait Sensor {
+    /// The noise model the MI engine tabulates.
+    type Noise: NoiseModel;
+
+    /// The noise model.
+    fn noise(&self) -> &Self::Noise;
+
+    /// Noise-free measurement `psi = h(x, theta)` of a target state (its position is
+    /// axes 0 and 1) from a vehicle at `vehicle`, inside the measurement domain.
+    fn predict<const D: usize>(&self, vehicle: &Vector2<f32>, target: &State<D>) -> f32;
+
+    /// The measurement domain.
+    fn domain(&self) -> MeasurementDomain {
+        self.noise().domain()
+    }
+
+    /// `ln p(z | x, theta)`, the per-particle log-likelihood the filter update takes.
+    fn log_likelihood<const D: usize>(&self, z: f32, vehicle: &Vector2<f32>, target: &State<D>) -> f32 {
+        self.noise().log_density(z, self.predict(vehicle, target))
+    }
+
+    /// A simulated measurement of `target` from `vehicle`.
+    fn sample<const D: usize>(&self, vehicle: &Vector2<f32>, target: &State<D>, rng: &mut Rng) -> f32 {
+        self.noise().sample(self.predict(vehicle, target), rng)
+    }
+}
+
+/// Bearings-only sensor (Eq. 29): `z = atan2(dy, dx) + noise`, counter-clockwise
+/// from +x, in [-pi, pi).
+#[derive(Debug, Clone, PartialEq)]
+pub struct BearingSensor {
+    noise: BearingNoise,
+}
+
+impl BearingSensor {
+    /// The paper's sensor: bounded modified Gaussian noise of `sigma` radians.
+    pub fn bounded(sigma: f32) -> Result<Self, SensorError> {
+        Ok(Self {
+            noise: BearingNoise::Bounded(BoundedGaussian::new(sigma)?),
+        })
+    }
+
+    /// Wrapped Gaussian noise of `sigma` radians with outlier weight `eps`.
+    pub fn wrapped(sigma: f32, eps: f32) -> Result<Self, SensorError> {
+        Ok(Self {
+            noise: BearingNoise::Wrapped(WrappedGaussian::new(sigma, eps)?),
+        })
+    }
+}
+
+/// Bearing from `from` to `to`, in [-pi, pi) (a target on the vehicle gives 0).
+pub fn bearing(from: &Vector2<f32>, to_x: f32, to_y: f32) -> f32 {
+    let b = math::atan2(to_y - from[1], to_x - from[0]);
+    // atan2 returns +pi for targets due -x; the convention is [-pi, pi).
+    if b >= PI {
+        -PI
+    } else {
+        b
+    }
+}
+
+impl Sensor for BearingSensor {
+    type Noise = BearingNoise;
+
+    fn noise(&self) -> &BearingNoise {
+        &self.noise
+    }
+
+    fn predict<const D: usize>(&self, vehicle: &Vector2<f32>, target: &State<D>) -> f32 {
+        bearing(vehicle, target[0], target[1])
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn integral(m: &impl NoiseModel, psi: f32) -> f32 {
+        let n = 20_000;
+        let h = TAU / n as f32;
+        (0..n).map(|i| m.density(-PI + (i as f32 + 0.5) * h, psi) * h).sum()
+    }
+
+    #[test]
+    fn constructors_reject_bad_parameters() {
+        for s in [0.0, -1.0, f32::NAN, f32::INFINITY, 1e-30] {
+            assert_eq!(BoundedGaussian::new(s).unwrap_err(), SensorError::InvalidSigma, "{s}");
+            assert_eq!(WrappedGaussian::new(s, 0.1).unwrap_err(), SensorError::InvalidSigma);
+        }
+        for e in [-0.1, 1.0, f32::NAN, f32::INFINITY] {
+            assert_eq!(WrappedGaussian::new(0.1, e).unwrap_err(), SensorError::InvalidOutlier);
+        }
+    }
+
+    #[test]
+    fn densities_integrate_to_one() {
+        let b = BoundedGaussian::new(0.1).unwrap();
+        let w = WrappedGaussian::new(0.1, 0.05).unwrap();
+        for psi in [-PI, -3.1, -1.0, 0.0, 2.0, 3.1, 3.14] {
+            assert!((integral(&b, psi) - 1.0).abs() < 1e-3, "bounded {psi}: {}", integral(&b, psi));
+            assert!((integral(&w, psi) - 1.0).abs() < 1e-3, "wrapped {psi}");
+        }
+        let wide = BoundedGaussian::new(2.0).unwrap();
+        assert!((integral(&wide, 1.0) - 1.0).abs() < 1e-3);
+    }
+
+    #[test]
+    fn entropy_matches_gaussian_in_the_interior() {
+        let b = BoundedGaussian::new(0.1).unwrap();
+        let gauss = 0.5 * math::ln(TAU * core::f32::consts::E * 0.01);
+        assert!((b.conditional_entropy(0.0) - gauss).abs() < 1e-4);
+        // At the end of Z half the mass is spread thin: more entropy.
+        assert!(b.conditional_entropy(PI - 1e-4) > gauss + 0.5);
+        let w = WrappedGaussian::new(0.1, 0.0).unwrap();
+        assert!((w.conditional_entropy(1.0) - gauss).abs() < 1e-4);
+    }
+
+    #[test]
+    fn bearing_convention() {
+        let o = Vector2::new(0.0, 0.0);
+        assert_eq!(bearing(&o, 1.0, 0.0), 0.0);
+        assert!((bearing(&o, 0.0, 1.0) - PI / 2.0).abs() < 1e-6);
+        assert_eq!(bearing(&o, -1.0, 0.0), -PI);
+        assert_eq!(bearing(&o, -1.0, -0.0), -PI);
+    }
+
+    #[test]
+    fn samples_stay_in_the_domain() {
+        let s = BearingSensor::bounded(0.5).unwrap();
+        let w = BearingSensor::wrapped(0.5, 0.2).unwrap();
+        let mut rng = Rng::new(9);
+        let x = Vector2::new(5.0, 5.0);
+        let t = State::<2>::new(-30.0, 5.1);
+        for _ in 0..10_000 {
+            for z in [s.sample(&x, &t, &mut rng), w.sample(&x, &t, &mut rng)] {
+                assert!((-PI..PI).contains(&z), "{z}");
+            }
+        }
+        assert!(s.log_likelihood(0.0, &x, &t).is_finite());
+    }
+}
