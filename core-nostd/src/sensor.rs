@@ -243,12 +243,21 @@ impl BoundedGaussian {
         }
         let i = x as usize;
         let t = x - i as f32;
-        let at = |j: isize| table[j.clamp(0, last as isize) as usize];
+        // Ghost points beyond the ends are linear extrapolations, so the first and
+        // last intervals keep second-order accuracy.
+        let at = |j: isize| match j {
+            -1 => 2.0 * table[0] - table[1],
+            j if j > last as isize => 2.0 * table[last] - table[last - 1],
+            j => table[j as usize],
+        };
         let i = i as isize;
         let (p0, p1, p2, p3) = (at(i - 1), at(i), at(i + 1), at(i + 2));
         let t2 = t * t;
         let t3 = t2 * t;
-        0.5 * (2.0 * p1 + (p2 - p0) * t + (2.0 * p0 - 5.0 * p1 + 4.0 * p2 - p3) * t2 + (3.0 * (p1 - p2) + p3 - p0) * t3)
+        0.5 * (2.0 * p1
+            + (p2 - p0) * t
+            + (2.0 * p0 - 5.0 * p1 + 4.0 * p2 - p3) * t2
+            + (3.0 * (p1 - p2) + p3 - p0) * t3)
     }
 }
 
@@ -450,12 +459,22 @@ pub trait Sensor {
     }
 
     /// `ln p(z | x, theta)`, the per-particle log-likelihood the filter update takes.
-    fn log_likelihood<const D: usize>(&self, z: f32, vehicle: &Vector2<f32>, target: &State<D>) -> f32 {
+    fn log_likelihood<const D: usize>(
+        &self,
+        z: f32,
+        vehicle: &Vector2<f32>,
+        target: &State<D>,
+    ) -> f32 {
         self.noise().log_density(z, self.predict(vehicle, target))
     }
 
     /// A simulated measurement of `target` from `vehicle`.
-    fn sample<const D: usize>(&self, vehicle: &Vector2<f32>, target: &State<D>, rng: &mut Rng) -> f32 {
+    fn sample<const D: usize>(
+        &self,
+        vehicle: &Vector2<f32>,
+        target: &State<D>,
+        rng: &mut Rng,
+    ) -> f32 {
         self.noise().sample(self.predict(vehicle, target), rng)
     }
 }
@@ -513,17 +532,29 @@ mod tests {
     fn integral(m: &impl NoiseModel, psi: f32) -> f32 {
         let n = 20_000;
         let h = TAU / n as f32;
-        (0..n).map(|i| m.density(-PI + (i as f32 + 0.5) * h, psi) * h).sum()
+        (0..n)
+            .map(|i| m.density(-PI + (i as f32 + 0.5) * h, psi) * h)
+            .sum()
     }
 
     #[test]
     fn constructors_reject_bad_parameters() {
         for s in [0.0, -1.0, f32::NAN, f32::INFINITY, 1e-30] {
-            assert_eq!(BoundedGaussian::new(s).unwrap_err(), SensorError::InvalidSigma, "{s}");
-            assert_eq!(WrappedGaussian::new(s, 0.1).unwrap_err(), SensorError::InvalidSigma);
+            assert_eq!(
+                BoundedGaussian::new(s).unwrap_err(),
+                SensorError::InvalidSigma,
+                "{s}"
+            );
+            assert_eq!(
+                WrappedGaussian::new(s, 0.1).unwrap_err(),
+                SensorError::InvalidSigma
+            );
         }
         for e in [-0.1, 1.0, f32::NAN, f32::INFINITY] {
-            assert_eq!(WrappedGaussian::new(0.1, e).unwrap_err(), SensorError::InvalidOutlier);
+            assert_eq!(
+                WrappedGaussian::new(0.1, e).unwrap_err(),
+                SensorError::InvalidOutlier
+            );
         }
     }
 
@@ -532,7 +563,11 @@ mod tests {
         let b = BoundedGaussian::new(0.1).unwrap();
         let w = WrappedGaussian::new(0.1, 0.05).unwrap();
         for psi in [-PI, -3.1, -1.0, 0.0, 2.0, 3.1, 3.14] {
-            assert!((integral(&b, psi) - 1.0).abs() < 1e-3, "bounded {psi}: {}", integral(&b, psi));
+            assert!(
+                (integral(&b, psi) - 1.0).abs() < 1e-3,
+                "bounded {psi}: {}",
+                integral(&b, psi)
+            );
             assert!((integral(&w, psi) - 1.0).abs() < 1e-3, "wrapped {psi}");
         }
         let wide = BoundedGaussian::new(2.0).unwrap();
@@ -548,6 +583,34 @@ mod tests {
         assert!(b.conditional_entropy(PI - 1e-4) > gauss + 0.5);
         let w = WrappedGaussian::new(0.1, 0.0).unwrap();
         assert!((w.conditional_entropy(1.0) - gauss).abs() < 1e-4);
+    }
+
+    #[test]
+    fn bounded_tables_match_direct_evaluation() {
+        for sigma in [0.02, 0.1, 0.5, 2.0] {
+            let b = BoundedGaussian::new(sigma).unwrap();
+            for i in 0..=400 {
+                let psi = -PI + i as f32 * (TAU / 400.0) * 0.999_99;
+                let f = b.gauss.mass_outside_bearings(psi) / TAU;
+                assert!(
+                    (b.floor(psi) - f).abs() < 2e-5,
+                    "sigma {sigma} psi {psi}: {} vs {f}",
+                    b.floor(psi)
+                );
+                let c = entropy_of_peak_plus_floor(
+                    |z| b.gauss.pdf(z - psi),
+                    (psi - 10.0 * sigma, psi + 10.0 * sigma),
+                    BEARINGS,
+                    f,
+                    ENTROPY_STEPS,
+                );
+                let got = b.conditional_entropy(psi);
+                assert!(
+                    (got - c).abs() < 1e-4,
+                    "sigma {sigma} psi {psi}: {got} vs {c}"
+                );
+            }
+        }
     }
 
     #[test]

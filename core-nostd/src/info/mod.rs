@@ -182,11 +182,19 @@ pub struct Mi<'a, S: Sensor, const QMAX: usize> {
 
 impl<'a, S: Sensor, const QMAX: usize> Mi<'a, S, QMAX> {
     /// An engine; `Err(QuadratureMismatch)` if `quad` was built for another noise model.
-    pub fn new(sensor: &'a S, quad: &'a Quadrature<QMAX>, method: MiMethod) -> Result<Self, MiError> {
+    pub fn new(
+        sensor: &'a S,
+        quad: &'a Quadrature<QMAX>,
+        method: MiMethod,
+    ) -> Result<Self, MiError> {
         if !quad.matches(sensor.noise()) {
             return Err(MiError::QuadratureMismatch);
         }
-        Ok(Self { sensor, quad, method })
+        Ok(Self {
+            sensor,
+            quad,
+            method,
+        })
     }
 
     /// The path this engine takes.
@@ -336,7 +344,9 @@ impl<'a, S: Sensor, const QMAX: usize> Mi<'a, S, QMAX> {
             floor += w * noise.floor(psi);
             h_cond += w * noise.conditional_entropy(psi);
         }
-        let h: f32 = (0..q).map(|b| neg_p_ln_p(floor + dep.density_at(quad, b))).sum();
+        let h: f32 = (0..q)
+            .map(|b| neg_p_ln_p(floor + dep.density_at(quad, b)))
+            .sum();
         MiResult::new(h * quad.bin_width(), h_cond)
     }
 
@@ -350,10 +360,18 @@ impl<'a, S: Sensor, const QMAX: usize> Mi<'a, S, QMAX> {
         let noise = self.noise();
         let (w, psi) = (&scratch.weight[..m], &scratch.psi[0][..m]);
         let floor: f32 = w.iter().zip(psi).map(|(w, &p)| w * noise.floor(p)).sum();
-        let h_cond: f32 = w.iter().zip(psi).map(|(w, &p)| w * noise.conditional_entropy(p)).sum();
+        let h_cond: f32 = w
+            .iter()
+            .zip(psi)
+            .map(|(w, &p)| w * noise.conditional_entropy(p))
+            .sum();
         let h: f32 = (0..self.quad.bins())
             .map(|b| {
-                let p: f32 = w.iter().zip(psi).map(|(w, &p)| w * self.peak_at(b, p)).sum();
+                let p: f32 = w
+                    .iter()
+                    .zip(psi)
+                    .map(|(w, &p)| w * self.peak_at(b, p))
+                    .sum();
                 neg_p_ln_p(floor + p)
             })
             .sum();
@@ -373,7 +391,9 @@ impl<'a, S: Sensor, const QMAX: usize> Mi<'a, S, QMAX> {
         let [psi_a, psi_b, row] = &mut scratch.psi;
         let w = &scratch.weight[..m];
         let h_cond: f32 = (0..m)
-            .map(|k| w[k] * (noise.conditional_entropy(psi_a[k]) + noise.conditional_entropy(psi_b[k])))
+            .map(|k| {
+                w[k] * (noise.conditional_entropy(psi_a[k]) + noise.conditional_entropy(psi_b[k]))
+            })
             .sum();
         let mut h = 0.0f32;
         for qa in 0..q {
@@ -420,12 +440,16 @@ impl<'a, S: Sensor, const QMAX: usize> Mi<'a, S, QMAX> {
         let mut c = 0.0f32;
         let mut any_floor = false;
         for k in 0..m {
-            h_cond += w[k] * (noise.conditional_entropy(psi_a[k]) + noise.conditional_entropy(psi_b[k]));
+            h_cond +=
+                w[k] * (noise.conditional_entropy(psi_a[k]) + noise.conditional_entropy(psi_b[k]));
             let (fa, fb) = (noise.floor(psi_a[k]), noise.floor(psi_b[k]));
             c += w[k] * fa * fb;
             any_floor |= fa > 0.0 || fb > 0.0;
         }
-        for (marg, (along, other)) in [(&mut *marg_a, (psi_a, psi_b)), (&mut *marg_b, (psi_b, psi_a))] {
+        for (marg, (along, other)) in [
+            (&mut *marg_a, (psi_a, psi_b)),
+            (&mut *marg_b, (psi_b, psi_a)),
+        ] {
             marg[..q].fill(0.0);
             if any_floor {
                 let mut dep = Deposit::new(&mut mass[..q], &mut var[..q]);
@@ -464,7 +488,13 @@ impl<'a, S: Sensor, const QMAX: usize> Mi<'a, S, QMAX> {
                 cursor[bin] += 1.0;
             }
         }
-        let bin_end = |bin: usize| if bin + 1 < q { usize::from(bin_start[bin + 1]) } else { m };
+        let bin_end = |bin: usize| {
+            if bin + 1 < q {
+                usize::from(bin_start[bin + 1])
+            } else {
+                m
+            }
+        };
 
         let r = quad.radius();
         let reach = (r as f32 + 0.5) * quad.bin_width();
@@ -610,7 +640,16 @@ mod tests {
             mean: State::<2>::new(center.0, center.1),
             std: State::<2>::new(spread, spread),
         };
-        let mut f = Box::new(Pf::new(domain, FilterConfig::default(), n, &prior, &mut Rng::new(seed)).unwrap());
+        let mut f = Box::new(
+            Pf::new(
+                domain,
+                FilterConfig::default(),
+                n,
+                &prior,
+                &mut Rng::new(seed),
+            )
+            .unwrap(),
+        );
         let mut s = Box::new(crate::filter::FilterScratch::new());
         f.update(|x| -0.05 * (x[0] - center.0), &mut s).unwrap();
         f
@@ -619,17 +658,32 @@ mod tests {
     #[test]
     fn fast_and_direct_agree_on_varied_clouds() {
         let mut scratch = Box::new(MiScratch::<2000, 256>::new());
-        for sensor in [BearingSensor::bounded(0.1).unwrap(), BearingSensor::wrapped(0.1, 0.05).unwrap()] {
+        for sensor in [
+            BearingSensor::bounded(0.1).unwrap(),
+            BearingSensor::wrapped(0.1, 0.05).unwrap(),
+        ] {
             let quad = Quadrature::<256>::new(sensor.noise(), 256).unwrap();
             let fast = Mi::new(&sensor, &quad, MiMethod::Fast).unwrap();
             let direct = Mi::new(&sensor, &quad, MiMethod::Direct).unwrap();
-            for (seed, c, sp) in [(1, (20.0, 20.0), 8.0), (2, (30.0, 30.0), 1.0), (3, (30.0, 30.0), 0.01), (4, (5.0, 20.0), 3.0)] {
+            for (seed, c, sp) in [
+                (1, (20.0, 20.0), 8.0),
+                (2, (30.0, 30.0), 1.0),
+                (3, (30.0, 30.0), 0.01),
+                (4, (5.0, 20.0), 3.0),
+            ] {
                 let f = cloud(seed, c, sp, 1000);
-                for at in [Vector2::new(5.0, 5.0), Vector2::new(35.0, 20.0), Vector2::new(20.0, 21.0)] {
+                for at in [
+                    Vector2::new(5.0, 5.0),
+                    Vector2::new(35.0, 20.0),
+                    Vector2::new(20.0, 21.0),
+                ] {
                     let a = fast.single(&f, at, &mut scratch).unwrap();
                     let b = direct.single(&f, at, &mut scratch).unwrap();
                     // Third-order CIC residual, bounded by ~(h/sigma)^3/50 = 3e-4 (seen: 1e-5).
-                    assert!((a.h_z - b.h_z).abs() < 3e-4, "{seed} {at:?}: {a:?} vs {b:?}");
+                    assert!(
+                        (a.h_z - b.h_z).abs() < 3e-4,
+                        "{seed} {at:?}: {a:?} vs {b:?}"
+                    );
                     assert_eq!(a.h_z_given_theta, b.h_z_given_theta);
                 }
                 let (x, y) = (Vector2::new(5.0, 5.0), Vector2::new(35.0, 10.0));

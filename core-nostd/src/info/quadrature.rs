@@ -177,7 +177,11 @@ impl<'a> Deposit<'a> {
 
     fn add<const QMAX: usize>(&mut self, quad: &Quadrature<QMAX>, j: isize, m: f32, v: f32) {
         let q = quad.q as isize;
-        let j = if quad.domain.periodic { j.rem_euclid(q) } else { j };
+        let j = if quad.domain.periodic {
+            j.rem_euclid(q)
+        } else {
+            j
+        };
         let cell = if j < 0 {
             &mut self.guard_lo
         } else if j >= q {
