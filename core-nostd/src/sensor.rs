@@ -400,6 +400,8 @@ impl NoiseModel for WrappedGaussian {
 }
 
 /// Either bearing noise model, so a team or a scenario can pick one at run time.
+// One sensor per vehicle, built once: the 1 KiB table inline beats a heap core cannot have.
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone, PartialEq)]
 pub enum BearingNoise {
     /// The paper's bounded modified Gaussian.
@@ -562,7 +564,7 @@ mod tests {
     fn densities_integrate_to_one() {
         let b = BoundedGaussian::new(0.1).unwrap();
         let w = WrappedGaussian::new(0.1, 0.05).unwrap();
-        for psi in [-PI, -3.1, -1.0, 0.0, 2.0, 3.1, 3.14] {
+        for psi in [-PI, -3.1, -1.0, 0.0, 2.0, 3.1, PI - 1.6e-3] {
             assert!(
                 (integral(&b, psi) - 1.0).abs() < 1e-3,
                 "bounded {psi}: {}",

@@ -55,6 +55,13 @@ pub struct DemoStep {
 
 /// Runs the demo on the paper's 40 m x 40 m field with a uniform prior.
 pub fn run(p: &DemoParams) -> Result<Vec<DemoStep>, FilterError> {
+    run_keep(p).map(|(steps, _)| steps)
+}
+
+/// [`run`], also returning the final particle set.
+pub fn run_keep(
+    p: &DemoParams,
+) -> Result<(Vec<DemoStep>, Box<ParticleFilter<CAPACITY>>), FilterError> {
     let domain = Domain::new([0.0, 0.0], [40.0, 40.0])?;
     let prior = Prior::Uniform {
         lo: State::<2>::new(0.0, 0.0),
@@ -93,7 +100,40 @@ pub fn run(p: &DemoParams) -> Result<Vec<DemoStep>, FilterError> {
             resampled,
         });
     }
-    Ok(out)
+    Ok((out, filter))
+}
+
+/// Writes a particle set as CSV with the header `x,y,weight` (the format `cosearch mi` reads).
+pub fn write_particles<const N: usize>(
+    filter: &ParticleFilter<N>,
+    out: &mut impl std::io::Write,
+) -> std::io::Result<()> {
+    writeln!(out, "x,y,weight")?;
+    for (s, w) in filter.states().iter().zip(filter.weights()) {
+        writeln!(out, "{},{},{}", s[0], s[1], w)?;
+    }
+    Ok(())
+}
+
+/// Formats the steps as a plain table.
+pub fn format_table(steps: &[DemoStep]) -> String {
+    let mut out = String::from(
+        "step  estimate_x  estimate_y  error_m  p_in_d  entropy_nats    neff  resampled\n",
+    );
+    for s in steps {
+        out.push_str(&format!(
+            "{:>4}  {:>10.3}  {:>10.3}  {:>7.3}  {:>6.3}  {:>12.3}  {:>6.1}  {}\n",
+            s.step,
+            s.estimate[0],
+            s.estimate[1],
+            s.error_m,
+            s.p_in_d,
+            s.entropy_nats,
+            s.neff,
+            s.resampled
+        ));
+    }
+    out
 }
 
 #[cfg(test)]

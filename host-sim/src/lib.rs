@@ -4,8 +4,15 @@
 //! command of the `cosearch` binary is a function here so tests call the same code.
 //!
 //! - [`filter_demo`]: the particle filter alone, localizing a fixed target from
-//!   noisy position fixes (the main job until the full mission simulator lands).
+//!   noisy position fixes.
+//! - [`input`]: particle CSV files and sensor options, with messages naming the
+//!   line or option at fault.
+//! - [`mi_cmd`]: `cosearch mi`, single and pairwise MI of a particle file.
+//! - [`mi_map`]: `cosearch mi-map`, a heat map of single-vehicle MI over the field.
 
 #![deny(missing_docs)]
 
 pub mod filter_demo;
+pub mod input;
+pub mod mi_cmd;
+pub mod mi_map;

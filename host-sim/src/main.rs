@@ -1,7 +1,12 @@
-//! The `cosearch` command line. Bad input: a message on stderr, exit code 2.
+//! The `cosearch` command line. Bad input: a message on stderr, exit code 2, and
+//! nothing on stdout.
 
-use clap::{Parser, Subcommand};
-use cosearch_sim::filter_demo;
+use clap::{Parser, Subcommand, ValueEnum};
+use cosearch_core::MiMethod;
+use cosearch_sim::input::{parse_pair, parse_point, InputError, SensorKind};
+use cosearch_sim::mi_cmd::{self, Evaluator, SensorOptions};
+use cosearch_sim::{filter_demo, mi_map};
+use std::path::PathBuf;
 use std::process::ExitCode;
 
 #[derive(Parser)]
@@ -13,6 +18,52 @@ use std::process::ExitCode;
 struct Cli {
     #[command(subcommand)]
     command: Command,
+}
+
+/// MI quadrature path.
+#[derive(Debug, Clone, Copy, ValueEnum)]
+enum Method {
+    /// Binned deposit convolved with the tabulated kernel.
+    Fast,
+    /// Kernel evaluated per particle and bin.
+    Direct,
+}
+
+#[derive(clap::Args)]
+struct SensorArgs {
+    /// Particle file with header `x,y,weight` (weights need not be normalized).
+    #[arg(long)]
+    particles: PathBuf,
+    /// Bearing noise model.
+    #[arg(long, value_enum, default_value_t = SensorKind::Bounded)]
+    sensor: SensorKind,
+    /// Bearing noise standard deviation, radians.
+    #[arg(long, default_value_t = 0.1)]
+    sigma: f32,
+    /// Outlier (clutter) weight in [0, 1), wrapped model only.
+    #[arg(long)]
+    outlier: Option<f32>,
+    /// Quadrature bins Q over [-pi, pi) (4..=1024).
+    #[arg(long, default_value_t = 256)]
+    bins: usize,
+    /// Quadrature path.
+    #[arg(long, value_enum, default_value_t = Method::Fast)]
+    method: Method,
+}
+
+impl SensorArgs {
+    fn options(&self) -> SensorOptions {
+        SensorOptions {
+            kind: self.sensor,
+            sigma: self.sigma,
+            outlier: self.outlier,
+            bins: self.bins,
+            method: match self.method {
+                Method::Fast => MiMethod::Fast,
+                Method::Direct => MiMethod::Direct,
+            },
+        }
+    }
 }
 
 #[derive(Subcommand)]
@@ -43,26 +94,50 @@ enum Command {
         /// Print JSON instead of a table.
         #[arg(long)]
         json: bool,
+        /// Also write the final particle set to this CSV file (`x,y,weight`).
+        #[arg(long)]
+        particles_out: Option<PathBuf>,
+    },
+    /// Mutual information of the next bearing(s) with the target, from a particle file.
+    Mi {
+        #[command(flatten)]
+        sensor: SensorArgs,
+        /// Candidate vehicle position X,Y (repeatable): single-vehicle MI.
+        #[arg(long = "at", value_parser = parse_point)]
+        at: Vec<[f32; 2]>,
+        /// Candidate pair X1,Y1:X2,Y2 (repeatable): pairwise MI I(z_i, z_j; theta).
+        #[arg(long = "pair", value_parser = parse_pair)]
+        pair: Vec<[[f32; 2]; 2]>,
+        /// Print JSON.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Heat map of single-vehicle MI over the field, particles drawn on it (PNG or SVG).
+    MiMap {
+        #[command(flatten)]
+        sensor: SensorArgs,
+        /// Output image, .png or .svg.
+        #[arg(long)]
+        out: PathBuf,
+        /// Field corners X0,Y0,X1,Y1 in metres.
+        #[arg(long, default_value = "0,0,40,40", value_parser = parse_field)]
+        field: [f32; 4],
+        /// Cells per axis.
+        #[arg(long, default_value_t = 80)]
+        grid: usize,
     },
 }
 
-/// Parses `X,Y` into two finite numbers.
-fn parse_point(s: &str) -> Result<[f32; 2], String> {
-    let (x, y) = s
-        .split_once(',')
-        .ok_or_else(|| format!("expected X,Y, got {s:?}"))?;
-    let p = |v: &str| {
-        v.trim()
-            .parse::<f32>()
-            .ok()
-            .filter(|v| v.is_finite())
-            .ok_or_else(|| format!("{v:?} is not a finite number"))
-    };
-    Ok([p(x)?, p(y)?])
+fn parse_field(s: &str) -> Result<[f32; 4], String> {
+    let v: Vec<f32> = s
+        .split(',')
+        .map(|t| t.trim().parse::<f32>().ok().filter(|x| x.is_finite()))
+        .collect::<Option<_>>()
+        .ok_or_else(|| format!("expected four finite numbers X0,Y0,X1,Y1, got {s:?}"))?;
+    <[f32; 4]>::try_from(v).map_err(|_| format!("expected X0,Y0,X1,Y1, got {s:?}"))
 }
 
-fn main() -> ExitCode {
-    let cli = Cli::parse();
+fn run(cli: Cli) -> Result<String, InputError> {
     match cli.command {
         Command::Filter {
             particles,
@@ -73,6 +148,7 @@ fn main() -> ExitCode {
             cell,
             seed,
             json,
+            particles_out,
         } => {
             let params = filter_demo::DemoParams {
                 particles,
@@ -83,29 +159,71 @@ fn main() -> ExitCode {
                 entropy_cell: cell,
                 seed,
             };
-            match filter_demo::run(&params) {
-                Ok(steps) => {
-                    if json {
-                        println!(
-                            "{}",
-                            serde_json::to_string_pretty(&steps).expect("plain data serializes")
-                        );
-                    } else {
-                        println!("step  estimate_x  estimate_y  error_m  p_in_d  entropy_nats    neff  resampled");
-                        for s in &steps {
-                            println!(
-                                "{:>4}  {:>10.3}  {:>10.3}  {:>7.3}  {:>6.3}  {:>12.3}  {:>6.1}  {}",
-                                s.step, s.estimate[0], s.estimate[1], s.error_m, s.p_in_d, s.entropy_nats, s.neff, s.resampled
-                            );
-                        }
-                    }
-                    ExitCode::SUCCESS
-                }
-                Err(e) => {
-                    eprintln!("cosearch filter: {e}");
-                    ExitCode::from(2)
-                }
+            let (steps, filter) =
+                filter_demo::run_keep(&params).map_err(|e| InputError(e.to_string()))?;
+            if let Some(path) = particles_out {
+                let mut file = std::io::BufWriter::new(
+                    std::fs::File::create(&path)
+                        .map_err(|e| InputError(format!("{}: {e}", path.display())))?,
+                );
+                filter_demo::write_particles(&filter, &mut file)
+                    .and_then(|()| std::io::Write::flush(&mut file))
+                    .map_err(|e| InputError(format!("{}: {e}", path.display())))?;
             }
+            Ok(if json {
+                serde_json::to_string_pretty(&steps).expect("plain data serializes") + "\n"
+            } else {
+                filter_demo::format_table(&steps)
+            })
+        }
+        Command::Mi {
+            sensor,
+            at,
+            pair,
+            json,
+        } => {
+            if at.is_empty() && pair.is_empty() {
+                return Err(InputError(
+                    "give at least one --at X,Y or --pair X1,Y1:X2,Y2".into(),
+                ));
+            }
+            let mut ev = Evaluator::new(&sensor.particles, &sensor.options())?;
+            let report = ev.report(&at, &pair)?;
+            Ok(if json {
+                serde_json::to_string(&report).expect("plain data serializes") + "\n"
+            } else {
+                mi_cmd::format_table(&report)
+            })
+        }
+        Command::MiMap {
+            sensor,
+            out,
+            field,
+            grid,
+        } => {
+            let mut ev = Evaluator::new(&sensor.particles, &sensor.options())?;
+            let map = mi_map::evaluate(&mut ev, field, grid)?;
+            mi_map::draw(&map, &ev, &out)?;
+            let (best, v) = map.argmax();
+            Ok(format!(
+                "wrote {}: max {v:.4} nats at ({:.2}, {:.2})\n",
+                out.display(),
+                best[0],
+                best[1]
+            ))
+        }
+    }
+}
+
+fn main() -> ExitCode {
+    match run(Cli::parse()) {
+        Ok(text) => {
+            print!("{text}");
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            eprintln!("cosearch: {e}");
+            ExitCode::from(2)
         }
     }
 }
