@@ -7,6 +7,20 @@ cd "$(dirname "$0")/.."
 
 step() { printf '\n==> %s\n' "$*"; }
 
+# --- system packages (Debian) ------------------------------------------------
+# plotters draws text through fontconfig + freetype and needs one font installed.
+apt_needed=()
+command -v pkg-config >/dev/null 2>&1 || apt_needed+=(pkg-config)
+pkg-config --exists fontconfig 2>/dev/null || apt_needed+=(libfontconfig1-dev)
+pkg-config --exists freetype2 2>/dev/null || apt_needed+=(libfreetype-dev)
+{ command -v fc-list >/dev/null 2>&1 && [ -n "$(fc-list 2>/dev/null | head -n 1)" ]; } || apt_needed+=(fontconfig fonts-dejavu-core)
+if [ ${#apt_needed[@]} -gt 0 ]; then
+  step "apt-get install ${apt_needed[*]}"
+  SUDO=""; [ "$(id -u)" -eq 0 ] || SUDO=sudo
+  $SUDO apt-get update -qq
+  DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq "${apt_needed[@]}"
+fi
+
 # --- toolchain pieces -------------------------------------------------------
 NOSTD_TARGETS=(thumbv7em-none-eabihf thumbv6m-none-eabi)
 if command -v rustup >/dev/null 2>&1; then

@@ -686,6 +686,8 @@ mod tests {
                     );
                     assert_eq!(a.h_z_given_theta, b.h_z_given_theta);
                 }
+                // Direct pairwise is O(N Q^2): a smaller cloud keeps the test quick.
+                let f = cloud(seed, c, sp, 200);
                 let (x, y) = (Vector2::new(5.0, 5.0), Vector2::new(35.0, 10.0));
                 let a = fast.pair(&f, x, y, &mut scratch).unwrap();
                 let b = direct.pair(&f, x, y, &mut scratch).unwrap();

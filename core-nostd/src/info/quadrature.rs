@@ -223,33 +223,33 @@ impl<'a> Deposit<'a> {
         let qi = q as isize;
         let n = quad.q as isize;
         let r = quad.radius as isize;
+        let (peak, curv) = (&quad.peak, &quad.curvature);
+        let tap = |t: usize, m: f32, v: f32| m * peak[t] - v * curv[t];
         let mut s = 0.0;
-        let mut term = |j: isize, (m, v): (f32, f32)| {
-            if let Some(t) = quad.offset(j, qi) {
-                s += m * quad.peak[t] - v * quad.curvature[t];
-            }
-        };
         if quad.domain.periodic {
             if 2 * r + 1 >= n {
                 for j in 0..n {
-                    term(j, (self.mass[j as usize], self.var[j as usize]));
+                    if let Some(t) = quad.offset(j, qi) {
+                        s += tap(t, self.mass[j as usize], self.var[j as usize]);
+                    }
                 }
             } else {
+                // The window is narrower than the circle, so the offset is just abs(dj).
                 for dj in -r..=r {
-                    let j = (qi + dj).rem_euclid(n);
-                    term(j, (self.mass[j as usize], self.var[j as usize]));
+                    let j = (qi + dj).rem_euclid(n) as usize;
+                    s += tap(dj.unsigned_abs(), self.mass[j], self.var[j]);
                 }
             }
         } else {
             let (a, b) = ((qi - r).max(lo).max(0), (qi + r).min(hi).min(n - 1));
             for j in a..=b {
-                term(j, (self.mass[j as usize], self.var[j as usize]));
+                s += tap((qi - j).unsigned_abs(), self.mass[j as usize], self.var[j as usize]);
             }
-            if lo < 0 {
-                term(-1, self.guard_lo);
+            if lo < 0 && qi < r {
+                s += tap((qi + 1) as usize, self.guard_lo.0, self.guard_lo.1);
             }
-            if hi >= n {
-                term(n, self.guard_hi);
+            if hi >= n && n - qi <= r {
+                s += tap((n - qi) as usize, self.guard_hi.0, self.guard_hi.1);
             }
         }
         s
