@@ -13,6 +13,10 @@
 //! - [`sensor`]: bearings-only sensor models (Eq. 29): bounded modified Gaussian and
 //!   wrapped Gaussian with clutter.
 //! - [`info`]: mutual information from the particle set (Eqs. 14-21), direct and fast.
+//! - [`vehicle`]: double-integrator dynamics (Eq. 30, semi-implicit) and the
+//!   feasible control box that keeps a vehicle in the field.
+//! - [`penalty`]: collision and consensus penalties and the beta schedule (Eqs. 24-28).
+//! - [`optimize`]: bounded derivative-free maximization over control boxes.
 
 #![no_std]
 #![forbid(unsafe_code)]
@@ -21,8 +25,11 @@
 pub mod filter;
 pub mod info;
 pub mod math;
+pub mod optimize;
+pub mod penalty;
 pub mod rng;
 pub mod sensor;
+pub mod vehicle;
 
 pub use filter::{
     Domain, FilterConfig, FilterError, FilterScratch, ParticleFilter, Prior, Resampler, State,

@@ -243,7 +243,11 @@ impl<'a> Deposit<'a> {
         } else {
             let (a, b) = ((qi - r).max(lo).max(0), (qi + r).min(hi).min(n - 1));
             for j in a..=b {
-                s += tap((qi - j).unsigned_abs(), self.mass[j as usize], self.var[j as usize]);
+                s += tap(
+                    (qi - j).unsigned_abs(),
+                    self.mass[j as usize],
+                    self.var[j as usize],
+                );
             }
             if lo < 0 && qi < r {
                 s += tap((qi + 1) as usize, self.guard_lo.0, self.guard_lo.1);

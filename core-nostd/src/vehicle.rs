@@ -1,0 +1,339 @@
+//! Vehicle dynamics: a planar double integrator with control and velocity bounds
+//! (paper Eq. 30, Sec. VI), and the feasible control box.
+//!
+//! **Why not Eq. 30 as written.** Read literally, `x_{t+1} = x_t + v_t` and
+//! `v_{t+1} = v_t + u_t`: the next position does not depend on `u_t`, so the MI of
+//! the next measurement could not depend on the control and a one-step objective
+//! would have nothing to optimize. We use the semi-implicit form
+//!
+//! `v_{t+1} = clamp(v_t + u_t dt, -v_max, v_max)`, `x_{t+1} = x_t + v_{t+1} dt`
+//!
+//! per axis, with `|u| <= u_max` per axis; with dt = 1 it is Eq. 30 with the velocity
+//! update applied first.
+//!
+//! **Staying in the field.** The control box is shrunk, per axis, to the controls
+//! after which the vehicle can still brake to rest inside the field at full
+//! deceleration: `x' + B(v') <= hi` and `x' - B(-v') >= lo`, with `B` the discrete
+//! braking distance. Since full braking stays in the next step's box, a vehicle that
+//! starts at rest inside the field never leaves it. If no control satisfies both
+//! walls (a field narrower than a braking distance), the box collapses to the
+//! control closest to doing so.
+//!
+//! Invariants: the box is finite and `lo <= hi`; every control in it respects
+//! `|u| <= u_max` and keeps `|v'| <= v_max` for a valid state.
+
+use crate::filter::Domain;
+use core::fmt;
+use nalgebra::Vector2;
+
+/// Why dynamics or a state were rejected.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum VehicleError {
+    /// dt, u_max, v_max must be finite and > 0.
+    InvalidLimits,
+    /// Position outside the field, speed above v_max, or non-finite values.
+    InvalidState,
+}
+
+impl fmt::Display for VehicleError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::InvalidLimits => f.write_str("dt, u_max and v_max must be finite and > 0"),
+            Self::InvalidState => {
+                f.write_str("vehicle state must be finite, inside the field, with |v| <= v_max")
+            }
+        }
+    }
+}
+
+impl core::error::Error for VehicleError {}
+
+/// Position and velocity of one vehicle.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Kinematics {
+    /// Position, metres.
+    pub position: Vector2<f32>,
+    /// Velocity, metres per second.
+    pub velocity: Vector2<f32>,
+}
+
+/// An axis-aligned box of controls, `lo <= hi` per axis.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ControlBox {
+    /// Lower corner.
+    pub lo: Vector2<f32>,
+    /// Upper corner.
+    pub hi: Vector2<f32>,
+}
+
+impl ControlBox {
+    /// The point of the box nearest to `u` (NaN components go to the box centre).
+    pub fn clamp(&self, u: Vector2<f32>) -> Vector2<f32> {
+        Vector2::from_fn(|a, _| {
+            if u[a].is_nan() {
+                0.5 * (self.lo[a] + self.hi[a])
+            } else {
+                u[a].clamp(self.lo[a], self.hi[a])
+            }
+        })
+    }
+
+    /// Whether `u` lies in the box.
+    pub fn contains(&self, u: &Vector2<f32>) -> bool {
+        (0..2).all(|a| u[a] >= self.lo[a] && u[a] <= self.hi[a])
+    }
+
+    /// Box centre.
+    pub fn center(&self) -> Vector2<f32> {
+        0.5 * (self.lo + self.hi)
+    }
+}
+
+/// Double-integrator dynamics with bounds, inside a rectangular field.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Dynamics {
+    dt: f32,
+    u_max: f32,
+    v_max: f32,
+    field: Domain<2>,
+}
+
+impl Dynamics {
+    /// Dynamics with time step `dt`, per-axis bounds `u_max`, `v_max`, in `field`.
+    pub fn new(dt: f32, u_max: f32, v_max: f32, field: Domain<2>) -> Result<Self, VehicleError> {
+        let ok = |x: f32| x.is_finite() && x > 0.0;
+        if ok(dt) && ok(u_max) && ok(v_max) && ok(u_max * dt) {
+            Ok(Self {
+                dt,
+                u_max,
+                v_max,
+                field,
+            })
+        } else {
+            Err(VehicleError::InvalidLimits)
+        }
+    }
+
+    /// Time step.
+    pub fn dt(&self) -> f32 {
+        self.dt
+    }
+
+    /// Per-axis control bound.
+    pub fn u_max(&self) -> f32 {
+        self.u_max
+    }
+
+    /// Per-axis speed bound.
+    pub fn v_max(&self) -> f32 {
+        self.v_max
+    }
+
+    /// The field.
+    pub fn field(&self) -> &Domain<2> {
+        &self.field
+    }
+
+    /// `Ok` if `k` is finite, inside the field and within the speed bound.
+    pub fn check(&self, k: &Kinematics) -> Result<(), VehicleError> {
+        let p = k.position;
+        let inside = (0..2).all(|a| p[a] >= self.field.lo()[a] && p[a] <= self.field.hi()[a]);
+        let slow = k
+            .velocity
+            .iter()
+            .all(|v| v.is_finite() && v.abs() <= self.v_max);
+        if inside && slow {
+            Ok(())
+        } else {
+            Err(VehicleError::InvalidState)
+        }
+    }
+
+    /// Distance covered while braking from speed `s >= 0` at full deceleration, one
+    /// semi-implicit step at a time: `dt * sum_{k >= 1} max(0, s - k u_max dt)`.
+    fn braking_distance(&self, s: f32) -> f32 {
+        if !(s > 0.0) {
+            return 0.0;
+        }
+        let a = self.u_max * self.dt;
+        let k = (crate::math::ceil(s / a) - 1.0).max(0.0);
+        self.dt * (k * s - a * k * (k + 1.0) * 0.5)
+    }
+
+    /// The feasible control box for a vehicle in state `k` (see the module docs).
+    pub fn control_box(&self, k: &Kinematics) -> ControlBox {
+        let mut lo = Vector2::zeros();
+        let mut hi = Vector2::zeros();
+        for a in 0..2 {
+            let (l, h) = self.axis_box(
+                k.position[a],
+                k.velocity[a],
+                self.field.lo()[a],
+                self.field.hi()[a],
+            );
+            lo[a] = l;
+            hi[a] = h;
+        }
+        ControlBox { lo, hi }
+    }
+
+    fn axis_box(&self, x: f32, v: f32, wall_lo: f32, wall_hi: f32) -> (f32, f32) {
+        let (dt, vm) = (self.dt, self.v_max);
+        let v = if v.is_finite() { v.clamp(-vm, vm) } else { 0.0 };
+        let x = if x.is_finite() {
+            x.clamp(wall_lo, wall_hi)
+        } else {
+            0.5 * (wall_lo + wall_hi)
+        };
+        let a = (-self.u_max).max((-vm - v) / dt);
+        let b = self.u_max.min((vm - v) / dt).max(a);
+        // Furthest points reachable after braking, as functions of u; both increase with u.
+        let reach_hi = |u: f32| {
+            let v1 = v + u * dt;
+            x + v1 * dt + self.braking_distance(v1)
+        };
+        let reach_lo = |u: f32| {
+            let v1 = v + u * dt;
+            x + v1 * dt - self.braking_distance(-v1)
+        };
+        // Largest u with reach_hi(u) <= wall_hi, smallest u with reach_lo(u) >= wall_lo.
+        let u_hi = bisect(a, b, |u| reach_hi(u) <= wall_hi, true);
+        let u_lo = bisect(a, b, |u| reach_lo(u) >= wall_lo, false);
+        if u_lo <= u_hi {
+            (u_lo, u_hi)
+        } else {
+            let m = (0.5 * (u_lo + u_hi)).clamp(a, b);
+            (m, m)
+        }
+    }
+
+    /// Next state under control `u`, first clamped into the feasible box (NaN
+    /// components become the box centre).
+    pub fn step(&self, k: &Kinematics, u: Vector2<f32>) -> Kinematics {
+        let u = self.control_box(k).clamp(u);
+        let velocity = (k.velocity + u * self.dt).map(|v| v.clamp(-self.v_max, self.v_max));
+        let position = k.position + velocity * self.dt;
+        // The box keeps the vehicle inside; the clamp only absorbs f32 rounding at a wall.
+        let (lo, hi) = (self.field.lo(), self.field.hi());
+        let position = Vector2::new(
+            position[0].clamp(lo[0], hi[0]),
+            position[1].clamp(lo[1], hi[1]),
+        );
+        Kinematics { position, velocity }
+    }
+
+    /// Next position under `u` (clamped into the box): what the planner scores.
+    pub fn next_position(&self, k: &Kinematics, u: Vector2<f32>) -> Vector2<f32> {
+        self.step(k, u).position
+    }
+}
+
+/// On [a, b], the boundary of the set where `ok` holds, for `ok` monotone: if
+/// `upper`, the largest u with `ok(u)` (ok true at low u); otherwise the smallest u
+/// with `ok(u)` (ok true at high u). Falls back to the end nearest to ok.
+fn bisect(a: f32, b: f32, ok: impl Fn(f32) -> bool, upper: bool) -> f32 {
+    let (good_end, bad_end) = if upper { (a, b) } else { (b, a) };
+    if ok(bad_end) {
+        return bad_end;
+    }
+    if !ok(good_end) {
+        return good_end;
+    }
+    let (mut g, mut w) = (good_end, bad_end);
+    for _ in 0..32 {
+        let m = 0.5 * (g + w);
+        if ok(m) {
+            g = m;
+        } else {
+            w = m;
+        }
+    }
+    g
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rng::Rng;
+
+    fn paper() -> Dynamics {
+        Dynamics::new(
+            1.0,
+            1.0,
+            4.0,
+            Domain::new([0.0, 0.0], [40.0, 40.0]).unwrap(),
+        )
+        .unwrap()
+    }
+
+    #[test]
+    fn rejects_bad_limits() {
+        let f = Domain::new([0.0, 0.0], [40.0, 40.0]).unwrap();
+        for (dt, u, v) in [
+            (0.0, 1.0, 1.0),
+            (1.0, -1.0, 1.0),
+            (1.0, 1.0, f32::NAN),
+            (f32::INFINITY, 1.0, 1.0),
+        ] {
+            assert_eq!(Dynamics::new(dt, u, v, f), Err(VehicleError::InvalidLimits));
+        }
+    }
+
+    #[test]
+    fn braking_distance_matches_stepping() {
+        let d = paper();
+        for s in [0.0, 0.5, 1.0, 2.5, 3.0, 4.0] {
+            let (mut v, mut dist): (f32, f32) = (s, 0.0);
+            while v > 0.0 {
+                v = (v - 1.0).max(0.0);
+                dist += v;
+            }
+            assert!(
+                (d.braking_distance(s) - dist).abs() < 1e-5,
+                "{s}: {} vs {dist}",
+                d.braking_distance(s)
+            );
+        }
+    }
+
+    #[test]
+    fn box_respects_bounds_and_vehicles_never_leave_the_field() {
+        let d = paper();
+        let mut rng = Rng::new(11);
+        for _ in 0..200 {
+            let mut k = Kinematics {
+                position: Vector2::new(rng.uniform_in(0.0, 40.0), rng.uniform_in(0.0, 40.0)),
+                velocity: Vector2::zeros(),
+            };
+            for _ in 0..60 {
+                let b = d.control_box(&k);
+                assert!(b.lo[0] <= b.hi[0] && b.lo[1] <= b.hi[1]);
+                assert!(b
+                    .lo
+                    .iter()
+                    .chain(b.hi.iter())
+                    .all(|u| u.abs() <= 1.0 + 1e-6));
+                // Adversarial: push to a random corner of the box, or a wild control.
+                let u = if rng.uniform() < 0.5 {
+                    Vector2::new(
+                        if rng.uniform() < 0.5 {
+                            b.lo[0]
+                        } else {
+                            b.hi[0]
+                        },
+                        if rng.uniform() < 0.5 {
+                            b.lo[1]
+                        } else {
+                            b.hi[1]
+                        },
+                    )
+                } else {
+                    Vector2::new(rng.normal() * 10.0, f32::NAN)
+                };
+                k = d.step(&k, u);
+                assert!(d.check(&k).is_ok(), "{k:?}");
+            }
+        }
+    }
+}
