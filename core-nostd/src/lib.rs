@@ -17,6 +17,8 @@
 //!   feasible control box that keeps a vehicle in the field.
 //! - [`penalty`]: collision and consensus penalties and the beta schedule (Eqs. 24-28).
 //! - [`optimize`]: bounded derivative-free maximization over control boxes.
+//! - [`planner`]: Algorithm 1 as a per-vehicle state machine, and the centralized
+//!   reference (Eq. 23).
 
 #![no_std]
 #![forbid(unsafe_code)]
@@ -27,6 +29,7 @@ pub mod info;
 pub mod math;
 pub mod optimize;
 pub mod penalty;
+pub mod planner;
 pub mod rng;
 pub mod sensor;
 pub mod vehicle;

@@ -1,0 +1,686 @@
+//! Algorithm 1 (paper Sec. IV.B) as a per-vehicle state machine, sans-IO.
+//!
+//! The vehicles take turns in a fixed order (by id) passing a **proposal**: the
+//! team's current preferred controls, the round, and beta. On its turn vehicle i
+//! maximizes its local objective minus the penalties over beta:
+//!
+//! - single mode (Eq. 26): `V_s^(i)(u_i) - P(x_i | x_-i) / beta` over its own
+//!   control, the others held at the proposal;
+//! - pairwise mode: `V_p^(i)(u~) - (P_team(u~) + C(u~)) / beta` over the whole team
+//!   copy `u~` (Eq. 21 with Eqs. 24-27), C the consensus penalty against the copies
+//!   last heard from the other vehicles;
+//!
+//! then broadcasts its proposal. A vehicle that acts on a proposal from a vehicle
+//! at or after itself in the order starts a new round: `beta <- alpha beta`
+//! (Eq. 28), but first it checks convergence: the proposal's controls are
+//! epsilon-feasible (largest violation of Eq. 25 <= eps) and settled (no control
+//! moved more than `settle` over the last round), or the round cap is reached.
+//! Then it broadcasts the proposal marked `done`, and every vehicle applies its
+//! entry of that agreed solution.
+//!
+//! **Timeouts.** The caller passes a tick with every call. A vehicle waiting for its
+//! predecessor's proposal for `timeout_ticks` since the last proposal it heard acts
+//! on the newest one it knows: a silent vehicle is skipped, never waited for.
+//! Proposals older than the newest heard (by round, then position in the order) are
+//! ignored, so a late one cannot fork the sequence. Every vehicle stops by the round
+//! cap: a step never hangs.
+//!
+//! Invariants: controls in every proposal lie in their vehicle's feasible box; all
+//! calls are total (bad input gets a [`PlanError`], unknown or stale proposals are
+//! ignored).
+
+use crate::optimize::{maximize_2d, maximize_blocks, OptimizerConfig};
+use crate::penalty::{BetaSchedule, CollisionPenalty};
+use crate::vehicle::{ControlBox, Dynamics, Kinematics, VehicleError};
+use core::fmt;
+use nalgebra::Vector2;
+
+/// Which approximation of the team's joint information each vehicle maximizes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum Mode {
+    /// Single-vehicle approximation V_s (Eq. 19), own control only.
+    Single,
+    /// Pairwise approximation V_p (Eq. 21), whole team copy with consensus.
+    Pairwise,
+}
+
+/// Why the planner rejected a call.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum PlanError {
+    /// Team size 0 or above capacity, or id not in the team.
+    Team,
+    /// eps, settle must be finite and > 0; round cap >= 1; timeout >= 1.
+    InvalidConfig,
+    /// A team member's state is invalid.
+    State(VehicleError),
+}
+
+impl fmt::Display for PlanError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::Team => f.write_str("team size or vehicle id out of range"),
+            Self::InvalidConfig => f.write_str(
+                "planner configuration out of range (eps, settle > 0; round cap, timeout >= 1)",
+            ),
+            Self::State(e) => write!(f, "team state: {e}"),
+        }
+    }
+}
+
+impl core::error::Error for PlanError {}
+
+/// Planner parameters (shared by the whole team).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PlannerConfig {
+    /// Single or pairwise.
+    pub mode: Mode,
+    /// Collision penalty (d_min, gamma).
+    pub penalty: CollisionPenalty,
+    /// beta_0 and alpha.
+    pub schedule: BetaSchedule,
+    /// Feasibility tolerance eps, metres.
+    pub eps: f32,
+    /// Settle tolerance on controls, control units.
+    pub settle: f32,
+    /// Most rounds of Algorithm 1 per time step.
+    pub round_cap: u8,
+    /// Ticks to wait for a predecessor before skipping it.
+    pub timeout_ticks: u64,
+    /// Local optimizer budget.
+    pub optimizer: OptimizerConfig,
+}
+
+impl PlannerConfig {
+    fn validate(&self) -> Result<(), PlanError> {
+        let pos = |x: f32| x.is_finite() && x > 0.0;
+        if pos(self.eps) && pos(self.settle) && self.round_cap >= 1 && self.timeout_ticks >= 1 {
+            Ok(())
+        } else {
+            Err(PlanError::InvalidConfig)
+        }
+    }
+}
+
+/// The information a vehicle's planner maximizes, evaluated on its own particle set.
+pub trait TeamObjective {
+    /// `I(z; theta)` for a measurement taken at `at`.
+    fn single(&mut self, at: Vector2<f32>) -> f32;
+    /// `I(z_a, z_b; theta)` for measurements at `a` and `b`.
+    fn pair(&mut self, a: Vector2<f32>, b: Vector2<f32>) -> f32;
+}
+
+/// A proposal passed along the order (one per turn).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Proposal<const V: usize> {
+    /// Sender's id.
+    pub from: u8,
+    /// Time step this proposal plans for.
+    pub step: u32,
+    /// Round of Algorithm 1 (0 is the initial solution).
+    pub round: u8,
+    /// Current beta.
+    pub beta: f32,
+    /// Whether this is the agreed final solution.
+    pub done: bool,
+    /// Team size n (entries `0..n` of the arrays are meaningful).
+    pub n: u8,
+    /// The team controls (single mode: each vehicle's latest; pairwise: the sender's copy).
+    pub controls: [Vector2<f32>; V],
+    /// The controls at the start of this round, for the settle test.
+    pub reference: [Vector2<f32>; V],
+}
+
+impl<const V: usize> Proposal<V> {
+    /// Ordering key: the agreed (done) solution is newest; then later rounds, then
+    /// later positions in the order.
+    fn key(&self) -> (bool, u8, u8) {
+        (self.done, self.round, self.from)
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Phase {
+    Idle,
+    Waiting { since: u64 },
+    Done,
+}
+
+/// One vehicle's side of Algorithm 1, for teams of up to V vehicles.
+#[derive(Debug, Clone)]
+pub struct Planner<const V: usize> {
+    id: usize,
+    n: usize,
+    config: PlannerConfig,
+    dynamics: Dynamics,
+    step: u32,
+    team: [Kinematics; V],
+    boxes: [ControlBox; V],
+    latest: Option<Proposal<V>>,
+    copies: [Option<[Vector2<f32>; V]>; V],
+    phase: Phase,
+    rounds_acted: u8,
+}
+
+impl<const V: usize> Planner<V> {
+    const CAPACITY_OK: () = assert!(V >= 1 && V <= 32);
+
+    /// Planner of vehicle `id` in a team of `n`.
+    pub fn new(id: usize, n: usize, config: PlannerConfig, dynamics: Dynamics) -> Result<Self, PlanError> {
+        let () = Self::CAPACITY_OK;
+        if n == 0 || n > V || id >= n {
+            return Err(PlanError::Team);
+        }
+        config.validate()?;
+        let zero_box = ControlBox {
+            lo: Vector2::zeros(),
+            hi: Vector2::zeros(),
+        };
+        Ok(Self {
+            id,
+            n,
+            config,
+            dynamics,
+            step: 0,
+            team: [Kinematics::default(); V],
+            boxes: [zero_box; V],
+            latest: None,
+            copies: [None; V],
+            phase: Phase::Idle,
+            rounds_acted: 0,
+        })
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &PlannerConfig {
+        &self.config
+    }
+
+    /// Starts planning time step `step` for the team in state `team` (all n
+    /// vehicles, by id). Vehicle 0 acts at once and returns its proposal; the others
+    /// wait. The state is unchanged on `Err`.
+    pub fn begin(
+        &mut self,
+        step: u32,
+        team: &[Kinematics],
+        tick: u64,
+        objective: &mut impl TeamObjective,
+    ) -> Result<Option<Proposal<V>>, PlanError> {
+        if team.len() != self.n {
+            return Err(PlanError::Team);
+        }
+        for k in team {
+            self.dynamics.check(k).map_err(PlanError::State)?;
+        }
+        self.step = step;
+        self.team[..self.n].copy_from_slice(team);
+        for i in 0..self.n {
+            self.boxes[i] = self.dynamics.control_box(&team[i]);
+        }
+        // Everyone builds the same initial solution (round 0: hover, clamped into the
+        // boxes), as if vehicle n-1 had sent it.
+        let mut controls = [Vector2::zeros(); V];
+        for i in 0..self.n {
+            controls[i] = self.boxes[i].clamp(Vector2::zeros());
+        }
+        let initial = Proposal {
+            from: (self.n - 1) as u8,
+            step,
+            round: 0,
+            beta: self.config.schedule.beta0(),
+            done: false,
+            n: self.n as u8,
+            controls,
+            reference: controls,
+        };
+        self.latest = Some(initial);
+        self.copies = [None; V];
+        self.rounds_acted = 0;
+        self.phase = Phase::Waiting { since: tick };
+        Ok(if self.id == 0 {
+            Some(self.act(initial, tick, objective))
+        } else {
+            None
+        })
+    }
+
+    /// Takes a proposal heard on the radio; returns this vehicle's proposal when it
+    /// is its turn. Proposals for another step, from outside the team, malformed
+    /// (controls outside their boxes or non-finite) or older than the newest known
+    /// are ignored.
+    pub fn on_proposal(
+        &mut self,
+        p: &Proposal<V>,
+        tick: u64,
+        objective: &mut impl TeamObjective,
+    ) -> Option<Proposal<V>> {
+        if self.phase == Phase::Idle || self.phase == Phase::Done || !self.well_formed(p) {
+            return None;
+        }
+        let newer = self.latest.is_none_or(|l| p.key() > l.key());
+        if !newer {
+            return None;
+        }
+        self.latest = Some(*p);
+        self.copies[usize::from(p.from)] = Some(p.controls);
+        if p.done {
+            self.phase = Phase::Done;
+            return None;
+        }
+        self.phase = Phase::Waiting { since: tick };
+        if usize::from(p.from) == (self.id + self.n - 1) % self.n {
+            Some(self.act(*p, tick, objective))
+        } else {
+            None
+        }
+    }
+
+    /// Advances time: after `timeout_ticks` without hearing a proposal, acts on the
+    /// newest known one (skipping the silent predecessor).
+    pub fn poll(&mut self, tick: u64, objective: &mut impl TeamObjective) -> Option<Proposal<V>> {
+        match (self.phase, self.latest) {
+            (Phase::Waiting { since }, Some(latest)) if tick.saturating_sub(since) >= self.config.timeout_ticks => {
+                Some(self.act(latest, tick, objective))
+            }
+            _ => None,
+        }
+    }
+
+    /// Whether the step's plan is agreed (or given up on by the round cap).
+    pub fn is_done(&self) -> bool {
+        self.phase == Phase::Done
+    }
+
+    /// This vehicle's control from the newest known proposal: the agreed one once
+    /// done, else the best known so far (what to fly if the caller cannot wait).
+    pub fn control(&self) -> Option<Vector2<f32>> {
+        self.latest.map(|p| self.boxes[self.id].clamp(p.controls[self.id]))
+    }
+
+    /// The newest proposal known.
+    pub fn latest(&self) -> Option<&Proposal<V>> {
+        self.latest.as_ref()
+    }
+
+    /// Rounds this vehicle took part in during the current step.
+    pub fn rounds(&self) -> u8 {
+        self.rounds_acted
+    }
+
+    fn well_formed(&self, p: &Proposal<V>) -> bool {
+        let n = usize::from(p.n);
+        p.step == self.step
+            && n == self.n
+            && usize::from(p.from) < self.n
+            && p.beta.is_finite()
+            && p.beta > 0.0
+            && (0..n).all(|i| {
+                let ok = |u: &Vector2<f32>| u.iter().all(|c| c.is_finite()) && self.boxes[i].contains(u);
+                ok(&p.controls[i]) && ok(&p.reference[i])
+            })
+    }
+
+    fn positions(&self, controls: &[Vector2<f32>]) -> [Vector2<f32>; V] {
+        let mut x = [Vector2::zeros(); V];
+        for i in 0..self.n {
+            x[i] = self.dynamics.next_position(&self.team[i], controls[i]);
+        }
+        x
+    }
+
+    /// Largest collision-constraint violation of a team solution, metres.
+    pub fn violation(&self, controls: &[Vector2<f32>]) -> f32 {
+        let x = self.positions(controls);
+        self.config.penalty.max_violation(&x[..self.n])
+    }
+
+    fn converged(&self, p: &Proposal<V>) -> bool {
+        let n = self.n;
+        let moved = (0..n)
+            .map(|i| (p.controls[i] - p.reference[i]).abs().max())
+            .fold(0.0f32, f32::max);
+        self.violation(&p.controls[..n]) <= self.config.eps && moved <= self.config.settle
+    }
+
+    fn act(&mut self, token: Proposal<V>, tick: u64, objective: &mut impl TeamObjective) -> Proposal<V> {
+        let wrapped = usize::from(token.from) >= self.id;
+        let (round, beta, reference) = if wrapped {
+            if token.round >= 1 && (token.round >= self.config.round_cap || self.converged(&token)) {
+                let done = Proposal {
+                    from: self.id as u8,
+                    done: true,
+                    ..token
+                };
+                self.latest = Some(done);
+                self.phase = Phase::Done;
+                return done;
+            }
+            (token.round + 1, self.config.schedule.next(token.beta), token.controls)
+        } else {
+            (token.round, token.beta, token.reference)
+        };
+        let mut controls = token.controls;
+        match self.config.mode {
+            Mode::Single => self.optimize_single(&mut controls, beta, objective),
+            Mode::Pairwise => self.optimize_pairwise(&mut controls, beta, objective),
+        }
+        let out = Proposal {
+            from: self.id as u8,
+            step: self.step,
+            round,
+            beta,
+            done: false,
+            n: self.n as u8,
+            controls,
+            reference,
+        };
+        self.rounds_acted = self.rounds_acted.saturating_add(1);
+        self.latest = Some(out);
+        self.copies[self.id] = Some(controls);
+        self.phase = Phase::Waiting { since: tick };
+        out
+    }
+
+    fn optimize_single(&self, controls: &mut [Vector2<f32>; V], beta: f32, objective: &mut impl TeamObjective) {
+        let i = self.id;
+        let others = self.positions(&controls[..]);
+        let penalty = &self.config.penalty;
+        let me = self.team[i];
+        let opt = maximize_2d(
+            |u| {
+                let x = self.dynamics.next_position(&me, u);
+                let p = penalty.against(&x, (0..self.n).filter(|&j| j != i).map(|j| others[j]));
+                objective.single(x) - p / beta
+            },
+            &self.boxes[i],
+            Some(controls[i]),
+            &self.config.optimizer,
+        );
+        controls[i] = opt.x;
+    }
+
+    fn optimize_pairwise(&self, controls: &mut [Vector2<f32>; V], beta: f32, objective: &mut impl TeamObjective) {
+        let (i, n) = (self.id, self.n);
+        let penalty = &self.config.penalty;
+        let copies = &self.copies;
+        let mut cache = TermCache::<V>::default();
+        let f = |u: &[Vector2<f32>]| {
+            let x = self.positions(u);
+            let v = cache.pairwise_objective(objective, &x[..n], i);
+            let consensus = penalty.consensus(
+                &u[..n],
+                (0..n).filter(|&j| j != i).filter_map(|j| copies[j].as_ref().map(|c| &c[..n])),
+            );
+            v - (penalty.team(&x[..n]) + consensus) / beta
+        };
+        maximize_blocks(f, &self.boxes[..n], &mut controls[..n], &self.config.optimizer);
+    }
+}
+
+/// Memo of the MI terms of `V_p`: while one block of the team vector moves, the
+/// terms not involving that vehicle keep their positions and are not recomputed.
+struct TermCache<const V: usize> {
+    single: Option<(Vector2<f32>, f32)>,
+    pairs: [Option<(Vector2<f32>, Vector2<f32>, f32)>; V],
+}
+
+impl<const V: usize> Default for TermCache<V> {
+    fn default() -> Self {
+        Self {
+            single: None,
+            pairs: [None; V],
+        }
+    }
+}
+
+impl<const V: usize> TermCache<V> {
+    /// `V_p^(i) = -(n - 2) I(z_i) + sum_{j != i} I(z_i, z_j)` (Eq. 21); the single MI
+    /// for a team of one.
+    fn pairwise_objective(&mut self, objective: &mut impl TeamObjective, x: &[Vector2<f32>], i: usize) -> f32 {
+        let n = x.len();
+        let single = match self.single {
+            Some((at, v)) if at == x[i] => v,
+            _ => {
+                let v = objective.single(x[i]);
+                self.single = Some((x[i], v));
+                v
+            }
+        };
+        if n == 1 {
+            return single;
+        }
+        let mut total = -((n - 2) as f32) * single;
+        for j in (0..n).filter(|&j| j != i) {
+            total += match self.pairs[j] {
+                Some((a, b, v)) if a == x[i] && b == x[j] => v,
+                _ => {
+                    let v = objective.pair(x[i], x[j]);
+                    self.pairs[j] = Some((x[i], x[j], v));
+                    v
+                }
+            };
+        }
+        total
+    }
+}
+
+/// The centralized reference (Eq. 23): one solver over the whole team's controls
+/// maximizing `objective(next positions) - P_team / beta` with the same beta
+/// schedule and round cap as Algorithm 1, block-coordinate ascent per round. Used by
+/// tests and as the `joint` strategy of small teams. Returns the controls.
+pub fn centralized<const V: usize>(
+    team: &[Kinematics],
+    dynamics: &Dynamics,
+    config: &PlannerConfig,
+    mut objective: impl FnMut(&[Vector2<f32>]) -> f32,
+) -> Result<[Vector2<f32>; V], PlanError> {
+    let n = team.len();
+    if n == 0 || n > V {
+        return Err(PlanError::Team);
+    }
+    config.validate()?;
+    for k in team {
+        dynamics.check(k).map_err(PlanError::State)?;
+    }
+    let mut boxes = [ControlBox {
+        lo: Vector2::zeros(),
+        hi: Vector2::zeros(),
+    }; V];
+    let mut controls = [Vector2::zeros(); V];
+    for i in 0..n {
+        boxes[i] = dynamics.control_box(&team[i]);
+        controls[i] = boxes[i].clamp(Vector2::zeros());
+    }
+    let positions = |u: &[Vector2<f32>]| {
+        let mut x = [Vector2::zeros(); V];
+        for i in 0..n {
+            x[i] = dynamics.next_position(&team[i], u[i]);
+        }
+        x
+    };
+    let mut beta = config.schedule.beta0();
+    for _ in 0..config.round_cap {
+        beta = config.schedule.next(beta);
+        let before = controls;
+        maximize_blocks(
+            |u| {
+                let x = positions(u);
+                objective(&x[..n]) - config.penalty.team(&x[..n]) / beta
+            },
+            &boxes[..n],
+            &mut controls[..n],
+            &config.optimizer,
+        );
+        let moved = (0..n).map(|i| (controls[i] - before[i]).abs().max()).fold(0.0f32, f32::max);
+        let x = positions(&controls[..n]);
+        if config.penalty.max_violation(&x[..n]) <= config.eps && moved <= config.settle {
+            break;
+        }
+    }
+    Ok(controls)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::filter::Domain;
+
+    /// Every vehicle wants to be at the same point: only the penalty keeps them apart.
+    struct Crowd(Vector2<f32>);
+
+    impl TeamObjective for Crowd {
+        fn single(&mut self, at: Vector2<f32>) -> f32 {
+            -(at - self.0).norm_squared()
+        }
+        fn pair(&mut self, a: Vector2<f32>, b: Vector2<f32>) -> f32 {
+            self.single(a) + self.single(b)
+        }
+    }
+
+    fn config(mode: Mode) -> PlannerConfig {
+        PlannerConfig {
+            mode,
+            penalty: CollisionPenalty::new(2.0, 2.0).unwrap(),
+            schedule: BetaSchedule::new(1.0, 0.5).unwrap(),
+            eps: 0.05,
+            settle: 1e-3,
+            round_cap: 10,
+            timeout_ticks: 3,
+            optimizer: OptimizerConfig::default(),
+        }
+    }
+
+    fn dynamics() -> Dynamics {
+        Dynamics::new(1.0, 1.0, 4.0, Domain::new([0.0, 0.0], [40.0, 40.0]).unwrap()).unwrap()
+    }
+
+    /// Runs one step over a perfect broadcast medium, with `dead` vehicles silent.
+    /// Returns the agreed controls and the ticks it took.
+    fn run(mode: Mode, team: &[Kinematics], dead: &[usize]) -> ([Vector2<f32>; 4], u64) {
+        let n = team.len();
+        let mut planners: [Planner<4>; 4] = core::array::from_fn(|i| Planner::new(i.min(n - 1), n, config(mode), dynamics()).unwrap());
+        let goal = Vector2::new(8.0, 8.0);
+        let mut obj = Crowd(goal);
+        let mut queue: [Option<Proposal<4>>; 64] = [None; 64];
+        let mut len = 0;
+        for i in 0..n {
+            if dead.contains(&i) {
+                continue;
+            }
+            if let Some(p) = planners[i].begin(0, team, 0, &mut obj).unwrap() {
+                queue[len] = Some(p);
+                len += 1;
+            }
+        }
+        for tick in 1..500u64 {
+            let msgs = queue;
+            let count = len;
+            len = 0;
+            for p in msgs[..count].iter().flatten() {
+                for i in (0..n).filter(|i| !dead.contains(i) && *i != usize::from(p.from)) {
+                    if let Some(out) = planners[i].on_proposal(p, tick, &mut obj) {
+                        queue[len] = Some(out);
+                        len += 1;
+                    }
+                }
+            }
+            for i in (0..n).filter(|i| !dead.contains(i)) {
+                if let Some(out) = planners[i].poll(tick, &mut obj) {
+                    queue[len] = Some(out);
+                    len += 1;
+                }
+            }
+            if (0..n).filter(|i| !dead.contains(i)).all(|i| planners[i].is_done()) {
+                let mut u = [Vector2::zeros(); 4];
+                for i in 0..n {
+                    u[i] = planners[(0..n).find(|j| !dead.contains(j)).unwrap()].latest().unwrap().controls[i];
+                }
+                for i in (0..n).filter(|i| !dead.contains(i)) {
+                    assert_eq!(planners[i].control(), Some(u[i]), "vehicle {i} applies the agreed control");
+                }
+                return (u, tick);
+            }
+        }
+        panic!("planner did not finish");
+    }
+
+    fn square_team() -> [Kinematics; 4] {
+        [(5.0, 5.0), (9.0, 5.0), (5.0, 9.0), (9.0, 9.0)].map(|(x, y)| Kinematics {
+            position: Vector2::new(x, y),
+            velocity: Vector2::zeros(),
+        })
+    }
+
+    #[test]
+    fn team_converges_to_a_safe_agreed_plan() {
+        let team = square_team();
+        for mode in [Mode::Single, Mode::Pairwise] {
+            let (u, _) = run(mode, &team, &[]);
+            let p = Planner::<4>::new(0, 4, config(mode), dynamics()).unwrap();
+            let mut q = p.clone();
+            q.begin(0, &team, 0, &mut Crowd(Vector2::zeros())).unwrap();
+            assert!(q.violation(&u) <= 0.05, "{mode:?}: violation {}", q.violation(&u));
+            for i in 0..4 {
+                assert!(q.boxes[i].contains(&u[i]));
+            }
+        }
+    }
+
+    #[test]
+    fn a_silent_vehicle_is_skipped_not_waited_for() {
+        let team = square_team();
+        for dead in [[1usize], [0], [3]] {
+            let (u, ticks) = run(Mode::Single, &team, &dead);
+            assert!(ticks < 200, "took {ticks} ticks");
+            assert!(u.iter().all(|c| c.iter().all(|v| v.is_finite())));
+        }
+    }
+
+    #[test]
+    fn rejects_bad_setup_and_ignores_malformed_proposals() {
+        assert_eq!(Planner::<4>::new(4, 4, config(Mode::Single), dynamics()).unwrap_err(), PlanError::Team);
+        assert_eq!(Planner::<4>::new(0, 5, config(Mode::Single), dynamics()).unwrap_err(), PlanError::Team);
+        let bad = PlannerConfig {
+            eps: f32::NAN,
+            ..config(Mode::Single)
+        };
+        assert_eq!(Planner::<4>::new(0, 4, bad, dynamics()).unwrap_err(), PlanError::InvalidConfig);
+        let mut p = Planner::<4>::new(1, 4, config(Mode::Single), dynamics()).unwrap();
+        let mut obj = Crowd(Vector2::zeros());
+        let mut team = square_team();
+        team[2].position[0] = f32::NAN;
+        assert!(matches!(p.begin(0, &team, 0, &mut obj), Err(PlanError::State(_))));
+        let team = square_team();
+        assert_eq!(p.begin(0, &team, 0, &mut obj).unwrap(), None);
+        let mut evil = *p.latest().unwrap();
+        evil.from = 0;
+        evil.round = 1;
+        evil.controls[1] = Vector2::new(f32::NAN, 0.0);
+        assert_eq!(p.on_proposal(&evil, 1, &mut obj), None);
+        evil.controls[1] = Vector2::new(50.0, 0.0);
+        assert_eq!(p.on_proposal(&evil, 1, &mut obj), None);
+        evil.controls[1] = Vector2::zeros();
+        evil.step = 9;
+        assert_eq!(p.on_proposal(&evil, 1, &mut obj), None);
+        evil.step = 0;
+        assert!(p.on_proposal(&evil, 1, &mut obj).is_some(), "its predecessor's proposal: its turn");
+    }
+
+    #[test]
+    fn centralized_reference_separates_the_crowd() {
+        let team = square_team();
+        let cfg = PlannerConfig {
+            optimizer: OptimizerConfig {
+                max_evals: 800,
+                ..OptimizerConfig::default()
+            },
+            ..config(Mode::Pairwise)
+        };
+        let goal = Vector2::new(8.0, 8.0);
+        let u = centralized::<4>(&team, &dynamics(), &cfg, |x| -x.iter().map(|p| (p - goal).norm_squared()).sum::<f32>()).unwrap();
+        let mut q = Planner::<4>::new(0, 4, cfg, dynamics()).unwrap();
+        q.begin(0, &team, 0, &mut Crowd(goal)).unwrap();
+        assert!(q.violation(&u) <= 0.05, "violation {}", q.violation(&u));
+    }
+}
