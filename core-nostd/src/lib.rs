@@ -17,6 +17,8 @@
 //!   feasible control box that keeps a vehicle in the field.
 //! - [`penalty`]: collision and consensus penalties and the beta schedule (Eqs. 24-28).
 //! - [`optimize`]: bounded derivative-free maximization over control boxes.
+//! - [`agent`]: one vehicle (filter + sensor + MI + planner) driven by explicit calls.
+//! - [`msg`]: wire messages with a bounded, versioned binary encoding.
 //! - [`planner`]: Algorithm 1 as a per-vehicle state machine, and the centralized
 //!   reference (Eq. 23).
 
@@ -24,9 +26,11 @@
 #![forbid(unsafe_code)]
 #![deny(missing_docs)]
 
+pub mod agent;
 pub mod filter;
 pub mod info;
 pub mod math;
+pub mod msg;
 pub mod optimize;
 pub mod penalty;
 pub mod planner;

@@ -167,7 +167,12 @@ impl<const V: usize> Planner<V> {
     const CAPACITY_OK: () = assert!(V >= 1 && V <= 32);
 
     /// Planner of vehicle `id` in a team of `n`.
-    pub fn new(id: usize, n: usize, config: PlannerConfig, dynamics: Dynamics) -> Result<Self, PlanError> {
+    pub fn new(
+        id: usize,
+        n: usize,
+        config: PlannerConfig,
+        dynamics: Dynamics,
+    ) -> Result<Self, PlanError> {
         let () = Self::CAPACITY_OK;
         if n == 0 || n > V || id >= n {
             return Err(PlanError::Team);
@@ -280,7 +285,9 @@ impl<const V: usize> Planner<V> {
     /// newest known one (skipping the silent predecessor).
     pub fn poll(&mut self, tick: u64, objective: &mut impl TeamObjective) -> Option<Proposal<V>> {
         match (self.phase, self.latest) {
-            (Phase::Waiting { since }, Some(latest)) if tick.saturating_sub(since) >= self.config.timeout_ticks => {
+            (Phase::Waiting { since }, Some(latest))
+                if tick.saturating_sub(since) >= self.config.timeout_ticks =>
+            {
                 Some(self.act(latest, tick, objective))
             }
             _ => None,
@@ -295,7 +302,8 @@ impl<const V: usize> Planner<V> {
     /// This vehicle's control from the newest known proposal: the agreed one once
     /// done, else the best known so far (what to fly if the caller cannot wait).
     pub fn control(&self) -> Option<Vector2<f32>> {
-        self.latest.map(|p| self.boxes[self.id].clamp(p.controls[self.id]))
+        self.latest
+            .map(|p| self.boxes[self.id].clamp(p.controls[self.id]))
     }
 
     /// The newest proposal known.
@@ -316,7 +324,8 @@ impl<const V: usize> Planner<V> {
             && p.beta.is_finite()
             && p.beta > 0.0
             && (0..n).all(|i| {
-                let ok = |u: &Vector2<f32>| u.iter().all(|c| c.is_finite()) && self.boxes[i].contains(u);
+                let ok =
+                    |u: &Vector2<f32>| u.iter().all(|c| c.is_finite()) && self.boxes[i].contains(u);
                 ok(&p.controls[i]) && ok(&p.reference[i])
             })
     }
@@ -343,10 +352,16 @@ impl<const V: usize> Planner<V> {
         self.violation(&p.controls[..n]) <= self.config.eps && moved <= self.config.settle
     }
 
-    fn act(&mut self, token: Proposal<V>, tick: u64, objective: &mut impl TeamObjective) -> Proposal<V> {
+    fn act(
+        &mut self,
+        token: Proposal<V>,
+        tick: u64,
+        objective: &mut impl TeamObjective,
+    ) -> Proposal<V> {
         let wrapped = usize::from(token.from) >= self.id;
         let (round, beta, reference) = if wrapped {
-            if token.round >= 1 && (token.round >= self.config.round_cap || self.converged(&token)) {
+            if token.round >= 1 && (token.round >= self.config.round_cap || self.converged(&token))
+            {
                 let done = Proposal {
                     from: self.id as u8,
                     done: true,
@@ -356,7 +371,11 @@ impl<const V: usize> Planner<V> {
                 self.phase = Phase::Done;
                 return done;
             }
-            (token.round + 1, self.config.schedule.next(token.beta), token.controls)
+            (
+                token.round + 1,
+                self.config.schedule.next(token.beta),
+                token.controls,
+            )
         } else {
             (token.round, token.beta, token.reference)
         };
@@ -382,7 +401,12 @@ impl<const V: usize> Planner<V> {
         out
     }
 
-    fn optimize_single(&self, controls: &mut [Vector2<f32>; V], beta: f32, objective: &mut impl TeamObjective) {
+    fn optimize_single(
+        &self,
+        controls: &mut [Vector2<f32>; V],
+        beta: f32,
+        objective: &mut impl TeamObjective,
+    ) {
         let i = self.id;
         let others = self.positions(&controls[..]);
         let penalty = &self.config.penalty;
@@ -400,7 +424,12 @@ impl<const V: usize> Planner<V> {
         controls[i] = opt.x;
     }
 
-    fn optimize_pairwise(&self, controls: &mut [Vector2<f32>; V], beta: f32, objective: &mut impl TeamObjective) {
+    fn optimize_pairwise(
+        &self,
+        controls: &mut [Vector2<f32>; V],
+        beta: f32,
+        objective: &mut impl TeamObjective,
+    ) {
         let (i, n) = (self.id, self.n);
         let penalty = &self.config.penalty;
         let copies = &self.copies;
@@ -410,11 +439,18 @@ impl<const V: usize> Planner<V> {
             let v = cache.pairwise_objective(objective, &x[..n], i);
             let consensus = penalty.consensus(
                 &u[..n],
-                (0..n).filter(|&j| j != i).filter_map(|j| copies[j].as_ref().map(|c| &c[..n])),
+                (0..n)
+                    .filter(|&j| j != i)
+                    .filter_map(|j| copies[j].as_ref().map(|c| &c[..n])),
             );
             v - (penalty.team(&x[..n]) + consensus) / beta
         };
-        maximize_blocks(f, &self.boxes[..n], &mut controls[..n], &self.config.optimizer);
+        maximize_blocks(
+            f,
+            &self.boxes[..n],
+            &mut controls[..n],
+            &self.config.optimizer,
+        );
     }
 }
 
@@ -422,8 +458,11 @@ impl<const V: usize> Planner<V> {
 /// terms not involving that vehicle keep their positions and are not recomputed.
 struct TermCache<const V: usize> {
     single: Option<(Vector2<f32>, f32)>,
-    pairs: [Option<(Vector2<f32>, Vector2<f32>, f32)>; V],
+    pairs: [Option<PairTerm>; V],
 }
+
+/// A pair term's two positions and its value.
+type PairTerm = (Vector2<f32>, Vector2<f32>, f32);
 
 impl<const V: usize> Default for TermCache<V> {
     fn default() -> Self {
@@ -437,7 +476,12 @@ impl<const V: usize> Default for TermCache<V> {
 impl<const V: usize> TermCache<V> {
     /// `V_p^(i) = -(n - 2) I(z_i) + sum_{j != i} I(z_i, z_j)` (Eq. 21); the single MI
     /// for a team of one.
-    fn pairwise_objective(&mut self, objective: &mut impl TeamObjective, x: &[Vector2<f32>], i: usize) -> f32 {
+    fn pairwise_objective(
+        &mut self,
+        objective: &mut impl TeamObjective,
+        x: &[Vector2<f32>],
+        i: usize,
+    ) -> f32 {
         let n = x.len();
         let single = match self.single {
             Some((at, v)) if at == x[i] => v,
@@ -512,7 +556,9 @@ pub fn centralized<const V: usize>(
             &mut controls[..n],
             &config.optimizer,
         );
-        let moved = (0..n).map(|i| (controls[i] - before[i]).abs().max()).fold(0.0f32, f32::max);
+        let moved = (0..n)
+            .map(|i| (controls[i] - before[i]).abs().max())
+            .fold(0.0f32, f32::max);
         let x = positions(&controls[..n]);
         if config.penalty.max_violation(&x[..n]) <= config.eps && moved <= config.settle {
             break;
@@ -552,14 +598,22 @@ mod tests {
     }
 
     fn dynamics() -> Dynamics {
-        Dynamics::new(1.0, 1.0, 4.0, Domain::new([0.0, 0.0], [40.0, 40.0]).unwrap()).unwrap()
+        Dynamics::new(
+            1.0,
+            1.0,
+            4.0,
+            Domain::new([0.0, 0.0], [40.0, 40.0]).unwrap(),
+        )
+        .unwrap()
     }
 
     /// Runs one step over a perfect broadcast medium, with `dead` vehicles silent.
     /// Returns the agreed controls and the ticks it took.
     fn run(mode: Mode, team: &[Kinematics], dead: &[usize]) -> ([Vector2<f32>; 4], u64) {
         let n = team.len();
-        let mut planners: [Planner<4>; 4] = core::array::from_fn(|i| Planner::new(i.min(n - 1), n, config(mode), dynamics()).unwrap());
+        let mut planners: [Planner<4>; 4] = core::array::from_fn(|i| {
+            Planner::new(i.min(n - 1), n, config(mode), dynamics()).unwrap()
+        });
         let goal = Vector2::new(8.0, 8.0);
         let mut obj = Crowd(goal);
         let mut queue: [Option<Proposal<4>>; 64] = [None; 64];
@@ -591,13 +645,19 @@ mod tests {
                     len += 1;
                 }
             }
-            if (0..n).filter(|i| !dead.contains(i)).all(|i| planners[i].is_done()) {
+            if (0..n)
+                .filter(|i| !dead.contains(i))
+                .all(|i| planners[i].is_done())
+            {
                 let mut u = [Vector2::zeros(); 4];
-                for i in 0..n {
-                    u[i] = planners[(0..n).find(|j| !dead.contains(j)).unwrap()].latest().unwrap().controls[i];
-                }
+                let alive = (0..n).find(|j| !dead.contains(j)).unwrap();
+                u[..n].copy_from_slice(&planners[alive].latest().unwrap().controls[..n]);
                 for i in (0..n).filter(|i| !dead.contains(i)) {
-                    assert_eq!(planners[i].control(), Some(u[i]), "vehicle {i} applies the agreed control");
+                    assert_eq!(
+                        planners[i].control(),
+                        Some(u[i]),
+                        "vehicle {i} applies the agreed control"
+                    );
                 }
                 return (u, tick);
             }
@@ -620,7 +680,11 @@ mod tests {
             let p = Planner::<4>::new(0, 4, config(mode), dynamics()).unwrap();
             let mut q = p.clone();
             q.begin(0, &team, 0, &mut Crowd(Vector2::zeros())).unwrap();
-            assert!(q.violation(&u) <= 0.05, "{mode:?}: violation {}", q.violation(&u));
+            assert!(
+                q.violation(&u) <= 0.05,
+                "{mode:?}: violation {}",
+                q.violation(&u)
+            );
             for i in 0..4 {
                 assert!(q.boxes[i].contains(&u[i]));
             }
@@ -639,18 +703,30 @@ mod tests {
 
     #[test]
     fn rejects_bad_setup_and_ignores_malformed_proposals() {
-        assert_eq!(Planner::<4>::new(4, 4, config(Mode::Single), dynamics()).unwrap_err(), PlanError::Team);
-        assert_eq!(Planner::<4>::new(0, 5, config(Mode::Single), dynamics()).unwrap_err(), PlanError::Team);
+        assert_eq!(
+            Planner::<4>::new(4, 4, config(Mode::Single), dynamics()).unwrap_err(),
+            PlanError::Team
+        );
+        assert_eq!(
+            Planner::<4>::new(0, 5, config(Mode::Single), dynamics()).unwrap_err(),
+            PlanError::Team
+        );
         let bad = PlannerConfig {
             eps: f32::NAN,
             ..config(Mode::Single)
         };
-        assert_eq!(Planner::<4>::new(0, 4, bad, dynamics()).unwrap_err(), PlanError::InvalidConfig);
+        assert_eq!(
+            Planner::<4>::new(0, 4, bad, dynamics()).unwrap_err(),
+            PlanError::InvalidConfig
+        );
         let mut p = Planner::<4>::new(1, 4, config(Mode::Single), dynamics()).unwrap();
         let mut obj = Crowd(Vector2::zeros());
         let mut team = square_team();
         team[2].position[0] = f32::NAN;
-        assert!(matches!(p.begin(0, &team, 0, &mut obj), Err(PlanError::State(_))));
+        assert!(matches!(
+            p.begin(0, &team, 0, &mut obj),
+            Err(PlanError::State(_))
+        ));
         let team = square_team();
         assert_eq!(p.begin(0, &team, 0, &mut obj).unwrap(), None);
         let mut evil = *p.latest().unwrap();
@@ -664,7 +740,10 @@ mod tests {
         evil.step = 9;
         assert_eq!(p.on_proposal(&evil, 1, &mut obj), None);
         evil.step = 0;
-        assert!(p.on_proposal(&evil, 1, &mut obj).is_some(), "its predecessor's proposal: its turn");
+        assert!(
+            p.on_proposal(&evil, 1, &mut obj).is_some(),
+            "its predecessor's proposal: its turn"
+        );
     }
 
     #[test]
@@ -678,7 +757,10 @@ mod tests {
             ..config(Mode::Pairwise)
         };
         let goal = Vector2::new(8.0, 8.0);
-        let u = centralized::<4>(&team, &dynamics(), &cfg, |x| -x.iter().map(|p| (p - goal).norm_squared()).sum::<f32>()).unwrap();
+        let u = centralized::<4>(&team, &dynamics(), &cfg, |x| {
+            -x.iter().map(|p| (p - goal).norm_squared()).sum::<f32>()
+        })
+        .unwrap();
         let mut q = Planner::<4>::new(0, 4, cfg, dynamics()).unwrap();
         q.begin(0, &team, 0, &mut Crowd(goal)).unwrap();
         assert!(q.violation(&u) <= 0.05, "violation {}", q.violation(&u));

@@ -1,0 +1,624 @@
+//! One vehicle: particle filter + sensor model + MI engine + planner, driven by
+//! explicit calls (sans-IO). The data flow of one time step t (see DESIGN.md):
+//!
+//! 1. **sense**: [`Agent::sense`] records the own measurement and returns the
+//!    [`Measurement`] to broadcast;
+//! 2. **share**: [`Agent::receive`] takes peers' messages (any order);
+//! 3. **fuse**: [`Agent::fuse`] updates the filter with every measurement of step t
+//!    in vehicle-id order (deterministic), rejecting non-finite ones, then resamples
+//!    and roughens when Neff < n/2;
+//! 4. **plan**: [`Agent::plan`] starts Algorithm 1 (or solves the centralized
+//!    joint problem for the `Joint` strategy); proposals come back from
+//!    [`Agent::receive`] and [`Agent::poll`] until [`Agent::control`] is agreed;
+//! 5. **act**: [`Agent::advance`] applies the control to the own state and moves to
+//!    step t + 1.
+//!
+//! Invariants: the same configuration, seed and inputs give the same bits; a
+//! rejected call returns an [`AgentError`] and changes nothing it has not reported.
+
+use crate::filter::{Domain, FilterConfig, FilterError, FilterScratch, ParticleFilter, Prior};
+use crate::info::{Mi, MiError, MiMethod, MiScratch, Quadrature};
+use crate::msg::{Measurement, Message, ProposalWire};
+use crate::planner::{centralized, Mode, PlanError, Planner, PlannerConfig, TeamObjective};
+use crate::rng::Rng;
+use crate::sensor::Sensor;
+use crate::vehicle::{Dynamics, Kinematics, VehicleError};
+use core::fmt;
+use nalgebra::Vector2;
+
+/// How the team chooses controls.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum Strategy {
+    /// Algorithm 1 with the single-vehicle approximation.
+    Single,
+    /// Algorithm 1 with the pairwise approximation.
+    Pairwise,
+    /// Centralized optimization of the exact joint MI (teams of up to 3), solved
+    /// identically on every vehicle from its own filter, without proposals.
+    Joint,
+}
+
+/// Why an agent call was rejected.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum AgentError {
+    /// From the particle filter.
+    Filter(FilterError),
+    /// From the MI engine.
+    Mi(MiError),
+    /// From the planner.
+    Plan(PlanError),
+    /// From the vehicle model.
+    Vehicle(VehicleError),
+    /// A message or measurement for another step than the current one.
+    WrongStep,
+    /// Sender id outside the team.
+    UnknownVehicle,
+    /// Joint strategy for more than 3 vehicles.
+    JointTeamTooLarge,
+}
+
+impl fmt::Display for AgentError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::Filter(e) => write!(f, "filter: {e}"),
+            Self::Mi(e) => write!(f, "mi: {e}"),
+            Self::Plan(e) => write!(f, "planner: {e}"),
+            Self::Vehicle(e) => write!(f, "vehicle: {e}"),
+            Self::WrongStep => f.write_str("message for another time step"),
+            Self::UnknownVehicle => f.write_str("sender is not in the team"),
+            Self::JointTeamTooLarge => f.write_str("the joint strategy supports teams of up to 3"),
+        }
+    }
+}
+
+impl core::error::Error for AgentError {}
+
+/// Everything an agent is built from.
+#[derive(Debug, Clone)]
+pub struct AgentConfig {
+    /// Own id in `0..team`.
+    pub id: u8,
+    /// Team size.
+    pub team: usize,
+    /// Strategy.
+    pub strategy: Strategy,
+    /// Dynamics and field.
+    pub dynamics: Dynamics,
+    /// Planner parameters (its `mode` follows `strategy`).
+    pub planner: PlannerConfig,
+    /// Filter parameters.
+    pub filter: FilterConfig,
+    /// Active particles.
+    pub particles: usize,
+    /// Prior over the target.
+    pub prior: Prior<2>,
+    /// Quadrature bins Q.
+    pub bins: usize,
+    /// MI path.
+    pub method: MiMethod,
+    /// Seed of the filter's random stream.
+    pub seed: u64,
+    /// Starting state.
+    pub start: Kinematics,
+}
+
+/// What [`Agent::fuse`] did.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct FuseReport {
+    /// Measurements fused.
+    pub fused: u8,
+    /// Measurements rejected (non-finite, or impossible under the posterior).
+    pub rejected: u8,
+    /// Whether the filter resampled.
+    pub resampled: bool,
+}
+
+/// One vehicle with capacity N particles, team of up to V, QMAX bins.
+#[derive(Debug, Clone)]
+pub struct Agent<S: Sensor, const N: usize, const V: usize, const QMAX: usize> {
+    id: usize,
+    n: usize,
+    strategy: Strategy,
+    dynamics: Dynamics,
+    sensor: S,
+    quad: Quadrature<QMAX>,
+    method: MiMethod,
+    filter: ParticleFilter<N>,
+    filter_scratch: FilterScratch<N>,
+    mi_scratch: MiScratch<N, QMAX>,
+    planner: Planner<V>,
+    planner_config: PlannerConfig,
+    rng: Rng,
+    step: u32,
+    own: Kinematics,
+    team: [Kinematics; V],
+    inbox: [Option<Measurement>; V],
+    joint_control: Option<Vector2<f32>>,
+}
+
+/// The planner's view of the information in this agent's particle set.
+struct FilterObjective<'a, S: Sensor, const N: usize, const QMAX: usize> {
+    mi: Mi<'a, S, QMAX>,
+    filter: &'a ParticleFilter<N>,
+    scratch: &'a mut MiScratch<N, QMAX>,
+}
+
+impl<S: Sensor, const N: usize, const QMAX: usize> TeamObjective
+    for FilterObjective<'_, S, N, QMAX>
+{
+    fn single(&mut self, at: Vector2<f32>) -> f32 {
+        // An error (non-finite position) scores NaN, which the optimizer never picks.
+        self.mi
+            .single(self.filter, at, self.scratch)
+            .map_or(f32::NAN, |r| r.mi)
+    }
+
+    fn pair(&mut self, a: Vector2<f32>, b: Vector2<f32>) -> f32 {
+        self.mi
+            .pair(self.filter, a, b, self.scratch)
+            .map_or(f32::NAN, |r| r.mi)
+    }
+}
+
+impl<S: Sensor, const N: usize, const V: usize, const QMAX: usize> Agent<S, N, V, QMAX> {
+    /// Builds the agent (filter drawn from the prior with the seed).
+    pub fn new(config: &AgentConfig, sensor: S) -> Result<Self, AgentError> {
+        let n = config.team;
+        if config.strategy == Strategy::Joint && n > 3 {
+            return Err(AgentError::JointTeamTooLarge);
+        }
+        config
+            .dynamics
+            .check(&config.start)
+            .map_err(AgentError::Vehicle)?;
+        let mut rng = Rng::new(config.seed);
+        let field: Domain<2> = *config.dynamics.field();
+        let filter = ParticleFilter::new(
+            field,
+            config.filter,
+            config.particles,
+            &config.prior,
+            &mut rng,
+        )
+        .map_err(AgentError::Filter)?;
+        let quad = Quadrature::new(sensor.noise(), config.bins).map_err(AgentError::Mi)?;
+        let planner_config = PlannerConfig {
+            mode: match config.strategy {
+                Strategy::Single => Mode::Single,
+                Strategy::Pairwise | Strategy::Joint => Mode::Pairwise,
+            },
+            ..config.planner
+        };
+        let planner = Planner::new(usize::from(config.id), n, planner_config, config.dynamics)
+            .map_err(AgentError::Plan)?;
+        let mut team = [config.start; V];
+        team[usize::from(config.id)] = config.start;
+        Ok(Self {
+            id: usize::from(config.id),
+            n,
+            strategy: config.strategy,
+            dynamics: config.dynamics,
+            sensor,
+            quad,
+            method: config.method,
+            filter,
+            filter_scratch: FilterScratch::new(),
+            mi_scratch: MiScratch::new(),
+            planner,
+            planner_config,
+            rng,
+            step: 0,
+            own: config.start,
+            team,
+            inbox: [None; V],
+            joint_control: None,
+        })
+    }
+
+    /// Own id.
+    pub fn id(&self) -> usize {
+        self.id
+    }
+
+    /// Current time step.
+    pub fn step(&self) -> u32 {
+        self.step
+    }
+
+    /// Own state.
+    pub fn kinematics(&self) -> Kinematics {
+        self.own
+    }
+
+    /// Overrides the own state (a real vehicle's navigation solution).
+    pub fn set_kinematics(&mut self, k: Kinematics) -> Result<(), AgentError> {
+        self.dynamics.check(&k).map_err(AgentError::Vehicle)?;
+        self.own = k;
+        self.team[self.id] = k;
+        Ok(())
+    }
+
+    /// The particle filter.
+    pub fn filter(&self) -> &ParticleFilter<N> {
+        &self.filter
+    }
+
+    /// The sensor model.
+    pub fn sensor(&self) -> &S {
+        &self.sensor
+    }
+
+    /// The planner.
+    pub fn planner(&self) -> &Planner<V> {
+        &self.planner
+    }
+
+    /// Records the own measurement `z` of this step; returns the message to broadcast.
+    pub fn sense(&mut self, z: f32) -> Measurement {
+        let m = Measurement {
+            vehicle: self.id as u8,
+            step: self.step,
+            position: [self.own.position[0], self.own.position[1]],
+            velocity: [self.own.velocity[0], self.own.velocity[1]],
+            z,
+        };
+        self.inbox[self.id] = Some(m);
+        m
+    }
+
+    /// Takes a peer's message. A measurement is queued for [`Agent::fuse`] (a repeat
+    /// from the same sender replaces the earlier one); a proposal goes to the planner
+    /// and may return this vehicle's proposal to broadcast; a heartbeat is accepted.
+    pub fn receive(
+        &mut self,
+        msg: &Message<V>,
+        tick: u64,
+    ) -> Result<Option<Message<V>>, AgentError> {
+        let from = usize::from(msg.sender());
+        if from >= self.n {
+            return Err(AgentError::UnknownVehicle);
+        }
+        if msg.step() != self.step {
+            return Err(AgentError::WrongStep);
+        }
+        match msg {
+            Message::Measurement(m) => {
+                self.inbox[from] = Some(*m);
+                let k = Kinematics {
+                    position: Vector2::from(m.position),
+                    velocity: Vector2::from(m.velocity),
+                };
+                // A peer state we cannot plan with is dropped; the last valid one stays.
+                if self.dynamics.check(&k).is_ok() {
+                    self.team[from] = k;
+                }
+                Ok(None)
+            }
+            Message::Proposal(p) => {
+                let Some(p) = p.to_proposal() else {
+                    return Ok(None);
+                };
+                let Self {
+                    planner,
+                    sensor,
+                    quad,
+                    method,
+                    filter,
+                    mi_scratch,
+                    ..
+                } = self;
+                let mut objective = FilterObjective {
+                    mi: Mi::new(&*sensor, &*quad, *method).map_err(AgentError::Mi)?,
+                    filter,
+                    scratch: mi_scratch,
+                };
+                Ok(planner
+                    .on_proposal(&p, tick, &mut objective)
+                    .map(|out| Message::Proposal(ProposalWire::from(&out))))
+            }
+            Message::Heartbeat(_) => Ok(None),
+        }
+    }
+
+    /// Fuses every queued measurement of this step in vehicle-id order, then resamples
+    /// (and roughens) when Neff < threshold. Non-finite measurements and ones that
+    /// every particle finds impossible are rejected and counted.
+    pub fn fuse(&mut self) -> FuseReport {
+        let mut report = FuseReport::default();
+        for slot in self.inbox[..self.n].iter_mut() {
+            let Some(m) = slot.take() else { continue };
+            let at = Vector2::from(m.position);
+            let finite = m.z.is_finite() && at.iter().all(|c| c.is_finite());
+            let sensor = &self.sensor;
+            let ok = finite
+                && self
+                    .filter
+                    .update(
+                        |s| sensor.log_likelihood(m.z, &at, s),
+                        &mut self.filter_scratch,
+                    )
+                    .is_ok();
+            if ok {
+                report.fused += 1;
+            } else {
+                report.rejected += 1;
+            }
+        }
+        report.resampled = self
+            .filter
+            .resample_if_needed(&mut self.rng, &mut self.filter_scratch);
+        report
+    }
+
+    /// Starts planning this step from the team states last heard (own state exact).
+    /// Returns the proposal to broadcast, if this vehicle moves first.
+    pub fn plan(&mut self, tick: u64) -> Result<Option<Message<V>>, AgentError> {
+        self.team[self.id] = self.own;
+        let team = self.team;
+        let Self {
+            planner,
+            sensor,
+            quad,
+            method,
+            filter,
+            mi_scratch,
+            ..
+        } = self;
+        let mi = Mi::new(&*sensor, &*quad, *method).map_err(AgentError::Mi)?;
+        if self.strategy == Strategy::Joint {
+            let controls =
+                centralized::<V>(&team[..self.n], &self.dynamics, &self.planner_config, |x| {
+                    mi.joint(filter, x, mi_scratch).map_or(f32::NAN, |r| r.mi)
+                })
+                .map_err(AgentError::Plan)?;
+            self.joint_control = Some(controls[self.id]);
+            return Ok(None);
+        }
+        self.joint_control = None;
+        let mut objective = FilterObjective {
+            mi,
+            filter,
+            scratch: mi_scratch,
+        };
+        let out = planner
+            .begin(self.step, &team[..self.n], tick, &mut objective)
+            .map_err(AgentError::Plan)?;
+        Ok(out.map(|p| Message::Proposal(ProposalWire::from(&p))))
+    }
+
+    /// Advances the planner's clock; returns a proposal if a timeout made it act.
+    pub fn poll(&mut self, tick: u64) -> Result<Option<Message<V>>, AgentError> {
+        if self.strategy == Strategy::Joint {
+            return Ok(None);
+        }
+        let Self {
+            planner,
+            sensor,
+            quad,
+            method,
+            filter,
+            mi_scratch,
+            ..
+        } = self;
+        let mut objective = FilterObjective {
+            mi: Mi::new(&*sensor, &*quad, *method).map_err(AgentError::Mi)?,
+            filter,
+            scratch: mi_scratch,
+        };
+        Ok(planner
+            .poll(tick, &mut objective)
+            .map(|p| Message::Proposal(ProposalWire::from(&p))))
+    }
+
+    /// Whether this step's control is agreed.
+    pub fn is_planned(&self) -> bool {
+        match self.strategy {
+            Strategy::Joint => self.joint_control.is_some(),
+            _ => self.planner.is_done(),
+        }
+    }
+
+    /// The control to apply: the agreed one once planned, else the best known.
+    pub fn control(&self) -> Option<Vector2<f32>> {
+        match self.strategy {
+            Strategy::Joint => self.joint_control,
+            _ => self.planner.control(),
+        }
+    }
+
+    /// Applies `u` (clamped into the feasible box) to the own state and moves to the
+    /// next step. Returns the new state.
+    pub fn advance(&mut self, u: Vector2<f32>) -> Kinematics {
+        self.own = self.dynamics.step(&self.own, u);
+        self.team[self.id] = self.own;
+        self.step = self.step.wrapping_add(1);
+        self.inbox = [None; V];
+        self.joint_control = None;
+        self.own
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    extern crate std;
+    use super::*;
+    use crate::filter::State;
+    use crate::optimize::OptimizerConfig;
+    use crate::penalty::{BetaSchedule, CollisionPenalty};
+    use crate::sensor::BearingSensor;
+    use std::boxed::Box;
+    use std::vec::Vec;
+
+    type TestAgent = Agent<BearingSensor, 300, 4, 64>;
+
+    fn config(id: u8, team: usize, strategy: Strategy, seed: u64) -> AgentConfig {
+        let field = Domain::new([0.0, 0.0], [40.0, 40.0]).unwrap();
+        let starts = [(5.0, 5.0), (9.0, 5.0), (5.0, 9.0), (9.0, 9.0)];
+        let (x, y) = starts[usize::from(id)];
+        AgentConfig {
+            id,
+            team,
+            strategy,
+            dynamics: Dynamics::new(1.0, 1.0, 4.0, field).unwrap(),
+            planner: PlannerConfig {
+                mode: Mode::Single,
+                penalty: CollisionPenalty::new(2.0, 2.0).unwrap(),
+                schedule: BetaSchedule::new(1.0, 0.5).unwrap(),
+                eps: 0.05,
+                settle: 1e-3,
+                round_cap: 10,
+                timeout_ticks: 4,
+                optimizer: OptimizerConfig {
+                    max_evals: 60,
+                    ..OptimizerConfig::default()
+                },
+            },
+            filter: FilterConfig::default(),
+            particles: 300,
+            prior: Prior::Uniform {
+                lo: State::<2>::new(0.0, 0.0),
+                hi: State::<2>::new(40.0, 40.0),
+            },
+            bins: 64,
+            method: MiMethod::Fast,
+            seed,
+            start: Kinematics {
+                position: Vector2::new(x, y),
+                velocity: Vector2::zeros(),
+            },
+        }
+    }
+
+    /// Flies `steps` steps over a perfect in-memory broadcast; returns the agents.
+    fn fly(team: usize, strategy: Strategy, seeds: &[u64], steps: u32) -> Vec<Box<TestAgent>> {
+        let sensor = BearingSensor::bounded(0.1).unwrap();
+        let mut agents: Vec<Box<TestAgent>> = (0..team)
+            .map(|i| {
+                Box::new(
+                    TestAgent::new(&config(i as u8, team, strategy, seeds[i]), sensor.clone())
+                        .unwrap(),
+                )
+            })
+            .collect();
+        let target = State::<2>::new(30.0, 30.0);
+        let mut world = Rng::new(99);
+        let mut tick = 0u64;
+        for _ in 0..steps {
+            let measurements: Vec<Message<4>> = agents
+                .iter_mut()
+                .map(|a| {
+                    let z = a
+                        .sensor()
+                        .sample(&a.kinematics().position, &target, &mut world);
+                    Message::Measurement(a.sense(z))
+                })
+                .collect();
+            for a in agents.iter_mut() {
+                for m in &measurements {
+                    if usize::from(m.sender()) != a.id() {
+                        a.receive(m, tick).unwrap();
+                    }
+                }
+                a.fuse();
+            }
+            let mut air: Vec<Message<4>> = Vec::new();
+            for a in agents.iter_mut() {
+                air.extend(a.plan(tick).unwrap());
+            }
+            while !agents.iter().all(|a| a.is_planned()) {
+                tick += 1;
+                assert!(tick < 10_000, "planning never finished");
+                let sent = core::mem::take(&mut air);
+                for m in &sent {
+                    for a in agents
+                        .iter_mut()
+                        .filter(|a| a.id() != usize::from(m.sender()))
+                    {
+                        air.extend(a.receive(m, tick).unwrap());
+                    }
+                }
+                for a in agents.iter_mut() {
+                    air.extend(a.poll(tick).unwrap());
+                }
+            }
+            let controls: Vec<Vector2<f32>> = agents.iter().map(|a| a.control().unwrap()).collect();
+            for (a, u) in agents.iter_mut().zip(controls) {
+                a.advance(u);
+            }
+        }
+        agents
+    }
+
+    fn same_bits(a: &ParticleFilter<300>, b: &ParticleFilter<300>) -> bool {
+        a.states() == b.states()
+            && a.log_weights()
+                .iter()
+                .map(|x| x.to_bits())
+                .eq(b.log_weights().iter().map(|x| x.to_bits()))
+    }
+
+    #[test]
+    fn agents_seeded_alike_keep_bit_identical_filters_and_stay_apart() {
+        for strategy in [Strategy::Single, Strategy::Pairwise] {
+            let agents = fly(3, strategy, &[7, 7, 7], 3);
+            assert!(
+                same_bits(agents[0].filter(), agents[1].filter()),
+                "{strategy:?}"
+            );
+            assert!(
+                same_bits(agents[0].filter(), agents[2].filter()),
+                "{strategy:?}"
+            );
+            let pos: Vec<Vector2<f32>> = agents.iter().map(|a| a.kinematics().position).collect();
+            for i in 0..3 {
+                for j in i + 1..3 {
+                    assert!(
+                        (pos[i] - pos[j]).norm() >= 2.0 - 0.05,
+                        "{strategy:?}: {pos:?}"
+                    );
+                }
+            }
+            // Same run twice: same bits.
+            let again = fly(3, strategy, &[7, 7, 7], 3);
+            assert!(same_bits(agents[0].filter(), again[0].filter()));
+            assert_eq!(agents[2].kinematics(), again[2].kinematics());
+        }
+    }
+
+    #[test]
+    fn joint_strategy_plans_without_messages() {
+        let agents = fly(2, Strategy::Joint, &[3, 3], 2);
+        assert!(same_bits(agents[0].filter(), agents[1].filter()));
+        let too_big = TestAgent::new(
+            &config(0, 4, Strategy::Joint, 1),
+            BearingSensor::bounded(0.1).unwrap(),
+        );
+        assert_eq!(too_big.unwrap_err(), AgentError::JointTeamTooLarge);
+    }
+
+    #[test]
+    fn bad_messages_and_measurements_are_rejected() {
+        let sensor = BearingSensor::bounded(0.1).unwrap();
+        let mut a = Box::new(TestAgent::new(&config(0, 2, Strategy::Single, 1), sensor).unwrap());
+        let before = a.filter().clone();
+        let m = |vehicle, step, z| {
+            Message::Measurement(Measurement {
+                vehicle,
+                step,
+                position: [9.0, 5.0],
+                velocity: [0.0, 0.0],
+                z,
+            })
+        };
+        assert_eq!(a.receive(&m(5, 0, 0.1), 0), Err(AgentError::UnknownVehicle));
+        assert_eq!(a.receive(&m(1, 3, 0.1), 0), Err(AgentError::WrongStep));
+        a.receive(&m(1, 0, f32::NAN), 0).unwrap();
+        a.sense(f32::INFINITY);
+        let r = a.fuse();
+        assert_eq!((r.fused, r.rejected), (0, 2));
+        assert!(same_bits(a.filter(), &before));
+    }
+}

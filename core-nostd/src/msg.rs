@@ -1,0 +1,342 @@
+//! Wire messages between vehicles, with a bounded, versioned binary encoding.
+//!
+//! A frame is one version byte ([`WIRE_VERSION`]) followed by the postcard encoding
+//! (varint integers, little-endian f32) of a [`Message`]: a measurement, a planner
+//! proposal or a heartbeat, each carrying its sender and time step. A frame is at
+//! most [`max_frame_len`] bytes for a team capacity V (the 4-vehicle proposal is
+//! 87 bytes at most).
+//!
+//! The decoder is total: empty, truncated, oversized, trailing-garbage, wrong-version
+//! and structurally invalid input (a sender id outside the team, a team size above
+//! V, control vectors whose length is not the team size) each get a [`MsgError`].
+//! It checks structure, not physics: a non-finite measurement decodes, and the
+//! filter rejects it at fusion; a proposal outside the control box decodes, and the
+//! planner ignores it.
+
+use crate::planner::Proposal;
+use core::fmt;
+use heapless::Vec;
+use nalgebra::Vector2;
+use serde::{Deserialize, Serialize};
+
+/// Version byte of the current encoding; bump on any change of the layout.
+pub const WIRE_VERSION: u8 = 1;
+
+/// Largest frame for team capacity V: version, tag, proposal header, and two
+/// vectors of V points (varints at their widest).
+pub const fn max_frame_len(v: usize) -> usize {
+    1 + 1 + (1 + 5 + 1 + 4 + 1 + 1) + 2 * (1 + 8 * v) + 16
+}
+
+/// Why a frame was not decoded (or not encoded).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum MsgError {
+    /// No bytes.
+    Empty,
+    /// The version byte is not [`WIRE_VERSION`].
+    Version(u8),
+    /// The frame ends inside a message.
+    Truncated,
+    /// Longer than the largest valid frame, or bytes left after the message.
+    Oversized,
+    /// Bytes that are not a message (bad tag, bad varint, bad bool, ...).
+    Malformed,
+    /// A well-formed message with out-of-range content (ids, sizes).
+    Invalid,
+    /// The output buffer is too small to encode into.
+    BufferTooSmall,
+}
+
+impl fmt::Display for MsgError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::Empty => f.write_str("empty frame"),
+            Self::Version(v) => write!(f, "wire version {v}, expected {WIRE_VERSION}"),
+            Self::Truncated => f.write_str("frame truncated"),
+            Self::Oversized => f.write_str("frame longer than any message"),
+            Self::Malformed => f.write_str("frame is not a message"),
+            Self::Invalid => f.write_str("message content out of range"),
+            Self::BufferTooSmall => f.write_str("output buffer too small"),
+        }
+    }
+}
+
+impl core::error::Error for MsgError {}
+
+/// A bearing (or other scalar) measurement and the state it was taken from.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Measurement {
+    /// Sender id.
+    pub vehicle: u8,
+    /// Time step.
+    pub step: u32,
+    /// Sender position when measuring.
+    pub position: [f32; 2],
+    /// Sender velocity (peers need it for the control boxes of the plan).
+    pub velocity: [f32; 2],
+    /// The measurement.
+    pub z: f32,
+}
+
+/// "I am alive at this step" for failure detection.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Heartbeat {
+    /// Sender id.
+    pub vehicle: u8,
+    /// Time step.
+    pub step: u32,
+}
+
+/// A planner proposal on the wire (see [`Proposal`]).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ProposalWire<const V: usize> {
+    from: u8,
+    step: u32,
+    round: u8,
+    beta: f32,
+    done: bool,
+    controls: Vec<[f32; 2], V>,
+    reference: Vec<[f32; 2], V>,
+}
+
+/// Any message between vehicles, for a team of up to V.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub enum Message<const V: usize> {
+    /// A measurement to fuse.
+    Measurement(Measurement),
+    /// A planner proposal.
+    Proposal(ProposalWire<V>),
+    /// A liveness beacon.
+    Heartbeat(Heartbeat),
+}
+
+impl<const V: usize> From<&Proposal<V>> for ProposalWire<V> {
+    fn from(p: &Proposal<V>) -> Self {
+        let n = usize::from(p.n).min(V);
+        let pack = |xs: &[Vector2<f32>; V]| xs[..n].iter().map(|x| [x[0], x[1]]).collect();
+        Self {
+            from: p.from,
+            step: p.step,
+            round: p.round,
+            beta: p.beta,
+            done: p.done,
+            controls: pack(&p.controls),
+            reference: pack(&p.reference),
+        }
+    }
+}
+
+impl<const V: usize> ProposalWire<V> {
+    /// Back to a planner proposal; `None` if the sizes disagree.
+    pub fn to_proposal(&self) -> Option<Proposal<V>> {
+        let n = self.controls.len();
+        if n == 0 || n != self.reference.len() || usize::from(self.from) >= n {
+            return None;
+        }
+        let unpack = |xs: &Vec<[f32; 2], V>| {
+            let mut out = [Vector2::zeros(); V];
+            for (o, x) in out.iter_mut().zip(xs) {
+                *o = Vector2::new(x[0], x[1]);
+            }
+            out
+        };
+        Some(Proposal {
+            from: self.from,
+            step: self.step,
+            round: self.round,
+            beta: self.beta,
+            done: self.done,
+            n: n as u8,
+            controls: unpack(&self.controls),
+            reference: unpack(&self.reference),
+        })
+    }
+}
+
+impl<const V: usize> Message<V> {
+    /// Sender id.
+    pub fn sender(&self) -> u8 {
+        match self {
+            Self::Measurement(m) => m.vehicle,
+            Self::Proposal(p) => p.from,
+            Self::Heartbeat(h) => h.vehicle,
+        }
+    }
+
+    /// Time step.
+    pub fn step(&self) -> u32 {
+        match self {
+            Self::Measurement(m) => m.step,
+            Self::Proposal(p) => p.step,
+            Self::Heartbeat(h) => h.step,
+        }
+    }
+
+    fn valid(&self) -> bool {
+        let v = V.min(usize::from(u8::MAX));
+        match self {
+            Self::Proposal(p) => p.to_proposal().is_some(),
+            _ => usize::from(self.sender()) < v,
+        }
+    }
+
+    /// Encodes into `buf`, returning the frame.
+    pub fn encode<'b>(&self, buf: &'b mut [u8]) -> Result<&'b [u8], MsgError> {
+        let (head, body) = buf.split_first_mut().ok_or(MsgError::BufferTooSmall)?;
+        *head = WIRE_VERSION;
+        let used = postcard::to_slice(self, body)
+            .map_err(|_| MsgError::BufferTooSmall)?
+            .len();
+        Ok(&buf[..1 + used])
+    }
+
+    /// Decodes one frame (see the module docs for what is rejected).
+    pub fn decode(frame: &[u8]) -> Result<Self, MsgError> {
+        let (&version, body) = frame.split_first().ok_or(MsgError::Empty)?;
+        if version != WIRE_VERSION {
+            return Err(MsgError::Version(version));
+        }
+        if frame.len() > max_frame_len(V) {
+            return Err(MsgError::Oversized);
+        }
+        let (msg, rest): (Self, &[u8]) = postcard::take_from_bytes(body).map_err(|e| match e {
+            postcard::Error::DeserializeUnexpectedEnd => MsgError::Truncated,
+            _ => MsgError::Malformed,
+        })?;
+        if !rest.is_empty() {
+            return Err(MsgError::Oversized);
+        }
+        if !msg.valid() {
+            return Err(MsgError::Invalid);
+        }
+        Ok(msg)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn proposal() -> Proposal<4> {
+        Proposal {
+            from: 2,
+            step: 7,
+            round: 3,
+            beta: 0.125,
+            done: false,
+            n: 4,
+            controls: [
+                Vector2::new(1.0, -1.0),
+                Vector2::new(0.5, 0.25),
+                Vector2::zeros(),
+                Vector2::new(-1.0, 1.0),
+            ],
+            reference: [Vector2::new(-0.1, 0.2); 4],
+        }
+    }
+
+    #[test]
+    fn round_trips_and_fits_the_bound() {
+        let mut buf = [0u8; max_frame_len(4)];
+        let msgs = [
+            Message::<4>::Measurement(Measurement {
+                vehicle: 1,
+                step: u32::MAX,
+                position: [5.0, 9.0],
+                velocity: [-4.0, 4.0],
+                z: f32::NAN,
+            }),
+            Message::Proposal((&proposal()).into()),
+            Message::Heartbeat(Heartbeat {
+                vehicle: 3,
+                step: 0,
+            }),
+        ];
+        for m in &msgs {
+            let frame = m.encode(&mut buf).unwrap().to_vec_free();
+            let back = Message::<4>::decode(&frame[..]).unwrap();
+            match (m, &back) {
+                (Message::Measurement(a), Message::Measurement(b)) => {
+                    assert_eq!(a.z.to_bits(), b.z.to_bits());
+                    assert_eq!(
+                        (a.vehicle, a.step, a.position, a.velocity),
+                        (b.vehicle, b.step, b.position, b.velocity)
+                    );
+                }
+                _ => assert_eq!(m, &back),
+            }
+        }
+        let frame_len = Message::<4>::Proposal((&proposal()).into())
+            .encode(&mut buf)
+            .unwrap()
+            .len();
+        assert!(frame_len <= 87, "{frame_len}");
+        if let Message::Proposal(p) = Message::<4>::decode(&buf[..frame_len]).unwrap() {
+            assert_eq!(p.to_proposal().unwrap(), proposal());
+        }
+    }
+
+    #[test]
+    fn rejects_bad_frames() {
+        let mut buf = [0u8; 128];
+        let frame_len = Message::<4>::Proposal((&proposal()).into())
+            .encode(&mut buf)
+            .unwrap()
+            .len();
+        let frame = &buf[..frame_len];
+        assert_eq!(Message::<4>::decode(&[]), Err(MsgError::Empty));
+        assert_eq!(Message::<4>::decode(&[9, 0]), Err(MsgError::Version(9)));
+        for cut in 1..frame_len {
+            assert_eq!(
+                Message::<4>::decode(&frame[..cut]),
+                Err(MsgError::Truncated),
+                "cut {cut}"
+            );
+        }
+        let mut long = [0u8; 129];
+        long[..frame_len].copy_from_slice(frame);
+        assert_eq!(
+            Message::<4>::decode(&long[..frame_len + 1]),
+            Err(MsgError::Oversized)
+        );
+        assert_eq!(
+            Message::<4>::decode(&[WIRE_VERSION, 7]),
+            Err(MsgError::Malformed)
+        );
+        // A team of 4 cannot carry 2 controls from vehicle 3.
+        let mut p = proposal();
+        p.n = 2;
+        let wire = ProposalWire::<4> {
+            from: 3,
+            ..(&p).into()
+        };
+        let len = Message::Proposal(wire).encode(&mut buf).unwrap().len();
+        assert_eq!(Message::<4>::decode(&buf[..len]), Err(MsgError::Invalid));
+        let len = Message::<4>::Heartbeat(Heartbeat {
+            vehicle: 4,
+            step: 0,
+        })
+        .encode(&mut buf)
+        .unwrap()
+        .len();
+        assert_eq!(Message::<4>::decode(&buf[..len]), Err(MsgError::Invalid));
+        assert_eq!(
+            Message::<4>::Heartbeat(Heartbeat {
+                vehicle: 0,
+                step: 0
+            })
+            .encode(&mut [0u8; 2]),
+            Err(MsgError::BufferTooSmall)
+        );
+    }
+
+    trait ToVecFree {
+        fn to_vec_free(&self) -> heapless::Vec<u8, 256>;
+    }
+    impl ToVecFree for [u8] {
+        fn to_vec_free(&self) -> heapless::Vec<u8, 256> {
+            heapless::Vec::from_slice(self).unwrap()
+        }
+    }
+}
