@@ -90,6 +90,12 @@ pub trait NoiseModel {
     /// Draws z from `p(. | psi)`.
     fn sample(&self, psi: f32, rng: &mut Rng) -> f32;
 
+    /// `(floor(psi), conditional_entropy(psi))` at once (one table lookup where the
+    /// model tabulates both).
+    fn floor_and_entropy(&self, psi: f32) -> (f32, f32) {
+        (self.floor(psi), self.conditional_entropy(psi))
+    }
+
     /// The offset `z - psi`, wrapped into [-w/2, w/2) when Z is periodic.
     fn offset(&self, z: f32, psi: f32) -> f32 {
         let dom = self.domain();
@@ -199,8 +205,8 @@ pub struct BoundedGaussian {
     gauss: Gaussian,
     /// Table spacing in distance-to-nearest-end d.
     step: f32,
-    entropy: [f32; TABLE_POINTS],
-    floor: [f32; TABLE_POINTS],
+    entropy: Table,
+    floor: Table,
 }
 
 impl BoundedGaussian {
@@ -226,39 +232,56 @@ impl BoundedGaussian {
         Ok(Self {
             gauss,
             step,
-            entropy,
-            floor,
+            entropy: with_ghosts(&entropy),
+            floor: with_ghosts(&floor),
         })
     }
 
-    /// Catmull-Rom interpolation of `table` at distance-to-end `d = pi - |psi|`.
-    fn lookup(&self, table: &[f32; TABLE_POINTS], psi: f32) -> f32 {
+    /// Catmull-Rom weights at `psi` over the tables (which carry their ghost points),
+    /// or `None` beyond the tabulated span, where the model no longer changes.
+    #[inline]
+    fn interpolation(&self, psi: f32) -> Option<(usize, [f32; 4])> {
         let d = (PI - psi.abs()).max(0.0);
         let x = d / self.step;
-        let last = TABLE_POINTS - 1;
-        if !(x < last as f32) {
-            // Beyond 8 sigma from both ends the model no longer changes with psi
-            // (and NaN lands here too, giving a finite value).
-            return table[last];
+        if !(x < (TABLE_POINTS - 1) as f32) {
+            // Beyond 8 sigma from both ends (NaN lands here too, giving a finite value).
+            return None;
         }
         let i = x as usize;
         let t = x - i as f32;
-        // Ghost points beyond the ends are linear extrapolations, so the first and
-        // last intervals keep second-order accuracy.
-        let at = |j: isize| match j {
-            -1 => 2.0 * table[0] - table[1],
-            j if j > last as isize => 2.0 * table[last] - table[last - 1],
-            j => table[j as usize],
-        };
-        let i = i as isize;
-        let (p0, p1, p2, p3) = (at(i - 1), at(i), at(i + 1), at(i + 2));
-        let t2 = t * t;
-        let t3 = t2 * t;
-        0.5 * (2.0 * p1
-            + (p2 - p0) * t
-            + (2.0 * p0 - 5.0 * p1 + 4.0 * p2 - p3) * t2
-            + (3.0 * (p1 - p2) + p3 - p0) * t3)
+        let (t2, t3) = (t * t, t * t * t);
+        let w = [
+            0.5 * (-t + 2.0 * t2 - t3),
+            0.5 * (2.0 - 5.0 * t2 + 3.0 * t3),
+            0.5 * (t + 4.0 * t2 - 3.0 * t3),
+            0.5 * (t3 - t2),
+        ];
+        // Table index i + 1 holds grid point i (index 0 is the ghost point -1).
+        Some((i, w))
     }
+
+    #[inline]
+    fn apply(table: &Table, at: Option<(usize, [f32; 4])>) -> f32 {
+        match at {
+            None => table[TABLE_POINTS],
+            Some((i, w)) => {
+                w[0] * table[i] + w[1] * table[i + 1] + w[2] * table[i + 2] + w[3] * table[i + 3]
+            }
+        }
+    }
+}
+
+/// A tabulated function of the distance to the nearest end of Z, with one ghost
+/// point (a linear extrapolation) beyond each end, so the first and last intervals
+/// keep second-order accuracy under cubic interpolation.
+type Table = [f32; TABLE_POINTS + 2];
+
+fn with_ghosts(values: &[f32; TABLE_POINTS]) -> Table {
+    let mut t = [0.0; TABLE_POINTS + 2];
+    t[1..=TABLE_POINTS].copy_from_slice(values);
+    t[0] = 2.0 * values[0] - values[1];
+    t[TABLE_POINTS + 1] = 2.0 * values[TABLE_POINTS - 1] - values[TABLE_POINTS - 2];
+    t
 }
 
 impl NoiseModel for BoundedGaussian {
@@ -283,11 +306,19 @@ impl NoiseModel for BoundedGaussian {
     }
 
     fn floor(&self, psi: f32) -> f32 {
-        self.lookup(&self.floor, psi).max(0.0)
+        Self::apply(&self.floor, self.interpolation(psi)).max(0.0)
     }
 
     fn conditional_entropy(&self, psi: f32) -> f32 {
-        self.lookup(&self.entropy, psi)
+        Self::apply(&self.entropy, self.interpolation(psi))
+    }
+
+    fn floor_and_entropy(&self, psi: f32) -> (f32, f32) {
+        let at = self.interpolation(psi);
+        (
+            Self::apply(&self.floor, at).max(0.0),
+            Self::apply(&self.entropy, at),
+        )
     }
 
     fn sample(&self, psi: f32, rng: &mut Rng) -> f32 {
@@ -437,6 +468,9 @@ impl NoiseModel for BearingNoise {
     }
     fn conditional_entropy(&self, psi: f32) -> f32 {
         delegate!(self, m => m.conditional_entropy(psi))
+    }
+    fn floor_and_entropy(&self, psi: f32) -> (f32, f32) {
+        delegate!(self, m => m.floor_and_entropy(psi))
     }
     fn sample(&self, psi: f32, rng: &mut Rng) -> f32 {
         delegate!(self, m => m.sample(psi, rng))

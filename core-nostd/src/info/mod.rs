@@ -341,13 +341,17 @@ impl<'a, S: Sensor, const QMAX: usize> Mi<'a, S, QMAX> {
             }
             let psi = self.sensor.predict(at, s);
             dep.put(quad, psi, w);
-            floor += w * noise.floor(psi);
-            h_cond += w * noise.conditional_entropy(psi);
+            let (f, c) = noise.floor_and_entropy(psi);
+            floor += w * f;
+            h_cond += w * c;
         }
-        let h: f32 = (0..q)
+        // Outside the deposit's reach the density is the floor alone.
+        let (lo, hi) = dep.support(quad).unwrap_or((1, 0));
+        let inside: f32 = (lo..=hi)
             .map(|b| neg_p_ln_p(floor + dep.density_at(quad, b)))
             .sum();
-        MiResult::new(h * quad.bin_width(), h_cond)
+        let outside = (q - (hi + 1).saturating_sub(lo)) as f32 * neg_p_ln_p(floor);
+        MiResult::new((inside + outside) * quad.bin_width(), h_cond)
     }
 
     fn single_direct<const N: usize, const D: usize>(

@@ -132,8 +132,9 @@ impl<const QMAX: usize> Quadrature<QMAX> {
         let q = self.q as isize;
         // Predictions lie in Z; the clamp only guards against rounding at its ends.
         let x = x.clamp(-1.0, q as f32 - 1e-3);
-        let jf = math::floor(x);
-        (jf as isize, x - jf)
+        // x >= -1, so truncating x + 1 is floor(x) + 1 (cheaper than a soft floorf).
+        let j = (x + 1.0) as isize - 1;
+        (j, x - j as f32)
     }
 
     /// Kernel offset in bins between deposit bin `j` and output bin `q`, or `None`
@@ -153,12 +154,13 @@ impl<const QMAX: usize> Quadrature<QMAX> {
 /// bins, with one guard bin beyond each end of a bounded domain.
 #[derive(Debug)]
 pub(super) struct Deposit<'a> {
-    pub mass: &'a mut [f32],
-    pub var: &'a mut [f32],
-    pub guard_lo: (f32, f32),
-    pub guard_hi: (f32, f32),
-    /// Lowest and highest bins touched (guards included), for restricted sweeps.
-    pub touched: Option<(isize, isize)>,
+    mass: &'a mut [f32],
+    var: &'a mut [f32],
+    guard_lo: (f32, f32),
+    guard_hi: (f32, f32),
+    /// Lowest and highest bins touched (guards -1 and Q included); lo > hi if none.
+    lo: isize,
+    hi: isize,
 }
 
 impl<'a> Deposit<'a> {
@@ -171,38 +173,31 @@ impl<'a> Deposit<'a> {
             var,
             guard_lo: (0.0, 0.0),
             guard_hi: (0.0, 0.0),
-            touched: None,
+            lo: isize::MAX,
+            hi: isize::MIN,
         }
     }
 
-    fn add<const QMAX: usize>(&mut self, quad: &Quadrature<QMAX>, j: isize, m: f32, v: f32) {
-        let q = quad.q as isize;
-        let j = if quad.domain.periodic {
+    #[inline]
+    fn add(&mut self, q: isize, periodic: bool, j: isize, m: f32, v: f32) {
+        let j = if periodic && (j < 0 || j >= q) {
             j.rem_euclid(q)
         } else {
             j
         };
-        let cell = if j < 0 {
-            &mut self.guard_lo
+        self.lo = self.lo.min(j);
+        self.hi = self.hi.max(j);
+        if j < 0 {
+            self.guard_lo.0 += m;
+            self.guard_lo.1 += v;
         } else if j >= q {
-            &mut self.guard_hi
+            self.guard_hi.0 += m;
+            self.guard_hi.1 += v;
         } else {
             let i = j as usize;
             self.mass[i] += m;
             self.var[i] += v;
-            self.touch(j);
-            return;
-        };
-        cell.0 += m;
-        cell.1 += v;
-        self.touch(j);
-    }
-
-    fn touch(&mut self, j: isize) {
-        self.touched = Some(match self.touched {
-            None => (j, j),
-            Some((a, b)) => (a.min(j), b.max(j)),
-        });
+        }
     }
 
     /// Deposits weight `w` at prediction `psi`.
@@ -210,61 +205,79 @@ impl<'a> Deposit<'a> {
     pub fn put<const QMAX: usize>(&mut self, quad: &Quadrature<QMAX>, psi: f32, w: f32) {
         let (j, f) = quad.locate(psi);
         let v = w * f * (1.0 - f);
-        self.add(quad, j, (1.0 - f) * w, (1.0 - f) * v);
-        self.add(quad, j + 1, f * w, f * v);
+        let (q, periodic) = (quad.q as isize, quad.domain.periodic);
+        self.add(q, periodic, j, (1.0 - f) * w, (1.0 - f) * v);
+        self.add(q, periodic, j + 1, f * w, f * v);
     }
 
-    /// The deposit convolved with the corrected kernel at output bin `q`:
-    /// `sum_j mass_j g(z_q - c_j) - var_j h^2/2 g''(z_q - c_j)`.
-    pub fn density_at<const QMAX: usize>(&self, quad: &Quadrature<QMAX>, q: usize) -> f32 {
-        let Some((lo, hi)) = self.touched else {
+    /// The deposit convolved with the corrected kernel at output bin `b`:
+    /// `sum_j mass_j g(z_b - c_j) - var_j h^2/2 g''(z_b - c_j)`.
+    #[inline]
+    pub fn density_at<const QMAX: usize>(&self, quad: &Quadrature<QMAX>, b: usize) -> f32 {
+        if self.lo > self.hi {
             return 0.0;
-        };
-        let qi = q as isize;
+        }
+        let bi = b as isize;
         let n = quad.q as isize;
         let r = quad.radius as isize;
-        let (peak, curv) = (&quad.peak, &quad.curvature);
-        let tap = |t: usize, m: f32, v: f32| m * peak[t] - v * curv[t];
+        let (peak, curv) = (&quad.peak[..=quad.radius], &quad.curvature[..=quad.radius]);
+        if quad.domain.periodic && (bi < r || bi + r >= n || 2 * r + 1 >= n) {
+            // Windows that wrap around the circle: index modulo Q.
+            let mut s = 0.0;
+            for j in 0..n {
+                if let Some(t) = quad.offset(j, bi) {
+                    s += self.mass[j as usize] * peak[t] - self.var[j as usize] * curv[t];
+                }
+            }
+            return s;
+        }
+        // Bins left of b (offsets b - j) and right of b (offsets j - b), as slices
+        // so the loops run without bounds checks.
+        let a0 = (bi - r).max(self.lo).max(0);
+        let a1 = (bi + r).min(self.hi).min(n - 1);
         let mut s = 0.0;
-        if quad.domain.periodic {
-            if 2 * r + 1 >= n {
-                for j in 0..n {
-                    if let Some(t) = quad.offset(j, qi) {
-                        s += tap(t, self.mass[j as usize], self.var[j as usize]);
-                    }
-                }
-            } else {
-                // The window is narrower than the circle, so the offset is just abs(dj).
-                for dj in -r..=r {
-                    let j = (qi + dj).rem_euclid(n) as usize;
-                    s += tap(dj.unsigned_abs(), self.mass[j], self.var[j]);
-                }
+        if a0 <= bi && a0 <= a1 {
+            let (from, to) = (a0 as usize, bi.min(a1) as usize);
+            for (k, (m, v)) in self.mass[from..=to]
+                .iter()
+                .zip(&self.var[from..=to])
+                .enumerate()
+            {
+                let t = b - from - k;
+                s += m * peak[t] - v * curv[t];
             }
-        } else {
-            let (a, b) = ((qi - r).max(lo).max(0), (qi + r).min(hi).min(n - 1));
-            for j in a..=b {
-                s += tap(
-                    (qi - j).unsigned_abs(),
-                    self.mass[j as usize],
-                    self.var[j as usize],
-                );
+        }
+        if a1 > bi && (bi + 1).max(a0) <= a1 {
+            let (from, to) = ((bi + 1).max(a0) as usize, a1 as usize);
+            for (k, (m, v)) in self.mass[from..=to]
+                .iter()
+                .zip(&self.var[from..=to])
+                .enumerate()
+            {
+                let t = from + k - b;
+                s += m * peak[t] - v * curv[t];
             }
-            if lo < 0 && qi < r {
-                s += tap((qi + 1) as usize, self.guard_lo.0, self.guard_lo.1);
-            }
-            if hi >= n && n - qi <= r {
-                s += tap((n - qi) as usize, self.guard_hi.0, self.guard_hi.1);
-            }
+        }
+        if self.lo < 0 && bi < r {
+            let t = (bi + 1) as usize;
+            s += self.guard_lo.0 * peak[t] - self.guard_lo.1 * curv[t];
+        }
+        if self.hi >= n && n - bi <= r {
+            let t = (n - bi) as usize;
+            s += self.guard_hi.0 * peak[t] - self.guard_hi.1 * curv[t];
         }
         s
     }
 
     /// Output bins that can be non-zero: the touched span widened by R, clipped to
-    /// the grid (the whole grid when periodic wrap makes the span ambiguous).
+    /// the grid (the whole grid when the span wraps around a periodic domain).
     pub fn support<const QMAX: usize>(&self, quad: &Quadrature<QMAX>) -> Option<(usize, usize)> {
-        let (lo, hi) = self.touched?;
+        if self.lo > self.hi {
+            return None;
+        }
         let n = quad.q as isize;
         let r = quad.radius as isize;
+        let (lo, hi) = (self.lo, self.hi);
         if quad.domain.periodic && (hi - lo + 2 * r + 1 >= n || lo - r < 0 || hi + r >= n) {
             return Some((0, quad.q - 1));
         }
