@@ -26,6 +26,9 @@ use crate::vehicle::{Dynamics, Kinematics, VehicleError};
 use core::fmt;
 use nalgebra::Vector2;
 
+/// Measurements an agent holds between fusions (several steps of a team of 8).
+pub const INBOX: usize = 32;
+
 /// How the team chooses controls.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
@@ -57,6 +60,8 @@ pub enum AgentError {
     UnknownVehicle,
     /// Joint strategy for more than 3 vehicles.
     JointTeamTooLarge,
+    /// [`INBOX`] measurements already await fusion.
+    InboxFull,
 }
 
 impl fmt::Display for AgentError {
@@ -69,6 +74,7 @@ impl fmt::Display for AgentError {
             Self::WrongStep => f.write_str("message for another time step"),
             Self::UnknownVehicle => f.write_str("sender is not in the team"),
             Self::JointTeamTooLarge => f.write_str("the joint strategy supports teams of up to 3"),
+            Self::InboxFull => f.write_str("measurement inbox full; fuse first"),
         }
     }
 }
@@ -135,7 +141,7 @@ pub struct Agent<S: Sensor, const N: usize, const V: usize, const QMAX: usize> {
     step: u32,
     own: Kinematics,
     team: [Kinematics; V],
-    inbox: [Option<Measurement>; V],
+    inbox: heapless::Vec<Measurement, INBOX>,
     joint_control: Option<Vector2<f32>>,
 }
 
@@ -213,7 +219,7 @@ impl<S: Sensor, const N: usize, const V: usize, const QMAX: usize> Agent<S, N, V
             step: 0,
             own: config.start,
             team,
-            inbox: [None; V],
+            inbox: heapless::Vec::new(),
             joint_control: None,
         })
     }
@@ -257,7 +263,8 @@ impl<S: Sensor, const N: usize, const V: usize, const QMAX: usize> Agent<S, N, V
     }
 
     /// Records the own measurement `z` of this step; returns the message to broadcast.
-    pub fn sense(&mut self, z: f32) -> Measurement {
+    /// `Err(InboxFull)` (nothing recorded) if [`INBOX`] measurements await fusion.
+    pub fn sense(&mut self, z: f32) -> Result<Measurement, AgentError> {
         let m = Measurement {
             vehicle: self.id as u8,
             step: self.step,
@@ -265,13 +272,28 @@ impl<S: Sensor, const N: usize, const V: usize, const QMAX: usize> Agent<S, N, V
             velocity: [self.own.velocity[0], self.own.velocity[1]],
             z,
         };
-        self.inbox[self.id] = Some(m);
-        m
+        self.queue(m)?;
+        Ok(m)
     }
 
-    /// Takes a peer's message. A measurement is queued for [`Agent::fuse`] (a repeat
-    /// from the same sender replaces the earlier one); a proposal goes to the planner
-    /// and may return this vehicle's proposal to broadcast; a heartbeat is accepted.
+    /// Queues a measurement for fusion; a repeat of (sender, step) replaces the first.
+    fn queue(&mut self, m: Measurement) -> Result<(), AgentError> {
+        if let Some(old) = self
+            .inbox
+            .iter_mut()
+            .find(|o| o.vehicle == m.vehicle && o.step == m.step)
+        {
+            *old = m;
+            return Ok(());
+        }
+        self.inbox.push(m).map_err(|_| AgentError::InboxFull)
+    }
+
+    /// Takes a peer's message. A measurement of this or an earlier step is queued for
+    /// [`Agent::fuse`] (the target is stationary, so a late measurement is still
+    /// valid; a repeat from the same sender and step replaces the first); a proposal
+    /// of this step goes to the planner and may return this vehicle's proposal to
+    /// broadcast; a heartbeat is accepted.
     pub fn receive(
         &mut self,
         msg: &Message<V>,
@@ -281,18 +303,19 @@ impl<S: Sensor, const N: usize, const V: usize, const QMAX: usize> Agent<S, N, V
         if from >= self.n {
             return Err(AgentError::UnknownVehicle);
         }
-        if msg.step() != self.step {
+        let late = msg.step() < self.step;
+        if msg.step() > self.step || (late && !matches!(msg, Message::Measurement(_))) {
             return Err(AgentError::WrongStep);
         }
         match msg {
             Message::Measurement(m) => {
-                self.inbox[from] = Some(*m);
+                self.queue(*m)?;
                 let k = Kinematics {
                     position: Vector2::from(m.position),
                     velocity: Vector2::from(m.velocity),
                 };
-                // A peer state we cannot plan with is dropped; the last valid one stays.
-                if self.dynamics.check(&k).is_ok() {
+                // Only a current, valid peer state feeds the plan; the last one stays.
+                if !late && self.dynamics.check(&k).is_ok() {
                     self.team[from] = k;
                 }
                 Ok(None)
@@ -323,13 +346,15 @@ impl<S: Sensor, const N: usize, const V: usize, const QMAX: usize> Agent<S, N, V
         }
     }
 
-    /// Fuses every queued measurement of this step in vehicle-id order, then resamples
-    /// (and roughens) when Neff < threshold. Non-finite measurements and ones that
-    /// every particle finds impossible are rejected and counted.
+    /// Fuses every queued measurement in (step, vehicle id) order, so the result
+    /// does not depend on arrival order, then resamples (and roughens) when Neff <
+    /// threshold. Non-finite measurements and ones that every particle finds
+    /// impossible are rejected and counted.
     pub fn fuse(&mut self) -> FuseReport {
         let mut report = FuseReport::default();
-        for slot in self.inbox[..self.n].iter_mut() {
-            let Some(m) = slot.take() else { continue };
+        self.inbox.sort_unstable_by_key(|m| (m.step, m.vehicle));
+        let inbox = core::mem::take(&mut self.inbox);
+        for m in &inbox {
             let at = Vector2::from(m.position);
             let finite = m.z.is_finite() && at.iter().all(|c| c.is_finite());
             let sensor = &self.sensor;
@@ -435,7 +460,7 @@ impl<S: Sensor, const N: usize, const V: usize, const QMAX: usize> Agent<S, N, V
         self.own = self.dynamics.step(&self.own, u);
         self.team[self.id] = self.own;
         self.step = self.step.wrapping_add(1);
-        self.inbox = [None; V];
+        self.inbox.clear();
         self.joint_control = None;
         self.own
     }
@@ -513,7 +538,7 @@ mod tests {
                     let z = a
                         .sensor()
                         .sample(&a.kinematics().position, &target, &mut world);
-                    Message::Measurement(a.sense(z))
+                    Message::Measurement(a.sense(z).unwrap())
                 })
                 .collect();
             for a in agents.iter_mut() {
@@ -616,9 +641,25 @@ mod tests {
         assert_eq!(a.receive(&m(5, 0, 0.1), 0), Err(AgentError::UnknownVehicle));
         assert_eq!(a.receive(&m(1, 3, 0.1), 0), Err(AgentError::WrongStep));
         a.receive(&m(1, 0, f32::NAN), 0).unwrap();
-        a.sense(f32::INFINITY);
+        a.sense(f32::INFINITY).unwrap();
         let r = a.fuse();
         assert_eq!((r.fused, r.rejected), (0, 2));
         assert!(same_bits(a.filter(), &before));
+
+        // Late measurements (a delayed radio) are still fused; repeats of (sender,
+        // step) replace each other; a full inbox is an error, not a silent drop.
+        let steps = (INBOX / 2) as u32;
+        for _ in 0..steps {
+            a.advance(Vector2::zeros());
+        }
+        a.receive(&m(1, 0, 0.9), 0).unwrap();
+        for step in 0..steps {
+            for vehicle in 0..2 {
+                a.receive(&m(vehicle, step, 0.1), 0).unwrap();
+            }
+        }
+        assert_eq!(a.receive(&m(0, steps, 0.1), 0), Err(AgentError::InboxFull));
+        let r = a.fuse();
+        assert_eq!((r.fused, r.rejected), (INBOX as u8, 0));
     }
 }

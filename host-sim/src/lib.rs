@@ -9,6 +9,7 @@
 //!   line or option at fault.
 //! - [`mi_cmd`]: `cosearch mi`, single and pairwise MI of a particle file.
 //! - [`mi_map`]: `cosearch mi-map`, a heat map of single-vehicle MI over the field.
+//! - [`scenario`]: mission parameters in TOML, and the paper presets.
 
 #![deny(missing_docs)]
 
@@ -16,3 +17,4 @@ pub mod filter_demo;
 pub mod input;
 pub mod mi_cmd;
 pub mod mi_map;
+pub mod scenario;

@@ -1,0 +1,517 @@
+//! Scenarios: every parameter of a mission, read from TOML.
+//!
+//! All default values live in one file, `presets/paper.toml` (the paper's scenario
+//! and the values it leaves open). The presets `paper-{2,3,4}-{single,pairwise}`
+//! and `paper-{2,3}-joint` are that file with the team cut to n vehicles and the
+//! strategy set; `cosearch presets --show NAME` prints one as TOML to start a
+//! custom scenario from. Unknown keys and bad values are rejected with a message
+//! naming the field and the reason.
+
+use crate::input::InputError;
+use serde::{Deserialize, Serialize};
+
+/// The file every preset starts from.
+pub const PAPER_TOML: &str = include_str!("../presets/paper.toml");
+
+/// Largest team the simulator runs.
+pub const MAX_TEAM: usize = 8;
+/// Largest particle count the simulator runs.
+pub const MAX_PARTICLES: usize = 4096;
+/// Largest bin count the simulator runs.
+pub const MAX_BINS: usize = 512;
+
+/// A whole mission description.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Scenario {
+    /// Name, for reports.
+    pub name: String,
+    /// Time steps T.
+    pub steps: u32,
+    /// Step length, seconds.
+    pub dt: f32,
+    /// World seed.
+    pub seed: u64,
+    /// Search field.
+    pub field: Field,
+    /// Prior over the target.
+    pub prior: PriorSpec,
+    /// Target placement.
+    pub target: TargetSpec,
+    /// Team.
+    pub team: TeamSpec,
+    /// Sensor model.
+    pub sensor: SensorSpec,
+    /// Dynamics bounds.
+    pub dynamics: DynamicsSpec,
+    /// Particle filter.
+    pub filter: FilterSpec,
+    /// MI quadrature.
+    pub mi: MiSpec,
+    /// Planner and strategy.
+    pub planner: PlannerSpec,
+    /// Localization criterion.
+    pub localization: LocalizationSpec,
+    /// Simulated radio.
+    pub radio: RadioSpec,
+    /// Vehicles that fail mid-mission.
+    #[serde(default)]
+    pub failures: Vec<Failure>,
+}
+
+/// Rectangular field.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Field {
+    /// Lower corner, metres.
+    pub lo: [f32; 2],
+    /// Upper corner, metres.
+    pub hi: [f32; 2],
+}
+
+/// Prior kinds.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, tag = "kind", rename_all = "kebab-case")]
+pub enum PriorSpec {
+    /// Uniform over the field.
+    Uniform,
+    /// Gaussian with per-axis std (folded into the field).
+    Gaussian {
+        /// Mean.
+        mean: [f32; 2],
+        /// Per-axis standard deviation.
+        std: [f32; 2],
+    },
+}
+
+/// Where the target is.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TargetSpec {
+    /// Position for a single run.
+    pub position: [f32; 2],
+    /// Lower corner of the batch draw.
+    pub random_lo: [f32; 2],
+    /// Upper corner of the batch draw.
+    pub random_hi: [f32; 2],
+}
+
+/// The team.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TeamSpec {
+    /// Start positions (at rest), one per vehicle.
+    pub starts: Vec<[f32; 2]>,
+}
+
+/// Bearing noise model names.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum SensorModel {
+    /// The paper's bounded modified Gaussian.
+    Bounded,
+    /// Wrapped Gaussian with outlier weight.
+    Wrapped,
+}
+
+/// Sensor.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SensorSpec {
+    /// Noise model.
+    pub model: SensorModel,
+    /// Bearing noise standard deviation, radians.
+    pub sigma: f32,
+    /// Outlier weight (wrapped model only; must be 0 for bounded).
+    pub outlier: f32,
+}
+
+/// Dynamics bounds.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DynamicsSpec {
+    /// Per-axis control bound.
+    pub u_max: f32,
+    /// Per-axis speed bound.
+    pub v_max: f32,
+}
+
+/// Resampler names.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum ResamplerName {
+    /// Residual (the paper's).
+    Residual,
+    /// Systematic.
+    Systematic,
+}
+
+/// Particle filter.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FilterSpec {
+    /// Particles N.
+    pub particles: usize,
+    /// Resampling scheme.
+    pub resampler: ResamplerName,
+    /// Resample when Neff < fraction * N.
+    pub neff_fraction: f32,
+    /// Gordon roughening K.
+    pub roughening: f32,
+    /// Entropy histogram cell side, metres.
+    pub entropy_cell: f32,
+}
+
+/// MI path names.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum MethodName {
+    /// Binned and convolved.
+    Fast,
+    /// Per particle and bin.
+    Direct,
+}
+
+/// MI quadrature.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MiSpec {
+    /// Bins Q.
+    pub bins: usize,
+    /// Path.
+    pub method: MethodName,
+}
+
+/// Strategies: the paper's three and the baselines.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum StrategyName {
+    /// Algorithm 1, single-vehicle approximation.
+    Single,
+    /// Algorithm 1, pairwise approximation.
+    Pairwise,
+    /// Centralized exact joint MI (teams of up to 3).
+    Joint,
+    /// Baseline: boustrophedon sweep of the field.
+    Lawnmower,
+    /// Baseline: uniformly random controls.
+    RandomWalk,
+    /// Baseline: fly to the current MMSE estimate.
+    ToEstimate,
+    /// Baseline: hover where the vehicle started.
+    Stay,
+}
+
+/// Planner.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PlannerSpec {
+    /// Strategy.
+    pub strategy: StrategyName,
+    /// Minimum separation, metres.
+    pub d_min: f32,
+    /// Penalty exponent (>= 2).
+    pub gamma: f32,
+    /// Initial beta.
+    pub beta0: f32,
+    /// beta factor per round, in (0, 1).
+    pub alpha: f32,
+    /// Feasibility tolerance, metres.
+    pub eps: f32,
+    /// Settle tolerance, control units.
+    pub settle: f32,
+    /// Round cap of Algorithm 1.
+    pub round_cap: u8,
+    /// Planner ticks before a silent vehicle is skipped.
+    pub timeout_ticks: u64,
+    /// Coarse grid points per axis of the local optimizer.
+    pub coarse: usize,
+    /// Evaluation cap of one local optimization.
+    pub max_evals: usize,
+    /// Block-coordinate sweeps (pairwise).
+    pub sweeps: usize,
+}
+
+/// Localization criterion.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LocalizationSpec {
+    /// Side of the square D around the estimate, metres.
+    pub d_side: f32,
+    /// P(D) at which the target counts as localized.
+    pub p_threshold: f32,
+}
+
+/// Simulated radio.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RadioSpec {
+    /// Probability that a frame is lost, per receiver.
+    pub loss: f32,
+    /// Measurement frames arrive this many steps late.
+    pub delay_steps: u32,
+}
+
+/// A vehicle that stops (no sensing, no radio, no motion) from a step on.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Failure {
+    /// Vehicle id.
+    pub vehicle: usize,
+    /// First step at which it is down.
+    pub at_step: u32,
+}
+
+fn bad(field: &str, reason: impl std::fmt::Display) -> InputError {
+    InputError(format!("{field}: {reason}"))
+}
+
+impl Scenario {
+    /// The paper's defaults (`presets/paper.toml`).
+    pub fn paper() -> Self {
+        Self::from_toml(PAPER_TOML).expect("presets/paper.toml is valid")
+    }
+
+    /// Parses and validates TOML.
+    pub fn from_toml(text: &str) -> Result<Self, InputError> {
+        let s: Scenario = toml::from_str(text).map_err(|e| {
+            let msg = e.message().to_owned();
+            InputError(format!("scenario: {msg}"))
+        })?;
+        s.validate()?;
+        Ok(s)
+    }
+
+    /// As TOML.
+    pub fn to_toml(&self) -> String {
+        toml::to_string(self).expect("scenario serializes")
+    }
+
+    /// Names of the presets.
+    pub fn preset_names() -> Vec<String> {
+        let mut names = Vec::new();
+        for n in [2, 3, 4] {
+            for s in ["single", "pairwise"] {
+                names.push(format!("paper-{n}-{s}"));
+            }
+        }
+        names.push("paper-2-joint".into());
+        names.push("paper-3-joint".into());
+        names
+    }
+
+    /// A preset by name.
+    pub fn preset(name: &str) -> Result<Self, InputError> {
+        let unknown = || {
+            InputError(format!(
+                "unknown preset {name:?}; presets: {}",
+                Self::preset_names().join(", ")
+            ))
+        };
+        if !Self::preset_names().iter().any(|n| n == name) {
+            return Err(unknown());
+        }
+        let mut parts = name.split('-').skip(1);
+        let n: usize = parts
+            .next()
+            .and_then(|v| v.parse().ok())
+            .ok_or_else(unknown)?;
+        let strategy = match parts.next() {
+            Some("single") => StrategyName::Single,
+            Some("pairwise") => StrategyName::Pairwise,
+            Some("joint") => StrategyName::Joint,
+            _ => return Err(unknown()),
+        };
+        let mut s = Self::paper();
+        s.name = name.to_owned();
+        s.team.starts.truncate(n);
+        s.planner.strategy = strategy;
+        s.validate()?;
+        Ok(s)
+    }
+
+    /// Checks every value; the message names the field and the reason.
+    pub fn validate(&self) -> Result<(), InputError> {
+        let finite_pos = |name: &str, v: f32| {
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                Err(bad(name, format!("must be finite and > 0, got {v}")))
+            }
+        };
+        if self.steps == 0 || self.steps > 10_000 {
+            return Err(bad("steps", "must be in 1..=10000"));
+        }
+        finite_pos("dt", self.dt)?;
+        let [x0, y0] = self.field.lo;
+        let [x1, y1] = self.field.hi;
+        if !(x0.is_finite()
+            && y0.is_finite()
+            && x1.is_finite()
+            && y1.is_finite()
+            && x0 < x1
+            && y0 < y1)
+        {
+            return Err(bad("field", "need finite lo < hi on both axes"));
+        }
+        let inside = |p: [f32; 2]| p[0] >= x0 && p[0] <= x1 && p[1] >= y0 && p[1] <= y1;
+        if let PriorSpec::Gaussian { mean, std } = self.prior {
+            if !inside(mean) {
+                return Err(bad("prior.mean", "must be inside the field"));
+            }
+            if !std.iter().all(|s| s.is_finite() && *s >= 0.0) {
+                return Err(bad("prior.std", "must be finite and >= 0"));
+            }
+        }
+        if !inside(self.target.position) {
+            return Err(bad("target.position", "must be inside the field"));
+        }
+        let (rl, rh) = (self.target.random_lo, self.target.random_hi);
+        if !(inside(rl) && inside(rh) && rl[0] <= rh[0] && rl[1] <= rh[1]) {
+            return Err(bad(
+                "target.random_lo/random_hi",
+                "must be inside the field with lo <= hi",
+            ));
+        }
+        let n = self.team.starts.len();
+        if n == 0 || n > MAX_TEAM {
+            return Err(bad(
+                "team.starts",
+                format!("team size must be in 1..={MAX_TEAM}, got {n}"),
+            ));
+        }
+        for (i, s) in self.team.starts.iter().enumerate() {
+            if !inside(*s) {
+                return Err(bad(
+                    &format!("team.starts[{i}]"),
+                    "must be inside the field",
+                ));
+            }
+        }
+        finite_pos("sensor.sigma", self.sensor.sigma)?;
+        let o = self.sensor.outlier;
+        if !(o.is_finite() && (0.0..1.0).contains(&o)) {
+            return Err(bad("sensor.outlier", "must be in [0, 1)"));
+        }
+        if self.sensor.model == SensorModel::Bounded && o != 0.0 {
+            return Err(bad("sensor.outlier", "applies to model = \"wrapped\" only"));
+        }
+        finite_pos("dynamics.u_max", self.dynamics.u_max)?;
+        finite_pos("dynamics.v_max", self.dynamics.v_max)?;
+        let f = &self.filter;
+        if f.particles == 0 || f.particles > MAX_PARTICLES {
+            return Err(bad(
+                "filter.particles",
+                format!("must be in 1..={MAX_PARTICLES}"),
+            ));
+        }
+        if !(f.neff_fraction > 0.0 && f.neff_fraction <= 1.0) {
+            return Err(bad("filter.neff_fraction", "must be in (0, 1]"));
+        }
+        if !(f.roughening.is_finite() && f.roughening >= 0.0) {
+            return Err(bad("filter.roughening", "must be finite and >= 0"));
+        }
+        finite_pos("filter.entropy_cell", f.entropy_cell)?;
+        if !(4..=MAX_BINS).contains(&self.mi.bins) {
+            return Err(bad("mi.bins", format!("must be in 4..={MAX_BINS}")));
+        }
+        let p = &self.planner;
+        if p.strategy == StrategyName::Joint && n > 3 {
+            return Err(bad("planner.strategy", "joint supports teams of up to 3"));
+        }
+        finite_pos("planner.d_min", p.d_min)?;
+        if !(p.gamma.is_finite() && p.gamma >= 2.0) {
+            return Err(bad("planner.gamma", "must be finite and >= 2"));
+        }
+        finite_pos("planner.beta0", p.beta0)?;
+        if !(p.alpha > 0.0 && p.alpha < 1.0) {
+            return Err(bad("planner.alpha", "must be in (0, 1)"));
+        }
+        finite_pos("planner.eps", p.eps)?;
+        finite_pos("planner.settle", p.settle)?;
+        if p.round_cap == 0 {
+            return Err(bad("planner.round_cap", "must be >= 1"));
+        }
+        if p.timeout_ticks == 0 {
+            return Err(bad("planner.timeout_ticks", "must be >= 1"));
+        }
+        if !(2..=33).contains(&p.coarse) {
+            return Err(bad("planner.coarse", "must be in 2..=33"));
+        }
+        if p.max_evals == 0 || p.sweeps == 0 {
+            return Err(bad("planner.max_evals/sweeps", "must be >= 1"));
+        }
+        finite_pos("localization.d_side", self.localization.d_side)?;
+        let t = self.localization.p_threshold;
+        if !(t > 0.0 && t <= 1.0) {
+            return Err(bad("localization.p_threshold", "must be in (0, 1]"));
+        }
+        let l = self.radio.loss;
+        if !(l.is_finite() && (0.0..=1.0).contains(&l)) {
+            return Err(bad("radio.loss", "must be in [0, 1]"));
+        }
+        for (k, fl) in self.failures.iter().enumerate() {
+            if fl.vehicle >= n {
+                return Err(bad(
+                    &format!("failures[{k}].vehicle"),
+                    format!("no vehicle {} in a team of {n}", fl.vehicle),
+                ));
+            }
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn presets_are_valid_and_round_trip_through_toml() {
+        for name in Scenario::preset_names() {
+            let s = Scenario::preset(&name).unwrap();
+            assert_eq!(Scenario::from_toml(&s.to_toml()).unwrap(), s, "{name}");
+        }
+        let p4 = Scenario::preset("paper-4-pairwise").unwrap();
+        assert_eq!(p4.team.starts.len(), 4);
+        assert_eq!(p4.planner.strategy, StrategyName::Pairwise);
+        assert_eq!(
+            Scenario::preset("paper-2-joint").unwrap().team.starts.len(),
+            2
+        );
+    }
+
+    #[test]
+    fn rejects_unknown_keys_bad_values_and_unknown_presets() {
+        let base = Scenario::paper().to_toml();
+        let cases = [
+            (
+                base.replace("steps = 10", "steps = 10\nspeed = 3"),
+                "unknown field `speed`",
+            ),
+            (base.replace("sigma = 0.1", "sigma = -0.1"), "sensor.sigma"),
+            (base.replace("alpha = 0.5", "alpha = 1.5"), "planner.alpha"),
+            (base.replace("gamma = 2.0", "gamma = 1.0"), "planner.gamma"),
+            (
+                base.replace("particles = 1000", "particles = 0"),
+                "filter.particles",
+            ),
+            (
+                base.replace("model = \"bounded\"", "model = \"laser\""),
+                "unknown variant `laser`",
+            ),
+            (base.replace("loss = 0.0", "loss = nan"), "radio.loss"),
+        ];
+        for (text, want) in cases {
+            let e = Scenario::from_toml(&text).unwrap_err();
+            assert!(e.0.contains(want), "{want}: {e}");
+        }
+        assert!(Scenario::preset("paper-9-single")
+            .unwrap_err()
+            .0
+            .contains("unknown preset"));
+        let mut s = Scenario::preset("paper-4-single").unwrap();
+        s.planner.strategy = StrategyName::Joint;
+        assert!(s.validate().unwrap_err().0.contains("joint"));
+    }
+}
