@@ -100,8 +100,15 @@ pub fn wrap_angle(a: f32) -> f32 {
 /// Result of [`log_sum_exp`].
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum LogSumExp {
-    /// `ln(sum exp(x_k))`, finite.
-    Finite(f32),
+    /// `ln(sum exp(x_k)) = max + ln_sum`, both finite. Kept apart so normalizing,
+    /// `(x - max) - ln_sum`, does not suffer the rounding of `max + ln_sum` when the
+    /// terms are large.
+    Finite {
+        /// Largest term.
+        max: f32,
+        /// `ln(sum exp(x_k - max))`, in [0, ln n].
+        ln_sum: f32,
+    },
     /// Every term was -inf (or the slice was empty): the sum is zero.
     AllNegInfinite,
     /// Some term was NaN or +inf; the index of the first one.
@@ -126,7 +133,20 @@ pub fn log_sum_exp(xs: &[f32]) -> LogSumExp {
         return LogSumExp::AllNegInfinite;
     }
     let sum: f32 = xs.iter().map(|&x| exp(x - max)).sum();
-    LogSumExp::Finite(max + ln(sum))
+    LogSumExp::Finite {
+        max,
+        ln_sum: ln(sum),
+    }
+}
+
+impl LogSumExp {
+    /// The value `max + ln_sum`, if finite.
+    pub fn value(&self) -> Option<f32> {
+        match *self {
+            Self::Finite { max, ln_sum } => Some(max + ln_sum),
+            _ => None,
+        }
+    }
 }
 
 #[cfg(test)]
@@ -164,13 +184,14 @@ mod tests {
         );
         assert_eq!(log_sum_exp(&[0.0, f32::NAN]), LogSumExp::NonFinite(1));
         assert_eq!(log_sum_exp(&[f32::INFINITY]), LogSumExp::NonFinite(0));
-        match log_sum_exp(&[-1e30, -1e30]) {
-            LogSumExp::Finite(v) => assert!((v - (-1e30 + core::f32::consts::LN_2)).abs() < 1e24),
-            other => panic!("{other:?}"),
-        }
-        match log_sum_exp(&[0.0, f32::NEG_INFINITY, 0.0]) {
-            LogSumExp::Finite(v) => assert!((v - core::f32::consts::LN_2).abs() < 1e-6),
-            other => panic!("{other:?}"),
-        }
+        assert_eq!(
+            log_sum_exp(&[-1e30, -1e30]),
+            LogSumExp::Finite {
+                max: -1e30,
+                ln_sum: core::f32::consts::LN_2
+            }
+        );
+        let v = log_sum_exp(&[0.0, f32::NEG_INFINITY, 0.0]).value().unwrap();
+        assert!((v - core::f32::consts::LN_2).abs() < 1e-6);
     }
 }

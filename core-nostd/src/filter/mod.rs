@@ -278,24 +278,36 @@ impl<const N: usize, const D: usize> ParticleFilter<N, D> {
     {
         let n = self.len;
         let staged = &mut scratch.values[..n];
+        // First the likelihoods alone, to find their maximum: shifting them by it keeps
+        // a huge common offset (which cancels in Eq. 12) from swamping the prior
+        // log-weights in f32.
+        let mut ll_max = f32::NEG_INFINITY;
         for k in 0..n {
             let ll = log_likelihood(&self.states[k]);
             if ll.is_nan() || ll == f32::INFINITY {
                 return Err(FilterError::NonFiniteLikelihood { index: k });
             }
-            staged[k] = self.log_weights[k] + ll;
+            staged[k] = ll;
+            ll_max = ll_max.max(ll);
         }
-        let lse = match math::log_sum_exp(staged) {
-            LogSumExp::Finite(v) => v,
+        if ll_max == f32::NEG_INFINITY {
+            return Err(FilterError::ZeroLikelihood);
+        }
+        for k in 0..n {
+            staged[k] = self.log_weights[k] + (staged[k] - ll_max);
+        }
+        let (max, ln_sum) = match math::log_sum_exp(staged) {
+            LogSumExp::Finite { max, ln_sum } => (max, ln_sum),
+            // Finite likelihoods only on zero-weight particles.
             LogSumExp::AllNegInfinite => return Err(FilterError::ZeroLikelihood),
-            // Unreachable: weights <= 0 plus a finite or -inf likelihood cannot be NaN/+inf.
+            // Unreachable: weights <= 0 plus a shifted likelihood <= 0 cannot be NaN/+inf.
             LogSumExp::NonFinite(index) => return Err(FilterError::NonFiniteLikelihood { index }),
         };
         for k in 0..n {
-            self.log_weights[k] = staged[k] - lse;
+            self.log_weights[k] = (staged[k] - max) - ln_sum;
         }
         Ok(UpdateReport {
-            log_evidence: lse,
+            log_evidence: ll_max + (max + ln_sum),
             neff: self.neff(),
         })
     }
@@ -412,9 +424,10 @@ impl<const N: usize, const D: usize> ParticleFilter<N, D> {
 
     /// Renormalizes log-weights known to contain a finite maximum.
     fn normalize_in_place(&mut self) {
-        if let LogSumExp::Finite(lse) = math::log_sum_exp(&self.log_weights[..self.len]) {
+        if let LogSumExp::Finite { max, ln_sum } = math::log_sum_exp(&self.log_weights[..self.len])
+        {
             for lw in &mut self.log_weights[..self.len] {
-                *lw -= lse;
+                *lw = (*lw - max) - ln_sum;
             }
         }
     }
