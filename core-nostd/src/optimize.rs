@@ -1,8 +1,8 @@
 //! Bounded, derivative-free, allocation-free maximization over control boxes.
 //!
 //! - [`maximize_2d`]: a vehicle's own control. The MI landscape is multimodal, so
-//!   a coarse global pass (a `coarse x coarse` grid over the box, plus the seed)
-//!   picks the best two starts, each refined by a compass (pattern) search whose
+//!   a coarse global pass (a `coarse x coarse` grid over the box, shrunk to at most
+//!   half the evaluation budget, plus the seed) picks the best two starts, each refined by a compass (pattern) search whose
 //!   step halves when no neighbour improves.
 //! - [`maximize_blocks`]: a team control vector, one 2-D block per vehicle (the
 //!   pairwise mode's slack copy). Block-coordinate ascent seeded from the current
@@ -90,7 +90,9 @@ pub fn maximize_2d(
         cap: cfg.max_evals.max(1),
     };
     let width = bx.hi - bx.lo;
-    let n = cfg.coarse.max(2);
+    // The coarse grid takes at most half the budget, so a small budget still spans
+    // the whole box and leaves evaluations for refinement.
+    let n = cfg.coarse.min(isqrt(c.cap / 2)).max(2);
     // Best two starting points of the coarse pass: (value, x).
     let mut best = [(f32::NEG_INFINITY, seed.map_or(bx.center(), |s| bx.clamp(s))); 2];
     let mut offer = |v: f32, x: Vector2<f32>| {
@@ -144,6 +146,15 @@ pub fn maximize_2d(
         value: result.0,
         evals: c.evals,
     }
+}
+
+/// Integer square root (floor).
+fn isqrt(x: usize) -> usize {
+    let mut r = 0;
+    while (r + 1) * (r + 1) <= x {
+        r += 1;
+    }
+    r
 }
 
 /// Compass search from `start`: try +-step on each axis, move to the best

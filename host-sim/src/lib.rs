@@ -10,11 +10,17 @@
 //! - [`mi_cmd`]: `cosearch mi`, single and pairwise MI of a particle file.
 //! - [`mi_map`]: `cosearch mi-map`, a heat map of single-vehicle MI over the field.
 //! - [`scenario`]: mission parameters in TOML, and the paper presets.
+//! - [`world`]: the simulated world (target, agents, radio) that runs a mission.
+//! - [`summary`]: mission summaries.
+//! - [`figures`]: the paper's pictures of a mission (PNG and SVG).
 
 #![deny(missing_docs)]
 
+pub mod figures;
 pub mod filter_demo;
 pub mod input;
 pub mod mi_cmd;
 pub mod mi_map;
 pub mod scenario;
+pub mod summary;
+pub mod world;

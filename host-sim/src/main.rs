@@ -5,7 +5,9 @@ use clap::{Parser, Subcommand, ValueEnum};
 use cosearch_core::MiMethod;
 use cosearch_sim::input::{parse_pair, parse_point, InputError, SensorKind};
 use cosearch_sim::mi_cmd::{self, Evaluator, SensorOptions};
-use cosearch_sim::{filter_demo, mi_map};
+use cosearch_sim::scenario::Scenario;
+use cosearch_sim::summary::MissionSummary;
+use cosearch_sim::{figures, filter_demo, mi_map, world};
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -112,6 +114,23 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// List the scenario presets, or print one as TOML.
+    Presets {
+        /// Print this preset as TOML (a starting point for a custom scenario).
+        #[arg(long)]
+        show: Option<String>,
+    },
+    /// Fly one mission and write trace.json, summary.json and the figures.
+    Run {
+        #[command(flatten)]
+        scenario: ScenarioArgs,
+        /// World seed (default: the scenario's).
+        #[arg(long)]
+        seed: Option<u64>,
+        /// Output directory (created).
+        #[arg(long)]
+        out: PathBuf,
+    },
     /// Heat map of single-vehicle MI over the field, particles drawn on it (PNG or SVG).
     MiMap {
         #[command(flatten)]
@@ -126,6 +145,37 @@ enum Command {
         #[arg(long, default_value_t = 80)]
         grid: usize,
     },
+}
+
+#[derive(clap::Args)]
+#[group(required = true, multiple = false)]
+struct ScenarioArgs {
+    /// A preset name (see `cosearch presets`).
+    #[arg(long)]
+    preset: Option<String>,
+    /// A scenario TOML file.
+    #[arg(long)]
+    scenario: Option<PathBuf>,
+}
+
+impl ScenarioArgs {
+    fn load(&self) -> Result<Scenario, InputError> {
+        match (&self.preset, &self.scenario) {
+            (Some(name), _) => Scenario::preset(name),
+            (None, Some(path)) => {
+                let text = std::fs::read_to_string(path)
+                    .map_err(|e| InputError(format!("{}: {e}", path.display())))?;
+                Scenario::from_toml(&text)
+                    .map_err(|e| InputError(format!("{}: {e}", path.display())))
+            }
+            (None, None) => Err(InputError("give --preset NAME or --scenario FILE".into())),
+        }
+    }
+}
+
+fn write_json(path: &std::path::Path, value: &impl serde::Serialize) -> Result<(), InputError> {
+    let text = serde_json::to_string_pretty(value).expect("plain data serializes");
+    std::fs::write(path, text + "\n").map_err(|e| InputError(format!("{}: {e}", path.display())))
 }
 
 fn parse_field(s: &str) -> Result<[f32; 4], String> {
@@ -194,6 +244,48 @@ fn run(cli: Cli) -> Result<String, InputError> {
             } else {
                 mi_cmd::format_table(&report)
             })
+        }
+        Command::Presets { show } => match show {
+            Some(name) => Ok(Scenario::preset(&name)?.to_toml()),
+            None => Ok(Scenario::preset_names().join("\n") + "\n"),
+        },
+        Command::Run {
+            scenario,
+            seed,
+            out,
+        } => {
+            let s = scenario.load()?;
+            let seed = seed.unwrap_or(s.seed);
+            let trace = world::run_mission(&s, seed, s.target.position)
+                .map_err(|e| InputError(e.to_string()))?;
+            let summary = MissionSummary::of(&trace, s.localization.p_threshold);
+            std::fs::create_dir_all(&out)
+                .map_err(|e| InputError(format!("{}: {e}", out.display())))?;
+            write_json(&out.join("trace.json"), &trace)?;
+            write_json(&out.join("summary.json"), &summary)?;
+            let files = figures::write_all(
+                &trace,
+                [s.field.lo, s.field.hi],
+                s.localization.d_side,
+                &out,
+            )
+            .map_err(|e| InputError(format!("figures: {e}")))?;
+            let mut text = format!(
+                "{}: final error {:.2} m, P(D) {:.3}, localized at step {}, min separation {:.2} m\n",
+                s.name,
+                summary.final_error_m,
+                summary.p_in_d.last().copied().unwrap_or(0.0),
+                summary.time_to_localize.map_or("never".to_string(), |t| t.to_string()),
+                summary.min_separation_m
+            );
+            for f in ["trace.json", "summary.json"]
+                .iter()
+                .map(|f| out.join(f))
+                .chain(files)
+            {
+                text += &format!("wrote {}\n", f.display());
+            }
+            Ok(text)
         }
         Command::MiMap {
             sensor,

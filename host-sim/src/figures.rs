@@ -1,0 +1,302 @@
+//! The paper's pictures of a mission, as PNG and SVG:
+//!
+//! - `trajectories`: vehicle paths with measurement rays, particles shaded by weight,
+//!   target and estimate (Figs. 3-6 a);
+//! - `timeseries`: entropy, MMSE error and P(D) against time (Figs. 3-6 b-d);
+//! - `snapshots`: the field at steps 1, 3, 5 and 10 (Figs. 7-8).
+
+use crate::world::{Snapshot, Trace};
+use plotters::coord::Shift;
+use plotters::prelude::*;
+use std::path::{Path, PathBuf};
+
+type Res = Result<(), String>;
+
+/// Colours of up to eight vehicles.
+const VEHICLE: [RGBColor; 8] = [
+    RGBColor(230, 159, 0),
+    RGBColor(0, 114, 178),
+    RGBColor(0, 158, 115),
+    RGBColor(204, 121, 167),
+    RGBColor(213, 94, 0),
+    RGBColor(86, 180, 233),
+    RGBColor(240, 228, 66),
+    RGBColor(0, 0, 0),
+];
+
+/// Length of a drawn measurement ray, metres.
+const RAY: f32 = 12.0;
+
+/// Writes all figures of `trace` into `dir`; returns the files written.
+pub fn write_all(
+    trace: &Trace,
+    field: [[f32; 2]; 2],
+    d_side: f32,
+    dir: &Path,
+) -> Result<Vec<PathBuf>, String> {
+    let mut files = Vec::new();
+    let last = trace.steps.len() as u32;
+    let snap = trace.snapshots.iter().rev().find(|s| s.step <= last);
+    files.extend(both(
+        dir,
+        "trajectories",
+        (800, 800),
+        TrajectoryFig {
+            trace,
+            field,
+            snapshot: snap,
+            upto: last,
+        },
+    )?);
+    files.extend(both(
+        dir,
+        "timeseries",
+        (900, 900),
+        SeriesFig { trace, d_side },
+    )?);
+    files.extend(both(
+        dir,
+        "snapshots",
+        (1000, 1000),
+        SnapshotsFig { trace, field },
+    )?);
+    Ok(files)
+}
+
+/// Draws the field at step `upto`: the paths so far, rays, particles, target, estimate.
+fn field_panel<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    trace: &Trace,
+    field: [[f32; 2]; 2],
+    snapshot: Option<&Snapshot>,
+    upto: u32,
+    caption: &str,
+) -> Res {
+    let e = |x: DrawingAreaErrorKind<DB::ErrorType>| x.to_string();
+    let [[x0, y0], [x1, y1]] = field;
+    let mut chart = ChartBuilder::on(area)
+        .caption(caption, ("sans-serif", 18))
+        .margin(8)
+        .x_label_area_size(30)
+        .y_label_area_size(35)
+        .build_cartesian_2d(x0..x1, y0..y1)
+        .map_err(e)?;
+    chart
+        .configure_mesh()
+        .disable_mesh()
+        .x_desc("x [m]")
+        .y_desc("y [m]")
+        .draw()
+        .map_err(e)?;
+    if let Some(s) = snapshot {
+        let wmax = s
+            .weights
+            .iter()
+            .copied()
+            .fold(0.0f32, f32::max)
+            .max(f32::MIN_POSITIVE);
+        chart
+            .draw_series(s.particles.iter().zip(&s.weights).map(|(p, &w)| {
+                let shade = 0.1 + 0.9 * f64::from(w / wmax);
+                Circle::new((p[0], p[1]), 2, RGBColor(70, 90, 140).mix(shade).filled())
+            }))
+            .map_err(e)?;
+    }
+    let steps: Vec<_> = trace.steps.iter().filter(|s| s.step <= upto).collect();
+    for st in &steps {
+        for m in &st.measurements {
+            let end = (m.from[0] + RAY * m.z.cos(), m.from[1] + RAY * m.z.sin());
+            chart
+                .draw_series(LineSeries::new(
+                    [(m.from[0], m.from[1]), end],
+                    RGBColor(150, 150, 150).stroke_width(1),
+                ))
+                .map_err(e)?;
+        }
+    }
+    let n = trace.starts.len();
+    for i in 0..n {
+        let mut path: Vec<(f32, f32)> = steps
+            .iter()
+            .map(|s| (s.positions[i][0], s.positions[i][1]))
+            .collect();
+        if path.is_empty() {
+            path.push((trace.starts[i][0], trace.starts[i][1]));
+        }
+        let c = VEHICLE[i % VEHICLE.len()];
+        chart
+            .draw_series(LineSeries::new(path.clone(), c.stroke_width(2)))
+            .map_err(e)?
+            .label(format!("vehicle {i}"))
+            .legend(move |(x, y)| PathElement::new([(x, y), (x + 15, y)], c.stroke_width(2)));
+        chart
+            .draw_series(path.iter().map(|&p| Circle::new(p, 3, RED.filled())))
+            .map_err(e)?;
+    }
+    let t = trace.target;
+    chart
+        .draw_series(std::iter::once(Rectangle::new(
+            [(t[0] - 0.6, t[1] - 0.6), (t[0] + 0.6, t[1] + 0.6)],
+            RED.stroke_width(2),
+        )))
+        .map_err(e)?
+        .label("target")
+        .legend(|(x, y)| Rectangle::new([(x, y - 4), (x + 8, y + 4)], RED.stroke_width(2)));
+    if let Some(st) = steps.last() {
+        chart
+            .draw_series(std::iter::once(Cross::new(
+                (st.estimate[0], st.estimate[1]),
+                7,
+                BLUE.stroke_width(3),
+            )))
+            .map_err(e)?
+            .label("estimate")
+            .legend(|(x, y)| Cross::new((x + 4, y), 5, BLUE.stroke_width(2)));
+    }
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperLeft)
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .draw()
+        .map_err(e)?;
+    Ok(())
+}
+
+struct TrajectoryFig<'a> {
+    trace: &'a Trace,
+    field: [[f32; 2]; 2],
+    snapshot: Option<&'a Snapshot>,
+    upto: u32,
+}
+
+struct SeriesFig<'a> {
+    trace: &'a Trace,
+    d_side: f32,
+}
+
+struct SnapshotsFig<'a> {
+    trace: &'a Trace,
+    field: [[f32; 2]; 2],
+}
+
+/// A figure drawable on any plotters backend.
+trait Figure {
+    fn draw<DB: DrawingBackend>(&self, root: DrawingArea<DB, Shift>) -> Res;
+}
+
+impl Figure for TrajectoryFig<'_> {
+    fn draw<DB: DrawingBackend>(&self, root: DrawingArea<DB, Shift>) -> Res {
+        root.fill(&WHITE).map_err(|e| e.to_string())?;
+        let caption = format!(
+            "{}: trajectories, measurements and particles",
+            self.trace.scenario
+        );
+        field_panel(
+            &root,
+            self.trace,
+            self.field,
+            self.snapshot,
+            self.upto,
+            &caption,
+        )?;
+        root.present().map_err(|e| e.to_string())
+    }
+}
+
+impl Figure for SeriesFig<'_> {
+    fn draw<DB: DrawingBackend>(&self, root: DrawingArea<DB, Shift>) -> Res {
+        let e = |x: DrawingAreaErrorKind<DB::ErrorType>| x.to_string();
+        root.fill(&WHITE).map_err(e)?;
+        let panels = root.split_evenly((3, 1));
+        let steps = &self.trace.steps;
+        let t_max = steps.len().max(1) as f32;
+        let series: [(&str, Vec<(f32, f32)>); 3] = [
+            (
+                "(b) entropy [nats]",
+                steps
+                    .iter()
+                    .map(|s| (s.step as f32, s.entropy_nats))
+                    .collect(),
+            ),
+            (
+                "(c) MMSE error [m]",
+                steps.iter().map(|s| (s.step as f32, s.error_m)).collect(),
+            ),
+            (
+                "(d) P(target in D)",
+                steps.iter().map(|s| (s.step as f32, s.p_in_d)).collect(),
+            ),
+        ];
+        for (k, (area, (label, pts))) in panels.iter().zip(series).enumerate() {
+            let (mut lo, mut hi) = pts
+                .iter()
+                .fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), p| {
+                    (a.min(p.1), b.max(p.1))
+                });
+            if k == 2 {
+                (lo, hi) = (0.0, 1.0);
+            }
+            if !(lo.is_finite() && hi.is_finite()) || hi <= lo {
+                (lo, hi) = (lo.min(0.0), lo.max(0.0) + 1.0);
+            }
+            let pad = 0.05 * (hi - lo);
+            let caption = if k == 2 {
+                format!(
+                    "{label}, D = {s} m x {s} m square at the estimate",
+                    s = self.d_side
+                )
+            } else {
+                label.to_string()
+            };
+            let mut chart = ChartBuilder::on(area)
+                .caption(caption, ("sans-serif", 16))
+                .margin(8)
+                .x_label_area_size(28)
+                .y_label_area_size(45)
+                .build_cartesian_2d(0.5f32..t_max + 0.5, (lo - pad)..(hi + pad))
+                .map_err(e)?;
+            chart.configure_mesh().x_desc("step").draw().map_err(e)?;
+            chart
+                .draw_series(LineSeries::new(pts.clone(), BLUE.stroke_width(2)))
+                .map_err(e)?;
+            chart
+                .draw_series(pts.iter().map(|&p| Circle::new(p, 3, BLUE.filled())))
+                .map_err(e)?;
+        }
+        root.present().map_err(e)
+    }
+}
+
+impl Figure for SnapshotsFig<'_> {
+    fn draw<DB: DrawingBackend>(&self, root: DrawingArea<DB, Shift>) -> Res {
+        root.fill(&WHITE).map_err(|e| e.to_string())?;
+        let panels = root.split_evenly((2, 2));
+        for (area, (k, snap)) in panels.iter().zip(self.trace.snapshots.iter().enumerate()) {
+            let letter = ["a", "b", "c", "d"][k.min(3)];
+            let caption = format!("({letter}) step {}", snap.step);
+            field_panel(
+                area,
+                self.trace,
+                self.field,
+                Some(snap),
+                snap.step,
+                &caption,
+            )?;
+        }
+        root.present().map_err(|e| e.to_string())
+    }
+}
+
+fn both(
+    dir: &Path,
+    stem: &str,
+    size: (u32, u32),
+    fig: impl Figure,
+) -> Result<Vec<PathBuf>, String> {
+    let png = dir.join(format!("{stem}.png"));
+    let svg = dir.join(format!("{stem}.svg"));
+    fig.draw(BitMapBackend::new(&png, size).into_drawing_area())?;
+    fig.draw(SVGBackend::new(&svg, size).into_drawing_area())?;
+    Ok(vec![png, svg])
+}

@@ -1,0 +1,85 @@
+//! Mission and batch summaries: the numbers a reader compares strategies by.
+
+use crate::world::Trace;
+use serde::{Deserialize, Serialize};
+
+/// One mission's summary (`summary.json` of `cosearch run`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct MissionSummary {
+    /// Scenario name.
+    pub scenario: String,
+    /// World seed.
+    pub seed: u64,
+    /// True target.
+    pub target: [f32; 2],
+    /// Estimate error after the last step, metres.
+    pub final_error_m: f32,
+    /// Estimate error per step.
+    pub error_m: Vec<f32>,
+    /// P(theta in D) per step.
+    pub p_in_d: Vec<f32>,
+    /// Posterior entropy per step, nats.
+    pub entropy_nats: Vec<f32>,
+    /// First step with P(D) >= the threshold, or null.
+    pub time_to_localize: Option<u32>,
+    /// Smallest separation among live vehicles over the mission, metres.
+    pub min_separation_m: f32,
+    /// Algorithm-1 rounds per step.
+    pub planner_rounds: Vec<u8>,
+}
+
+impl MissionSummary {
+    /// Summarizes a trace; `p_threshold` is the P(D) that counts as localized.
+    pub fn of(trace: &Trace, p_threshold: f32) -> Self {
+        let steps = &trace.steps;
+        Self {
+            scenario: trace.scenario.clone(),
+            seed: trace.seed,
+            target: trace.target,
+            final_error_m: steps.last().map_or(f32::NAN, |s| s.error_m),
+            error_m: steps.iter().map(|s| s.error_m).collect(),
+            p_in_d: steps.iter().map(|s| s.p_in_d).collect(),
+            entropy_nats: steps.iter().map(|s| s.entropy_nats).collect(),
+            time_to_localize: steps
+                .iter()
+                .find(|s| s.p_in_d >= p_threshold)
+                .map(|s| s.step),
+            min_separation_m: steps
+                .iter()
+                .map(|s| s.min_separation_m)
+                .fold(f32::MAX, f32::min),
+            planner_rounds: steps.iter().map(|s| s.planner_rounds).collect(),
+        }
+    }
+}
+
+/// Mean and 95% confidence half-width (normal approximation, 1.96 standard errors).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct MeanCi {
+    /// Sample mean (null in JSON when there are no samples).
+    pub mean: Option<f64>,
+    /// 1.96 s / sqrt(n) (null for fewer than 2 samples).
+    pub ci95: Option<f64>,
+}
+
+impl MeanCi {
+    /// Of the given samples.
+    pub fn of(xs: &[f64]) -> Self {
+        let n = xs.len() as f64;
+        if xs.is_empty() {
+            return Self {
+                mean: None,
+                ci95: None,
+            };
+        }
+        let mean = xs.iter().sum::<f64>() / n;
+        let ci95 = (xs.len() > 1).then(|| {
+            let var = xs.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0);
+            1.96 * (var / n).sqrt()
+        });
+        Self {
+            mean: Some(mean),
+            ci95,
+        }
+    }
+}

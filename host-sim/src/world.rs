@@ -1,0 +1,591 @@
+//! The simulated world: a true target, a team of core [`Agent`]s, and a radio that
+//! carries their encoded messages, with loss, measurement delay and vehicle
+//! failure. Deterministic from the scenario and one seed.
+//!
+//! One time step t, as in DESIGN.md: every live vehicle senses (truth plus noise
+//! drawn from core's sensor model) and broadcasts its measurement; due frames are
+//! delivered; every live vehicle fuses; then the team plans (Algorithm 1 over the
+//! radio in planner ticks, the centralized joint problem, or a baseline) and moves.
+//! A failed vehicle stops sensing, talking and moving; the others skip it by
+//! timeout and keep flying around its last position.
+
+use crate::scenario::{
+    MethodName, PriorSpec, ResamplerName, Scenario, SensorModel, StrategyName, MAX_BINS,
+    MAX_PARTICLES, MAX_TEAM,
+};
+use cosearch_core::agent::{Agent, AgentConfig, Strategy};
+use cosearch_core::filter::{Domain, FilterConfig, Prior, Resampler, State};
+use cosearch_core::info::MiMethod;
+use cosearch_core::msg::{max_frame_len, Message};
+use cosearch_core::optimize::OptimizerConfig;
+use cosearch_core::penalty::{BetaSchedule, CollisionPenalty};
+use cosearch_core::planner::{Mode, PlannerConfig};
+use cosearch_core::vehicle::{Dynamics, Kinematics};
+use cosearch_core::{BearingSensor, Rng, Sensor};
+use nalgebra::Vector2;
+use serde::{Deserialize, Serialize};
+
+/// The simulator's agent type.
+pub type SimAgent = Agent<BearingSensor, MAX_PARTICLES, MAX_TEAM, MAX_BINS>;
+
+/// What went wrong building or running a mission.
+#[derive(Debug, Clone, PartialEq)]
+pub struct WorldError(pub String);
+
+impl std::fmt::Display for WorldError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+impl std::error::Error for WorldError {}
+
+fn werr(e: impl std::fmt::Display) -> WorldError {
+    WorldError(e.to_string())
+}
+
+/// One measurement in the trace.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct MeasurementRecord {
+    /// Vehicle.
+    pub vehicle: usize,
+    /// Where it measured from.
+    pub from: [f32; 2],
+    /// The bearing, radians.
+    pub z: f32,
+}
+
+/// One step of a mission, after fusing that step's measurements and moving.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct StepRecord {
+    /// Step, from 1.
+    pub step: u32,
+    /// Vehicle positions when measuring.
+    pub positions: Vec<[f32; 2]>,
+    /// Vehicle velocities when measuring.
+    pub velocities: Vec<[f32; 2]>,
+    /// Controls applied after planning.
+    pub controls: Vec<[f32; 2]>,
+    /// Whether each vehicle is alive.
+    pub alive: Vec<bool>,
+    /// Measurements taken this step.
+    pub measurements: Vec<MeasurementRecord>,
+    /// MMSE estimate of the lead vehicle (lowest live id).
+    pub estimate: [f32; 2],
+    /// Histogram entropy of the lead's posterior, nats.
+    pub entropy_nats: f32,
+    /// Estimate error, metres.
+    pub error_m: f32,
+    /// P(theta in D), D centred on the estimate.
+    pub p_in_d: f32,
+    /// Most Algorithm-1 rounds any vehicle took part in.
+    pub planner_rounds: u8,
+    /// Smallest separation among live vehicles after moving, metres.
+    pub min_separation_m: f32,
+}
+
+/// The lead vehicle's particle set at a step, for the snapshot figures.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Snapshot {
+    /// Step.
+    pub step: u32,
+    /// Particle positions.
+    pub particles: Vec<[f32; 2]>,
+    /// Normalized weights.
+    pub weights: Vec<f32>,
+}
+
+/// A whole mission.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Trace {
+    /// Scenario name.
+    pub scenario: String,
+    /// Strategy.
+    pub strategy: StrategyName,
+    /// World seed.
+    pub seed: u64,
+    /// True target.
+    pub target: [f32; 2],
+    /// Start positions.
+    pub starts: Vec<[f32; 2]>,
+    /// Steps.
+    pub steps: Vec<StepRecord>,
+    /// Particle sets after fusing at the snapshot steps (1, 3, 5, 10 when present).
+    pub snapshots: Vec<Snapshot>,
+}
+
+/// Steps whose particle set is kept for the Fig. 7-8 snapshots.
+pub const SNAPSHOT_STEPS: [u32; 4] = [1, 3, 5, 10];
+
+/// A frame in flight.
+struct Frame {
+    due_step: u32,
+    to: usize,
+    bytes: Vec<u8>,
+}
+
+/// Per-vehicle seed from the world seed (SplitMix-style mixing, so neighbours differ).
+fn vehicle_seed(seed: u64, i: usize) -> u64 {
+    let mut z = seed ^ (0x9E37_79B9_7F4A_7C15u64.wrapping_mul(i as u64 + 1));
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+/// The core configuration objects a scenario describes.
+pub struct Setup {
+    /// Dynamics and field.
+    pub dynamics: Dynamics,
+    /// Planner parameters.
+    pub planner: PlannerConfig,
+    /// The sensor.
+    pub sensor: BearingSensor,
+    /// Filter parameters.
+    pub filter: FilterConfig,
+    /// Prior.
+    pub prior: Prior<2>,
+}
+
+/// Builds core objects from a validated scenario.
+pub fn setup(s: &Scenario) -> Result<Setup, WorldError> {
+    let field = Domain::new(s.field.lo, s.field.hi).map_err(werr)?;
+    let dynamics = Dynamics::new(s.dt, s.dynamics.u_max, s.dynamics.v_max, field).map_err(werr)?;
+    let p = &s.planner;
+    let planner = PlannerConfig {
+        mode: Mode::Single,
+        penalty: CollisionPenalty::new(p.d_min, p.gamma).map_err(werr)?,
+        schedule: BetaSchedule::new(p.beta0, p.alpha).map_err(werr)?,
+        eps: p.eps,
+        settle: p.settle,
+        round_cap: p.round_cap,
+        timeout_ticks: p.timeout_ticks,
+        optimizer: OptimizerConfig {
+            coarse: p.coarse,
+            min_step: 1e-3,
+            max_evals: p.max_evals,
+            sweeps: p.sweeps,
+        },
+    };
+    let sensor = match s.sensor.model {
+        SensorModel::Bounded => BearingSensor::bounded(s.sensor.sigma),
+        SensorModel::Wrapped => BearingSensor::wrapped(s.sensor.sigma, s.sensor.outlier),
+    }
+    .map_err(werr)?;
+    let filter = FilterConfig {
+        resampler: match s.filter.resampler {
+            ResamplerName::Residual => Resampler::Residual,
+            ResamplerName::Systematic => Resampler::Systematic,
+        },
+        neff_fraction: s.filter.neff_fraction,
+        roughening: s.filter.roughening,
+    };
+    let prior = match s.prior {
+        PriorSpec::Uniform => Prior::Uniform {
+            lo: State::<2>::from(s.field.lo),
+            hi: State::<2>::from(s.field.hi),
+        },
+        PriorSpec::Gaussian { mean, std } => Prior::Gaussian {
+            mean: State::<2>::from(mean),
+            std: State::<2>::from(std),
+        },
+    };
+    Ok(Setup {
+        dynamics,
+        planner,
+        sensor,
+        filter,
+        prior,
+    })
+}
+
+/// Runs one mission of `s` with world seed `seed` and the target at `target`.
+pub fn run_mission(s: &Scenario, seed: u64, target: [f32; 2]) -> Result<Trace, WorldError> {
+    s.validate().map_err(werr)?;
+    let su = setup(s)?;
+    let n = s.team.starts.len();
+    let strategy = s.planner.strategy;
+    let core_strategy = match strategy {
+        StrategyName::Pairwise => Strategy::Pairwise,
+        StrategyName::Joint => Strategy::Joint,
+        // Baselines use the agent for sensing and fusion only.
+        _ => Strategy::Single,
+    };
+    let mut agents: Vec<Box<SimAgent>> = Vec::with_capacity(n);
+    for (i, start) in s.team.starts.iter().enumerate() {
+        let config = AgentConfig {
+            id: i as u8,
+            team: n,
+            strategy: core_strategy,
+            dynamics: su.dynamics,
+            planner: su.planner,
+            filter: su.filter,
+            particles: s.filter.particles,
+            prior: su.prior,
+            bins: s.mi.bins,
+            method: match s.mi.method {
+                MethodName::Fast => MiMethod::Fast,
+                MethodName::Direct => MiMethod::Direct,
+            },
+            seed: vehicle_seed(seed, i),
+            start: Kinematics {
+                position: Vector2::from(*start),
+                velocity: Vector2::zeros(),
+            },
+        };
+        agents.push(Box::new(
+            SimAgent::new(&config, su.sensor.clone()).map_err(werr)?,
+        ));
+    }
+    let target_state = State::<2>::from(target);
+    let mut world = Rng::new(seed);
+    let mut in_flight: Vec<Frame> = Vec::new();
+    let mut tick = 0u64;
+    let mut baseline = Baseline::new(s, seed);
+    let mut trace = Trace {
+        scenario: s.name.clone(),
+        strategy,
+        seed,
+        target,
+        starts: s.team.starts.clone(),
+        steps: Vec::new(),
+        snapshots: Vec::new(),
+    };
+    let mut buf = vec![0u8; max_frame_len(MAX_TEAM)];
+    for t in 0..s.steps {
+        let alive: Vec<bool> = (0..n)
+            .map(|i| {
+                !s.failures
+                    .iter()
+                    .any(|f| f.vehicle == i && t + 1 >= f.at_step)
+            })
+            .collect();
+        let kin: Vec<Kinematics> = agents.iter().map(|a| a.kinematics()).collect();
+        // 1-2. sense and share.
+        let mut measurements = Vec::new();
+        for i in (0..n).filter(|&i| alive[i]) {
+            let z = su
+                .sensor
+                .sample(&kin[i].position, &target_state, &mut world);
+            let m = agents[i].sense(z).map_err(werr)?;
+            measurements.push(MeasurementRecord {
+                vehicle: i,
+                from: [kin[i].position[0], kin[i].position[1]],
+                z,
+            });
+            let bytes = Message::<MAX_TEAM>::Measurement(m)
+                .encode(&mut buf)
+                .map_err(werr)?
+                .to_vec();
+            for to in (0..n).filter(|&j| j != i) {
+                if world.uniform() >= s.radio.loss {
+                    in_flight.push(Frame {
+                        due_step: t + s.radio.delay_steps,
+                        to,
+                        bytes: bytes.clone(),
+                    });
+                }
+            }
+        }
+        // Deliver what is due (in send order), keep the rest.
+        let (due, later): (Vec<Frame>, Vec<Frame>) =
+            in_flight.into_iter().partition(|f| f.due_step <= t);
+        in_flight = later;
+        for f in due {
+            if alive[f.to] {
+                let msg = Message::<MAX_TEAM>::decode(&f.bytes).map_err(werr)?;
+                agents[f.to].receive(&msg, tick).map_err(werr)?;
+            }
+        }
+        // 3. fuse.
+        for i in (0..n).filter(|&i| alive[i]) {
+            agents[i].fuse();
+        }
+        let lead = (0..n).find(|&i| alive[i]).unwrap_or(0);
+        let filter = agents[lead].filter();
+        let est = filter.position_estimate();
+        let mut scratch = Box::new(cosearch_core::FilterScratch::<MAX_PARTICLES>::new());
+        let entropy_nats = filter
+            .entropy(s.filter.entropy_cell, &mut scratch)
+            .map_err(werr)?;
+        let p_in_d = filter
+            .prob_near_estimate(s.localization.d_side)
+            .map_err(werr)?;
+        if SNAPSHOT_STEPS.contains(&(t + 1)) {
+            trace.snapshots.push(Snapshot {
+                step: t + 1,
+                particles: filter.states().iter().map(|p| [p[0], p[1]]).collect(),
+                weights: filter.weights().collect(),
+            });
+        }
+        // 4. plan.
+        let (controls, rounds) = match strategy {
+            StrategyName::Single | StrategyName::Pairwise => {
+                plan_over_radio(&mut agents, &alive, s, &mut world, &mut tick, &mut buf)?
+            }
+            StrategyName::Joint => {
+                let mut u = vec![Vector2::zeros(); n];
+                for i in (0..n).filter(|&i| alive[i]) {
+                    agents[i].plan(tick).map_err(werr)?;
+                    u[i] = agents[i].control().unwrap_or_else(Vector2::zeros);
+                }
+                (u, 0)
+            }
+            _ => {
+                let u = (0..n)
+                    .map(|i| baseline.control(strategy, i, &agents[i], &su.dynamics, &mut world))
+                    .collect();
+                (u, 0)
+            }
+        };
+        // 5. act.
+        // A failed vehicle stays where it stopped.
+        for i in (0..n).filter(|&i| alive[i]) {
+            agents[i].advance(controls[i]);
+        }
+        let after: Vec<Vector2<f32>> = agents.iter().map(|a| a.kinematics().position).collect();
+        let mut min_sep = f32::INFINITY;
+        for i in (0..n).filter(|&i| alive[i]) {
+            for j in (i + 1..n).filter(|&j| alive[j]) {
+                min_sep = min_sep.min((after[i] - after[j]).norm());
+            }
+        }
+        trace.steps.push(StepRecord {
+            step: t + 1,
+            positions: kin.iter().map(|k| [k.position[0], k.position[1]]).collect(),
+            velocities: kin.iter().map(|k| [k.velocity[0], k.velocity[1]]).collect(),
+            controls: controls.iter().map(|u| [u[0], u[1]]).collect(),
+            alive,
+            measurements,
+            estimate: [est[0], est[1]],
+            entropy_nats,
+            error_m: (est - Vector2::from(target)).norm(),
+            p_in_d,
+            planner_rounds: rounds,
+            min_separation_m: if min_sep.is_finite() {
+                min_sep
+            } else {
+                f32::MAX
+            },
+        });
+    }
+    Ok(trace)
+}
+
+/// Runs Algorithm 1 over the simulated radio until every live vehicle is done (or
+/// a tick cap, after which each flies its best known control).
+fn plan_over_radio(
+    agents: &mut [Box<SimAgent>],
+    alive: &[bool],
+    s: &Scenario,
+    world: &mut Rng,
+    tick: &mut u64,
+    buf: &mut [u8],
+) -> Result<(Vec<Vector2<f32>>, u8), WorldError> {
+    let n = agents.len();
+    let mut air: Vec<(usize, Vec<u8>)> = Vec::new();
+    let send = |from: usize,
+                msg: Option<Message<MAX_TEAM>>,
+                air: &mut Vec<(usize, Vec<u8>)>,
+                buf: &mut [u8]|
+     -> Result<(), WorldError> {
+        if let Some(m) = msg {
+            air.push((from, m.encode(buf).map_err(werr)?.to_vec()));
+        }
+        Ok(())
+    };
+    for i in (0..n).filter(|&i| alive[i]) {
+        let out = agents[i].plan(*tick).map_err(werr)?;
+        send(i, out, &mut air, buf)?;
+    }
+    // Every round visits n vehicles, each of which may time out once.
+    let cap = u64::from(s.planner.round_cap) * (n as u64 + 1) * (s.planner.timeout_ticks + 1) + 16;
+    let start = *tick;
+    while !(0..n).filter(|&i| alive[i]).all(|i| agents[i].is_planned()) && *tick - start < cap {
+        *tick += 1;
+        let sent = std::mem::take(&mut air);
+        for (from, bytes) in &sent {
+            let msg = Message::<MAX_TEAM>::decode(bytes).map_err(werr)?;
+            for to in (0..n).filter(|&j| j != *from && alive[j]) {
+                if world.uniform() < s.radio.loss {
+                    continue;
+                }
+                let out = agents[to].receive(&msg, *tick).map_err(werr)?;
+                send(to, out, &mut air, buf)?;
+            }
+        }
+        for i in (0..n).filter(|&i| alive[i]) {
+            let out = agents[i].poll(*tick).map_err(werr)?;
+            send(i, out, &mut air, buf)?;
+        }
+    }
+    *tick += 1;
+    let rounds = (0..n)
+        .map(|i| agents[i].planner().rounds())
+        .max()
+        .unwrap_or(0);
+    let u = (0..n)
+        .map(|i| {
+            if alive[i] {
+                agents[i].control().unwrap_or_else(Vector2::zeros)
+            } else {
+                Vector2::zeros()
+            }
+        })
+        .collect();
+    Ok((u, rounds))
+}
+
+/// The baseline strategies' state.
+struct Baseline {
+    rng: Rng,
+    waypoints: Vec<Vec<Vector2<f32>>>,
+    next: Vec<usize>,
+}
+
+impl Baseline {
+    fn new(s: &Scenario, seed: u64) -> Self {
+        let n = s.team.starts.len();
+        // Lawnmower: the field split into n vertical strips, each swept in lanes 4 m apart.
+        let [x0, y0] = s.field.lo;
+        let [x1, y1] = s.field.hi;
+        let lane = 4.0f32;
+        let waypoints = (0..n)
+            .map(|i| {
+                let (a, b) = (
+                    x0 + (x1 - x0) * i as f32 / n as f32,
+                    x0 + (x1 - x0) * (i + 1) as f32 / n as f32,
+                );
+                let mut w = Vec::new();
+                let mut y = y0 + 0.5 * lane;
+                let mut left = true;
+                while y < y1 {
+                    let (p, q) = if left {
+                        (a + 1.0, b - 1.0)
+                    } else {
+                        (b - 1.0, a + 1.0)
+                    };
+                    w.push(Vector2::new(p, y));
+                    w.push(Vector2::new(q, y));
+                    y += lane;
+                    left = !left;
+                }
+                w
+            })
+            .collect();
+        Self {
+            rng: Rng::new(vehicle_seed(seed, 1000)),
+            waypoints,
+            next: vec![0; n],
+        }
+    }
+
+    /// A PD step towards `goal` that stops there, inside the feasible box.
+    fn towards(dynamics: &Dynamics, k: &Kinematics, goal: Vector2<f32>) -> Vector2<f32> {
+        let dt = dynamics.dt();
+        // Aim for the velocity that reaches the goal in ~3 steps, then brake.
+        let want = (goal - k.position) / (3.0 * dt);
+        dynamics.control_box(k).clamp((want - k.velocity) / dt)
+    }
+
+    fn control(
+        &mut self,
+        strategy: StrategyName,
+        i: usize,
+        agent: &SimAgent,
+        dynamics: &Dynamics,
+        _world: &mut Rng,
+    ) -> Vector2<f32> {
+        let k = agent.kinematics();
+        let bx = dynamics.control_box(&k);
+        match strategy {
+            StrategyName::Stay => bx.clamp(-k.velocity / dynamics.dt()),
+            StrategyName::RandomWalk => Vector2::new(
+                self.rng
+                    .uniform_in(bx.lo[0], bx.hi[0].max(bx.lo[0] + f32::EPSILON)),
+                self.rng
+                    .uniform_in(bx.lo[1], bx.hi[1].max(bx.lo[1] + f32::EPSILON)),
+            ),
+            StrategyName::ToEstimate => {
+                Self::towards(dynamics, &k, agent.filter().position_estimate())
+            }
+            StrategyName::Lawnmower => {
+                let w = &self.waypoints[i];
+                if w.is_empty() {
+                    return bx.clamp(Vector2::zeros());
+                }
+                if (w[self.next[i] % w.len()] - k.position).norm() < 1.5 {
+                    self.next[i] += 1;
+                }
+                Self::towards(dynamics, &k, w[self.next[i] % w.len()])
+            }
+            _ => bx.clamp(Vector2::zeros()),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn small(preset: &str) -> Scenario {
+        let mut s = Scenario::preset(preset).unwrap();
+        s.filter.particles = 300;
+        s.mi.bins = 64;
+        s.steps = 4;
+        s
+    }
+
+    #[test]
+    fn missions_are_deterministic_and_keep_separation() {
+        for preset in ["paper-2-single", "paper-3-pairwise", "paper-2-joint"] {
+            let s = small(preset);
+            let a = run_mission(&s, 5, [30.0, 30.0]).unwrap();
+            let b = run_mission(&s, 5, [30.0, 30.0]).unwrap();
+            assert_eq!(
+                serde_json::to_string(&a).unwrap(),
+                serde_json::to_string(&b).unwrap(),
+                "{preset}"
+            );
+            assert_eq!(a.steps.len(), 4);
+            for st in &a.steps {
+                assert!(
+                    st.min_separation_m >= s.planner.d_min - s.planner.eps,
+                    "{preset}: {st:?}"
+                );
+                assert!(st.error_m.is_finite() && st.entropy_nats.is_finite());
+            }
+        }
+    }
+
+    #[test]
+    fn faults_do_not_stop_the_mission() {
+        let mut s = small("paper-3-single");
+        s.radio.loss = 0.3;
+        s.radio.delay_steps = 1;
+        s.failures.push(crate::scenario::Failure {
+            vehicle: 1,
+            at_step: 2,
+        });
+        let t = run_mission(&s, 9, [20.0, 25.0]).unwrap();
+        assert_eq!(t.steps.len(), 4);
+        assert!(!t.steps[3].alive[1] && t.steps[0].alive[1]);
+        assert_eq!(
+            t.steps[3].positions[1], t.steps[2].positions[1],
+            "a failed vehicle stays put"
+        );
+        for strategy in [
+            StrategyName::Lawnmower,
+            StrategyName::RandomWalk,
+            StrategyName::ToEstimate,
+            StrategyName::Stay,
+        ] {
+            let mut b = small("paper-2-single");
+            b.planner.strategy = strategy;
+            let t = run_mission(&b, 3, [30.0, 30.0]).unwrap();
+            assert!(
+                t.steps.iter().all(|s| s.error_m.is_finite()),
+                "{strategy:?}"
+            );
+        }
+    }
+}
