@@ -23,7 +23,7 @@
 //!
 //! | path | single | pairwise | needs |
 //! | --- | --- | --- | --- |
-//! | direct | O(N Q) kernel evaluations | O(N Q^2) | 2 N f32 (single), 3 N f32 (pair) |
+//! | direct | O(N Q) kernel evaluations | O(N Q^2) | 2 N f32 (single), 4 N f32 (pair) |
 //! | fast | O(N + Q R) | O(N R + Q^2 R) | 2 Q f32 (single); 3 N f32 + N u16 + 4 Q f32 + Q u16 (pair) |
 //!
 //! with R the kernel half-width in bins ([`Quadrature`]). The fast path deposits
@@ -32,7 +32,8 @@
 //! pairwise path never holds the Q x Q grid: it sweeps it row by row, with the
 //! particles counting-sorted by their first bearing bin so each row visits only the
 //! particles within the kernel's reach, and holds one row (O(N + Q) memory).
-//! [`MiScratch`] holds all of it; at N = 1000, Q = 256 it is 22 528 bytes.
+//! [`MiScratch`] holds all of it; at N = 1000, Q = 256 it is 22 608 bytes (asserted
+//! by a unit test).
 //!
 //! Invariants: results are finite for finite inputs; `mi >= 0`; an `Err` is
 //! returned for a non-finite vehicle position, a bad team size or index, or a
@@ -657,6 +658,13 @@ mod tests {
         let mut s = Box::new(crate::filter::FilterScratch::new());
         f.update(|x| -0.05 * (x[0] - center.0), &mut s).unwrap();
         f
+    }
+
+    #[test]
+    fn scratch_size_is_as_documented() {
+        // Weights (N f32), three prediction arrays (3 N f32), order (N u16), bin
+        // starts (Q u16), four row arrays (4 Q f32): 18 N + 18 Q bytes.
+        assert_eq!(core::mem::size_of::<MiScratch<1000, 256>>(), 22_608);
     }
 
     #[test]
