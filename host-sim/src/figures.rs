@@ -300,3 +300,80 @@ fn both(
     fig.draw(SVGBackend::new(&svg, size).into_drawing_area())?;
     Ok(vec![png, svg])
 }
+
+/// P(D) and error against time, one line per strategy, for `cosearch compare`.
+pub fn write_compare(
+    rows: &[crate::batch::CompareRow],
+    dir: &Path,
+) -> Result<Vec<PathBuf>, String> {
+    both(dir, "compare", (900, 800), CompareFig { rows })
+}
+
+struct CompareFig<'a> {
+    rows: &'a [crate::batch::CompareRow],
+}
+
+impl Figure for CompareFig<'_> {
+    fn draw<DB: DrawingBackend>(&self, root: DrawingArea<DB, Shift>) -> Res {
+        let e = |x: DrawingAreaErrorKind<DB::ErrorType>| x.to_string();
+        root.fill(&WHITE).map_err(e)?;
+        let panels = root.split_evenly((2, 1));
+        let steps = self
+            .rows
+            .iter()
+            .map(|r| r.summary.p_in_d.len())
+            .max()
+            .unwrap_or(1)
+            .max(1);
+        let err_max = self
+            .rows
+            .iter()
+            .flat_map(|r| r.summary.error_m.iter().copied())
+            .fold(1.0f64, f64::max);
+        for (k, area) in panels.iter().enumerate() {
+            let (title, hi) = if k == 0 {
+                ("mean P(target in D)", 1.0)
+            } else {
+                ("mean MMSE error [m]", err_max * 1.05)
+            };
+            let mut chart = ChartBuilder::on(area)
+                .caption(title, ("sans-serif", 18))
+                .margin(10)
+                .x_label_area_size(30)
+                .y_label_area_size(45)
+                .build_cartesian_2d(0.5f64..steps as f64 + 0.5, 0.0f64..hi)
+                .map_err(e)?;
+            chart.configure_mesh().x_desc("step").draw().map_err(e)?;
+            for (i, r) in self.rows.iter().enumerate() {
+                let ys = if k == 0 {
+                    &r.summary.p_in_d
+                } else {
+                    &r.summary.error_m
+                };
+                let c = VEHICLE[i % VEHICLE.len()];
+                chart
+                    .draw_series(LineSeries::new(
+                        ys.iter().enumerate().map(|(t, &y)| (t as f64 + 1.0, y)),
+                        c.stroke_width(2),
+                    ))
+                    .map_err(e)?
+                    .label(r.preset.clone())
+                    .legend(move |(x, y)| {
+                        PathElement::new([(x, y), (x + 15, y)], c.stroke_width(2))
+                    });
+            }
+            chart
+                .configure_series_labels()
+                .position(if k == 0 {
+                    SeriesLabelPosition::UpperLeft
+                } else {
+                    SeriesLabelPosition::UpperRight
+                })
+                .background_style(WHITE.mix(0.85))
+                .border_style(BLACK)
+                .draw()
+                .map_err(e)?;
+        }
+        root.present().map_err(e)
+    }
+}

@@ -13,9 +13,11 @@
 //! - [`world`]: the simulated world (target, agents, radio) that runs a mission.
 //! - [`summary`]: mission summaries.
 //! - [`figures`]: the paper's pictures of a mission (PNG and SVG).
+//! - [`batch`]: Monte Carlo over seeds, shards, merge and strategy comparison.
 
 #![deny(missing_docs)]
 
+pub mod batch;
 pub mod figures;
 pub mod filter_demo;
 pub mod input;

@@ -3,6 +3,7 @@
 
 use clap::{Parser, Subcommand, ValueEnum};
 use cosearch_core::MiMethod;
+use cosearch_sim::batch::{self, CompareRow, Shard};
 use cosearch_sim::input::{parse_pair, parse_point, InputError, SensorKind};
 use cosearch_sim::mi_cmd::{self, Evaluator, SensorOptions};
 use cosearch_sim::scenario::Scenario;
@@ -127,6 +128,53 @@ enum Command {
         /// World seed (default: the scenario's).
         #[arg(long)]
         seed: Option<u64>,
+        /// Output directory (created).
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// Monte Carlo over seeds with random targets; writes runs.json and summary.json.
+    Batch {
+        #[command(flatten)]
+        scenario: ScenarioArgs,
+        /// Number of runs (seeds).
+        #[arg(long)]
+        runs: u64,
+        /// Base seed (default: the scenario's).
+        #[arg(long)]
+        seed: Option<u64>,
+        /// Worker threads (default: all cores).
+        #[arg(long)]
+        jobs: Option<usize>,
+        /// Run only the I-th of K disjoint slices of the runs (e.g. a Slurm array task).
+        #[arg(long, value_parser = Shard::parse)]
+        shard: Option<Shard>,
+        /// Output directory (created).
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// Combine batch (shard) directories into one summary.
+    Merge {
+        /// Shard directories.
+        #[arg(required = true)]
+        dirs: Vec<PathBuf>,
+        /// Output directory (default: print the summary only).
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
+    /// The same seeds and targets for several presets: a table and a plot.
+    Compare {
+        /// Comma-separated preset names.
+        #[arg(long, value_delimiter = ',', required = true)]
+        presets: Vec<String>,
+        /// Runs per preset.
+        #[arg(long)]
+        runs: u64,
+        /// Base seed.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Worker threads (default: all cores).
+        #[arg(long)]
+        jobs: Option<usize>,
         /// Output directory (created).
         #[arg(long)]
         out: PathBuf,
@@ -287,6 +335,68 @@ fn run(cli: Cli) -> Result<String, InputError> {
             }
             Ok(text)
         }
+        Command::Batch {
+            scenario,
+            runs,
+            seed,
+            jobs,
+            shard,
+            out,
+        } => {
+            let s = scenario.load()?;
+            if runs == 0 {
+                return Err(InputError("--runs must be >= 1".into()));
+            }
+            let file = batch::run_batch(
+                &s,
+                seed.unwrap_or(s.seed),
+                runs,
+                shard,
+                jobs.unwrap_or_else(cores),
+            )?;
+            let summary = batch::write_batch(&file, &out)?;
+            Ok(serde_json::to_string_pretty(&summary).expect("serializes") + "\n")
+        }
+        Command::Merge { dirs, out } => {
+            let refs: Vec<&std::path::Path> = dirs.iter().map(|d| d.as_path()).collect();
+            let file = batch::merge(&refs)?;
+            let summary = match out {
+                Some(dir) => batch::write_batch(&file, &dir)?,
+                None => batch::BatchSummary::of(&file.scenario.name, file.seed, &file.runs),
+            };
+            Ok(serde_json::to_string_pretty(&summary).expect("serializes") + "\n")
+        }
+        Command::Compare {
+            presets,
+            runs,
+            seed,
+            jobs,
+            out,
+        } => {
+            if runs == 0 {
+                return Err(InputError("--runs must be >= 1".into()));
+            }
+            let scenarios = presets
+                .iter()
+                .map(|p| Scenario::preset(p))
+                .collect::<Result<Vec<_>, _>>()?;
+            let mut rows = Vec::new();
+            for (name, s) in presets.iter().zip(&scenarios) {
+                let file = batch::run_batch(s, seed, runs, None, jobs.unwrap_or_else(cores))?;
+                rows.push(CompareRow {
+                    preset: name.clone(),
+                    summary: batch::BatchSummary::of(name, seed, &file.runs),
+                });
+            }
+            std::fs::create_dir_all(&out)
+                .map_err(|e| InputError(format!("{}: {e}", out.display())))?;
+            let table = batch::compare_markdown(&rows);
+            std::fs::write(out.join("compare.md"), &table)
+                .map_err(|e| InputError(format!("{}: {e}", out.display())))?;
+            write_json(&out.join("compare.json"), &rows)?;
+            figures::write_compare(&rows, &out).map_err(|e| InputError(format!("figures: {e}")))?;
+            Ok(table)
+        }
         Command::MiMap {
             sensor,
             out,
@@ -305,6 +415,10 @@ fn run(cli: Cli) -> Result<String, InputError> {
             ))
         }
     }
+}
+
+fn cores() -> usize {
+    std::thread::available_parallelism().map_or(1, |n| n.get())
 }
 
 fn main() -> ExitCode {

@@ -202,6 +202,37 @@ pub enum StrategyName {
     Stay,
 }
 
+impl StrategyName {
+    /// Every strategy, paper's first.
+    pub const ALL: [StrategyName; 7] = [
+        Self::Single,
+        Self::Pairwise,
+        Self::Joint,
+        Self::Lawnmower,
+        Self::RandomWalk,
+        Self::ToEstimate,
+        Self::Stay,
+    ];
+
+    /// The kebab-case name used in scenario files and preset names.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Single => "single",
+            Self::Pairwise => "pairwise",
+            Self::Joint => "joint",
+            Self::Lawnmower => "lawnmower",
+            Self::RandomWalk => "random-walk",
+            Self::ToEstimate => "to-estimate",
+            Self::Stay => "stay",
+        }
+    }
+
+    /// The strategy of that name.
+    pub fn parse(name: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|s| s.name() == name)
+    }
+}
+
 /// Planner.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -287,7 +318,7 @@ impl Scenario {
         toml::to_string(self).expect("scenario serializes")
     }
 
-    /// Names of the presets.
+    /// Names of the presets: the paper's strategies, then the baselines.
     pub fn preset_names() -> Vec<String> {
         let mut names = Vec::new();
         for n in [2, 3, 4] {
@@ -297,6 +328,11 @@ impl Scenario {
         }
         names.push("paper-2-joint".into());
         names.push("paper-3-joint".into());
+        for n in [2, 3, 4] {
+            for s in &StrategyName::ALL[3..] {
+                names.push(format!("paper-{n}-{}", s.name()));
+            }
+        }
         names
     }
 
@@ -311,17 +347,10 @@ impl Scenario {
         if !Self::preset_names().iter().any(|n| n == name) {
             return Err(unknown());
         }
-        let mut parts = name.split('-').skip(1);
-        let n: usize = parts
-            .next()
-            .and_then(|v| v.parse().ok())
-            .ok_or_else(unknown)?;
-        let strategy = match parts.next() {
-            Some("single") => StrategyName::Single,
-            Some("pairwise") => StrategyName::Pairwise,
-            Some("joint") => StrategyName::Joint,
-            _ => return Err(unknown()),
-        };
+        let rest = name.strip_prefix("paper-").ok_or_else(unknown)?;
+        let (n, strategy) = rest.split_once('-').ok_or_else(unknown)?;
+        let n: usize = n.parse().map_err(|_| unknown())?;
+        let strategy = StrategyName::parse(strategy).ok_or_else(unknown)?;
         let mut s = Self::paper();
         s.name = name.to_owned();
         s.team.starts.truncate(n);

@@ -202,3 +202,188 @@ fn mi_map_writes_png_and_svg() {
         }
     }
 }
+
+#[test]
+fn presets_run_batch_merge_and_compare() {
+    let dir = temp_dir("mission");
+    let list = cosearch(&["presets"]);
+    let names = String::from_utf8_lossy(&list.stdout);
+    for want in [
+        "paper-2-single",
+        "paper-4-pairwise",
+        "paper-3-joint",
+        "paper-4-lawnmower",
+    ] {
+        assert!(
+            names.lines().any(|l| l == want),
+            "{want} missing from {names}"
+        );
+    }
+    // A custom scenario from a preset, made small so the test is quick.
+    let show = cosearch(&["presets", "--show", "paper-2-single"]);
+    assert!(show.status.success());
+    let toml = String::from_utf8_lossy(&show.stdout)
+        .replace("particles = 1000", "particles = 200")
+        .replace("bins = 256", "bins = 64")
+        .replace("steps = 10", "steps = 3");
+    let scen = dir.join("small.toml");
+    std::fs::write(&scen, toml).unwrap();
+    let scen = scen.to_str().unwrap();
+
+    let out = dir.join("run");
+    let r = cosearch(&[
+        "run",
+        "--scenario",
+        scen,
+        "--seed",
+        "4",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    for key in [
+        "final_error_m",
+        "error_m",
+        "p_in_d",
+        "entropy_nats",
+        "time_to_localize",
+        "min_separation_m",
+        "planner_rounds",
+    ] {
+        assert!(summary.get(key).is_some(), "summary lacks {key}");
+    }
+    assert_eq!(summary["p_in_d"].as_array().unwrap().len(), 3);
+    for f in [
+        "trace.json",
+        "trajectories.png",
+        "trajectories.svg",
+        "timeseries.png",
+        "timeseries.svg",
+        "snapshots.png",
+        "snapshots.svg",
+    ] {
+        assert!(out.join(f).exists(), "{f} not written");
+    }
+
+    let mut shards = Vec::new();
+    for i in 0..2 {
+        let d = dir.join(format!("shard{i}"));
+        let shard = format!("{i}/2");
+        let b = cosearch(&[
+            "batch",
+            "--scenario",
+            scen,
+            "--runs",
+            "4",
+            "--shard",
+            &shard,
+            "--jobs",
+            "1",
+            "--out",
+            d.to_str().unwrap(),
+        ]);
+        assert!(b.status.success(), "{}", String::from_utf8_lossy(&b.stderr));
+        shards.push(d);
+    }
+    let whole = dir.join("whole");
+    let b = cosearch(&[
+        "batch",
+        "--scenario",
+        scen,
+        "--runs",
+        "4",
+        "--out",
+        whole.to_str().unwrap(),
+    ]);
+    assert!(b.status.success());
+    let merged = cosearch(&[
+        "merge",
+        shards[0].to_str().unwrap(),
+        shards[1].to_str().unwrap(),
+    ]);
+    assert!(merged.status.success());
+    let whole_summary = std::fs::read_to_string(whole.join("summary.json")).unwrap();
+    assert_eq!(
+        String::from_utf8_lossy(&merged.stdout),
+        whole_summary,
+        "merged shards equal one batch"
+    );
+    let s: serde_json::Value = serde_json::from_str(&whole_summary).unwrap();
+    for key in [
+        "runs",
+        "final_error_m",
+        "p_in_d_final",
+        "p_in_d",
+        "localized_fraction",
+        "time_to_localize",
+        "min_separation_m",
+    ] {
+        assert!(s.get(key).is_some(), "batch summary lacks {key}");
+    }
+    assert_eq!(s["runs"], 4);
+    assert!(s["final_error_m"]["mean"].is_number() && s["final_error_m"]["ci95"].is_number());
+
+    let cmp = dir.join("cmp");
+    let c = cosearch(&[
+        "compare",
+        "--presets",
+        "paper-2-stay,paper-2-to-estimate",
+        "--runs",
+        "2",
+        "--out",
+        cmp.to_str().unwrap(),
+    ]);
+    assert!(c.status.success(), "{}", String::from_utf8_lossy(&c.stderr));
+    let table = std::fs::read_to_string(cmp.join("compare.md")).unwrap();
+    assert!(table.contains("| paper-2-stay |") && table.contains("| paper-2-to-estimate |"));
+    assert!(cmp.join("compare.json").exists() && cmp.join("compare.png").exists());
+}
+
+#[test]
+fn bad_scenarios_are_usage_errors_and_write_nothing() {
+    let dir = temp_dir("badscen");
+    let bad = dir.join("bad.toml");
+    let base = String::from_utf8_lossy(&cosearch(&["presets", "--show", "paper-2-single"]).stdout)
+        .to_string();
+    for (edit, needle) in [
+        (base.replace("steps = 10", "steps = 10\nwind = 3"), "wind"),
+        (base.replace("d_min = 2.0", "d_min = -2.0"), "planner.d_min"),
+        ("not toml at all [".to_string(), "scenario"),
+    ] {
+        std::fs::write(&bad, edit).unwrap();
+        let out = dir.join("out");
+        assert_usage_error(
+            &cosearch(&[
+                "run",
+                "--scenario",
+                bad.to_str().unwrap(),
+                "--out",
+                out.to_str().unwrap(),
+            ]),
+            needle,
+        );
+        assert!(!out.exists(), "nothing written for {needle}");
+    }
+    assert_usage_error(
+        &cosearch(&["run", "--preset", "paper-9-single", "--out", "/tmp/never"]),
+        "unknown preset",
+    );
+    assert_usage_error(&cosearch(&["presets", "--show", "nope"]), "unknown preset");
+    assert_usage_error(
+        &cosearch(&[
+            "batch",
+            "--preset",
+            "paper-2-single",
+            "--runs",
+            "2",
+            "--shard",
+            "2/2",
+            "--out",
+            "/tmp/never",
+        ]),
+        "shard",
+    );
+    assert_usage_error(&cosearch(&["merge", "/nonexistent-dir"]), "runs.json");
+}

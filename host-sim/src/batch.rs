@@ -1,0 +1,348 @@
+//! Monte Carlo over seeds: `cosearch batch`, `merge` and `compare`.
+//!
+//! Run r of a batch with base seed S has world seed `run_seed(S, r)` and a target
+//! drawn uniformly in the scenario's `[random_lo, random_hi]` from that seed, so the
+//! same (S, r) gives the same mission in any batch, shard or comparison. A shard
+//! `I/K` takes the runs with `r mod K = I`; `merge` concatenates shard outputs,
+//! orders them by run and computes the same summary an unsharded batch gives.
+
+use crate::input::InputError;
+use crate::scenario::Scenario;
+use crate::summary::{MeanCi, MissionSummary};
+use crate::world;
+use cosearch_core::Rng;
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+/// World seed of run `r` of a batch with base seed `base`.
+pub fn run_seed(base: u64, r: u64) -> u64 {
+    base.wrapping_mul(0x2545_F491_4F6C_DD1D)
+        .wrapping_add(r.wrapping_mul(0x9E37_79B9_7F4A_7C15))
+        ^ 0xC0FF_EE00
+}
+
+/// The target of a run, uniform in the scenario's random box.
+pub fn run_target(s: &Scenario, seed: u64) -> [f32; 2] {
+    let mut rng = Rng::new(seed ^ 0x7A5C_E7A5_7A5C_E7A5);
+    let (lo, hi) = (s.target.random_lo, s.target.random_hi);
+    let draw = |rng: &mut Rng, a: usize| {
+        if hi[a] > lo[a] {
+            rng.uniform_in(lo[a], hi[a])
+        } else {
+            lo[a]
+        }
+    };
+    let x = draw(&mut rng, 0);
+    let y = draw(&mut rng, 1);
+    [x, y]
+}
+
+/// One run of a batch.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RunRecord {
+    /// Run index r.
+    pub run: u64,
+    /// Its summary.
+    pub summary: MissionSummary,
+}
+
+/// The batch summary (`summary.json` of `cosearch batch` and `merge`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct BatchSummary {
+    /// Scenario name.
+    pub scenario: String,
+    /// Base seed.
+    pub seed: u64,
+    /// Runs summarized.
+    pub runs: usize,
+    /// Final error, metres.
+    pub final_error_m: MeanCi,
+    /// Final P(D).
+    pub p_in_d_final: MeanCi,
+    /// Mean P(D) per step.
+    pub p_in_d: Vec<f64>,
+    /// Mean error per step, metres.
+    pub error_m: Vec<f64>,
+    /// Fraction of runs with P(D) >= threshold at some step.
+    pub localized_fraction: f64,
+    /// Time to localize over the runs that did.
+    pub time_to_localize: MeanCi,
+    /// Smallest separation over all runs, metres.
+    pub min_separation_m: f64,
+}
+
+/// The files a batch directory holds.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct BatchFile {
+    /// Scenario (so `merge` can check the shards agree).
+    pub scenario: Scenario,
+    /// Base seed.
+    pub seed: u64,
+    /// Every run, by index.
+    pub runs: Vec<RunRecord>,
+}
+
+impl BatchSummary {
+    /// Summarizes runs (in any order; they are sorted by index first).
+    pub fn of(name: &str, seed: u64, runs: &[RunRecord]) -> Self {
+        let mut runs: Vec<&RunRecord> = runs.iter().collect();
+        runs.sort_by_key(|r| r.run);
+        let f = |x: f32| f64::from(x);
+        let finals: Vec<f64> = runs.iter().map(|r| f(r.summary.final_error_m)).collect();
+        let p_final: Vec<f64> = runs
+            .iter()
+            .map(|r| r.summary.p_in_d.last().map_or(0.0, |&p| f(p)))
+            .collect();
+        let steps = runs
+            .iter()
+            .map(|r| r.summary.p_in_d.len())
+            .max()
+            .unwrap_or(0);
+        let mean_at = |k: usize, get: &dyn Fn(&MissionSummary) -> &Vec<f32>| {
+            let xs: Vec<f64> = runs
+                .iter()
+                .filter_map(|r| get(&r.summary).get(k).map(|&v| f(v)))
+                .collect();
+            xs.iter().sum::<f64>() / xs.len().max(1) as f64
+        };
+        let localized: Vec<f64> = runs
+            .iter()
+            .filter_map(|r| r.summary.time_to_localize.map(f64::from))
+            .collect();
+        Self {
+            scenario: name.to_owned(),
+            seed,
+            runs: runs.len(),
+            final_error_m: MeanCi::of(&finals),
+            p_in_d_final: MeanCi::of(&p_final),
+            p_in_d: (0..steps).map(|k| mean_at(k, &|s| &s.p_in_d)).collect(),
+            error_m: (0..steps).map(|k| mean_at(k, &|s| &s.error_m)).collect(),
+            localized_fraction: localized.len() as f64 / runs.len().max(1) as f64,
+            time_to_localize: MeanCi::of(&localized),
+            min_separation_m: runs
+                .iter()
+                .map(|r| f(r.summary.min_separation_m))
+                .fold(f64::INFINITY, f64::min),
+        }
+    }
+}
+
+/// Which runs to do: all of `0..runs`, or shard `index` of `count`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Shard {
+    /// This shard, in `0..count`.
+    pub index: u64,
+    /// Number of shards.
+    pub count: u64,
+}
+
+impl Shard {
+    /// Parses `I/K` with `I < K`.
+    pub fn parse(s: &str) -> Result<Self, String> {
+        let (i, k) = s
+            .split_once('/')
+            .ok_or_else(|| format!("expected I/K, got {s:?}"))?;
+        let index: u64 = i
+            .trim()
+            .parse()
+            .map_err(|_| format!("{i:?} is not a shard index"))?;
+        let count: u64 = k
+            .trim()
+            .parse()
+            .map_err(|_| format!("{k:?} is not a shard count"))?;
+        if count == 0 || index >= count {
+            return Err(format!("shard {index}/{count}: need 0 <= I < K"));
+        }
+        Ok(Self { index, count })
+    }
+}
+
+/// Runs the batch (in parallel over `jobs` threads, with a progress bar on a
+/// terminal). Results are ordered by run index whatever the thread timing.
+pub fn run_batch(
+    s: &Scenario,
+    seed: u64,
+    runs: u64,
+    shard: Option<Shard>,
+    jobs: usize,
+) -> Result<BatchFile, InputError> {
+    use rayon::prelude::*;
+    let shard = shard.unwrap_or(Shard { index: 0, count: 1 });
+    let todo: Vec<u64> = (0..runs)
+        .filter(|r| r % shard.count == shard.index)
+        .collect();
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(jobs.max(1))
+        // Agents are large; give workers room beyond the 2 MiB default.
+        .stack_size(64 << 20)
+        .build()
+        .map_err(|e| InputError(format!("--jobs: {e}")))?;
+    let bar = indicatif::ProgressBar::new(todo.len() as u64);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "{bar:40} {pos}/{len} runs, {elapsed} elapsed, eta {eta}",
+        )
+        .expect("static template"),
+    );
+    let results: Vec<Result<RunRecord, InputError>> = pool.install(|| {
+        todo.par_iter()
+            .map(|&r| {
+                let sr = run_seed(seed, r);
+                let trace = world::run_mission(s, sr, run_target(s, sr))
+                    .map_err(|e| InputError(format!("run {r}: {e}")))?;
+                bar.inc(1);
+                Ok(RunRecord {
+                    run: r,
+                    summary: MissionSummary::of(&trace, s.localization.p_threshold),
+                })
+            })
+            .collect()
+    });
+    bar.finish_and_clear();
+    let mut runs = results.into_iter().collect::<Result<Vec<_>, _>>()?;
+    runs.sort_by_key(|r| r.run);
+    Ok(BatchFile {
+        scenario: s.clone(),
+        seed,
+        runs,
+    })
+}
+
+/// Writes `runs.json` and `summary.json` into `dir`.
+pub fn write_batch(file: &BatchFile, dir: &Path) -> Result<BatchSummary, InputError> {
+    let io = |e: std::io::Error| InputError(format!("{}: {e}", dir.display()));
+    std::fs::create_dir_all(dir).map_err(io)?;
+    let summary = BatchSummary::of(&file.scenario.name, file.seed, &file.runs);
+    std::fs::write(
+        dir.join("runs.json"),
+        serde_json::to_string(file).expect("serializes"),
+    )
+    .map_err(io)?;
+    std::fs::write(
+        dir.join("summary.json"),
+        serde_json::to_string_pretty(&summary).expect("serializes") + "\n",
+    )
+    .map_err(io)?;
+    Ok(summary)
+}
+
+/// Reads shard directories and combines them; they must share scenario and seed
+/// and hold disjoint runs.
+pub fn merge(dirs: &[&Path]) -> Result<BatchFile, InputError> {
+    let mut merged: Option<BatchFile> = None;
+    for dir in dirs {
+        let path = dir.join("runs.json");
+        let text = std::fs::read_to_string(&path)
+            .map_err(|e| InputError(format!("{}: {e}", path.display())))?;
+        let file: BatchFile = serde_json::from_str(&text)
+            .map_err(|e| InputError(format!("{}: {e}", path.display())))?;
+        match &mut merged {
+            None => merged = Some(file),
+            Some(m) => {
+                if m.scenario != file.scenario || m.seed != file.seed {
+                    return Err(InputError(format!(
+                        "{}: another scenario or seed than the first shard",
+                        dir.display()
+                    )));
+                }
+                m.runs.extend(file.runs);
+            }
+        }
+    }
+    let mut m = merged.ok_or_else(|| InputError("merge: give at least one directory".into()))?;
+    m.runs.sort_by_key(|r| r.run);
+    if let Some(w) = m.runs.windows(2).find(|w| w[0].run == w[1].run) {
+        return Err(InputError(format!(
+            "merge: run {} appears in two shards",
+            w[0].run
+        )));
+    }
+    Ok(m)
+}
+
+/// One row of a comparison.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CompareRow {
+    /// Preset.
+    pub preset: String,
+    /// Its batch summary.
+    pub summary: BatchSummary,
+}
+
+/// The comparison as a Markdown table.
+pub fn compare_markdown(rows: &[CompareRow]) -> String {
+    let ci = |m: &MeanCi, digits: usize| match (m.mean, m.ci95) {
+        (Some(a), Some(b)) => format!("{a:.digits$} ± {b:.digits$}"),
+        (Some(a), None) => format!("{a:.digits$}"),
+        _ => "-".into(),
+    };
+    let mut s = String::from(
+        "| strategy | runs | final error [m] | final P(D) | localized | time to localize | min separation [m] |\n\
+         | --- | ---: | ---: | ---: | ---: | ---: | ---: |\n",
+    );
+    for r in rows {
+        let b = &r.summary;
+        s += &format!(
+            "| {} | {} | {} | {} | {:.0}% | {} | {:.2} |\n",
+            r.preset,
+            b.runs,
+            ci(&b.final_error_m, 2),
+            ci(&b.p_in_d_final, 3),
+            100.0 * b.localized_fraction,
+            ci(&b.time_to_localize, 1),
+            b.min_separation_m
+        );
+    }
+    s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn tiny() -> Scenario {
+        let mut s = Scenario::preset("paper-2-single").unwrap();
+        s.filter.particles = 200;
+        s.mi.bins = 64;
+        s.steps = 3;
+        s
+    }
+
+    #[test]
+    fn merged_shards_equal_one_batch() {
+        let s = tiny();
+        let whole = run_batch(&s, 11, 6, None, 2).unwrap();
+        let dir = std::env::temp_dir().join(format!("cosearch-merge-{}", std::process::id()));
+        let mut dirs = Vec::new();
+        for i in 0..3 {
+            let part = run_batch(&s, 11, 6, Some(Shard { index: i, count: 3 }), 1).unwrap();
+            assert_eq!(part.runs.len(), 2);
+            let d = dir.join(format!("shard{i}"));
+            write_batch(&part, &d).unwrap();
+            dirs.push(d);
+        }
+        let refs: Vec<&Path> = dirs.iter().map(|d| d.as_path()).collect();
+        let merged = merge(&refs).unwrap();
+        assert_eq!(merged, whole);
+        assert_eq!(
+            BatchSummary::of("x", 11, &merged.runs),
+            BatchSummary::of("x", 11, &whole.runs)
+        );
+        // The same shard twice is refused.
+        let twice = [refs[0], refs[0]];
+        assert!(merge(&twice).unwrap_err().0.contains("two shards"));
+    }
+
+    #[test]
+    fn shards_parse_and_targets_stay_in_the_box() {
+        assert_eq!(Shard::parse("1/4").unwrap(), Shard { index: 1, count: 4 });
+        for bad in ["4/4", "1", "a/2", "0/0"] {
+            assert!(Shard::parse(bad).is_err(), "{bad}");
+        }
+        let s = tiny();
+        for r in 0..100 {
+            let t = run_target(&s, run_seed(1, r));
+            assert!((10.0..=35.0).contains(&t[0]) && (10.0..=35.0).contains(&t[1]));
+        }
+    }
+}
