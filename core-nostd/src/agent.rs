@@ -100,8 +100,10 @@ pub struct AgentConfig {
     pub particles: usize,
     /// Prior over the target.
     pub prior: Prior<2>,
-    /// Quadrature bins Q.
+    /// Quadrature bins Q (single and joint MI).
     pub bins: usize,
+    /// Bins of the fast pairwise sweep (see [`Mi::with_pair_grid`]).
+    pub pair_bins: usize,
     /// MI path.
     pub method: MiMethod,
     /// Seed of the filter's random stream.
@@ -131,6 +133,7 @@ pub struct Agent<S: Sensor, const N: usize, const V: usize, const QMAX: usize> {
     dynamics: Dynamics,
     sensor: S,
     quad: Quadrature<QMAX>,
+    pair_quad: Quadrature<QMAX>,
     method: MiMethod,
     filter: ParticleFilter<N>,
     filter_scratch: FilterScratch<N>,
@@ -191,6 +194,8 @@ impl<S: Sensor, const N: usize, const V: usize, const QMAX: usize> Agent<S, N, V
         )
         .map_err(AgentError::Filter)?;
         let quad = Quadrature::new(sensor.noise(), config.bins).map_err(AgentError::Mi)?;
+        let pair_quad =
+            Quadrature::new(sensor.noise(), config.pair_bins).map_err(AgentError::Mi)?;
         let planner_config = PlannerConfig {
             mode: match config.strategy {
                 Strategy::Single => Mode::Single,
@@ -209,6 +214,7 @@ impl<S: Sensor, const N: usize, const V: usize, const QMAX: usize> Agent<S, N, V
             dynamics: config.dynamics,
             sensor,
             quad,
+            pair_quad,
             method: config.method,
             filter,
             filter_scratch: FilterScratch::new(),
@@ -328,13 +334,15 @@ impl<S: Sensor, const N: usize, const V: usize, const QMAX: usize> Agent<S, N, V
                     planner,
                     sensor,
                     quad,
+                    pair_quad,
                     method,
                     filter,
                     mi_scratch,
                     ..
                 } = self;
                 let mut objective = FilterObjective {
-                    mi: Mi::new(&*sensor, &*quad, *method).map_err(AgentError::Mi)?,
+                    mi: Mi::with_pair_grid(&*sensor, &*quad, &*pair_quad, *method)
+                        .map_err(AgentError::Mi)?,
                     filter,
                     scratch: mi_scratch,
                 };
@@ -387,12 +395,14 @@ impl<S: Sensor, const N: usize, const V: usize, const QMAX: usize> Agent<S, N, V
             planner,
             sensor,
             quad,
+            pair_quad,
             method,
             filter,
             mi_scratch,
             ..
         } = self;
-        let mi = Mi::new(&*sensor, &*quad, *method).map_err(AgentError::Mi)?;
+        let mi =
+            Mi::with_pair_grid(&*sensor, &*quad, &*pair_quad, *method).map_err(AgentError::Mi)?;
         if self.strategy == Strategy::Joint {
             let controls =
                 centralized::<V>(&team[..self.n], &self.dynamics, &self.planner_config, |x| {
@@ -423,13 +433,15 @@ impl<S: Sensor, const N: usize, const V: usize, const QMAX: usize> Agent<S, N, V
             planner,
             sensor,
             quad,
+            pair_quad,
             method,
             filter,
             mi_scratch,
             ..
         } = self;
         let mut objective = FilterObjective {
-            mi: Mi::new(&*sensor, &*quad, *method).map_err(AgentError::Mi)?,
+            mi: Mi::with_pair_grid(&*sensor, &*quad, &*pair_quad, *method)
+                .map_err(AgentError::Mi)?,
             filter,
             scratch: mi_scratch,
         };
@@ -508,6 +520,7 @@ mod tests {
                 hi: State::<2>::new(40.0, 40.0),
             },
             bins: 64,
+            pair_bins: 64,
             method: MiMethod::Fast,
             seed,
             start: Kinematics {

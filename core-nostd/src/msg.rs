@@ -9,7 +9,9 @@
 //! The decoder is total: empty, truncated, oversized, trailing-garbage, wrong-version
 //! and structurally invalid input (a sender id outside the team, a team size above
 //! V, control vectors whose length is not the team size) each get a [`MsgError`].
-//! It checks structure, not physics: a non-finite measurement decodes, and the
+//! Varints need not be minimal (postcard's rule), so one message can have several
+//! valid frames: compare messages, never frames as bytes. It checks structure, not
+//! physics: a non-finite measurement decodes, and the
 //! filter rejects it at fusion; a proposal outside the control box decodes, and the
 //! planner ignores it.
 

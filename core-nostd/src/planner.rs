@@ -16,7 +16,10 @@
 //! epsilon-feasible (largest violation of Eq. 25 <= eps) and settled (no control
 //! moved more than `settle` over the last round), or the round cap is reached.
 //! Then it broadcasts the proposal marked `done`, and every vehicle applies its
-//! entry of that agreed solution.
+//! entry of that agreed solution. If the round cap came first and the plan still
+//! violates Eq. 25 by more than eps, that vehicle first repairs it for safety alone
+//! (descent on the collision penalty, held near the plan), so a cap never trades
+//! safety for information.
 //!
 //! **Timeouts.** The caller passes a tick with every call. A vehicle waiting for its
 //! predecessor's proposal for `timeout_ticks` since the last proposal it heard acts
@@ -146,6 +149,14 @@ enum Phase {
     Waiting { since: u64 },
     Done,
 }
+
+/// Weight of the pull towards the agreed controls in the safety repair: small
+/// against the penalty of a violation of eps (eps^2 = 2.5e-3 at eps = 0.05).
+const REPAIR_PULL: f32 = 1e-4;
+/// Grid points per axis of the repair's feasibility search.
+const REPAIR_GRID: usize = 5;
+/// Most candidates the repair's feasibility search tries (about a millisecond).
+const REPAIR_NODES: usize = 20_000;
 
 /// One vehicle's side of Algorithm 1, for teams of up to V vehicles.
 #[derive(Debug, Clone)]
@@ -362,9 +373,15 @@ impl<const V: usize> Planner<V> {
         let (round, beta, reference) = if wrapped {
             if token.round >= 1 && (token.round >= self.config.round_cap || self.converged(&token))
             {
+                let mut controls = token.controls;
+                if self.violation(&controls[..self.n]) > self.config.eps {
+                    // The cap came before feasibility: repair the plan for safety alone.
+                    self.repair(&mut controls);
+                }
                 let done = Proposal {
                     from: self.id as u8,
                     done: true,
+                    controls,
                     ..token
                 };
                 self.latest = Some(done);
@@ -399,6 +416,103 @@ impl<const V: usize> Planner<V> {
         self.copies[self.id] = Some(controls);
         self.phase = Phase::Waiting { since: tick };
         out
+    }
+
+    /// Safety repair when the round cap is reached with the plan still violating
+    /// Eq. 25 by more than eps: block-coordinate descent on the team collision
+    /// penalty alone, plus a small pull towards the agreed controls so vehicles in no
+    /// conflict keep their plan (kept only if it violates less); if that still
+    /// violates, a bounded grid search for any feasible plan near it. Deterministic,
+    /// so every vehicle that acts on the same proposal repairs it the same way.
+    fn repair(&self, controls: &mut [Vector2<f32>; V]) {
+        let n = self.n;
+        let agreed = *controls;
+        let penalty = &self.config.penalty;
+        let mut trial = agreed;
+        let budget = OptimizerConfig {
+            max_evals: self.config.optimizer.max_evals.max(64) * n,
+            sweeps: self.config.optimizer.sweeps.max(2),
+            ..self.config.optimizer
+        };
+        maximize_blocks(
+            |u| {
+                let x = self.positions(u);
+                let pull: f32 = u
+                    .iter()
+                    .zip(&agreed)
+                    .map(|(a, b)| (a - b).norm_squared())
+                    .sum();
+                -penalty.team(&x[..n]) - REPAIR_PULL * pull
+            },
+            &self.boxes[..n],
+            &mut trial[..n],
+            &budget,
+        );
+        if self.violation(&trial[..n]) < self.violation(&agreed[..n]) {
+            *controls = trial;
+        }
+        if self.violation(&controls[..n]) > self.config.eps {
+            // Descent can jam when two vehicles must move at once: search the grid of
+            // each box, nearest to the plan first, for any plan that is feasible.
+            let mut chosen = *controls;
+            let mut x = [Vector2::zeros(); V];
+            let mut nodes = 0usize;
+            if self.feasible_search(0, &agreed, &mut chosen, &mut x, &mut nodes) {
+                *controls = chosen;
+            }
+        }
+    }
+
+    /// Depth-first search for controls, vehicle by vehicle, keeping every pair at
+    /// least d_min apart; candidates per vehicle are its agreed control then the
+    /// points of a `REPAIR_GRID`-square grid over its box, nearest first. At most
+    /// `REPAIR_NODES` candidates are tried in all, so the search always ends.
+    fn feasible_search(
+        &self,
+        i: usize,
+        agreed: &[Vector2<f32>; V],
+        chosen: &mut [Vector2<f32>; V],
+        x: &mut [Vector2<f32>; V],
+        nodes: &mut usize,
+    ) -> bool {
+        if i == self.n {
+            return true;
+        }
+        let bx = &self.boxes[i];
+        let mut cands = [Vector2::zeros(); REPAIR_GRID * REPAIR_GRID + 1];
+        cands[0] = agreed[i];
+        for a in 0..REPAIR_GRID {
+            for b in 0..REPAIR_GRID {
+                let t = |k: usize| k as f32 / (REPAIR_GRID - 1) as f32;
+                cands[1 + a * REPAIR_GRID + b] = Vector2::new(
+                    bx.lo[0] + (bx.hi[0] - bx.lo[0]) * t(a),
+                    bx.lo[1] + (bx.hi[1] - bx.lo[1]) * t(b),
+                );
+            }
+        }
+        cands[1..].sort_unstable_by(|p, q| {
+            let (dp, dq) = (
+                (p - agreed[i]).norm_squared(),
+                (q - agreed[i]).norm_squared(),
+            );
+            dp.total_cmp(&dq)
+        });
+        let d_min = self.config.penalty.d_min();
+        for c in cands {
+            *nodes += 1;
+            if *nodes > REPAIR_NODES {
+                return false;
+            }
+            let xi = self.dynamics.next_position(&self.team[i], c);
+            if (0..i).all(|j| (xi - x[j]).norm() >= d_min) {
+                chosen[i] = c;
+                x[i] = xi;
+                if self.feasible_search(i + 1, agreed, chosen, x, nodes) {
+                    return true;
+                }
+            }
+        }
+        false
     }
 
     fn optimize_single(

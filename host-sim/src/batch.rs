@@ -304,6 +304,7 @@ mod tests {
         let mut s = Scenario::preset("paper-2-single").unwrap();
         s.filter.particles = 200;
         s.mi.bins = 64;
+        s.mi.pair_bins = 32;
         s.steps = 3;
         s
     }

@@ -178,6 +178,8 @@ pub enum MethodName {
 pub struct MiSpec {
     /// Bins Q.
     pub bins: usize,
+    /// Bins of the fast pairwise sweep.
+    pub pair_bins: usize,
     /// Path.
     pub method: MethodName,
 }
@@ -443,6 +445,9 @@ impl Scenario {
         finite_pos("filter.entropy_cell", f.entropy_cell)?;
         if !(4..=MAX_BINS).contains(&self.mi.bins) {
             return Err(bad("mi.bins", format!("must be in 4..={MAX_BINS}")));
+        }
+        if !(4..=MAX_BINS).contains(&self.mi.pair_bins) {
+            return Err(bad("mi.pair_bins", format!("must be in 4..={MAX_BINS}")));
         }
         let p = &self.planner;
         if p.strategy == StrategyName::Joint && n > 3 {

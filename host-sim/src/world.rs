@@ -222,6 +222,7 @@ pub fn run_mission(s: &Scenario, seed: u64, target: [f32; 2]) -> Result<Trace, W
             particles: s.filter.particles,
             prior: su.prior,
             bins: s.mi.bins,
+            pair_bins: s.mi.pair_bins,
             method: match s.mi.method {
                 MethodName::Fast => MiMethod::Fast,
                 MethodName::Direct => MiMethod::Direct,
@@ -531,6 +532,7 @@ mod tests {
         let mut s = Scenario::preset(preset).unwrap();
         s.filter.particles = 300;
         s.mi.bins = 64;
+        s.mi.pair_bins = 32;
         s.steps = 4;
         s
     }

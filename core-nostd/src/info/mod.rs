@@ -173,11 +173,68 @@ fn neg_p_ln_p(p: f32) -> f32 {
     }
 }
 
+/// The midpoint rule along one axis of the grid, fed bin values in order.
+///
+/// Summation is compensated (Kahan), so Q^2 or Q^3 cells lose no accuracy to f32
+/// rounding. On a bounded domain the integrand `-p ln p` need not vanish at the
+/// ends, where the midpoint rule errs by `-(h^2/24) (F'(hi) - F'(lo))`; that term
+/// is added back with F' from a quadratic through the three end bins (the
+/// Euler-Maclaurin end correction). That estimate needs F smooth over three bins,
+/// so it is applied only on grids with `h <= 0.3 sigma`
+/// ([`Quadrature::end_corrected`]): there it removes ~85% of the end error (at
+/// sigma = 0.1, Q = 256 the worst one-vehicle error drops from 1.15e-3 to 2e-4
+/// nats); on coarser grids it can overshoot, and is skipped. A periodic domain
+/// needs no correction.
+struct AxisSum {
+    sum: f32,
+    comp: f32,
+    first: [f32; 3],
+    last: [f32; 3],
+    count: usize,
+}
+
+impl AxisSum {
+    fn new() -> Self {
+        Self {
+            sum: 0.0,
+            comp: 0.0,
+            first: [0.0; 3],
+            last: [0.0; 3],
+            count: 0,
+        }
+    }
+
+    #[inline]
+    fn push(&mut self, v: f32) {
+        let y = v - self.comp;
+        let t = self.sum + y;
+        self.comp = (t - self.sum) - y;
+        self.sum = t;
+        if self.count < 3 {
+            self.first[self.count] = v;
+        }
+        self.last = [self.last[1], self.last[2], v];
+        self.count += 1;
+    }
+
+    /// The integral over the axis for bin width `h`, end-corrected if `correct`.
+    fn integral(&self, h: f32, correct: bool) -> f32 {
+        if !correct || self.count < 6 {
+            return self.sum * h;
+        }
+        let [f0, f1, f2] = self.first;
+        let [g2, g1, g0] = self.last;
+        let end = (2.0 * g0 - 3.0 * g1 + g2) + (2.0 * f0 - 3.0 * f1 + f2);
+        (self.sum + end / 24.0) * h
+    }
+}
+
 /// The MI engine for one sensor model (shared by the team) on one grid.
 #[derive(Debug, Clone, Copy)]
 pub struct Mi<'a, S: Sensor, const QMAX: usize> {
     sensor: &'a S,
     quad: &'a Quadrature<QMAX>,
+    pair_quad: &'a Quadrature<QMAX>,
     method: MiMethod,
 }
 
@@ -188,12 +245,33 @@ impl<'a, S: Sensor, const QMAX: usize> Mi<'a, S, QMAX> {
         quad: &'a Quadrature<QMAX>,
         method: MiMethod,
     ) -> Result<Self, MiError> {
-        if !quad.matches(sensor.noise()) {
+        Self::with_pair_grid(sensor, quad, quad, method)
+    }
+
+    /// An engine whose fast pairwise path sweeps the coarser grid `pair_quad`.
+    ///
+    /// The 2-D density is smooth on the scale of sigma and the sweep costs
+    /// O(Q^2 R), so a planner may trade accuracy for speed here: at sigma = 0.1 a
+    /// 64-bin pair grid costs about a sixteenth of the 256-bin one, and its error
+    /// against the exact value, measured over random clouds by the accuracy tests
+    /// (`tests/tests/mi_accuracy.rs`), is up to 8.5e-4 nats for the wrapped model
+    /// (2.8e-3 with clutter eps = 0.2) and up to 2.5e-2 nats for the bounded model
+    /// when both vehicles see the cloud within a few sigma of bearing +-pi (where
+    /// the grid is too coarse for the end correction); 256 bins keep it below 2e-4.
+    /// The direct path and the single and joint MI keep `quad`.
+    pub fn with_pair_grid(
+        sensor: &'a S,
+        quad: &'a Quadrature<QMAX>,
+        pair_quad: &'a Quadrature<QMAX>,
+        method: MiMethod,
+    ) -> Result<Self, MiError> {
+        if !quad.matches(sensor.noise()) || !pair_quad.matches(sensor.noise()) {
             return Err(MiError::QuadratureMismatch);
         }
         Ok(Self {
             sensor,
             quad,
+            pair_quad,
             method,
         })
     }
@@ -348,11 +426,17 @@ impl<'a, S: Sensor, const QMAX: usize> Mi<'a, S, QMAX> {
         }
         // Outside the deposit's reach the density is the floor alone.
         let (lo, hi) = dep.support(quad).unwrap_or((1, 0));
-        let inside: f32 = (lo..=hi)
-            .map(|b| neg_p_ln_p(floor + dep.density_at(quad, b)))
-            .sum();
-        let outside = (q - (hi + 1).saturating_sub(lo)) as f32 * neg_p_ln_p(floor);
-        MiResult::new((inside + outside) * quad.bin_width(), h_cond)
+        let floor_only = neg_p_ln_p(floor);
+        let mut sum = AxisSum::new();
+        for b in 0..q {
+            sum.push(if (lo..=hi).contains(&b) {
+                neg_p_ln_p(floor + dep.density_at(quad, b))
+            } else {
+                floor_only
+            });
+        }
+        let correct = quad.end_corrected();
+        MiResult::new(sum.integral(quad.bin_width(), correct), h_cond)
     }
 
     fn single_direct<const N: usize, const D: usize>(
@@ -370,17 +454,17 @@ impl<'a, S: Sensor, const QMAX: usize> Mi<'a, S, QMAX> {
             .zip(psi)
             .map(|(w, &p)| w * noise.conditional_entropy(p))
             .sum();
-        let h: f32 = (0..self.quad.bins())
-            .map(|b| {
-                let p: f32 = w
-                    .iter()
-                    .zip(psi)
-                    .map(|(w, &p)| w * self.peak_at(b, p))
-                    .sum();
-                neg_p_ln_p(floor + p)
-            })
-            .sum();
-        MiResult::new(h * self.quad.bin_width(), h_cond)
+        let mut sum = AxisSum::new();
+        for b in 0..self.quad.bins() {
+            let p: f32 = w
+                .iter()
+                .zip(psi)
+                .map(|(w, &p)| w * self.peak_at(b, p))
+                .sum();
+            sum.push(neg_p_ln_p(floor + p));
+        }
+        let correct = self.quad.end_corrected();
+        MiResult::new(sum.integral(self.quad.bin_width(), correct), h_cond)
     }
 
     fn pair_direct<const N: usize, const D: usize>(
@@ -400,20 +484,22 @@ impl<'a, S: Sensor, const QMAX: usize> Mi<'a, S, QMAX> {
                 w[k] * (noise.conditional_entropy(psi_a[k]) + noise.conditional_entropy(psi_b[k]))
             })
             .sum();
-        let mut h = 0.0f32;
+        let (hw, correct) = (self.quad.bin_width(), self.quad.end_corrected());
+        let mut rows = AxisSum::new();
         for qa in 0..q {
             let mut row_floor = 0.0f32;
             for k in 0..m {
                 row[k] = w[k] * self.density_at(qa, psi_a[k]);
                 row_floor += row[k] * noise.floor(psi_b[k]);
             }
+            let mut cells = AxisSum::new();
             for qb in 0..q {
                 let p: f32 = (0..m).map(|k| row[k] * self.peak_at(qb, psi_b[k])).sum();
-                h += neg_p_ln_p(row_floor + p);
+                cells.push(neg_p_ln_p(row_floor + p));
             }
+            rows.push(cells.integral(hw, correct));
         }
-        let cell = self.quad.bin_width() * self.quad.bin_width();
-        MiResult::new(h * cell, h_cond)
+        MiResult::new(rows.integral(hw, correct), h_cond)
     }
 
     fn pair_fast<const N: usize, const D: usize>(
@@ -424,7 +510,7 @@ impl<'a, S: Sensor, const QMAX: usize> Mi<'a, S, QMAX> {
         scratch: &mut MiScratch<N, QMAX>,
     ) -> MiResult {
         let m = self.prepare(filter, &[a, b], scratch);
-        let quad = self.quad;
+        let quad = self.pair_quad;
         let noise = self.noise();
         let q = quad.bins();
         let MiScratch {
@@ -505,7 +591,8 @@ impl<'a, S: Sensor, const QMAX: usize> Mi<'a, S, QMAX> {
         let reach = (r as f32 + 0.5) * quad.bin_width();
         let periodic = quad.domain().periodic;
         let window = 2 * r + 3;
-        let mut h = 0.0f32;
+        let (hw, correct) = (quad.bin_width(), quad.end_corrected());
+        let mut rows = AxisSum::new();
         for qa in 0..q {
             let za = quad.center(qa);
             let mut dep = Deposit::new(&mut mass[..q], &mut var[..q]);
@@ -531,16 +618,17 @@ impl<'a, S: Sensor, const QMAX: usize> Mi<'a, S, QMAX> {
             }
             let support = dep.support(quad);
             let base = marg_a[qa] + c;
+            let mut cells = AxisSum::new();
             for qb in 0..q {
                 let s = match support {
                     Some((lo, hi)) if (lo..=hi).contains(&qb) => dep.density_at(quad, qb),
                     _ => 0.0,
                 };
-                h += neg_p_ln_p(s + base + marg_b[qb]);
+                cells.push(neg_p_ln_p(s + base + marg_b[qb]));
             }
+            rows.push(cells.integral(hw, correct));
         }
-        let cell = quad.bin_width() * quad.bin_width();
-        MiResult::new(h * cell, h_cond)
+        MiResult::new(rows.integral(hw, correct), h_cond)
     }
 
     fn joint3<const N: usize, const D: usize>(
@@ -570,9 +658,12 @@ impl<'a, S: Sensor, const QMAX: usize> Mi<'a, S, QMAX> {
                     + noise.conditional_entropy(p2[k]))
             })
             .sum();
-        let mut h = 0.0f32;
+        let (hw, correct) = (quad.bin_width(), quad.end_corrected());
+        let mut planes = AxisSum::new();
         for qa in 0..q {
+            let mut rows = AxisSum::new();
             for qb in 0..q {
+                let mut cells = AxisSum::new();
                 let v = |k: usize| w[k] * self.density_at(qa, p0[k]) * self.density_at(qb, p1[k]);
                 match self.method {
                     MiMethod::Fast => {
@@ -586,20 +677,21 @@ impl<'a, S: Sensor, const QMAX: usize> Mi<'a, S, QMAX> {
                             }
                         }
                         for qc in 0..q {
-                            h += neg_p_ln_p(floor + dep.density_at(quad, qc));
+                            cells.push(neg_p_ln_p(floor + dep.density_at(quad, qc)));
                         }
                     }
                     MiMethod::Direct => {
                         for qc in 0..q {
                             let p: f32 = (0..m).map(|k| v(k) * self.density_at(qc, p2[k])).sum();
-                            h += neg_p_ln_p(p);
+                            cells.push(neg_p_ln_p(p));
                         }
                     }
                 }
+                rows.push(cells.integral(hw, correct));
             }
+            planes.push(rows.integral(hw, correct));
         }
-        let cell = quad.bin_width() * quad.bin_width() * quad.bin_width();
-        MiResult::new(h * cell, h_cond)
+        MiResult::new(planes.integral(hw, correct), h_cond)
     }
 }
 

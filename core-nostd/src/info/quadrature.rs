@@ -26,6 +26,9 @@ use super::MiError;
 use crate::math;
 use crate::sensor::{MeasurementDomain, NoiseModel};
 
+/// Widest bin, in sigmas, on which the end correction of the entropy sums applies.
+const END_CORRECTION_MAX_H: f32 = 0.3;
+
 /// Kernel reach in standard deviations.
 const REACH_SIGMAS: f32 = 7.0;
 
@@ -109,6 +112,12 @@ impl<const QMAX: usize> Quadrature<QMAX> {
     /// Kernel half-width R in bins.
     pub fn radius(&self) -> usize {
         self.radius
+    }
+
+    /// Whether entropy sums on this grid take the midpoint rule's end correction:
+    /// a bounded domain with bins at most 0.3 sigma wide (see `info::AxisSum`).
+    pub fn end_corrected(&self) -> bool {
+        !self.domain.periodic && self.h <= END_CORRECTION_MAX_H * self.sigma
     }
 
     /// The measurement domain the grid covers.
