@@ -155,6 +155,15 @@ struct FilterObjective<'a, S: Sensor, const N: usize, const QMAX: usize> {
     scratch: &'a mut MiScratch<N, QMAX>,
 }
 
+impl<S: Sensor, const N: usize, const QMAX: usize> FilterObjective<'_, S, N, QMAX> {
+    /// The exact joint MI of a team of up to 3 at `x` (NaN on error).
+    fn joint(&mut self, x: &[Vector2<f32>]) -> f32 {
+        self.mi
+            .joint(self.filter, x, self.scratch)
+            .map_or(f32::NAN, |r| r.mi)
+    }
+}
+
 impl<S: Sensor, const N: usize, const QMAX: usize> TeamObjective
     for FilterObjective<'_, S, N, QMAX>
 {
@@ -330,22 +339,7 @@ impl<S: Sensor, const N: usize, const V: usize, const QMAX: usize> Agent<S, N, V
                 let Some(p) = p.to_proposal() else {
                     return Ok(None);
                 };
-                let Self {
-                    planner,
-                    sensor,
-                    quad,
-                    pair_quad,
-                    method,
-                    filter,
-                    mi_scratch,
-                    ..
-                } = self;
-                let mut objective = FilterObjective {
-                    mi: Mi::with_pair_grid(&*sensor, &*quad, &*pair_quad, *method)
-                        .map_err(AgentError::Mi)?,
-                    filter,
-                    scratch: mi_scratch,
-                };
+                let (planner, mut objective) = self.planner_and_objective()?;
                 Ok(planner
                     .on_proposal(&p, tick, &mut objective)
                     .map(|out| Message::Proposal(ProposalWire::from(&out))))
@@ -391,6 +385,38 @@ impl<S: Sensor, const N: usize, const V: usize, const QMAX: usize> Agent<S, N, V
     pub fn plan(&mut self, tick: u64) -> Result<Option<Message<V>>, AgentError> {
         self.team[self.id] = self.own;
         let team = self.team;
+        let (n, id, step) = (self.n, self.id, self.step);
+        if self.strategy == Strategy::Joint {
+            let (dynamics, config) = (self.dynamics, self.planner_config);
+            let (_, mut objective) = self.planner_and_objective()?;
+            let controls = centralized::<V>(&team[..n], &dynamics, &config, |x| objective.joint(x))
+                .map_err(AgentError::Plan)?;
+            self.joint_control = Some(controls[id]);
+            return Ok(None);
+        }
+        self.joint_control = None;
+        let (planner, mut objective) = self.planner_and_objective()?;
+        let out = planner
+            .begin(step, &team[..n], tick, &mut objective)
+            .map_err(AgentError::Plan)?;
+        Ok(out.map(|p| Message::Proposal(ProposalWire::from(&p))))
+    }
+
+    /// Advances the planner's clock; returns a proposal if a timeout made it act.
+    pub fn poll(&mut self, tick: u64) -> Result<Option<Message<V>>, AgentError> {
+        if self.strategy == Strategy::Joint {
+            return Ok(None);
+        }
+        let (planner, mut objective) = self.planner_and_objective()?;
+        Ok(planner
+            .poll(tick, &mut objective)
+            .map(|p| Message::Proposal(ProposalWire::from(&p))))
+    }
+
+    /// The planner and, borrowed beside it, the MI objective on this agent's filter.
+    fn planner_and_objective(
+        &mut self,
+    ) -> Result<(&mut Planner<V>, FilterObjective<'_, S, N, QMAX>), AgentError> {
         let Self {
             planner,
             sensor,
@@ -403,51 +429,14 @@ impl<S: Sensor, const N: usize, const V: usize, const QMAX: usize> Agent<S, N, V
         } = self;
         let mi =
             Mi::with_pair_grid(&*sensor, &*quad, &*pair_quad, *method).map_err(AgentError::Mi)?;
-        if self.strategy == Strategy::Joint {
-            let controls =
-                centralized::<V>(&team[..self.n], &self.dynamics, &self.planner_config, |x| {
-                    mi.joint(filter, x, mi_scratch).map_or(f32::NAN, |r| r.mi)
-                })
-                .map_err(AgentError::Plan)?;
-            self.joint_control = Some(controls[self.id]);
-            return Ok(None);
-        }
-        self.joint_control = None;
-        let mut objective = FilterObjective {
-            mi,
-            filter,
-            scratch: mi_scratch,
-        };
-        let out = planner
-            .begin(self.step, &team[..self.n], tick, &mut objective)
-            .map_err(AgentError::Plan)?;
-        Ok(out.map(|p| Message::Proposal(ProposalWire::from(&p))))
-    }
-
-    /// Advances the planner's clock; returns a proposal if a timeout made it act.
-    pub fn poll(&mut self, tick: u64) -> Result<Option<Message<V>>, AgentError> {
-        if self.strategy == Strategy::Joint {
-            return Ok(None);
-        }
-        let Self {
+        Ok((
             planner,
-            sensor,
-            quad,
-            pair_quad,
-            method,
-            filter,
-            mi_scratch,
-            ..
-        } = self;
-        let mut objective = FilterObjective {
-            mi: Mi::with_pair_grid(&*sensor, &*quad, &*pair_quad, *method)
-                .map_err(AgentError::Mi)?,
-            filter,
-            scratch: mi_scratch,
-        };
-        Ok(planner
-            .poll(tick, &mut objective)
-            .map(|p| Message::Proposal(ProposalWire::from(&p))))
+            FilterObjective {
+                mi,
+                filter,
+                scratch: mi_scratch,
+            },
+        ))
     }
 
     /// Whether this step's control is agreed.
