@@ -10,7 +10,7 @@
 //! - **Systematic**: one uniform `u0` in [0, 1); particle k gets the number of points
 //!   `(j + u0) / n`, j = 0..n, that fall in its slice of the cumulative weights.
 //!
-//! Invariants: both are unbiased (E[count_k] = n w_k); a zero-weight particle gets
+//! Invariants: both are unbiased (`E[count_k] = n w_k`); a zero-weight particle gets
 //! no copy; counts always sum to exactly n, whatever f32 rounding does.
 
 use crate::rng::Rng;
