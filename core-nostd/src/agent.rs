@@ -144,6 +144,8 @@ pub struct Agent<S: Sensor, const N: usize, const V: usize, const QMAX: usize> {
     step: u32,
     own: Kinematics,
     team: [Kinematics; V],
+    /// Step of the newest state heard from each vehicle (None: only the start).
+    team_step: [Option<u32>; V],
     inbox: heapless::Vec<Measurement, INBOX>,
     joint_control: Option<Vector2<f32>>,
 }
@@ -234,6 +236,7 @@ impl<S: Sensor, const N: usize, const V: usize, const QMAX: usize> Agent<S, N, V
             step: 0,
             own: config.start,
             team,
+            team_step: [None; V],
             inbox: heapless::Vec::new(),
             joint_control: None,
         })
@@ -259,6 +262,17 @@ impl<S: Sensor, const N: usize, const V: usize, const QMAX: usize> Agent<S, N, V
         self.dynamics.check(&k).map_err(AgentError::Vehicle)?;
         self.own = k;
         self.team[self.id] = k;
+        Ok(())
+    }
+
+    /// Sets a teammate's state as known before any message (e.g. the mission's
+    /// start positions); later measurements from it replace it.
+    pub fn set_peer(&mut self, id: usize, k: Kinematics) -> Result<(), AgentError> {
+        if id >= self.n || id == self.id {
+            return Err(AgentError::UnknownVehicle);
+        }
+        self.dynamics.check(&k).map_err(AgentError::Vehicle)?;
+        self.team[id] = k;
         Ok(())
     }
 
@@ -329,9 +343,12 @@ impl<S: Sensor, const N: usize, const V: usize, const QMAX: usize> Agent<S, N, V
                     position: Vector2::from(m.position),
                     velocity: Vector2::from(m.velocity),
                 };
-                // Only a current, valid peer state feeds the plan; the last one stays.
-                if !late && self.dynamics.check(&k).is_ok() {
+                // The newest valid peer state feeds the plan (late ones too: with a
+                // delayed radio a step-old state beats none); older ones are ignored.
+                let newest = self.team_step[from].is_none_or(|s| m.step >= s);
+                if newest && from != self.id && self.dynamics.check(&k).is_ok() {
                     self.team[from] = k;
+                    self.team_step[from] = Some(m.step);
                 }
                 Ok(None)
             }

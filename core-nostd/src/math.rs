@@ -86,7 +86,16 @@ pub fn wrap_angle(a: f32) -> f32 {
     if !a.is_finite() {
         return f32::NAN;
     }
-    let w = a - TAU * floor((a + PI) / TAU);
+    // `%` is the exact f32 remainder, so large inputs reduce without the rounding
+    // of a quotient; the result is in (-2 pi, 2 pi), then shifted.
+    let r = a % TAU;
+    let w = if r >= PI {
+        r - TAU
+    } else if r < -PI {
+        r + TAU
+    } else {
+        r
+    };
     // Rounding can land exactly on +pi (or a hair outside) for inputs near odd multiples of pi.
     if w >= PI {
         w - TAU
@@ -166,6 +175,10 @@ mod tests {
             7.0,
             -7.0,
             1e-30,
+            1e9,
+            1e12,
+            -3e38,
+            f32::MAX,
         ] {
             let w = wrap_angle(a);
             assert!((-PI..PI).contains(&w), "{a} -> {w}");

@@ -4,7 +4,7 @@
 //! (varint integers, little-endian f32) of a [`Message`]: a measurement, a planner
 //! proposal or a heartbeat, each carrying its sender and time step. A frame is at
 //! most [`max_frame_len`] bytes for a team capacity V (the 4-vehicle proposal is
-//! 87 bytes at most).
+//! 80 bytes at most).
 //!
 //! The decoder is total: empty, truncated, oversized, trailing-garbage, wrong-version
 //! and structurally invalid input (a sender id outside the team, a team size above
@@ -273,7 +273,7 @@ mod tests {
             .encode(&mut buf)
             .unwrap()
             .len();
-        assert!(frame_len <= 87, "{frame_len}");
+        assert!(frame_len <= 80, "{frame_len}");
         if let Message::Proposal(p) = Message::<4>::decode(&buf[..frame_len]).unwrap() {
             assert_eq!(p.to_proposal().unwrap(), proposal());
         }

@@ -92,7 +92,7 @@ pub fn maximize_2d(
     let width = bx.hi - bx.lo;
     // The coarse grid takes at most half the budget, so a small budget still spans
     // the whole box and leaves evaluations for refinement.
-    let n = cfg.coarse.min(isqrt(c.cap / 2)).max(2);
+    let n = isqrt(c.cap / 2, cfg.coarse).max(2);
     // Best two starting points of the coarse pass: (value, x).
     let mut best = [(f32::NEG_INFINITY, seed.map_or(bx.center(), |s| bx.clamp(s))); 2];
     let mut offer = |v: f32, x: Vector2<f32>| {
@@ -148,10 +148,10 @@ pub fn maximize_2d(
     }
 }
 
-/// Integer square root (floor).
-fn isqrt(x: usize) -> usize {
+/// Integer square root (floor) of x, at most `cap`.
+fn isqrt(x: usize, cap: usize) -> usize {
     let mut r = 0;
-    while (r + 1) * (r + 1) <= x {
+    while r < cap && (r + 1).saturating_mul(r + 1) <= x {
         r += 1;
     }
     r
@@ -213,11 +213,14 @@ pub fn maximize_blocks(
     }
     let mut evals = 1;
     let mut value = score(f(x));
-    let blocks = n * cfg.sweeps.max(1);
+    let blocks = n.saturating_mul(cfg.sweeps.max(1));
     let mut remaining = cfg.max_evals.saturating_sub(1);
     for k in 0..blocks {
         let b = k % n;
         // Spread what is left evenly over the blocks still to do.
+        if remaining == 0 {
+            break;
+        }
         let budget = remaining / (blocks - k);
         if budget == 0 {
             continue;

@@ -21,9 +21,10 @@
 //! (descent on the collision penalty, held near the plan), so a cap never trades
 //! safety for information.
 //!
-//! **Timeouts.** The caller passes a tick with every call. A vehicle waiting for its
-//! predecessor's proposal for `timeout_ticks` since the last proposal it heard acts
-//! on the newest one it knows: a silent vehicle is skipped, never waited for.
+//! **Timeouts.** The caller passes a tick with every call. A vehicle that has heard
+//! nothing newer for `timeout_ticks` times its distance after the newest proposal's
+//! sender in the order acts on that proposal: the first live successor of a silent
+//! vehicle takes its turn, and a silent vehicle is skipped, never waited for.
 //! Proposals older than the newest heard (by round, then position in the order) are
 //! ignored, so a late one cannot fork the sequence. Every vehicle stops by the round
 //! cap: a step never hangs.
@@ -271,11 +272,13 @@ impl<const V: usize> Planner<V> {
         tick: u64,
         objective: &mut impl TeamObjective,
     ) -> Option<Proposal<V>> {
-        if self.phase == Phase::Idle || self.phase == Phase::Done || !self.well_formed(p) {
+        if self.phase == Phase::Idle || !self.well_formed(p) {
             return None;
         }
         let newer = self.latest.is_none_or(|l| p.key() > l.key());
-        if !newer {
+        // Once done, only a later agreed plan may replace ours, so that vehicles
+        // that finished on different proposals converge on one plan.
+        if !newer || (self.phase == Phase::Done && !p.done) {
             return None;
         }
         self.latest = Some(*p);
@@ -297,12 +300,22 @@ impl<const V: usize> Planner<V> {
     pub fn poll(&mut self, tick: u64, objective: &mut impl TeamObjective) -> Option<Proposal<V>> {
         match (self.phase, self.latest) {
             (Phase::Waiting { since }, Some(latest))
-                if tick.saturating_sub(since) >= self.config.timeout_ticks =>
+                if tick.saturating_sub(since) >= self.timeout_for(&latest) =>
             {
                 Some(self.act(latest, tick, objective))
             }
             _ => None,
         }
+    }
+
+    /// Ticks to wait after `latest` before acting on it: `timeout` times this
+    /// vehicle's distance after the sender in the order, so the first live
+    /// successor of a silent vehicle acts first, the next one only if that one is
+    /// silent too, and the sender itself last.
+    fn timeout_for(&self, latest: &Proposal<V>) -> u64 {
+        let from = usize::from(latest.from);
+        let d = (self.id + self.n - from - 1) % self.n + 1;
+        self.config.timeout_ticks.saturating_mul(d as u64)
     }
 
     /// Whether the step's plan is agreed (or given up on by the round cap).
@@ -430,7 +443,7 @@ impl<const V: usize> Planner<V> {
         let penalty = &self.config.penalty;
         let mut trial = agreed;
         let budget = OptimizerConfig {
-            max_evals: self.config.optimizer.max_evals.max(64) * n,
+            max_evals: self.config.optimizer.max_evals.max(64).saturating_mul(n),
             sweeps: self.config.optimizer.sweeps.max(2),
             ..self.config.optimizer
         };
@@ -723,7 +736,7 @@ mod tests {
 
     /// Runs one step over a perfect broadcast medium, with `dead` vehicles silent.
     /// Returns the agreed controls and the ticks it took.
-    fn run(mode: Mode, team: &[Kinematics], dead: &[usize]) -> ([Vector2<f32>; 4], u64) {
+    fn run(mode: Mode, team: &[Kinematics], dead: &[usize]) -> ([Vector2<f32>; 4], u64, [u8; 4]) {
         let n = team.len();
         let mut planners: [Planner<4>; 4] = core::array::from_fn(|i| {
             Planner::new(i.min(n - 1), n, config(mode), dynamics()).unwrap()
@@ -773,7 +786,8 @@ mod tests {
                         "vehicle {i} applies the agreed control"
                     );
                 }
-                return (u, tick);
+                let rounds = core::array::from_fn(|i| planners[i].rounds());
+                return (u, tick, rounds);
             }
         }
         panic!("planner did not finish");
@@ -790,7 +804,7 @@ mod tests {
     fn team_converges_to_a_safe_agreed_plan() {
         let team = square_team();
         for mode in [Mode::Single, Mode::Pairwise] {
-            let (u, _) = run(mode, &team, &[]);
+            let (u, _, _) = run(mode, &team, &[]);
             let p = Planner::<4>::new(0, 4, config(mode), dynamics()).unwrap();
             let mut q = p.clone();
             q.begin(0, &team, 0, &mut Crowd(Vector2::zeros())).unwrap();
@@ -809,9 +823,18 @@ mod tests {
     fn a_silent_vehicle_is_skipped_not_waited_for() {
         let team = square_team();
         for dead in [[1usize], [0], [3]] {
-            let (u, ticks) = run(Mode::Single, &team, &dead);
+            let (u, ticks, rounds) = run(Mode::Single, &team, &dead);
             assert!(ticks < 200, "took {ticks} ticks");
             assert!(u.iter().all(|c| c.iter().all(|v| v.is_finite())));
+            // Every live vehicle gets its turns: the one after the silent vehicle
+            // is not starved by the one before it.
+            for i in (0..4).filter(|i| !dead.contains(i)) {
+                assert!(
+                    rounds[i] >= 2,
+                    "dead {dead:?}: vehicle {i} acted {} times",
+                    rounds[i]
+                );
+            }
         }
     }
 

@@ -108,9 +108,15 @@ pub trait NoiseModel {
         }
     }
 
-    /// `p(z | psi)`; 0 outside Z.
+    /// `p(z | psi)`; 0 outside Z (on a periodic Z, z is first wrapped into it, so
+    /// `atan2`'s +pi counts as -pi).
     fn density(&self, z: f32, psi: f32) -> f32 {
         let dom = self.domain();
+        let z = if dom.periodic && z == dom.hi {
+            dom.lo
+        } else {
+            z
+        };
         if !(z >= dom.lo && z < dom.hi) {
             return 0.0;
         }
@@ -244,7 +250,7 @@ impl BoundedGaussian {
         let d = (PI - psi.abs()).max(0.0);
         let x = d / self.step;
         if !(x < (TABLE_POINTS - 1) as f32) {
-            // Beyond 8 sigma from both ends (NaN lands here too, giving a finite value).
+            // Beyond 8 sigma from both ends the model no longer changes with psi.
             return None;
         }
         let i = x as usize;

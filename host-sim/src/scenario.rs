@@ -472,8 +472,17 @@ impl Scenario {
         if !(2..=33).contains(&p.coarse) {
             return Err(bad("planner.coarse", "must be in 2..=33"));
         }
-        if p.max_evals == 0 || p.sweeps == 0 {
-            return Err(bad("planner.max_evals/sweeps", "must be >= 1"));
+        if !(1..=100_000).contains(&p.max_evals) {
+            return Err(bad("planner.max_evals", "must be in 1..=100000"));
+        }
+        if !(1..=16).contains(&p.sweeps) {
+            return Err(bad("planner.sweeps", "must be in 1..=16"));
+        }
+        if p.timeout_ticks > 1000 {
+            return Err(bad("planner.timeout_ticks", "must be in 1..=1000"));
+        }
+        if self.radio.delay_steps > 1000 {
+            return Err(bad("radio.delay_steps", "must be in 0..=1000"));
         }
         finite_pos("localization.d_side", self.localization.d_side)?;
         let t = self.localization.p_threshold;

@@ -227,7 +227,13 @@ pub fn run_mission(s: &Scenario, seed: u64, target: [f32; 2]) -> Result<Trace, W
                 MethodName::Fast => MiMethod::Fast,
                 MethodName::Direct => MiMethod::Direct,
             },
-            seed: vehicle_seed(seed, i),
+            // The joint strategy solves the centralized problem on every vehicle: the
+            // same particle set (one seed, lossless sharing) gives the same plan.
+            seed: if strategy == StrategyName::Joint {
+                vehicle_seed(seed, 0)
+            } else {
+                vehicle_seed(seed, i)
+            },
             start: Kinematics {
                 position: Vector2::from(*start),
                 velocity: Vector2::zeros(),
@@ -236,6 +242,16 @@ pub fn run_mission(s: &Scenario, seed: u64, target: [f32; 2]) -> Result<Trace, W
         agents.push(Box::new(
             SimAgent::new(&config, su.sensor.clone()).map_err(werr)?,
         ));
+    }
+    // Everyone knows where the team starts.
+    for (i, a) in agents.iter_mut().enumerate() {
+        for (j, start) in s.team.starts.iter().enumerate().filter(|&(j, _)| j != i) {
+            let k = Kinematics {
+                position: Vector2::from(*start),
+                velocity: Vector2::zeros(),
+            };
+            a.set_peer(j, k).map_err(werr)?;
+        }
     }
     let target_state = State::<2>::from(target);
     let mut world = Rng::new(seed);
@@ -421,6 +437,7 @@ fn plan_over_radio(
     }
     *tick += 1;
     let rounds = (0..n)
+        .filter(|&i| alive[i])
         .map(|i| agents[i].planner().rounds())
         .max()
         .unwrap_or(0);

@@ -753,6 +753,19 @@ mod tests {
     }
 
     #[test]
+    fn a_grid_tabulated_for_another_model_is_refused() {
+        let clean = BearingSensor::wrapped(0.1, 0.0).unwrap();
+        let cluttered = BearingSensor::wrapped(0.1, 0.2).unwrap();
+        let bounded = BearingSensor::bounded(0.1).unwrap();
+        let quad = Quadrature::<64>::new(clean.noise(), 64).unwrap();
+        for other in [&cluttered, &bounded] {
+            let e = Mi::new(other, &quad, MiMethod::Fast).unwrap_err();
+            assert_eq!(e, MiError::QuadratureMismatch);
+        }
+        assert!(Mi::new(&clean, &quad, MiMethod::Fast).is_ok());
+    }
+
+    #[test]
     fn scratch_size_is_as_documented() {
         // Weights (N f32), three prediction arrays (3 N f32), order (N u16), bin
         // starts (Q u16), four row arrays (4 Q f32): 18 N + 18 Q bytes.

@@ -11,11 +11,11 @@
 //! by up to `h^2 / (12 sigma^2)` nats (0.005 at sigma Q = 25.6), is removed by also
 //! depositing `w f (1 - f)` and subtracting its convolution with
 //! `h^2 / 2 g''`. What remains is the third-order term, about `(h / sigma)^3 / 50`
-//! nats (4e-4 at sigma Q = 25.6 for a cloud collapsed on one point, far less for a
-//! spread cloud).
+//! nats (3e-4 at sigma Q = 25.6 for a cloud collapsed on one point, far less for a
+//! spread cloud; measured about a quarter of that).
 //!
 //! The kernel tables hold `g(t h)` and `h^2 / 2 g''(t h)` for `t = 0..=R`, with
-//! `R = ceil(7 sigma / h)` (the Gaussian is below 2e-11 of its peak there), capped
+//! `R = ceil(7 sigma / h)` (the Gaussian is 2.3e-11 of its peak there), capped
 //! at Q/2 for a periodic Z (the table is then the whole circle) and at
 //! `min(Q, QMAX - 1)` otherwise (a kernel wider than the grid is truncated at its
 //! span; this only happens for sigma comparable to |Z|).
@@ -43,6 +43,8 @@ pub struct Quadrature<const QMAX: usize> {
     domain: MeasurementDomain,
     h: f32,
     sigma: f32,
+    /// `peak(0)` and `floor(0)` of the model tabulated, to recognize it.
+    signature: (f32, f32),
     radius: usize,
     peak: [f32; QMAX],
     curvature: [f32; QMAX],
@@ -88,6 +90,7 @@ impl<const QMAX: usize> Quadrature<QMAX> {
             domain,
             h,
             sigma,
+            signature: (noise.peak(0.0), noise.floor(0.0)),
             radius,
             peak,
             curvature,
@@ -127,7 +130,9 @@ impl<const QMAX: usize> Quadrature<QMAX> {
 
     /// Whether this grid was tabulated for `noise`.
     pub(super) fn matches(&self, noise: &impl NoiseModel) -> bool {
-        self.sigma == noise.sigma() && self.domain == noise.domain()
+        self.sigma == noise.sigma()
+            && self.domain == noise.domain()
+            && self.signature == (noise.peak(0.0), noise.floor(0.0))
     }
 
     /// The bin `j` (possibly -1 or Q for a bounded domain; wrapped for a periodic
