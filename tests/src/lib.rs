@@ -3,3 +3,41 @@
 
 pub mod filter_ref;
 pub mod mi_ref;
+
+use cosearch_core::msg::Message;
+
+/// Every field of a message as bits (floats by their bit pattern, so NaN compares
+/// equal to itself; independent of the team capacity V), for exact comparison.
+pub fn message_bits<const V: usize>(m: &Message<V>) -> Vec<u32> {
+    match m {
+        Message::Measurement(m) => vec![
+            0,
+            u32::from(m.vehicle),
+            m.step,
+            m.position[0].to_bits(),
+            m.position[1].to_bits(),
+            m.velocity[0].to_bits(),
+            m.velocity[1].to_bits(),
+            m.z.to_bits(),
+        ],
+        Message::Heartbeat(h) => vec![1, u32::from(h.vehicle), h.step],
+        Message::Proposal(w) => {
+            let p = w.to_proposal().expect("a decoded proposal is well formed");
+            let mut v = vec![
+                2,
+                u32::from(p.from),
+                p.step,
+                u32::from(p.round),
+                p.beta.to_bits(),
+                u32::from(p.done),
+                u32::from(p.n),
+            ];
+            for i in 0..usize::from(p.n) {
+                for x in [p.controls[i], p.reference[i]] {
+                    v.extend([x[0].to_bits(), x[1].to_bits()]);
+                }
+            }
+            v
+        }
+    }
+}

@@ -107,41 +107,6 @@ fn config(id: u8, strategy: Strategy, seed: u64) -> AgentConfig {
     }
 }
 
-/// Bits of a message, floats included, for exact comparison (NaN-safe).
-fn message_bits(m: &Message<V>) -> Vec<u32> {
-    match m {
-        Message::Measurement(m) => vec![
-            0,
-            u32::from(m.vehicle),
-            m.step,
-            m.position[0].to_bits(),
-            m.position[1].to_bits(),
-            m.velocity[0].to_bits(),
-            m.velocity[1].to_bits(),
-            m.z.to_bits(),
-        ],
-        Message::Proposal(w) => {
-            let p = w.to_proposal().expect("a well-formed proposal");
-            let mut v = vec![
-                1,
-                u32::from(p.from),
-                p.step,
-                u32::from(p.round),
-                p.beta.to_bits(),
-                u32::from(p.done),
-                u32::from(p.n),
-            ];
-            for i in 0..usize::from(p.n) {
-                for x in [p.controls[i], p.reference[i]] {
-                    v.extend([x[0].to_bits(), x[1].to_bits()]);
-                }
-            }
-            v
-        }
-        Message::Heartbeat(h) => vec![2, u32::from(h.vehicle), h.step],
-    }
-}
-
 /// The radio: over the wire, encode then decode (checking both); else pass through.
 fn transmit(m: &Message<V>, wire: bool) -> Message<V> {
     if !wire {
@@ -153,7 +118,11 @@ fn transmit(m: &Message<V>, wire: bool) -> Message<V> {
         .expect("every message fits max_frame_len");
     assert!(frame.len() <= max_frame_len(V));
     let back = Message::<V>::decode(frame).expect("a frame we encoded decodes");
-    assert_eq!(message_bits(&back), message_bits(m), "codec round trip");
+    assert_eq!(
+        cosearch_tests::message_bits(&back),
+        cosearch_tests::message_bits(m),
+        "codec round trip"
+    );
     back
 }
 

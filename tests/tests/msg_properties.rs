@@ -122,41 +122,6 @@ fn message<const V: usize>() -> impl Strategy<Value = Message<V>> {
     prop_oneof![measurement::<V>(), heartbeat::<V>(), proposal::<V>()]
 }
 
-/// Every field of a message as bits (team-size independent), for exact comparison.
-fn bits<const V: usize>(m: &Message<V>) -> Vec<u32> {
-    match m {
-        Message::Measurement(m) => vec![
-            0,
-            u32::from(m.vehicle),
-            m.step,
-            m.position[0].to_bits(),
-            m.position[1].to_bits(),
-            m.velocity[0].to_bits(),
-            m.velocity[1].to_bits(),
-            m.z.to_bits(),
-        ],
-        Message::Heartbeat(h) => vec![1, u32::from(h.vehicle), h.step],
-        Message::Proposal(w) => {
-            let p = w.to_proposal().expect("a decoded proposal is well formed");
-            let mut v = vec![
-                2,
-                u32::from(p.from),
-                p.step,
-                u32::from(p.round),
-                p.beta.to_bits(),
-                u32::from(p.done),
-                u32::from(p.n),
-            ];
-            for i in 0..usize::from(p.n) {
-                for x in [p.controls[i], p.reference[i]] {
-                    v.extend([x[0].to_bits(), x[1].to_bits()]);
-                }
-            }
-            v
-        }
-    }
-}
-
 fn encode<const V: usize>(m: &Message<V>) -> Vec<u8> {
     let mut buf = vec![0u8; max_frame_len(V)];
     m.encode(&mut buf)
@@ -195,7 +160,10 @@ fn check_decode<const V: usize>(frame: &[u8]) -> Result<(), TestCaseError> {
             let again = encode(&m);
             prop_assert!(again.len() <= frame.len());
             let back = Message::<V>::decode(&again).unwrap();
-            prop_assert_eq!(bits(&back), bits(&m));
+            prop_assert_eq!(
+                cosearch_tests::message_bits(&back),
+                cosearch_tests::message_bits(&m)
+            );
             prop_assert_eq!(encode(&back), again);
         }
     }
@@ -214,7 +182,10 @@ fn check_valid<const V: usize>(
     prop_assert_eq!(frame[0], WIRE_VERSION);
     // Round trip, by bits, and canonical re-encoding.
     let back = Message::<V>::decode(&frame).unwrap();
-    prop_assert_eq!(bits(&back), bits(m));
+    prop_assert_eq!(
+        cosearch_tests::message_bits(&back),
+        cosearch_tests::message_bits(m)
+    );
     prop_assert_eq!(encode(&back), frame.clone());
     // One byte short of the frame: the encoder refuses.
     let mut short = vec![0u8; frame.len() - 1];
@@ -334,10 +305,10 @@ proptest! {
     #[test]
     fn frames_decode_under_every_capacity_that_holds_the_team(m in message::<2>()) {
         let frame = encode(&m);
-        prop_assert_eq!(bits(&Message::<2>::decode(&frame).unwrap()), bits(&m));
-        prop_assert_eq!(bits(&Message::<4>::decode(&frame).unwrap()), bits(&m));
-        prop_assert_eq!(bits(&Message::<8>::decode(&frame).unwrap()), bits(&m));
-        prop_assert_eq!(bits(&Message::<32>::decode(&frame).unwrap()), bits(&m));
+        prop_assert_eq!(cosearch_tests::message_bits(&Message::<2>::decode(&frame).unwrap()), cosearch_tests::message_bits(&m));
+        prop_assert_eq!(cosearch_tests::message_bits(&Message::<4>::decode(&frame).unwrap()), cosearch_tests::message_bits(&m));
+        prop_assert_eq!(cosearch_tests::message_bits(&Message::<8>::decode(&frame).unwrap()), cosearch_tests::message_bits(&m));
+        prop_assert_eq!(cosearch_tests::message_bits(&Message::<32>::decode(&frame).unwrap()), cosearch_tests::message_bits(&m));
     }
 
     #[test]
