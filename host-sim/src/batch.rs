@@ -301,12 +301,7 @@ mod tests {
     use super::*;
 
     fn tiny() -> Scenario {
-        let mut s = Scenario::preset("paper-2-single").unwrap();
-        s.filter.particles = 200;
-        s.mi.bins = 64;
-        s.mi.pair_bins = 32;
-        s.steps = 3;
-        s
+        crate::scenario::small_preset("paper-2-single", 200, 3)
     }
 
     #[test]

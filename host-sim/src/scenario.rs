@@ -505,6 +505,17 @@ impl Scenario {
     }
 }
 
+/// A preset cut down for quick tests: few particles, coarse grids, few steps.
+#[cfg(test)]
+pub(crate) fn small_preset(name: &str, particles: usize, steps: u32) -> Scenario {
+    let mut s = Scenario::preset(name).expect("a preset name");
+    s.filter.particles = particles;
+    s.mi.bins = 64;
+    s.mi.pair_bins = 32;
+    s.steps = steps;
+    s
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -546,12 +546,7 @@ mod tests {
     use super::*;
 
     fn small(preset: &str) -> Scenario {
-        let mut s = Scenario::preset(preset).unwrap();
-        s.filter.particles = 300;
-        s.mi.bins = 64;
-        s.mi.pair_bins = 32;
-        s.steps = 4;
-        s
+        crate::scenario::small_preset(preset, 300, 4)
     }
 
     #[test]
