@@ -17,7 +17,7 @@
 //! rejected call returns an [`AgentError`] and changes nothing it has not reported.
 
 use crate::filter::{Domain, FilterConfig, FilterError, FilterScratch, ParticleFilter, Prior};
-use crate::info::{Mi, MiError, MiMethod, MiScratch, Quadrature};
+use crate::info::{Mi, MiError, MiMemo, MiMethod, MiScratch, Quadrature};
 use crate::msg::{Measurement, Message, ProposalWire};
 use crate::planner::{centralized, Mode, PlanError, Planner, PlannerConfig, TeamObjective};
 use crate::rng::Rng;
@@ -124,9 +124,19 @@ pub struct FuseReport {
     pub resampled: bool,
 }
 
-/// One vehicle with capacity N particles, team of up to V, QMAX bins.
+/// Default capacity of an agent's MI memo (see [`MiMemo`]): 24 bytes a slot.
+pub const DEFAULT_MEMO: usize = 512;
+
+/// One vehicle with capacity N particles, team of up to V, QMAX bins, and an MI
+/// memo of MEMO entries (a power of two).
 #[derive(Debug, Clone)]
-pub struct Agent<S: Sensor, const N: usize, const V: usize, const QMAX: usize> {
+pub struct Agent<
+    S: Sensor,
+    const N: usize,
+    const V: usize,
+    const QMAX: usize,
+    const MEMO: usize = DEFAULT_MEMO,
+> {
     id: usize,
     n: usize,
     strategy: Strategy,
@@ -138,6 +148,8 @@ pub struct Agent<S: Sensor, const N: usize, const V: usize, const QMAX: usize> {
     filter: ParticleFilter<N>,
     filter_scratch: FilterScratch<N>,
     mi_scratch: MiScratch<N, QMAX>,
+    /// MI values on the current particle set; cleared whenever the filter changes.
+    memo: MiMemo<MEMO>,
     planner: Planner<V>,
     planner_config: PlannerConfig,
     rng: Rng,
@@ -151,13 +163,16 @@ pub struct Agent<S: Sensor, const N: usize, const V: usize, const QMAX: usize> {
 }
 
 /// The planner's view of the information in this agent's particle set.
-struct FilterObjective<'a, S: Sensor, const N: usize, const QMAX: usize> {
+struct FilterObjective<'a, S: Sensor, const N: usize, const QMAX: usize, const MEMO: usize> {
     mi: Mi<'a, S, QMAX>,
     filter: &'a ParticleFilter<N>,
     scratch: &'a mut MiScratch<N, QMAX>,
+    memo: &'a mut MiMemo<MEMO>,
 }
 
-impl<S: Sensor, const N: usize, const QMAX: usize> FilterObjective<'_, S, N, QMAX> {
+impl<S: Sensor, const N: usize, const QMAX: usize, const MEMO: usize>
+    FilterObjective<'_, S, N, QMAX, MEMO>
+{
     /// The exact joint MI of a team of up to 3 at `x` (NaN on error).
     fn joint(&mut self, x: &[Vector2<f32>]) -> f32 {
         self.mi
@@ -166,24 +181,38 @@ impl<S: Sensor, const N: usize, const QMAX: usize> FilterObjective<'_, S, N, QMA
     }
 }
 
-impl<S: Sensor, const N: usize, const QMAX: usize> TeamObjective
-    for FilterObjective<'_, S, N, QMAX>
+impl<S: Sensor, const N: usize, const QMAX: usize, const MEMO: usize> TeamObjective
+    for FilterObjective<'_, S, N, QMAX, MEMO>
 {
     fn single(&mut self, at: Vector2<f32>) -> f32 {
+        let Self {
+            mi,
+            filter,
+            scratch,
+            memo,
+        } = self;
         // An error (non-finite position) scores NaN, which the optimizer never picks.
-        self.mi
-            .single(self.filter, at, self.scratch)
-            .map_or(f32::NAN, |r| r.mi)
+        memo.single(at.into(), || {
+            mi.single(filter, at, scratch).map_or(f32::NAN, |r| r.mi)
+        })
     }
 
     fn pair(&mut self, a: Vector2<f32>, b: Vector2<f32>) -> f32 {
-        self.mi
-            .pair(self.filter, a, b, self.scratch)
-            .map_or(f32::NAN, |r| r.mi)
+        let Self {
+            mi,
+            filter,
+            scratch,
+            memo,
+        } = self;
+        memo.pair(a.into(), b.into(), || {
+            mi.pair(filter, a, b, scratch).map_or(f32::NAN, |r| r.mi)
+        })
     }
 }
 
-impl<S: Sensor, const N: usize, const V: usize, const QMAX: usize> Agent<S, N, V, QMAX> {
+impl<S: Sensor, const N: usize, const V: usize, const QMAX: usize, const MEMO: usize>
+    Agent<S, N, V, QMAX, MEMO>
+{
     /// Builds the agent (filter drawn from the prior with the seed).
     pub fn new(config: &AgentConfig, sensor: S) -> Result<Self, AgentError> {
         let n = config.team;
@@ -230,6 +259,7 @@ impl<S: Sensor, const N: usize, const V: usize, const QMAX: usize> Agent<S, N, V
             filter,
             filter_scratch: FilterScratch::new(),
             mi_scratch: MiScratch::new(),
+            memo: MiMemo::new(),
             planner,
             planner_config,
             rng,
@@ -279,6 +309,11 @@ impl<S: Sensor, const N: usize, const V: usize, const QMAX: usize> Agent<S, N, V
     /// The particle filter.
     pub fn filter(&self) -> &ParticleFilter<N> {
         &self.filter
+    }
+
+    /// `(hits, misses)` of the MI memo since the particle set last changed.
+    pub fn memo_stats(&self) -> (u32, u32) {
+        self.memo.stats()
     }
 
     /// The sensor model.
@@ -394,6 +429,7 @@ impl<S: Sensor, const N: usize, const V: usize, const QMAX: usize> Agent<S, N, V
         report.resampled = self
             .filter
             .resample_if_needed(&mut self.rng, &mut self.filter_scratch);
+        self.memo.clear();
         report
     }
 
@@ -433,7 +469,7 @@ impl<S: Sensor, const N: usize, const V: usize, const QMAX: usize> Agent<S, N, V
     /// The planner and, borrowed beside it, the MI objective on this agent's filter.
     fn planner_and_objective(
         &mut self,
-    ) -> Result<(&mut Planner<V>, FilterObjective<'_, S, N, QMAX>), AgentError> {
+    ) -> Result<(&mut Planner<V>, FilterObjective<'_, S, N, QMAX, MEMO>), AgentError> {
         let Self {
             planner,
             sensor,
@@ -442,6 +478,7 @@ impl<S: Sensor, const N: usize, const V: usize, const QMAX: usize> Agent<S, N, V
             method,
             filter,
             mi_scratch,
+            memo,
             ..
         } = self;
         let mi =
@@ -452,6 +489,7 @@ impl<S: Sensor, const N: usize, const V: usize, const QMAX: usize> Agent<S, N, V
                 mi,
                 filter,
                 scratch: mi_scratch,
+                memo,
             },
         ))
     }

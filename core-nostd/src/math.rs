@@ -20,6 +20,20 @@ pub fn exp(x: f32) -> f32 {
     libm::expf(x)
 }
 
+/// Catmull-Rom weights for a point a fraction `t` in [0, 1) of the way from
+/// sample 1 to sample 2 of four equally spaced samples 0..=3: the cubic through
+/// them, third-order accurate, used by every tabulated kernel in core.
+#[inline]
+pub fn catmull_rom(t: f32) -> [f32; 4] {
+    let (t2, t3) = (t * t, t * t * t);
+    [
+        0.5 * (-t + 2.0 * t2 - t3),
+        0.5 * (2.0 - 5.0 * t2 + 3.0 * t3),
+        0.5 * (t + 4.0 * t2 - 3.0 * t3),
+        0.5 * (t3 - t2),
+    ]
+}
+
 /// Natural logarithm.
 #[inline]
 pub fn ln(x: f32) -> f32 {

@@ -254,14 +254,7 @@ impl BoundedGaussian {
             return None;
         }
         let i = x as usize;
-        let t = x - i as f32;
-        let (t2, t3) = (t * t, t * t * t);
-        let w = [
-            0.5 * (-t + 2.0 * t2 - t3),
-            0.5 * (2.0 - 5.0 * t2 + 3.0 * t3),
-            0.5 * (t + 4.0 * t2 - 3.0 * t3),
-            0.5 * (t3 - t2),
-        ];
+        let w = math::catmull_rom(x - i as f32);
         // Table index i + 1 holds grid point i (index 0 is the ghost point -1).
         Some((i, w))
     }

@@ -36,7 +36,7 @@ const Q: usize = 64;
 const TEAM: usize = 3;
 const STEPS: u32 = 4;
 
-type TestAgent = Agent<BearingSensor, N, V, Q>;
+type TestAgent<const MEMO: usize> = Agent<BearingSensor, N, V, Q, MEMO>;
 
 /// A filter's exact bits: states and log-weights.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -129,10 +129,23 @@ fn transmit(m: &Message<V>, wire: bool) -> Message<V> {
 /// Flies `STEPS` steps over a perfect broadcast (measurements and heartbeats reach
 /// each agent in an order shuffled by `order_seed`); returns the trace.
 fn fly(strategy: Strategy, seeds: [u64; TEAM], wire: bool, order_seed: u64) -> Trace {
+    fly_with_memo::<{ cosearch_core::agent::DEFAULT_MEMO }>(strategy, seeds, wire, order_seed)
+}
+
+/// [`fly`] with agents whose MI memo holds `MEMO` entries.
+fn fly_with_memo<const MEMO: usize>(
+    strategy: Strategy,
+    seeds: [u64; TEAM],
+    wire: bool,
+    order_seed: u64,
+) -> Trace {
     let sensor = BearingSensor::bounded(0.1).unwrap();
-    let mut agents: Vec<Box<TestAgent>> = (0..TEAM)
+    let mut agents: Vec<Box<TestAgent<MEMO>>> = (0..TEAM)
         .map(|i| {
-            Box::new(TestAgent::new(&config(i as u8, strategy, seeds[i]), sensor.clone()).unwrap())
+            Box::new(
+                TestAgent::<MEMO>::new(&config(i as u8, strategy, seeds[i]), sensor.clone())
+                    .unwrap(),
+            )
         })
         .collect();
     let target = State::<2>::new(30.0, 30.0);
@@ -279,5 +292,24 @@ fn agents_seeded_differently_have_different_filters() {
     let trace = fly(Strategy::Single, [7, 8, 9], true, 1);
     for filters in &trace.filters {
         assert!(filters[0] != filters[1] && filters[1] != filters[2]);
+    }
+}
+
+#[test]
+fn the_mi_memo_changes_no_bit_even_when_it_overflows() {
+    // An 8-entry memo evicts constantly; a 4096-entry one almost never: both must
+    // fly exactly the run of the default memo (the memo only saves recomputation).
+    for strategy in [Strategy::Single, Strategy::Pairwise] {
+        let reference = fly(strategy, [7; TEAM], true, 1);
+        let tiny = fly_with_memo::<8>(strategy, [7; TEAM], true, 1);
+        let big = fly_with_memo::<4096>(strategy, [7; TEAM], true, 1);
+        assert!(
+            tiny == reference,
+            "{strategy:?}: an 8-entry memo changed the run"
+        );
+        assert!(
+            big == reference,
+            "{strategy:?}: a 4096-entry memo changed the run"
+        );
     }
 }

@@ -30,8 +30,11 @@
 //! predictions on the grid by linear (cloud-in-cell) weights with a curvature
 //! correction and convolves with the tabulated kernel (see [`quadrature`]). The fast
 //! pairwise path never holds the Q x Q grid: it sweeps it row by row, with the
-//! particles counting-sorted by their first bearing bin so each row visits only the
-//! particles within the kernel's reach, and holds one row (O(N + Q) memory).
+//! particles counting-sorted by their first bearing bin (and stored in that order)
+//! so each row reads one contiguous run of the particles within the kernel's reach,
+//! weighs each by the exact first-axis kernel (from the fine table of
+//! [`Quadrature`]) and deposits its second bearing, split into its linear weights
+//! once per call; it holds one row (O(N + Q) memory).
 //! [`MiScratch`] holds all of it; at N = 1000, Q = 256 it is 22 608 bytes (asserted
 //! by a unit test).
 //!
@@ -39,8 +42,10 @@
 //! returned for a non-finite vehicle position, a bad team size or index, or a
 //! [`Quadrature`] built for a different noise model.
 
+pub mod memo;
 pub mod quadrature;
 
+pub use memo::MiMemo;
 pub use quadrature::Quadrature;
 
 use crate::filter::ParticleFilter;
@@ -251,13 +256,14 @@ impl<'a, S: Sensor, const QMAX: usize> Mi<'a, S, QMAX> {
     /// An engine whose fast pairwise path sweeps the coarser grid `pair_quad`.
     ///
     /// The 2-D density is smooth on the scale of sigma and the sweep costs
-    /// O(Q^2 R), so a planner may trade accuracy for speed here: at sigma = 0.1 a
-    /// 64-bin pair grid costs about a sixteenth of the 256-bin one, and its error
-    /// against the exact value, measured over random clouds by the accuracy tests
-    /// (`tests/tests/mi_accuracy.rs`), is up to 8.5e-4 nats for the wrapped model
-    /// (2.8e-3 with clutter eps = 0.2) and up to 2.5e-2 nats for the bounded model
-    /// when both vehicles see the cloud within a few sigma of bearing +-pi (where
-    /// the grid is too coarse for the end correction); 256 bins keep it below 2e-4.
+    /// O(N R + Q^2 R), so a planner may trade accuracy for speed here: at sigma =
+    /// 0.1 a 64-bin pair grid has a quarter of the rows and of the kernel taps of
+    /// the 256-bin one, and its error against the exact value, measured over random
+    /// clouds by the accuracy tests (`tests/tests/mi_accuracy.rs`), is up to 8.5e-4
+    /// nats for the wrapped model (2.8e-3 with clutter eps = 0.2) and up to 1.6e-2
+    /// nats for the bounded model when both vehicles see the cloud within a few
+    /// sigma of bearing +-pi (where the grid is too coarse for the end correction);
+    /// 256 bins keep it below 2e-4.
     /// The direct path and the single and joint MI keep `quad`.
     pub fn with_pair_grid(
         sensor: &'a S,
@@ -579,13 +585,34 @@ impl<'a, S: Sensor, const QMAX: usize> Mi<'a, S, QMAX> {
                 cursor[bin] += 1.0;
             }
         }
-        let bin_end = |bin: usize| {
-            if bin + 1 < q {
-                usize::from(bin_start[bin + 1])
-            } else {
-                m
-            }
-        };
+        // The sweep's inputs in sorted order, so a row reads one contiguous run of
+        // particles (two where its window wraps). Each permutation writes the buffer
+        // the previous step freed; b is split into its linear deposit once here, not
+        // once per row: `order` ends up holding the bin j + 1 (j >= -1).
+        let [p0, p1, p2] = psi;
+        for (x, &p) in p2[..m].iter_mut().zip(&p1[..m]) {
+            *x = quad.coordinate(p);
+        }
+        for (dst, &k) in p1[..m].iter_mut().zip(&order[..m]) {
+            *dst = p0[usize::from(k)];
+        }
+        for (dst, &k) in p0[..m].iter_mut().zip(&order[..m]) {
+            *dst = p2[usize::from(k)];
+        }
+        for (dst, &k) in p2[..m].iter_mut().zip(&order[..m]) {
+            *dst = weight[usize::from(k)];
+        }
+        for s in 0..m {
+            let (j, f) = Quadrature::<QMAX>::split(p0[s]);
+            let w = p2[s];
+            p0[s] = (1.0 - f) * w;
+            p2[s] = f * w;
+            weight[s] = f * (1.0 - f);
+            order[s] = (j + 1) as u16;
+        }
+        let (sorted_a, m0, m1, g, j1) = (&p1[..m], &p0[..m], &p2[..m], &weight[..m], &order[..m]);
+        let start = |bin: usize| usize::from(bin_start[bin]);
+        let end = |bin: usize| if bin + 1 < q { start(bin + 1) } else { m };
 
         let r = quad.radius();
         let reach = (r as f32 + 0.5) * quad.bin_width();
@@ -596,25 +623,32 @@ impl<'a, S: Sensor, const QMAX: usize> Mi<'a, S, QMAX> {
         for qa in 0..q {
             let za = quad.center(qa);
             let mut dep = Deposit::new(&mut mass[..q], &mut var[..q]);
-            let visit = |bin: usize, dep: &mut Deposit<'_>| {
-                for &k in &order[usize::from(bin_start[bin])..bin_end(bin)] {
-                    let k = usize::from(k);
-                    let d = noise.offset(za, psi_a[k]);
+            let mut run = |slots: core::ops::Range<usize>| {
+                for s in slots {
+                    let d = if periodic {
+                        noise.offset(za, sorted_a[s])
+                    } else {
+                        za - sorted_a[s]
+                    };
                     if d.abs() <= reach {
-                        dep.put(quad, psi_b[k], w[k] * noise.peak(d));
+                        let k = quad.kernel(d);
+                        let j = j1[s] as isize - 1;
+                        dep.put_split(q, periodic, j, k * m0[s], k * m1[s], g[s]);
                     }
                 }
             };
             if periodic && window >= q {
-                (0..q).for_each(|bin| visit(bin, &mut dep));
+                run(0..m);
             } else if periodic {
-                for t in 0..window {
-                    visit((qa + q + t - r - 1) % q, &mut dep);
+                let (lo, hi) = ((qa + q - r - 1) % q, (qa + r + 1) % q);
+                if lo <= hi {
+                    run(start(lo)..end(hi));
+                } else {
+                    run(start(lo)..m);
+                    run(0..end(hi));
                 }
             } else {
-                let lo = qa.saturating_sub(r + 1);
-                let hi = (qa + r + 1).min(q - 1);
-                (lo..=hi).for_each(|bin| visit(bin, &mut dep));
+                run(start(qa.saturating_sub(r + 1))..end((qa + r + 1).min(q - 1)));
             }
             let support = dep.support(quad);
             let base = marg_a[qa] + c;

@@ -15,10 +15,17 @@
 //! spread cloud; measured about a quarter of that).
 //!
 //! The kernel tables hold `g(t h)` and `h^2 / 2 g''(t h)` for `t = 0..=R`, with
-//! `R = ceil(7 sigma / h)` (the Gaussian is 2.3e-11 of its peak there), capped
+//! `R = ceil(5 sigma / h)` (the Gaussian is 3.7e-6 of its peak there and the mass
+//! beyond is 5.7e-7, below what the f32 entropy sums resolve), capped
 //! at Q/2 for a periodic Z (the table is then the whole circle) and at
 //! `min(Q, QMAX - 1)` otherwise (a kernel wider than the grid is truncated at its
 //! span; this only happens for sigma comparable to |Z|).
+//!
+//! The pairwise sweep also weighs each particle by the exact kernel at row centres,
+//! off the grid; a fine table of `g` over offsets `[0, (R + 1) h]` at
+//! `FINE_POINTS` intervals, read by Catmull-Rom interpolation, gives it without a
+//! transcendental per particle and row (relative error about 1e-7 at sigma/h = 1,
+//! where the spacing is sigma/32).
 //!
 //! Invariants: `4 <= Q <= QMAX`; all table entries finite.
 
@@ -30,7 +37,10 @@ use crate::sensor::{MeasurementDomain, NoiseModel};
 const END_CORRECTION_MAX_H: f32 = 0.3;
 
 /// Kernel reach in standard deviations.
-const REACH_SIGMAS: f32 = 7.0;
+const REACH_SIGMAS: f32 = 5.0;
+
+/// Intervals of the fine kernel table.
+const FINE_POINTS: usize = 256;
 
 /// The smallest grid accepted.
 pub const MIN_BINS: usize = 4;
@@ -48,6 +58,10 @@ pub struct Quadrature<const QMAX: usize> {
     radius: usize,
     peak: [f32; QMAX],
     curvature: [f32; QMAX],
+    /// `g` at offsets `(i - 1) s`, `i = 0..FINE_POINTS + 3` (a ghost point each end).
+    fine: [f32; FINE_POINTS + 3],
+    /// `1 / s`.
+    fine_inv_step: f32,
 }
 
 impl<const QMAX: usize> Quadrature<QMAX> {
@@ -79,7 +93,17 @@ impl<const QMAX: usize> Quadrature<QMAX> {
             peak[t] = noise.peak(d);
             curvature[t] = 0.5 * h * h * noise.peak_curvature(d);
         }
-        if peak.iter().chain(&curvature).any(|v| !v.is_finite()) {
+        let step = (radius + 1) as f32 * h / FINE_POINTS as f32;
+        let mut fine = [0.0; FINE_POINTS + 3];
+        for (i, v) in fine.iter_mut().enumerate() {
+            *v = noise.peak((i as f32 - 1.0) * step);
+        }
+        if peak
+            .iter()
+            .chain(&curvature)
+            .chain(&fine)
+            .any(|v| !v.is_finite())
+        {
             return Err(MiError::InvalidBins {
                 requested: q,
                 capacity: QMAX,
@@ -94,7 +118,23 @@ impl<const QMAX: usize> Quadrature<QMAX> {
             radius,
             peak,
             curvature,
+            fine,
+            fine_inv_step: 1.0 / step,
         })
+    }
+
+    /// The kernel `g(d)` at any offset, from the fine table; 0 beyond `(R + 1) h`
+    /// (where the grid's kernel is truncated too) and for NaN.
+    #[inline]
+    pub(super) fn kernel(&self, d: f32) -> f32 {
+        let x = d.abs() * self.fine_inv_step;
+        if !(x < FINE_POINTS as f32) {
+            return 0.0;
+        }
+        let i = x as usize;
+        let w = math::catmull_rom(x - i as f32);
+        let t = &self.fine[i..i + 4];
+        w[0] * t[0] + w[1] * t[1] + w[2] * t[2] + w[3] * t[3]
     }
 
     /// Number of bins Q.
@@ -135,17 +175,24 @@ impl<const QMAX: usize> Quadrature<QMAX> {
             && self.signature == (noise.peak(0.0), noise.floor(0.0))
     }
 
-    /// The bin `j` (possibly -1 or Q for a bounded domain; wrapped for a periodic
-    /// one) left of `psi` and the fraction `f` in [0, 1) towards `j + 1`.
+    /// `psi` in bin units from the first bin centre, clamped to [-1, Q) (0 if not
+    /// finite): split into the bin `j` left of it (possibly -1 or Q for a bounded
+    /// domain; wrapped for a periodic one) and the fraction `f` in [0, 1) towards
+    /// `j + 1`, kept by callers that deposit one
+    /// prediction many times.
     #[inline]
-    pub(super) fn locate(&self, psi: f32) -> (isize, f32) {
+    pub(super) fn coordinate(&self, psi: f32) -> f32 {
         let x = (psi - self.domain.lo) / self.h - 0.5;
         if !x.is_finite() {
-            return (0, 0.0);
+            return 0.0;
         }
-        let q = self.q as isize;
         // Predictions lie in Z; the clamp only guards against rounding at its ends.
-        let x = x.clamp(-1.0, q as f32 - 1e-3);
+        x.clamp(-1.0, self.q as f32 - 1e-3)
+    }
+
+    /// A [`Self::coordinate`] as bin and fraction.
+    #[inline]
+    pub(super) fn split(x: f32) -> (isize, f32) {
         // x >= -1, so truncating x + 1 is floor(x) + 1 (cheaper than a soft floorf).
         let j = (x + 1.0) as isize - 1;
         (j, x - j as f32)
@@ -217,11 +264,41 @@ impl<'a> Deposit<'a> {
     /// Deposits weight `w` at prediction `psi`.
     #[inline]
     pub fn put<const QMAX: usize>(&mut self, quad: &Quadrature<QMAX>, psi: f32, w: f32) {
-        let (j, f) = quad.locate(psi);
+        self.put_coordinate(quad, quad.coordinate(psi), w);
+    }
+
+    /// Deposits weight `w` at grid coordinate `x` (from [`Quadrature::coordinate`]).
+    #[inline]
+    pub fn put_coordinate<const QMAX: usize>(&mut self, quad: &Quadrature<QMAX>, x: f32, w: f32) {
+        let (j, f) = Quadrature::<QMAX>::split(x);
         let v = w * f * (1.0 - f);
         let (q, periodic) = (quad.q as isize, quad.domain.periodic);
         self.add(q, periodic, j, (1.0 - f) * w, (1.0 - f) * v);
         self.add(q, periodic, j + 1, f * w, f * v);
+    }
+
+    /// Deposits a prediction already split by [`Quadrature::split`] into bin `j` and
+    /// the linear masses `m0` at `j` and `m1` at `j + 1` (weights `(1 - f) w` and
+    /// `f w`), with `g = f (1 - f)` the share of each mass that is variance
+    /// correction: what [`Self::put_coordinate`] deposits, for callers that deposit
+    /// one prediction many times with different weights.
+    #[inline]
+    pub fn put_split(&mut self, q: usize, periodic: bool, j: isize, m0: f32, m1: f32, g: f32) {
+        let i = j as usize;
+        if j >= 0 && i + 1 < q {
+            if let (Some(m), Some(v)) = (self.mass.get_mut(i..i + 2), self.var.get_mut(i..i + 2)) {
+                m[0] += m0;
+                m[1] += m1;
+                v[0] += m0 * g;
+                v[1] += m1 * g;
+                self.lo = self.lo.min(j);
+                self.hi = self.hi.max(j + 1);
+                return;
+            }
+        }
+        let q = q as isize;
+        self.add(q, periodic, j, m0, m0 * g);
+        self.add(q, periodic, j + 1, m1, m1 * g);
     }
 
     /// The deposit convolved with the corrected kernel at output bin `b`:

@@ -1,0 +1,161 @@
+//! A fixed-capacity memo of MI values keyed by the sensor positions they were
+//! computed for.
+//!
+//! Within one planning step the particle set does not change, so `I(z; theta)` at a
+//! position and `I(z_a, z_b; theta)` at a pair of positions are pure functions of
+//! those positions. Algorithm 1 revisits the same points across blocks, sweeps and
+//! rounds (the coarse grid over a control box is the same every round, and controls
+//! sit on the box's corners most of the time), so an exact-match memo saves those
+//! evaluations without changing any result.
+//!
+//! Invariants: a hit returns exactly the value stored for bit-identical positions
+//! of the same kind (single or pair) since the last [`MiMemo::clear`]; the memo is a
+//! cache, so when its probe window is full a new entry replaces the oldest one there
+//! (never a wrong answer, only a recomputation). `M` is a power of two (checked at
+//! compile time). Clearing is O(1) (a generation counter).
+
+/// Positions of one memoized term: `[a_x, a_y, b_x, b_y]` as f32 bits; a single
+/// term's `b` is a NaN pattern no finite position can have.
+type Key = [u32; 4];
+
+/// Slots probed from a key's home slot before one is replaced.
+const PROBES: usize = 8;
+
+/// Exact-match memo of up to `M` MI values (see the module docs).
+#[derive(Debug, Clone)]
+pub struct MiMemo<const M: usize> {
+    keys: [Key; M],
+    values: [f32; M],
+    /// Generation each slot was written in; a slot of an older one is empty.
+    written: [u32; M],
+    generation: u32,
+    hits: u32,
+    misses: u32,
+}
+
+impl<const M: usize> Default for MiMemo<M> {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl<const M: usize> MiMemo<M> {
+    const CAPACITY_OK: () = assert!(M.is_power_of_two() && M >= PROBES);
+
+    /// An empty memo.
+    pub const fn new() -> Self {
+        let () = Self::CAPACITY_OK;
+        Self {
+            keys: [[0; 4]; M],
+            values: [0.0; M],
+            written: [0; M],
+            generation: 1,
+            hits: 0,
+            misses: 0,
+        }
+    }
+
+    /// Forgets every entry (the particle set changed).
+    pub fn clear(&mut self) {
+        self.generation = self.generation.wrapping_add(1);
+        if self.generation == 0 {
+            // After 2^32 clears, stale slots could look current: wipe them once.
+            self.written = [0; M];
+            self.generation = 1;
+        }
+        self.hits = 0;
+        self.misses = 0;
+    }
+
+    /// `(hits, misses)` since the last clear.
+    pub fn stats(&self) -> (u32, u32) {
+        (self.hits, self.misses)
+    }
+
+    /// The value for the single term at `a`, computing it with `f` on a miss.
+    pub fn single(&mut self, a: [f32; 2], f: impl FnOnce() -> f32) -> f32 {
+        self.get_or([a[0].to_bits(), a[1].to_bits(), u32::MAX, u32::MAX], f)
+    }
+
+    /// The value for the pair term at `(a, b)`, computing it with `f` on a miss.
+    pub fn pair(&mut self, a: [f32; 2], b: [f32; 2], f: impl FnOnce() -> f32) -> f32 {
+        self.get_or(
+            [
+                a[0].to_bits(),
+                a[1].to_bits(),
+                b[0].to_bits(),
+                b[1].to_bits(),
+            ],
+            f,
+        )
+    }
+
+    fn get_or(&mut self, key: Key, f: impl FnOnce() -> f32) -> f32 {
+        let home = hash(&key) as usize & (M - 1);
+        let mut victim = home;
+        for p in 0..PROBES {
+            let slot = (home + p) & (M - 1);
+            if self.written[slot] != self.generation {
+                victim = slot;
+                break;
+            }
+            if self.keys[slot] == key {
+                self.hits = self.hits.saturating_add(1);
+                return self.values[slot];
+            }
+        }
+        self.misses = self.misses.saturating_add(1);
+        let v = f();
+        self.keys[victim] = key;
+        self.values[victim] = v;
+        self.written[victim] = self.generation;
+        v
+    }
+}
+
+/// FNV-1a over the key's words (cheap, and identical on every target).
+fn hash(key: &Key) -> u32 {
+    key.iter().fold(0x811c_9dc5u32, |h, &w| {
+        w.to_le_bytes()
+            .iter()
+            .fold(h, |h, &b| (h ^ u32::from(b)).wrapping_mul(0x0100_0193))
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn hits_return_the_stored_value_and_clear_forgets() {
+        let mut m = MiMemo::<16>::new();
+        let mut calls = 0;
+        let mut get = |m: &mut MiMemo<16>, a: f32| {
+            m.single([a, 0.0], || {
+                calls += 1;
+                a * 2.0
+            })
+        };
+        assert_eq!(get(&mut m, 1.0), 2.0);
+        assert_eq!(get(&mut m, 1.0), 2.0);
+        assert_eq!(m.stats(), (1, 1));
+        m.clear();
+        assert_eq!(get(&mut m, 1.0), 2.0);
+        assert_eq!(calls, 2);
+    }
+
+    #[test]
+    fn single_and_pair_keys_never_collide_and_a_full_memo_stays_correct() {
+        let mut m = MiMemo::<8>::new();
+        assert_eq!(m.single([1.0, 2.0], || 1.0), 1.0);
+        assert_eq!(m.pair([1.0, 2.0], [0.0, 0.0], || 2.0), 2.0);
+        assert_eq!(m.single([1.0, 2.0], || 9.0), 1.0);
+        // Far more keys than slots: every answer is still the one for its key.
+        for round in 0..3 {
+            for k in 0..100 {
+                let x = k as f32;
+                assert_eq!(m.pair([x, 1.0], [2.0, x], || x + 0.5), x + 0.5, "{round}");
+            }
+        }
+    }
+}
