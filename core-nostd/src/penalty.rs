@@ -1,7 +1,10 @@
 //! Penalties of the distributed penalty method (paper Sec. IV.B).
 //!
-//! - Collision (Eqs. 24-25): `P = sum_k max(0, g_k)^gamma`,
-//!   `g_k = d_min - |x_{t+1}^(i) - x_{t+1}^(k)|`, differentiable for gamma >= 2.
+//! - Collision (Eqs. 24-25): `P = sum_k max(0, g_k)^gamma`, `g_k = d_min - d_k`,
+//!   differentiable for gamma >= 2. The paper's separation `d_k` is the distance
+//!   `|x_{t+1}^(i) - x_{t+1}^(k)|` of the next positions; the functions here take
+//!   separations, so the planner can pass a stronger one (the stopping-path
+//!   separation of [`crate::vehicle::Dynamics::stopping_separation`]).
 //! - Consensus (Eq. 27): the pairwise mode gives each vehicle a copy of the whole
 //!   team's control vector; agreement `u~^(i) = u~^(j)` is enforced by the penalty
 //!   `sum_j |u~^(i) - u~^(j)|^gamma` over the copies known from the other vehicles.
@@ -73,41 +76,27 @@ impl CollisionPenalty {
         self.d_min - (a - b).norm()
     }
 
-    /// `max(0, g)^gamma` for one pair.
+    /// `max(0, g)^gamma` for one pair at points `a` and `b`.
     pub fn pair(&self, a: &Vector2<f32>, b: &Vector2<f32>) -> f32 {
-        power(self.constraint(a, b).max(0.0), self.gamma)
+        self.of_separation((a - b).norm())
     }
 
-    /// Eq. 24 for a vehicle at `own` against `others`.
-    pub fn against(
-        &self,
-        own: &Vector2<f32>,
-        others: impl IntoIterator<Item = Vector2<f32>>,
-    ) -> f32 {
-        others.into_iter().map(|o| self.pair(own, &o)).sum()
+    /// `max(0, d_min - d)^gamma` for one pair at separation `d`.
+    pub fn of_separation(&self, d: f32) -> f32 {
+        power((self.d_min - d).max(0.0), self.gamma)
     }
 
-    /// Sum of the pair penalties over every pair of `positions` (the pairwise mode's
-    /// team copy carries all constraints).
-    pub fn team(&self, positions: &[Vector2<f32>]) -> f32 {
-        let mut p = 0.0;
-        for i in 0..positions.len() {
-            for k in i + 1..positions.len() {
-                p += self.pair(&positions[i], &positions[k]);
-            }
-        }
-        p
+    /// Eq. 24: the sum of the pair penalties over `separations` (one vehicle's
+    /// pairs, or every pair of the team for the pairwise mode's team copy).
+    pub fn sum(&self, separations: impl IntoIterator<Item = f32>) -> f32 {
+        separations.into_iter().map(|d| self.of_separation(d)).sum()
     }
 
-    /// Largest constraint violation `max(0, max_k g_k)` over all pairs, metres.
-    pub fn max_violation(&self, positions: &[Vector2<f32>]) -> f32 {
-        let mut worst = 0.0f32;
-        for i in 0..positions.len() {
-            for k in i + 1..positions.len() {
-                worst = worst.max(self.constraint(&positions[i], &positions[k]));
-            }
-        }
-        worst
+    /// Largest constraint violation `max(0, max_k g_k)` over `separations`, metres.
+    pub fn max_violation(&self, separations: impl IntoIterator<Item = f32>) -> f32 {
+        separations
+            .into_iter()
+            .fold(0.0f32, |worst, d| worst.max(self.d_min - d))
     }
 
     /// Consensus penalty (Eq. 27) between a team copy and the copies of others.
@@ -206,9 +195,10 @@ mod tests {
         assert_eq!(p.pair(&o, &Vector2::new(2.0, 0.0)), 0.0);
         assert!((p.pair(&o, &Vector2::new(1.0, 0.0)) - 1.0).abs() < 1e-6);
         assert!((p.pair(&o, &o) - 4.0).abs() < 1e-6);
-        let team = [o, Vector2::new(1.0, 0.0), Vector2::new(10.0, 0.0)];
-        assert!((p.team(&team) - 1.0).abs() < 1e-6);
-        assert!((p.max_violation(&team) - 1.0).abs() < 1e-6);
+        let separations = [1.0, 10.0, 9.0];
+        assert!((p.sum(separations) - 1.0).abs() < 1e-6);
+        assert!((p.max_violation(separations) - 1.0).abs() < 1e-6);
+        assert_eq!(p.max_violation([3.0, 2.5]), 0.0);
         let a = [o, o];
         let b = [Vector2::new(3.0, 4.0), o];
         assert!((p.consensus(&a, [&b[..]]) - 25.0).abs() < 1e-4);

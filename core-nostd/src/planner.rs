@@ -13,13 +13,14 @@
 //! then broadcasts its proposal. A vehicle that acts on a proposal from a vehicle
 //! at or after itself in the order starts a new round: `beta <- alpha beta`
 //! (Eq. 28), but first it checks convergence: the proposal's controls are
-//! epsilon-feasible (largest violation of Eq. 25 <= eps) and settled (no control
+//! epsilon-feasible (largest violation of the collision constraint, see below, <=
+//! eps) and settled (no control
 //! moved more than `settle` over the last round), or the round cap is reached.
 //! Then it broadcasts the proposal marked `done`, and every vehicle applies its
 //! entry of that agreed solution. If the round cap came first and the plan still
-//! violates Eq. 25 by more than eps, that vehicle first repairs it for safety alone
-//! (descent on the collision penalty, held near the plan), so a cap never trades
-//! safety for information.
+//! violates the constraint by more than eps, that vehicle first repairs it for safety
+//! alone (descent on the collision penalty held near the plan, a grid search, and
+//! last everyone braking), so a cap never trades safety for information.
 //!
 //! **Timeouts.** The caller passes a tick with every call. A vehicle that has heard
 //! nothing newer for `timeout_ticks` times its distance after the newest proposal's
@@ -28,6 +29,17 @@
 //! Proposals older than the newest heard (by round, then position in the order) are
 //! ignored, so a late one cannot fork the sequence. Every vehicle stops by the round
 //! cap: a step never hangs.
+//!
+//! **The constraint.** Eq. 25 constrains the next positions only, and with bounded
+//! controls that is not recursively feasible: vehicles closing at speed can reach a
+//! state from which every control ends closer than d_min (missions of the paper's
+//! scenario did, 1.67 m apart). The planner therefore penalizes and checks the
+//! *stopping-path separation* of each pair of next states, the closest approach if
+//! both then brake to rest ([`Dynamics::stopping_separation`]), beside the paper's
+//! next-position distance. A plan feasible in that sense leaves "everyone brakes" a
+//! feasible plan at the next step, and the safety repair falls back on it, so a team
+//! that starts safe stays safe. [`Planner::violation`] reports Eq. 25 as written,
+//! [`Planner::stopping_violation`] the constraint enforced.
 //!
 //! Invariants: controls in every proposal lie in their vehicle's feasible box; all
 //! calls are total (bad input gets a [`PlanError`], unknown or stale proposals are
@@ -354,18 +366,29 @@ impl<const V: usize> Planner<V> {
             })
     }
 
-    fn positions(&self, controls: &[Vector2<f32>]) -> [Vector2<f32>; V] {
-        let mut x = [Vector2::zeros(); V];
-        for i in 0..self.n {
-            x[i] = self.dynamics.next_position(&self.team[i], controls[i]);
-        }
-        x
+    fn next_states(&self, controls: &[Vector2<f32>]) -> [Kinematics; V] {
+        next_states(&self.dynamics, &self.team[..self.n], controls)
     }
 
-    /// Largest collision-constraint violation of a team solution, metres.
+    /// Largest violation of Eq. 25 by a team solution, metres: d_min minus the
+    /// smallest distance of any pair of next positions, or 0.
     pub fn violation(&self, controls: &[Vector2<f32>]) -> f32 {
-        let x = self.positions(controls);
-        self.config.penalty.max_violation(&x[..self.n])
+        self.safety(controls).next
+    }
+
+    /// Largest violation of the constraint the planner enforces, metres: d_min
+    /// minus the smallest stopping-path separation of any pair of next states
+    /// ([`Dynamics::stopping_separation`]), or 0. At least [`Self::violation`].
+    pub fn stopping_violation(&self, controls: &[Vector2<f32>]) -> f32 {
+        self.safety(controls).stopping
+    }
+
+    fn safety(&self, controls: &[Vector2<f32>]) -> Safety {
+        Safety::of(
+            &self.config,
+            &self.dynamics,
+            &self.next_states(controls)[..self.n],
+        )
     }
 
     fn converged(&self, p: &Proposal<V>) -> bool {
@@ -373,7 +396,7 @@ impl<const V: usize> Planner<V> {
         let moved = (0..n)
             .map(|i| (p.controls[i] - p.reference[i]).abs().max())
             .fold(0.0f32, f32::max);
-        self.violation(&p.controls[..n]) <= self.config.eps && moved <= self.config.settle
+        self.stopping_violation(&p.controls[..n]) <= self.config.eps && moved <= self.config.settle
     }
 
     fn act(
@@ -387,7 +410,7 @@ impl<const V: usize> Planner<V> {
             if token.round >= 1 && (token.round >= self.config.round_cap || self.converged(&token))
             {
                 let mut controls = token.controls;
-                if self.violation(&controls[..self.n]) > self.config.eps {
+                if self.stopping_violation(&controls[..self.n]) > self.config.eps {
                     // The cap came before feasibility: repair the plan for safety alone.
                     self.repair(&mut controls);
                 }
@@ -432,15 +455,23 @@ impl<const V: usize> Planner<V> {
     }
 
     /// Safety repair when the round cap is reached with the plan still violating
-    /// Eq. 25 by more than eps: block-coordinate descent on the team collision
-    /// penalty alone, plus a small pull towards the agreed controls so vehicles in no
-    /// conflict keep their plan (kept only if it violates less); if that still
-    /// violates, a bounded grid search for any feasible plan near it. Deterministic,
-    /// so every vehicle that acts on the same proposal repairs it the same way.
+    /// the stopping-path constraint by more than eps: block-coordinate descent on the
+    /// team collision penalty alone, plus a small pull towards the agreed controls
+    /// so vehicles in no conflict keep their plan; if that still violates, a bounded
+    /// grid search for a plan whose stopping paths are feasible, then for one whose
+    /// next positions are; last, everyone braking. The safest of these is kept
+    /// ([`Safety::key`]). Deterministic, so every vehicle that acts on the same
+    /// proposal repairs it the same way.
     fn repair(&self, controls: &mut [Vector2<f32>; V]) {
         let n = self.n;
         let agreed = *controls;
         let penalty = &self.config.penalty;
+        let eps = self.config.eps;
+        let keep = |c: &[Vector2<f32>; V], best: &mut [Vector2<f32>; V]| {
+            if self.safety(&c[..n]).key(eps) < self.safety(&best[..n]).key(eps) {
+                *best = *c;
+            }
+        };
         let mut trial = agreed;
         let budget = OptimizerConfig {
             max_evals: self.config.optimizer.max_evals.max(64).saturating_mul(n),
@@ -449,61 +480,73 @@ impl<const V: usize> Planner<V> {
         };
         maximize_blocks(
             |u| {
-                let x = self.positions(u);
+                let s = self.next_states(u);
                 let pull: f32 = u
                     .iter()
                     .zip(&agreed)
                     .map(|(a, b)| (a - b).norm_squared())
                     .sum();
-                -penalty.team(&x[..n]) - REPAIR_PULL * pull
+                -collision_penalty(penalty, &self.dynamics, &s[..n]) - REPAIR_PULL * pull
             },
             &self.boxes[..n],
             &mut trial[..n],
             &budget,
         );
-        if self.violation(&trial[..n]) < self.violation(&agreed[..n]) {
-            *controls = trial;
-        }
-        if self.violation(&controls[..n]) > self.config.eps {
-            // Descent can jam when two vehicles must move at once: search the grid of
-            // each box, nearest to the plan first, for any plan that is feasible.
+        keep(&trial, controls);
+        // Descent can jam when two vehicles must move at once: search the grid of
+        // each box, nearest to the plan first, for a feasible plan.
+        for stopping in [true, false] {
+            if self.safety(&controls[..n]).key(eps) <= Safety::FEASIBLE {
+                break;
+            }
             let mut chosen = *controls;
-            let mut x = [Vector2::zeros(); V];
+            let mut s = [Kinematics::default(); V];
             let mut nodes = 0usize;
-            if self.feasible_search(0, &agreed, &mut chosen, &mut x, &mut nodes) {
-                *controls = chosen;
+            if self.feasible_search(0, &agreed, stopping, &mut chosen, &mut s, &mut nodes) {
+                keep(&chosen, controls);
             }
         }
+        // Everyone braking continues the stopping paths the previous step's plan kept
+        // apart, so it is feasible whenever that plan was.
+        let mut brake = *controls;
+        for i in 0..n {
+            brake[i] = self.boxes[i].clamp(self.dynamics.braking_control(&self.team[i]));
+        }
+        keep(&brake, controls);
     }
 
-    /// Depth-first search for controls, vehicle by vehicle, keeping every pair at
-    /// least d_min apart; candidates per vehicle are its agreed control then the
-    /// points of a `REPAIR_GRID`-square grid over its box, nearest first. At most
-    /// `REPAIR_NODES` candidates are tried in all, so the search always ends.
+    /// Depth-first search for controls, vehicle by vehicle, keeping every pair's
+    /// stopping paths (if `stopping`, else next positions) at least d_min apart;
+    /// candidates per vehicle are its agreed control, its braking control, then the
+    /// points of a `REPAIR_GRID`-square grid over its box, nearest to the agreed
+    /// control first. At most `REPAIR_NODES` candidates are tried in all, so the
+    /// search always ends.
     fn feasible_search(
         &self,
         i: usize,
         agreed: &[Vector2<f32>; V],
+        stopping: bool,
         chosen: &mut [Vector2<f32>; V],
-        x: &mut [Vector2<f32>; V],
+        s: &mut [Kinematics; V],
         nodes: &mut usize,
     ) -> bool {
         if i == self.n {
             return true;
         }
         let bx = &self.boxes[i];
-        let mut cands = [Vector2::zeros(); REPAIR_GRID * REPAIR_GRID + 1];
+        let mut cands = [Vector2::zeros(); REPAIR_GRID * REPAIR_GRID + 2];
         cands[0] = agreed[i];
+        cands[1] = bx.clamp(self.dynamics.braking_control(&self.team[i]));
         for a in 0..REPAIR_GRID {
             for b in 0..REPAIR_GRID {
                 let t = |k: usize| k as f32 / (REPAIR_GRID - 1) as f32;
-                cands[1 + a * REPAIR_GRID + b] = Vector2::new(
+                cands[2 + a * REPAIR_GRID + b] = Vector2::new(
                     bx.lo[0] + (bx.hi[0] - bx.lo[0]) * t(a),
                     bx.lo[1] + (bx.hi[1] - bx.lo[1]) * t(b),
                 );
             }
         }
-        cands[1..].sort_unstable_by(|p, q| {
+        cands[2..].sort_unstable_by(|p, q| {
             let (dp, dq) = (
                 (p - agreed[i]).norm_squared(),
                 (q - agreed[i]).norm_squared(),
@@ -516,11 +559,19 @@ impl<const V: usize> Planner<V> {
             if *nodes > REPAIR_NODES {
                 return false;
             }
-            let xi = self.dynamics.next_position(&self.team[i], c);
-            if (0..i).all(|j| (xi - x[j]).norm() >= d_min) {
+            let si = self.dynamics.step(&self.team[i], c);
+            let apart = |sj: &Kinematics| {
+                let d = if stopping {
+                    self.dynamics.stopping_separation(&si, sj)
+                } else {
+                    (si.position - sj.position).norm()
+                };
+                d >= d_min
+            };
+            if s[..i].iter().all(apart) {
                 chosen[i] = c;
-                x[i] = xi;
-                if self.feasible_search(i + 1, agreed, chosen, x, nodes) {
+                s[i] = si;
+                if self.feasible_search(i + 1, agreed, stopping, chosen, s, nodes) {
                     return true;
                 }
             }
@@ -535,14 +586,17 @@ impl<const V: usize> Planner<V> {
         objective: &mut impl TeamObjective,
     ) {
         let i = self.id;
-        let others = self.positions(&controls[..]);
+        let others = self.next_states(&controls[..]);
         let penalty = &self.config.penalty;
         let me = self.team[i];
         let opt = maximize_2d(
             |u| {
-                let x = self.dynamics.next_position(&me, u);
-                let p = penalty.against(&x, (0..self.n).filter(|&j| j != i).map(|j| others[j]));
-                objective.single(x) - p / beta
+                let s = self.dynamics.step(&me, u);
+                let p: f32 = (0..self.n)
+                    .filter(|&j| j != i)
+                    .map(|j| pair_penalty(penalty, &self.dynamics, &s, &others[j]))
+                    .sum();
+                objective.single(s.position) - p / beta
             },
             &self.boxes[i],
             Some(controls[i]),
@@ -562,7 +616,8 @@ impl<const V: usize> Planner<V> {
         let copies = &self.copies;
         let mut cache = TermCache::<V>::default();
         let f = |u: &[Vector2<f32>]| {
-            let x = self.positions(u);
+            let s = self.next_states(u);
+            let x = positions::<V>(&s[..n]);
             let v = cache.pairwise_objective(objective, &x[..n], i);
             let consensus = penalty.consensus(
                 &u[..n],
@@ -570,7 +625,7 @@ impl<const V: usize> Planner<V> {
                     .filter(|&j| j != i)
                     .filter_map(|j| copies[j].as_ref().map(|c| &c[..n])),
             );
-            v - (penalty.team(&x[..n]) + consensus) / beta
+            v - (collision_penalty(penalty, &self.dynamics, &s[..n]) + consensus) / beta
         };
         maximize_blocks(
             f,
@@ -578,6 +633,90 @@ impl<const V: usize> Planner<V> {
             &mut controls[..n],
             &self.config.optimizer,
         );
+    }
+}
+
+/// The next state of each vehicle of `team` under its entry of `controls`.
+fn next_states<const V: usize>(
+    dynamics: &Dynamics,
+    team: &[Kinematics],
+    controls: &[Vector2<f32>],
+) -> [Kinematics; V] {
+    let mut s = [Kinematics::default(); V];
+    for (i, (k, u)) in team.iter().zip(controls).enumerate().take(V) {
+        s[i] = dynamics.step(k, *u);
+    }
+    s
+}
+
+/// The positions of `states`, where the next measurements are taken.
+fn positions<const V: usize>(states: &[Kinematics]) -> [Vector2<f32>; V] {
+    let mut x = [Vector2::zeros(); V];
+    for (x, s) in x.iter_mut().zip(states) {
+        *x = s.position;
+    }
+    x
+}
+
+/// Eqs. 24-25 for one pair of next states, on both separations the planner keeps:
+/// the next positions' (the paper's) and the stopping paths'
+/// ([`Dynamics::stopping_separation`], which is never larger). The first term keeps
+/// the next step safe even where the stronger constraint cannot be met.
+fn pair_penalty(p: &CollisionPenalty, dynamics: &Dynamics, a: &Kinematics, b: &Kinematics) -> f32 {
+    p.of_separation((a.position - b.position).norm())
+        + p.of_separation(dynamics.stopping_separation(a, b))
+}
+
+/// [`pair_penalty`] summed over every pair of `states`.
+fn collision_penalty(p: &CollisionPenalty, dynamics: &Dynamics, states: &[Kinematics]) -> f32 {
+    let mut total = 0.0;
+    for i in 0..states.len() {
+        for k in i + 1..states.len() {
+            total += pair_penalty(p, dynamics, &states[i], &states[k]);
+        }
+    }
+    total
+}
+
+/// The two constraint violations of a team's next states, metres.
+#[derive(Debug, Clone, Copy)]
+struct Safety {
+    /// Eq. 25 on the next positions.
+    next: f32,
+    /// Eq. 25 on the stopping paths (>= `next`).
+    stopping: f32,
+}
+
+impl Safety {
+    /// The key of a plan that meets both constraints within eps.
+    const FEASIBLE: (bool, bool, u32) = (false, false, 0);
+
+    fn of(config: &PlannerConfig, dynamics: &Dynamics, states: &[Kinematics]) -> Self {
+        let (mut next, mut stopping) = (0.0f32, 0.0f32);
+        let d_min = config.penalty.d_min();
+        for i in 0..states.len() {
+            for k in i + 1..states.len() {
+                let (a, b) = (&states[i], &states[k]);
+                next = next.max(d_min - (a.position - b.position).norm());
+                stopping = stopping.max(d_min - dynamics.stopping_separation(a, b));
+            }
+        }
+        Self { next, stopping }
+    }
+
+    /// Ordering of plans by safety, smaller is safer: meeting the stopping-path
+    /// constraint first, then the next step's, then the smaller violation of the
+    /// first one missed (the bits of a non-negative f32 order like its value).
+    fn key(&self, eps: f32) -> (bool, bool, u32) {
+        let (stop, next) = (self.stopping > eps, self.next > eps);
+        let by = if next {
+            self.next.to_bits()
+        } else if stop {
+            self.stopping.to_bits()
+        } else {
+            0
+        };
+        (stop, next, by)
     }
 }
 
@@ -663,21 +802,16 @@ pub fn centralized<const V: usize>(
         boxes[i] = dynamics.control_box(&team[i]);
         controls[i] = boxes[i].clamp(Vector2::zeros());
     }
-    let positions = |u: &[Vector2<f32>]| {
-        let mut x = [Vector2::zeros(); V];
-        for i in 0..n {
-            x[i] = dynamics.next_position(&team[i], u[i]);
-        }
-        x
-    };
+    let states = |u: &[Vector2<f32>]| next_states::<V>(dynamics, team, u);
     let mut beta = config.schedule.beta0();
     for _ in 0..config.round_cap {
         beta = config.schedule.next(beta);
         let before = controls;
         maximize_blocks(
             |u| {
-                let x = positions(u);
-                objective(&x[..n]) - config.penalty.team(&x[..n]) / beta
+                let s = states(u);
+                let x = positions::<V>(&s[..n]);
+                objective(&x[..n]) - collision_penalty(&config.penalty, dynamics, &s[..n]) / beta
             },
             &boxes[..n],
             &mut controls[..n],
@@ -686,8 +820,8 @@ pub fn centralized<const V: usize>(
         let moved = (0..n)
             .map(|i| (controls[i] - before[i]).abs().max())
             .fold(0.0f32, f32::max);
-        let x = positions(&controls[..n]);
-        if config.penalty.max_violation(&x[..n]) <= config.eps && moved <= config.settle {
+        let s = states(&controls[..n]);
+        if Safety::of(config, dynamics, &s[..n]).stopping <= config.eps && moved <= config.settle {
             break;
         }
     }

@@ -23,6 +23,10 @@
 //! `|u| <= u_max` and keeps `|v'| <= v_max` for a valid state.
 
 use crate::filter::Domain;
+
+/// Most braking steps [`Dynamics::stopping_separation`] simulates (the paper's
+/// limits need 4); beyond, the stopping paths are cut there.
+pub const MAX_STOPPING_STEPS: usize = 64;
 use core::fmt;
 use nalgebra::Vector2;
 
@@ -223,6 +227,44 @@ impl Dynamics {
         Kinematics { position, velocity }
     }
 
+    /// The braking control in state `k`: per axis, the velocity's opposite clamped
+    /// to `u_max` (full deceleration, then the exact stop). It lies in the feasible
+    /// box of every valid state, since the box is built around braking.
+    pub fn braking_control(&self, k: &Kinematics) -> Vector2<f32> {
+        let a = self.u_max * self.dt;
+        k.velocity.map(|v| (-v).clamp(-a, a) / self.dt)
+    }
+
+    /// Smallest distance between two vehicles in states `a` and `b` over the steps
+    /// in which both brake at full deceleration to rest, the states themselves
+    /// included (at most [`MAX_STOPPING_STEPS`] braking steps).
+    ///
+    /// This is the separation the planner constrains. The paper's constraint on the
+    /// next positions alone is not recursively feasible with bounded controls: two
+    /// vehicles closing at speed (or one pushed towards the other by the braking a
+    /// wall demands) can reach a state from which every control pair ends closer than
+    /// d_min. If every pair's stopping paths keep d_min, "everyone brakes" keeps it
+    /// at the next step too (it continues those very paths), so a feasible plan
+    /// always exists. Braking takes at most `ceil(v_max / (u_max dt))` steps.
+    pub fn stopping_separation(&self, a: &Kinematics, b: &Kinematics) -> f32 {
+        let a_max = self.u_max * self.dt;
+        let steps = crate::math::ceil_to_usize(self.v_max / a_max).min(MAX_STOPPING_STEPS);
+        let brake = |v: Vector2<f32>| v - v.map(|c| c.clamp(-a_max, a_max));
+        let (mut pa, mut va, mut pb, mut vb) = (a.position, a.velocity, b.position, b.velocity);
+        let mut closest = (pa - pb).norm();
+        for _ in 0..steps {
+            if va == Vector2::zeros() && vb == Vector2::zeros() {
+                break;
+            }
+            va = brake(va);
+            vb = brake(vb);
+            pa += va * self.dt;
+            pb += vb * self.dt;
+            closest = closest.min((pa - pb).norm());
+        }
+        closest
+    }
+
     /// Next position under `u` (clamped into the box): what the planner scores.
     pub fn next_position(&self, k: &Kinematics, u: Vector2<f32>) -> Vector2<f32> {
         self.step(k, u).position
@@ -278,6 +320,74 @@ mod tests {
         ] {
             assert_eq!(Dynamics::new(dt, u, v, f), Err(VehicleError::InvalidLimits));
         }
+    }
+
+    /// A valid state reached by flying random boxed controls from rest.
+    fn reachable(d: &Dynamics, rng: &mut Rng) -> Kinematics {
+        let mut k = Kinematics {
+            position: Vector2::new(rng.uniform_in(0.0, 40.0), rng.uniform_in(0.0, 40.0)),
+            velocity: Vector2::zeros(),
+        };
+        for _ in 0..rng.uniform_in(0.0, 12.0) as usize {
+            let u = Vector2::new(rng.uniform_in(-1.0, 1.0), rng.uniform_in(-1.0, 1.0));
+            k = d.step(&k, u);
+        }
+        k
+    }
+
+    #[test]
+    fn braking_is_always_in_the_box_and_its_path_is_what_step_flies() {
+        let d = paper();
+        let mut rng = Rng::new(9);
+        for _ in 0..2000 {
+            let (a, b) = (reachable(&d, &mut rng), reachable(&d, &mut rng));
+            let u = d.braking_control(&a);
+            assert!(
+                d.control_box(&a).contains(&u),
+                "{a:?}: braking {u:?} outside the box"
+            );
+            // Flying the braking controls with `step` visits the stopping path, so
+            // its closest approach to a resting vehicle is what stopping_separation says.
+            let rest = Kinematics {
+                velocity: Vector2::zeros(),
+                ..b
+            };
+            let (mut k, mut closest) = (a, (a.position - rest.position).norm());
+            for _ in 0..8 {
+                k = d.step(&k, d.braking_control(&k));
+                closest = closest.min((k.position - rest.position).norm());
+            }
+            assert_eq!(
+                k.velocity,
+                Vector2::zeros(),
+                "{a:?} did not stop in 4 steps"
+            );
+            let s = d.stopping_separation(&a, &rest);
+            assert!((s - closest).abs() <= 1e-4, "{a:?}: {s} vs flown {closest}");
+            assert!(d.stopping_separation(&a, &b) <= (a.position - b.position).norm());
+        }
+    }
+
+    #[test]
+    fn stopping_separation_sees_a_closing_pair_that_the_next_step_misses() {
+        let d = paper();
+        // The state of a mission that ended 1.67 m apart: vehicle 0 gains 1 m/s on
+        // vehicle 1, which the wall at x = 40 must slow down.
+        let a = Kinematics {
+            position: Vector2::new(34.75, 12.0),
+            velocity: Vector2::new(3.75, 4.0),
+        };
+        let b = Kinematics {
+            position: Vector2::new(36.75, 12.0),
+            velocity: Vector2::new(2.75, 4.0),
+        };
+        assert_eq!((a.position - b.position).norm(), 2.0);
+        assert!(d.stopping_separation(&a, &b) < 1.9);
+        let at_rest = |k: Kinematics| Kinematics {
+            velocity: Vector2::zeros(),
+            ..k
+        };
+        assert_eq!(d.stopping_separation(&at_rest(a), &at_rest(b)), 2.0);
     }
 
     #[test]

@@ -529,6 +529,80 @@ fn pairwise_mode_individual_goal_plans_are_safe() {
     t.assert_safe("pairwise, individual goals");
 }
 
+/// Whole flights: `flights` teams of 2-4 start at rest, >= d_min apart, within a
+/// 12 m square, and plan every step towards one common goal 10-25 m away, which
+/// jumps to the opposite side of the start after `STEPS / 2` steps, so the team
+/// arrives at speed, has to stop together, then turns back through itself. Returns
+/// (steps flown, steps ending closer than d_min - eps, smallest separation seen).
+fn flights(mode: Mode, flights: usize, seed: u64) -> (usize, usize, f32) {
+    const STEPS: usize = 10;
+    let dynamics = common::paper_dynamics();
+    let config = paper(mode);
+    let mut rng = Rng::new(seed);
+    let (mut steps, mut unsafe_steps, mut closest) = (0, 0, f32::INFINITY);
+    for _ in 0..flights {
+        let n = 2 + rng.below(3) as usize;
+        let corner = Vector2::new(rng.uniform_in(0.0, 28.0), rng.uniform_in(0.0, 28.0));
+        let mut team: Vec<Kinematics> = loop {
+            let t: Vec<Kinematics> = (0..n)
+                .map(|_| Kinematics {
+                    position: corner
+                        + Vector2::new(rng.uniform_in(0.0, 12.0), rng.uniform_in(0.0, 12.0)),
+                    velocity: Vector2::zeros(),
+                })
+                .collect();
+            let x: Vec<Vector2<f32>> = t.iter().map(|k| k.position).collect();
+            if common::min_separation(&x) >= D_MIN {
+                break t;
+            }
+        };
+        let start = corner + Vector2::new(6.0, 6.0);
+        let angle = rng.uniform_in(0.0, std::f32::consts::TAU);
+        let reach = Vector2::new(angle.cos(), angle.sin()) * rng.uniform_in(10.0, 25.0);
+        let clamp = |p: Vector2<f32>| p.map(|c| c.clamp(0.0, common::FIELD));
+        for step in 0..STEPS {
+            let goal = clamp(if step < STEPS / 2 {
+                start + reach
+            } else {
+                start - reach
+            });
+            let mut objs: Vec<Attraction> =
+                (0..n).map(|_| Attraction { goal, bump: None }).collect();
+            let out = run(config, &team, &mut objs, None, lossless_ticks(n));
+            for (k, u) in team.iter_mut().zip(&out.controls) {
+                *k = dynamics.step(k, *u);
+            }
+            let x: Vec<Vector2<f32>> = team.iter().map(|k| k.position).collect();
+            let d = common::min_separation(&x);
+            steps += 1;
+            closest = closest.min(d);
+            if d < D_MIN - EPS {
+                unsafe_steps += 1;
+            }
+        }
+    }
+    (steps, unsafe_steps, closest)
+}
+
+// The one-step constraint of Eq. 25 alone let such flights end steps 1.67 m apart
+// (5 of 200 four-vehicle missions, `cosearch batch --preset paper-4-single`): two
+// vehicles closing at speed reach a state from which no control pair keeps d_min.
+// The planner now keeps the stopping paths apart, so "everyone brakes" is always
+// feasible and every step of every flight must be safe. Measured: 0 of 3000 (single)
+// and 0 of 1000 (pairwise) steps unsafe, closest 1.950 m; the planner before that
+// change gave 118 of 3000 single-mode steps closer than 1.95 m, closest 0.19 m.
+#[test]
+fn whole_flights_never_come_closer_than_d_min() {
+    for (mode, seed, count) in [(Mode::Single, 41u64, 300), (Mode::Pairwise, 42, 100)] {
+        let (steps, unsafe_steps, closest) = flights(mode, count, seed);
+        eprintln!(
+            "{mode:?}: {count} flights, {steps} steps, {unsafe_steps} closer than d_min - eps; \
+             closest {closest:.3} m"
+        );
+        assert_eq!(unsafe_steps, 0, "{mode:?}: closest {closest} m");
+    }
+}
+
 /// The real objective: MI of a 300-particle Gaussian cloud within 10 m of the team
 /// (fast path, Q = 64), shared by every vehicle.
 fn mi_cases(mode: Mode, cases: usize, seed: u64) -> Tally {
