@@ -52,4 +52,7 @@ done
 step "no_std + no alloc: link the bare-metal probe that runs the filter"
 cargo build -p cosearch-firmware --release --target thumbv7em-none-eabihf --bin nostd-probe
 
+step "the mission on x86_64, Cortex-M4F, armv7 and PXA255 under QEMU: same bits, footprint"
+bash scripts/firmware-missions.sh
+
 step "all checks passed"

@@ -8,10 +8,58 @@
 //!   panic handler and no global allocator that runs the particle filter. That it
 //!   links for `thumbv7em-none-eabihf` is the proof that core needs neither `std`
 //!   nor `alloc`.
+//!
+//! ## Drivers and the vehicle runtime
+//!
+//! Everything below is `no_std`, allocation-free, non-blocking and generic over the
+//! embedded-hal 1.0 / embedded-io 0.6 traits, so it runs on a HAL's UARTs and PWM
+//! channels as well as on the in-memory doubles the host tests use.
+//!
+//! - [`line`](mod@line): NMEA-style `$<body>*hh` sentences (XOR checksum), bounded line buffer.
+//! - [`bearing`]: the bearing-sensor line protocol (`$BRQ` / `$BRG`) and its serial driver.
+//! - [`link`]: core's `msg` frames over a byte stream with a CRC-16 and COBS framing.
+//! - [`bus`]: an in-memory broadcast medium, so one MCU can run several vehicles.
+//! - [`setpoint`]: where each step's control goes: a `$CTL` line, or two PWM channels.
+//! - [`time`]: the millisecond time base, with two clocks for tests and simulations.
+//! - [`runtime`]: [`Vehicle`], one agent and its drivers as a non-blocking state machine.
+//! - [`sim`]: a simulated bearing sensor (core's sensor model) and plant.
+//! - [`mission`]: the paper's mission flown by a team of [`Vehicle`]s on one
+//!   [`Bus`], the same code in the Cortex-M4F image (`mission-m4f` bin, under QEMU),
+//!   the ARM Linux builds and on the host (`mission` bin); see `firmware/run.sh`.
+//!
+//! With the `defmt` feature the runtime logs its phase changes and errors through
+//! defmt, and the public types implement `defmt::Format`; without it nothing of
+//! defmt is compiled.
 
 #![cfg_attr(not(test), no_std)]
 #![forbid(unsafe_code)]
 #![deny(missing_docs)]
+
+#[macro_use]
+mod log;
+mod io;
+
+pub mod bearing;
+pub mod bus;
+pub mod line;
+pub mod link;
+pub mod mission;
+pub mod runtime;
+pub mod setpoint;
+pub mod sim;
+pub mod time;
+
+#[cfg(test)]
+mod testutil;
+#[cfg(test)]
+mod vehicle_tests;
+
+pub use bearing::{BearingError, BearingReading, BearingSource, SerialBearing};
+pub use bus::{Bus, BusPort};
+pub use link::{Link, LinkError, SerialLink};
+pub use runtime::{Event, Phase, RuntimeConfig, Stats, Vehicle, VehicleError};
+pub use setpoint::{PwmSetpoint, SerialSetpoint, SetpointError, SetpointSink};
+pub use time::{CellClock, StepClock, TimeBase};
 
 use cosearch_core::{
     Domain, FilterConfig, FilterError, FilterScratch, ParticleFilter, Prior, Rng, State,

@@ -1,0 +1,86 @@
+#!/usr/bin/env bash
+# Builds the paper's mission for one target, runs it under QEMU and exits with the
+# mission's status (0 only when the target was localized within D).
+#
+#   firmware/run.sh m4f     Cortex-M4F image (profile `flash`: opt-level s),
+#                           qemu-system-arm -machine mps2-an386, defmt over
+#                           semihosting decoded by defmt-print
+#   firmware/run.sh armv7   armv7-unknown-linux-gnueabihf binary under qemu-arm
+#   firmware/run.sh pxa255  armv5te-unknown-linux-gnueabi (soft-float, built from
+#                           rust-src) under qemu-arm -cpu pxa255
+#   firmware/run.sh host    the same mission natively, for comparison
+#
+# What is missing (Debian packages, rustup targets and components, defmt-print) is
+# installed first. The mission's lines go to stdout; the `RESULT` lines carry the
+# estimate's exact bits, so runs on different targets can be compared with diff.
+# Every QEMU run is under `timeout`.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+target="${1:-}"
+TIMEOUT="${COSEARCH_QEMU_TIMEOUT:-900}"
+
+need_apt() {
+    local missing=()
+    for p in "$@"; do
+        dpkg -s "$p" >/dev/null 2>&1 || missing+=("$p")
+    done
+    if [ "${#missing[@]}" -gt 0 ]; then
+        echo "run.sh: installing ${missing[*]}" >&2
+        local sudo=""
+        [ "$(id -u)" -eq 0 ] || sudo="sudo"
+        $sudo apt-get update -qq >&2
+        DEBIAN_FRONTEND=noninteractive $sudo apt-get install -y -qq "${missing[@]}" >&2
+    fi
+}
+
+need_target() {
+    rustup target list --installed | grep -qx "$1" || rustup target add "$1" >&2
+}
+
+case "$target" in
+m4f)
+    need_apt qemu-system-arm
+    need_target thumbv7em-none-eabihf
+    command -v defmt-print >/dev/null || cargo install defmt-print --locked >&2
+    DEFMT_LOG=info cargo build -q -p cosearch-firmware --profile flash \
+        --target thumbv7em-none-eabihf --features defmt --bin mission-m4f >&2
+    elf=target/thumbv7em-none-eabihf/flash/mission-m4f
+    raw="$(mktemp)"
+    trap 'rm -f "$raw"' EXIT
+    status=0
+    timeout "$TIMEOUT" qemu-system-arm -machine mps2-an386 -cpu cortex-m4 -nographic \
+        -monitor none -serial none -semihosting-config enable=on,target=native \
+        -kernel "$elf" >"$raw" || status=$?
+    defmt-print -e "$elf" <"$raw"
+    exit "$status"
+    ;;
+armv7)
+    need_apt qemu-user gcc-arm-linux-gnueabihf libc6-dev-armhf-cross
+    need_target armv7-unknown-linux-gnueabihf
+    CARGO_TARGET_ARMV7_UNKNOWN_LINUX_GNUEABIHF_LINKER=arm-linux-gnueabihf-gcc \
+        cargo build -q -p cosearch-firmware --release \
+        --target armv7-unknown-linux-gnueabihf --bin mission >&2
+    exec timeout "$TIMEOUT" qemu-arm -L /usr/arm-linux-gnueabihf \
+        target/armv7-unknown-linux-gnueabihf/release/mission "${@:2}"
+    ;;
+pxa255)
+    need_apt qemu-user gcc-arm-linux-gnueabi libc6-dev-armel-cross
+    rustup component list --installed | grep -q '^rust-src' || rustup component add rust-src >&2
+    # No prebuilt std for armv5te: build it from rust-src (a stable toolchain needs
+    # RUSTC_BOOTSTRAP for -Zbuild-std).
+    RUSTC_BOOTSTRAP=1 CARGO_TARGET_ARMV5TE_UNKNOWN_LINUX_GNUEABI_LINKER=arm-linux-gnueabi-gcc \
+        cargo build -q -Zbuild-std=std,panic_abort -p cosearch-firmware --release \
+        --target armv5te-unknown-linux-gnueabi --bin mission >&2
+    exec timeout "$TIMEOUT" qemu-arm -cpu pxa255 -L /usr/arm-linux-gnueabi \
+        target/armv5te-unknown-linux-gnueabi/release/mission "${@:2}"
+    ;;
+host)
+    cargo build -q -p cosearch-firmware --release --bin mission >&2
+    exec target/release/mission "${@:2}"
+    ;;
+*)
+    echo "usage: firmware/run.sh m4f|armv7|pxa255|host" >&2
+    exit 2
+    ;;
+esac

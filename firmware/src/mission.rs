@@ -1,0 +1,320 @@
+//! The paper's mission flown inside one program, for flight-computer images: a team
+//! of [`Vehicle`]s, each with its own core [`Agent`], filter and seed, its frames
+//! carried by an in-memory broadcast [`Bus`], measuring a simulated target through
+//! the bearing-sensor line protocol with seeded noise drawn from core's sensor
+//! model, and moving a simulated plant.
+//!
+//! The same function runs on the host, in the Cortex-M4F image under QEMU and in the
+//! ARM Linux builds (armv7 and the soft-float PXA255 class); it is deterministic
+//! from its seed, so all of them must print the same bits (`firmware/run.sh`
+//! compares them). Every parameter comes from `host-sim/presets/paper.toml`
+//! ([`paper`], generated at build time).
+//!
+//! Invariants: allocation-free (the caller provides the agents, which are large);
+//! the planning loop of a step ends by a tick cap; every error is returned, none
+//! panics.
+
+use crate::bus::{Bus, BusPort};
+use crate::link::{link_buffer_len, SerialLink};
+use crate::runtime::{Event, RuntimeConfig, Vehicle, VehicleError};
+use crate::sim::{SimBearing, SimPlant};
+use crate::time::CellClock;
+use crate::SerialBearing;
+use core::cell::Cell;
+use cosearch_core::agent::{Agent, AgentConfig, AgentError, Strategy};
+use cosearch_core::optimize::OptimizerConfig;
+use cosearch_core::penalty::{BetaSchedule, CollisionPenalty};
+use cosearch_core::planner::{Mode, PlannerConfig};
+use cosearch_core::vehicle::{Dynamics, Kinematics};
+use cosearch_core::{BearingSensor, Domain, FilterConfig, MiMethod, Prior, Resampler, State};
+use nalgebra::Vector2;
+
+/// The paper scenario's parameters, generated from `host-sim/presets/paper.toml`.
+pub mod paper {
+    include!(concat!(env!("OUT_DIR"), "/paper.rs"));
+}
+
+/// Particle capacity of a mission vehicle.
+pub const N: usize = 1000;
+/// Largest team.
+pub const TEAM: usize = 4;
+/// Bin capacity of the MI grids.
+pub const QMAX: usize = 256;
+/// MI memo entries per vehicle (24 bytes each).
+pub const MEMO: usize = 256;
+
+const FITS: () =
+    assert!(paper::PARTICLES <= N && paper::BINS <= QMAX && paper::PAIR_BINS <= QMAX && TEAM <= 4);
+
+/// One mission vehicle.
+pub type MissionAgent = Agent<BearingSensor, N, TEAM, QMAX, MEMO>;
+
+/// Why a mission stopped.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum MissionError {
+    /// Team size outside `1..=TEAM`.
+    Team,
+    /// The paper's parameters were rejected by core (a bad preset).
+    Config,
+    /// An agent rejected a call.
+    Agent(AgentError),
+    /// A vehicle's runtime reported a problem.
+    Vehicle(VehicleError),
+    /// The mission did not finish within its polling cap.
+    Hung,
+}
+
+impl From<AgentError> for MissionError {
+    fn from(e: AgentError) -> Self {
+        Self::Agent(e)
+    }
+}
+
+/// What one step produced, as seen by vehicle 0.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StepReport {
+    /// Step, from 1.
+    pub step: u32,
+    /// MMSE estimate, metres.
+    pub estimate: [f32; 2],
+    /// Distance of the estimate from the target, metres.
+    pub error_m: f32,
+    /// P(target within D).
+    pub p_in_d: f32,
+    /// Smallest separation of the team after the step, metres.
+    pub min_separation_m: f32,
+    /// Most planner rounds any vehicle took.
+    pub rounds: u8,
+}
+
+/// The mission's end.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Outcome {
+    /// The last step's report.
+    pub last: StepReport,
+    /// Whether the target lies inside D (the square of side `paper::D_SIDE`
+    /// centred on the last estimate): localized within D.
+    pub localized: bool,
+    /// Whether the last P(D) also reached the preset's threshold (the confidence
+    /// the host simulator's `time_to_localize` asks for).
+    pub confident: bool,
+    /// Smallest separation over the whole mission, metres.
+    pub min_separation_m: f32,
+}
+
+/// The preset's dynamics and field.
+pub fn dynamics() -> Result<Dynamics, MissionError> {
+    let field = Domain::new(paper::FIELD_LO, paper::FIELD_HI).map_err(|_| MissionError::Config)?;
+    Dynamics::new(paper::DT, paper::U_MAX, paper::V_MAX, field).map_err(|_| MissionError::Config)
+}
+
+/// The bearing sensor of the preset.
+pub fn sensor() -> Result<BearingSensor, MissionError> {
+    BearingSensor::bounded(paper::SIGMA).map_err(|_| MissionError::Config)
+}
+
+/// The configuration of vehicle `id` in a team of `team` flying `strategy`, seeded
+/// from the mission seed, starting at rest at its preset start.
+pub fn agent_config(
+    id: usize,
+    team: usize,
+    strategy: Strategy,
+    seed: u64,
+) -> Result<AgentConfig, MissionError> {
+    let () = FITS;
+    let () = STEPS_FIT;
+    if team == 0 || team > TEAM || id >= team {
+        return Err(MissionError::Team);
+    }
+    let dynamics = dynamics()?;
+    Ok(AgentConfig {
+        id: id as u8,
+        team,
+        strategy,
+        dynamics,
+        planner: PlannerConfig {
+            mode: Mode::Single,
+            penalty: CollisionPenalty::new(paper::D_MIN, paper::GAMMA)
+                .map_err(|_| MissionError::Config)?,
+            schedule: BetaSchedule::new(paper::BETA0, paper::ALPHA)
+                .map_err(|_| MissionError::Config)?,
+            eps: paper::EPS,
+            settle: paper::SETTLE,
+            round_cap: paper::ROUND_CAP,
+            timeout_ticks: paper::TIMEOUT_TICKS,
+            optimizer: OptimizerConfig {
+                coarse: paper::COARSE,
+                min_step: 1e-3,
+                max_evals: paper::MAX_EVALS,
+                sweeps: paper::SWEEPS,
+            },
+        },
+        filter: FilterConfig {
+            resampler: Resampler::Residual,
+            neff_fraction: paper::NEFF_FRACTION,
+            roughening: paper::ROUGHENING,
+        },
+        particles: paper::PARTICLES,
+        prior: Prior::Uniform {
+            lo: State::<2>::from(paper::FIELD_LO),
+            hi: State::<2>::from(paper::FIELD_HI),
+        },
+        bins: paper::BINS,
+        pair_bins: paper::PAIR_BINS,
+        method: MiMethod::Fast,
+        seed: seed
+            .wrapping_mul(0x9E37_79B9_7F4A_7C15)
+            .wrapping_add(id as u64 + 1),
+        start: Kinematics {
+            position: Vector2::from(paper::STARTS[id % paper::STARTS.len()]),
+            velocity: Vector2::zeros(),
+        },
+    })
+}
+
+/// Vehicle `id` of a team of `team` flying `strategy`, seeded from `seed`.
+pub fn build(
+    id: usize,
+    team: usize,
+    strategy: Strategy,
+    seed: u64,
+) -> Result<MissionAgent, MissionError> {
+    let config = agent_config(id, team, strategy, seed)?;
+    Ok(MissionAgent::new(&config, sensor()?)?)
+}
+
+/// Bytes each vehicle's receive queue on the in-memory bus holds.
+const BUS_CAP: usize = 2048;
+/// The in-memory broadcast medium of a mission.
+pub type MissionBus = Bus<TEAM, BUS_CAP>;
+/// One mission vehicle: the agent and its drivers, a simulated bearing sensor on a
+/// serial line, a framed link on the bus, the simulated plant as setpoint sink and
+/// the mission's shared clock.
+pub type MissionVehicle<'a> = Vehicle<
+    'a,
+    SerialBearing<SimBearing<'a, BearingSensor>>,
+    SerialLink<BusPort<'a, TEAM, BUS_CAP>, { link_buffer_len(TEAM) }>,
+    SimPlant<'a>,
+    CellClock<'a>,
+    BearingSensor,
+    N,
+    TEAM,
+    QMAX,
+    MEMO,
+>;
+
+/// Polling rounds (1 ms of the mission clock each) before a mission counts as hung.
+const ROUND_CAP: u64 = 100_000;
+
+/// Flies `paper::STEPS` steps of the team in `agents` (built by [`build`] with one
+/// team size and strategy) towards the target at `target`: each agent becomes a
+/// [`Vehicle`] on `bus` with a simulated bearing sensor (noise seeded from `seed`
+/// and the vehicle's id) and a simulated plant. Calls `on_step` after every step. Any
+/// error a vehicle reports fails the mission (the clean mission has none).
+pub fn fly(
+    agents: &mut [MissionAgent],
+    bus: &MissionBus,
+    seed: u64,
+    target: [f32; 2],
+    mut on_step: impl FnMut(&StepReport),
+) -> Result<Outcome, MissionError> {
+    let n = agents.len();
+    if n == 0 || n > TEAM {
+        return Err(MissionError::Team);
+    }
+    let clock = Cell::new(0u64);
+    let mut truth: [Cell<Kinematics>; TEAM] = Default::default();
+    for (t, a) in truth.iter_mut().zip(agents.iter()) {
+        t.set(a.kinematics());
+    }
+    for i in 0..n {
+        for j in (0..n).filter(|&j| j != i) {
+            let start = agents[j].kinematics();
+            agents[i].set_peer(j, start)?;
+        }
+    }
+    let dynamics = dynamics()?;
+    let mut vehicles: heapless::Vec<MissionVehicle<'_>, TEAM> = heapless::Vec::new();
+    for (i, a) in agents.iter_mut().enumerate() {
+        let port = bus.port(i).ok_or(MissionError::Team)?;
+        let noise = seed
+            .wrapping_mul(0x2545_F491_4F6C_DD1D)
+            .wrapping_add(i as u64);
+        let v = Vehicle::new(
+            a,
+            SerialBearing::new(SimBearing::new(sensor()?, target, &truth[i], noise)),
+            SerialLink::new(port),
+            SimPlant::new(&truth[i], dynamics),
+            CellClock::new(&clock),
+            RuntimeConfig::simulated(n),
+        )
+        .map_err(MissionError::Vehicle)?;
+        vehicles.push(v).map_err(|_| MissionError::Team)?;
+    }
+    // Vehicle 0's estimate and planner rounds when it finished each step.
+    let mut seen: [Option<([f32; 2], f32, u8)>; MAX_STEPS] = [None; MAX_STEPS];
+    let mut reported = 0u32;
+    let mut closest = f32::INFINITY;
+    let mut last = None;
+    let mut rounds = 0u64;
+    while reported < paper::STEPS {
+        rounds += 1;
+        if rounds > ROUND_CAP {
+            return Err(MissionError::Hung);
+        }
+        for (i, v) in vehicles.iter_mut().enumerate() {
+            match v.poll() {
+                Ok(Event::Advanced { step, .. }) if i == 0 => {
+                    let f = v.agent().filter();
+                    let est = f.position_estimate();
+                    let p = f.prob_near_estimate(paper::D_SIDE).unwrap_or(0.0);
+                    let slot = seen.get_mut(step as usize).ok_or(MissionError::Hung)?;
+                    *slot = Some(([est[0], est[1]], p, v.agent().planner().rounds()));
+                }
+                Ok(_) => {}
+                Err(e) => return Err(MissionError::Vehicle(e)),
+            }
+        }
+        clock.set(clock.get() + 1);
+        // A step is reported once every vehicle has flown it.
+        let done = vehicles.iter().map(|v| v.step()).min().unwrap_or(0);
+        while reported < done.min(paper::STEPS) {
+            let Some((estimate, p_in_d, plan_rounds)) = seen[reported as usize] else {
+                return Err(MissionError::Hung);
+            };
+            reported += 1;
+            let mut sep = f32::INFINITY;
+            for i in 0..n {
+                for j in i + 1..n {
+                    let d = truth[i].get().position - truth[j].get().position;
+                    sep = sep.min(d.norm());
+                }
+            }
+            closest = closest.min(sep);
+            let report = StepReport {
+                step: reported,
+                estimate,
+                error_m: (Vector2::from(estimate) - Vector2::from(target)).norm(),
+                p_in_d,
+                min_separation_m: sep,
+                rounds: plan_rounds,
+            };
+            on_step(&report);
+            last = Some(report);
+        }
+    }
+    let last = last.ok_or(MissionError::Config)?;
+    let half = 0.5 * paper::D_SIDE;
+    let inside = (0..2).all(|a| (last.estimate[a] - target[a]).abs() <= half);
+    Ok(Outcome {
+        last,
+        localized: inside,
+        confident: last.p_in_d >= paper::P_THRESHOLD,
+        min_separation_m: closest,
+    })
+}
+
+/// Longest mission the step table holds.
+const MAX_STEPS: usize = 64;
+const STEPS_FIT: () = assert!(paper::STEPS as usize <= MAX_STEPS);

@@ -1,0 +1,897 @@
+//! The vehicle runtime: one core [`Agent`] driven by a bearing sensor, a radio link,
+//! a setpoint output and a time base, as a non-blocking state machine.
+//!
+//! [`Vehicle::poll`] does a bounded amount of work and returns at once; call it
+//! from the main loop (or a timer task) as often as you like. Each time step t
+//! goes through the phases of DESIGN.md:
+//!
+//! 1. [`Phase::Sense`]: wait for the step's start (`step_period_ms` after the last
+//!    one), request a bearing, wait for the reply (`sensor_timeout_ms` per request,
+//!    up to `sensor_attempts` requests); a bad reply is reported and re-requested.
+//!    A valid reading goes to [`Agent::sense`] and its measurement is queued for
+//!    broadcast; with no valid reading at all the vehicle broadcasts a heartbeat
+//!    instead ("alive, no measurement"), so peers need not wait for it.
+//! 2. [`Phase::Collect`]: take peers' measurements of step t until every teammate
+//!    has been heard (a measurement or heartbeat of step t) or `collect_timeout_ms`
+//!    passed; then [`Agent::fuse`].
+//! 3. [`Phase::Plan`]: [`Agent::plan`], then proposals in through
+//!    [`Agent::receive`] and clock ticks through [`Agent::poll`] (tick =
+//!    `now_ms / tick_ms`), every proposal out on the link, until
+//!    [`Agent::is_planned`] or `plan_timeout_ms` (then the best known control).
+//! 4. [`Phase::Act`]: write the setpoint, [`Agent::advance`], step t + 1. A failed
+//!    write is retried on the next polls, `setpoint_attempts` times in all; then
+//!    the vehicle advances anyway (its model assumes the control was flown) and
+//!    says so in [`Event::Advanced`].
+//!
+//! Every poll also drains the link (at most [`RX_PER_POLL`] messages) and sends
+//! what is queued: this step's measurement (or heartbeat) and the newest own
+//! proposal, one slot each. A message the link refuses ([`LinkError::TxFull`])
+//! stays queued and is retried on the next poll; a newer proposal replaces an
+//! unsent older one (peers would ignore the older one anyway).
+//!
+//! Messages are routed by step: a peer's measurement of step t or earlier is fused
+//! in step t if it arrives before the fusion, else held and fused in step t + 1
+//! (core fuses late measurements; the target does not move); a proposal of step t
+//! arriving before planning began, and anything of a later step (a faster peer),
+//! is held (at most [`HOLD`] messages) and replayed when its phase comes; stale
+//! proposals are ignored; the vehicle's own echoes are ignored.
+//!
+//! # Errors and events
+//!
+//! A poll's outcomes (a bad frame, a phase event or error, a refused send) are
+//! queued and returned one per call, so none is lost: `Err` reports one problem
+//! (a bad sensor reply, a bad frame, a full transmitter, an agent rejecting a
+//! peer's message, ...) and never means the vehicle stopped; the next poll carries
+//! on. Every outcome is logged through defmt with the `defmt` feature.
+//!
+//! # Memory
+//!
+//! The [`Agent`] (tens of KB) is borrowed, not owned: build it in place wherever it
+//! fits (a `static` cell, a big stack, a `Box` on the host) and lend it with
+//! `&mut`. The vehicle itself is small (its drivers, [`HOLD`] messages and a few
+//! words), so it can live on the stack or in a static too.
+//!
+//! # Example: two vehicles on one MCU
+//!
+//! Simulated sensors and plants, the real drivers, the in-memory bus:
+//!
+//! ```
+//! use core::cell::Cell;
+//! use cosearch_core::agent::{Agent, AgentConfig, Strategy};
+//! use cosearch_core::optimize::OptimizerConfig;
+//! use cosearch_core::penalty::{BetaSchedule, CollisionPenalty};
+//! use cosearch_core::planner::{Mode, PlannerConfig};
+//! use cosearch_core::vehicle::{Dynamics, Kinematics};
+//! use cosearch_core::{BearingSensor, Domain, FilterConfig, MiMethod, Prior, State};
+//! use cosearch_firmware::link::link_buffer_len;
+//! use cosearch_firmware::sim::{SimBearing, SimPlant};
+//! use cosearch_firmware::{Bus, CellClock, RuntimeConfig, SerialBearing, SerialLink, Vehicle};
+//!
+//! let field = Domain::new([0.0, 0.0], [40.0, 40.0]).unwrap();
+//! let dynamics = Dynamics::new(1.0, 1.0, 4.0, field).unwrap();
+//! let sensor = BearingSensor::bounded(0.1).unwrap();
+//! let start = |x: f32| Kinematics { position: [x, 5.0].into(), velocity: [0.0, 0.0].into() };
+//! let config = |id: u8| AgentConfig {
+//!     id,
+//!     team: 2,
+//!     strategy: Strategy::Single,
+//!     dynamics,
+//!     planner: PlannerConfig {
+//!         mode: Mode::Single,
+//!         penalty: CollisionPenalty::new(2.0, 2.0).unwrap(),
+//!         schedule: BetaSchedule::new(1.0, 0.5).unwrap(),
+//!         eps: 0.05,
+//!         settle: 1e-3,
+//!         round_cap: 10,
+//!         timeout_ticks: 10,
+//!         optimizer: OptimizerConfig { max_evals: 40, ..OptimizerConfig::default() },
+//!     },
+//!     filter: FilterConfig::default(),
+//!     particles: 100,
+//!     prior: Prior::Uniform { lo: State::<2>::new(0.0, 0.0), hi: State::<2>::new(40.0, 40.0) },
+//!     bins: 32,
+//!     pair_bins: 32,
+//!     method: MiMethod::Fast,
+//!     seed: u64::from(id),
+//!     start: start(5.0 + 4.0 * f32::from(id)),
+//! };
+//! // Agents are large: build them where they fit (here the heap; on an MCU a
+//! // static cell or main's stack) and lend them to the vehicles.
+//! let mut agents = [0u8, 1].map(|id| {
+//!     Box::new(Agent::<BearingSensor, 100, 2, 32>::new(&config(id), sensor.clone()).unwrap())
+//! });
+//! let now = Cell::new(0u64);
+//! let bus = Bus::<2, 1024>::new();
+//! let truth = [Cell::new(start(5.0)), Cell::new(start(9.0))];
+//! let runtime = RuntimeConfig { tick_ms: 1, step_period_ms: 0, ..RuntimeConfig::paper(2) };
+//! let [a0, a1] = &mut agents;
+//! let mut vehicles = [(0, &mut **a0), (1, &mut **a1)].map(|(i, agent)| {
+//!     Vehicle::new(
+//!         agent,
+//!         SerialBearing::new(SimBearing::new(sensor.clone(), [30.0, 30.0], &truth[i], 7 + i as u64)),
+//!         SerialLink::<_, { link_buffer_len(2) }>::new(bus.port(i).unwrap()),
+//!         SimPlant::new(&truth[i], dynamics),
+//!         CellClock::new(&now),
+//!         runtime,
+//!     )
+//!     .unwrap()
+//! });
+//! // The main loop: poll every vehicle, let time pass.
+//! while vehicles.iter().any(|v| v.step() < 1) {
+//!     for v in vehicles.iter_mut() {
+//!         let _ = v.poll(); // Err reports a problem; the vehicle carries on.
+//!     }
+//!     now.set(now.get() + 1);
+//!     assert!(now.get() < 10_000);
+//! }
+//! assert_eq!(truth[0].get(), vehicles[0].agent().kinematics());
+//! ```
+//!
+//! Invariants: no blocking (every driver call is non-blocking and each poll does
+//! bounded work: at most [`RX_PER_POLL`] messages, one phase step, two sends); no
+//! hang (every wait has a deadline from the time base); no panic on any input;
+//! the agent only ever sees calls in the order of the phases above.
+
+use crate::bearing::{BearingError, BearingSource};
+use crate::link::{Link, LinkError};
+use crate::setpoint::{SetpointError, SetpointSink};
+use crate::time::TimeBase;
+use core::fmt;
+use cosearch_core::agent::{Agent, AgentError, FuseReport, DEFAULT_MEMO};
+use cosearch_core::msg::{Heartbeat, Message};
+use cosearch_core::Sensor;
+
+/// Peer messages held for a later phase or step.
+pub const HOLD: usize = 16;
+/// Most link messages taken per poll.
+pub const RX_PER_POLL: usize = 8;
+/// Outcomes one poll can queue: a receive error, a phase outcome and the errors
+/// around it (a failed agent call, a replayed message rejected), a send error.
+const OUTCOMES: usize = 8;
+
+/// Timing and retry parameters of the runtime.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct RuntimeConfig {
+    /// Team size (the agent's); the vehicle waits for `team - 1` peers.
+    pub team: usize,
+    /// Length of one planner tick, ms (>= 1); planner timeouts are in ticks.
+    pub tick_ms: u64,
+    /// Earliest start of a step after the previous step's start, ms (the control
+    /// period dt; 0: start as soon as the last step is done).
+    pub step_period_ms: u64,
+    /// Wait for one bearing reply, ms.
+    pub sensor_timeout_ms: u64,
+    /// Bearing requests per step before giving up the own measurement (>= 1).
+    pub sensor_attempts: u8,
+    /// Wait for peers' measurements after the own one, ms.
+    pub collect_timeout_ms: u64,
+    /// Planning budget from its start, ms; then the best known control is flown.
+    pub plan_timeout_ms: u64,
+    /// Setpoint writes per step before advancing regardless (>= 1).
+    pub setpoint_attempts: u8,
+}
+
+impl RuntimeConfig {
+    /// The defaults for the paper's dt = 1 s: ticks of 10 ms, 50 ms per bearing
+    /// request and three requests, 150 ms to collect, 600 ms to plan, three
+    /// setpoint writes.
+    pub const fn paper(team: usize) -> Self {
+        Self {
+            team,
+            tick_ms: 10,
+            step_period_ms: 1000,
+            sensor_timeout_ms: 50,
+            sensor_attempts: 3,
+            collect_timeout_ms: 150,
+            plan_timeout_ms: 600,
+            setpoint_attempts: 3,
+        }
+    }
+
+    /// Timing for a simulated clock advanced one millisecond per polling round
+    /// (missions and tests on one MCU or host): one planner tick per millisecond,
+    /// no step period, and deadlines far beyond what a clean step needs, so every
+    /// step ends by agreement and the run does not depend on how fast it computes.
+    pub const fn simulated(team: usize) -> Self {
+        Self {
+            team,
+            tick_ms: 1,
+            step_period_ms: 0,
+            sensor_timeout_ms: 20,
+            sensor_attempts: 3,
+            collect_timeout_ms: 50,
+            plan_timeout_ms: 5_000,
+            setpoint_attempts: 3,
+        }
+    }
+
+    fn valid(&self, id: usize, v: usize) -> bool {
+        (1..=v.min(32)).contains(&self.team)
+            && id < self.team
+            && self.tick_ms >= 1
+            && self.sensor_attempts >= 1
+            && self.setpoint_attempts >= 1
+    }
+}
+
+/// Where in the time step a vehicle is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum Phase {
+    /// Waiting for the step start, a bearing request or its reply.
+    Sense,
+    /// Waiting for peers' measurements.
+    Collect,
+    /// Planning (Algorithm 1).
+    Plan,
+    /// Writing the setpoint.
+    Act,
+}
+
+/// What a poll did.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum Event {
+    /// Nothing changed: waiting for a device, a peer or the clock.
+    Waiting,
+    /// A bearing was requested.
+    Requested {
+        /// Time step.
+        step: u32,
+        /// Request number.
+        seq: u32,
+    },
+    /// The own bearing was recorded and its measurement queued for broadcast.
+    Sensed {
+        /// Time step.
+        step: u32,
+        /// The bearing, rad.
+        z: f32,
+    },
+    /// No valid bearing this step; a heartbeat goes out instead.
+    NoMeasurement {
+        /// Time step.
+        step: u32,
+    },
+    /// The step's measurements were fused.
+    Fused {
+        /// Time step.
+        step: u32,
+        /// Teammates heard this step.
+        heard: u8,
+        /// Whether the collection ended by its timeout.
+        timed_out: bool,
+        /// What the filter did.
+        report: FuseReport,
+    },
+    /// Planning began.
+    Planning {
+        /// Time step.
+        step: u32,
+    },
+    /// The setpoint was written (or given up on) and the agent moved to the next step.
+    Advanced {
+        /// The step just flown.
+        step: u32,
+        /// The control.
+        u: [f32; 2],
+        /// Whether the team agreed on it (else the planning deadline passed).
+        agreed: bool,
+        /// Whether the setpoint reached the sink.
+        written: bool,
+        /// Own position after the step (the agent's model).
+        position: [f32; 2],
+    },
+}
+
+/// Why a poll reports a problem (the vehicle keeps going).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum VehicleError {
+    /// The runtime configuration does not fit the agent (team size, id, zero ticks
+    /// or attempts).
+    Config,
+    /// From the bearing sensor.
+    Bearing(BearingError),
+    /// From the link.
+    Link(LinkError),
+    /// From the setpoint output.
+    Setpoint(SetpointError),
+    /// The agent rejected a call (e.g. a peer's message from outside the team).
+    Agent(AgentError),
+    /// [`HOLD`] messages were already held; this one was dropped.
+    Backlog,
+}
+
+impl fmt::Display for VehicleError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::Config => f.write_str("runtime configuration does not fit the agent"),
+            Self::Bearing(e) => write!(f, "bearing: {e}"),
+            Self::Link(e) => write!(f, "link: {e}"),
+            Self::Setpoint(e) => write!(f, "setpoint: {e}"),
+            Self::Agent(e) => write!(f, "agent: {e}"),
+            Self::Backlog => f.write_str("held-message queue full; message dropped"),
+        }
+    }
+}
+
+impl core::error::Error for VehicleError {}
+
+/// Counters since the vehicle was built.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct Stats {
+    /// Messages sent.
+    pub sent: u32,
+    /// Peer messages received.
+    pub received: u32,
+    /// Bad frames received.
+    pub bad_frames: u32,
+    /// Sends refused by the link (retried).
+    pub tx_refused: u32,
+    /// Bearing errors (bad replies, timeouts, port errors).
+    pub bearing_errors: u32,
+    /// Unsent messages replaced by newer ones.
+    pub superseded: u32,
+    /// Stale proposals ignored.
+    pub stale: u32,
+    /// Messages dropped because the hold queue was full.
+    pub backlog: u32,
+    /// Steps flown without an agreed plan.
+    pub plan_timeouts: u32,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum State {
+    Sense {
+        /// Request number and time of the outstanding request.
+        request: Option<(u32, u64)>,
+        attempts: u8,
+    },
+    Collect {
+        since: u64,
+    },
+    /// Fused; planning starts on the next poll.
+    PlanStart,
+    Planning {
+        since: u64,
+    },
+    Act {
+        u: [f32; 2],
+        agreed: bool,
+        attempts: u8,
+    },
+}
+
+impl State {
+    fn phase(&self) -> Phase {
+        match self {
+            Self::Sense { .. } => Phase::Sense,
+            Self::Collect { .. } => Phase::Collect,
+            Self::PlanStart | Self::Planning { .. } => Phase::Plan,
+            Self::Act { .. } => Phase::Act,
+        }
+    }
+}
+
+/// One vehicle: an agent and its drivers (see the module docs).
+///
+/// `B` bearing source, `L` link, `C` setpoint sink, `T` time base; `S`, `N`, `V`,
+/// `QMAX`, `MEMO` are the agent's parameters.
+pub struct Vehicle<
+    'a,
+    B,
+    L,
+    C,
+    T,
+    S: Sensor,
+    const N: usize,
+    const V: usize,
+    const QMAX: usize,
+    const MEMO: usize = DEFAULT_MEMO,
+> {
+    agent: &'a mut Agent<S, N, V, QMAX, MEMO>,
+    bearing: B,
+    link: L,
+    setpoint: C,
+    clock: T,
+    config: RuntimeConfig,
+    state: State,
+    /// Earliest start of the next step's first bearing request.
+    next_step_at: u64,
+    /// Teammates heard this step (bit per id).
+    heard: u32,
+    held: heapless::Deque<Message<V>, HOLD>,
+    out_measurement: Option<Message<V>>,
+    out_proposal: Option<Message<V>>,
+    outcomes: heapless::Deque<Result<Event, VehicleError>, OUTCOMES>,
+    stats: Stats,
+}
+
+fn bit(id: usize) -> u32 {
+    u32::try_from(id)
+        .ok()
+        .and_then(|i| 1u32.checked_shl(i))
+        .unwrap_or(0)
+}
+
+impl<'a, B, L, C, T, S, const N: usize, const V: usize, const QMAX: usize, const MEMO: usize>
+    Vehicle<'a, B, L, C, T, S, N, V, QMAX, MEMO>
+where
+    B: BearingSource,
+    L: Link,
+    C: SetpointSink,
+    T: TimeBase,
+    S: Sensor,
+{
+    /// A vehicle flying `agent` (at whatever step it is) with these drivers.
+    /// `Err(Config)` if `config` does not fit (team outside `1..=V`, the agent's id
+    /// outside the team, zero `tick_ms` or attempts).
+    pub fn new(
+        agent: &'a mut Agent<S, N, V, QMAX, MEMO>,
+        bearing: B,
+        link: L,
+        setpoint: C,
+        clock: T,
+        config: RuntimeConfig,
+    ) -> Result<Self, VehicleError> {
+        if !config.valid(agent.id(), V) {
+            return Err(VehicleError::Config);
+        }
+        Ok(Self {
+            agent,
+            bearing,
+            link,
+            setpoint,
+            clock,
+            config,
+            state: State::Sense {
+                request: None,
+                attempts: 0,
+            },
+            next_step_at: 0,
+            heard: 0,
+            held: heapless::Deque::new(),
+            out_measurement: None,
+            out_proposal: None,
+            outcomes: heapless::Deque::new(),
+            stats: Stats::default(),
+        })
+    }
+
+    /// Does the next bounded piece of work (see the module docs). `Err` reports a
+    /// problem; the vehicle carries on with the next call either way.
+    pub fn poll(&mut self) -> Result<Event, VehicleError> {
+        if let Some(o) = self.outcomes.pop_front() {
+            return o;
+        }
+        let now = self.clock.now_ms();
+        let tick = now / self.config.tick_ms.max(1);
+        if let Err(e) = self.drain(tick) {
+            self.report(Err(e));
+        }
+        let before = self.state.phase();
+        let r = self.step_phase(now, tick);
+        if !matches!(r, Ok(Event::Waiting)) {
+            self.report(r);
+        }
+        let after = self.state.phase();
+        if before != after {
+            log_info!(
+                "vehicle {} step {}: {} -> {}",
+                self.agent.id(),
+                self.agent.step(),
+                before,
+                after
+            );
+        }
+        if let Err(e) = self.flush() {
+            self.report(Err(e));
+        }
+        self.outcomes.pop_front().unwrap_or(Ok(Event::Waiting))
+    }
+
+    /// The current phase.
+    pub fn phase(&self) -> Phase {
+        self.state.phase()
+    }
+
+    /// The current time step (the agent's).
+    pub fn step(&self) -> u32 {
+        self.agent.step()
+    }
+
+    /// Own id.
+    pub fn id(&self) -> usize {
+        self.agent.id()
+    }
+
+    /// The agent.
+    pub fn agent(&self) -> &Agent<S, N, V, QMAX, MEMO> {
+        &*self.agent
+    }
+
+    /// The agent, e.g. to feed it a navigation solution
+    /// ([`Agent::set_kinematics`]) between steps.
+    pub fn agent_mut(&mut self) -> &mut Agent<S, N, V, QMAX, MEMO> {
+        &mut *self.agent
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &RuntimeConfig {
+        &self.config
+    }
+
+    /// Counters.
+    pub fn stats(&self) -> Stats {
+        self.stats
+    }
+
+    /// The bearing source.
+    pub fn bearing_mut(&mut self) -> &mut B {
+        &mut self.bearing
+    }
+
+    /// The link.
+    pub fn link_mut(&mut self) -> &mut L {
+        &mut self.link
+    }
+
+    /// The setpoint sink.
+    pub fn setpoint_mut(&mut self) -> &mut C {
+        &mut self.setpoint
+    }
+
+    /// The time base.
+    pub fn clock_mut(&mut self) -> &mut T {
+        &mut self.clock
+    }
+
+    /// Gives the drivers back (the agent's borrow ends).
+    pub fn release(self) -> (B, L, C, T) {
+        (self.bearing, self.link, self.setpoint, self.clock)
+    }
+
+    fn report(&mut self, o: Result<Event, VehicleError>) {
+        match &o {
+            Err(e) => log_warn!("vehicle {}: {}", self.agent.id(), e),
+            Ok(ev) => log_info!("vehicle {}: {}", self.agent.id(), ev),
+        }
+        // Capacity covers every outcome one poll makes; were it full, the counters
+        // still hold the error.
+        let _ = self.outcomes.push_back(o);
+    }
+
+    /// Takes up to [`RX_PER_POLL`] messages; stops at the first bad one.
+    fn drain(&mut self, tick: u64) -> Result<(), VehicleError> {
+        for _ in 0..RX_PER_POLL {
+            match self.link.recv::<V>() {
+                Ok(None) => return Ok(()),
+                Ok(Some(m)) => {
+                    self.stats.received = self.stats.received.saturating_add(1);
+                    self.route(m, tick)?;
+                }
+                Err(e) => {
+                    self.stats.bad_frames = self.stats.bad_frames.saturating_add(1);
+                    return Err(VehicleError::Link(e));
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Sends a message to the agent now, holds it for later, or ignores it.
+    fn route(&mut self, m: Message<V>, tick: u64) -> Result<(), VehicleError> {
+        let from = usize::from(m.sender());
+        if from == self.agent.id() {
+            return Ok(());
+        }
+        if from >= self.config.team {
+            return Err(VehicleError::Agent(AgentError::UnknownVehicle));
+        }
+        let step = self.agent.step();
+        let before_fusion = matches!(self.state, State::Sense { .. } | State::Collect { .. });
+        match &m {
+            Message::Measurement(x) => {
+                if x.step <= step && before_fusion {
+                    self.agent.receive(&m, tick).map_err(VehicleError::Agent)?;
+                    if x.step == step {
+                        self.heard |= bit(from);
+                    }
+                    Ok(())
+                } else {
+                    self.hold(m)
+                }
+            }
+            Message::Heartbeat(h) => {
+                if h.step == step {
+                    self.heard |= bit(from);
+                    Ok(())
+                } else if h.step > step {
+                    self.hold(m)
+                } else {
+                    Ok(())
+                }
+            }
+            Message::Proposal(_) => {
+                let planning = matches!(self.state, State::Planning { .. });
+                let acted = matches!(self.state, State::Act { .. });
+                if m.step() < step || (m.step() == step && acted) {
+                    self.stats.stale = self.stats.stale.saturating_add(1);
+                    Ok(())
+                } else if m.step() == step && planning {
+                    let out = self.agent.receive(&m, tick).map_err(VehicleError::Agent)?;
+                    self.queue_proposal(out);
+                    Ok(())
+                } else {
+                    self.hold(m)
+                }
+            }
+        }
+    }
+
+    fn hold(&mut self, m: Message<V>) -> Result<(), VehicleError> {
+        self.held.push_back(m).map_err(|_| {
+            self.stats.backlog = self.stats.backlog.saturating_add(1);
+            VehicleError::Backlog
+        })
+    }
+
+    /// Routes every held message again (those still early are held again).
+    fn replay(&mut self, tick: u64) {
+        for _ in 0..self.held.len() {
+            let Some(m) = self.held.pop_front() else {
+                break;
+            };
+            if let Err(e) = self.route(m, tick) {
+                self.report(Err(e));
+            }
+        }
+    }
+
+    fn queue_proposal(&mut self, p: Option<Message<V>>) {
+        if let Some(p) = p {
+            if self.out_proposal.replace(p).is_some() {
+                self.stats.superseded = self.stats.superseded.saturating_add(1);
+            }
+        }
+    }
+
+    fn queue_measurement(&mut self, m: Message<V>) {
+        if self.out_measurement.replace(m).is_some() {
+            self.stats.superseded = self.stats.superseded.saturating_add(1);
+        }
+    }
+
+    /// Sends the queued measurement, then the queued proposal.
+    fn flush(&mut self) -> Result<(), VehicleError> {
+        for slot in [&mut self.out_measurement, &mut self.out_proposal] {
+            if let Some(m) = slot.as_ref() {
+                match self.link.send(m) {
+                    Ok(()) => {
+                        *slot = None;
+                        self.stats.sent = self.stats.sent.saturating_add(1);
+                    }
+                    Err(e) => {
+                        self.stats.tx_refused = self.stats.tx_refused.saturating_add(1);
+                        return Err(VehicleError::Link(e));
+                    }
+                }
+            }
+        }
+        Ok(())
+    }
+
+    fn all_heard(&self) -> bool {
+        let team = (0..self.config.team).fold(0u32, |acc, i| acc | bit(i));
+        let need = team & !bit(self.agent.id());
+        self.heard & need == need
+    }
+
+    fn heartbeat(&self) -> Message<V> {
+        Message::Heartbeat(Heartbeat {
+            vehicle: u8::try_from(self.agent.id()).unwrap_or(u8::MAX),
+            step: self.agent.step(),
+        })
+    }
+
+    /// One step of the phase machine.
+    fn step_phase(&mut self, now: u64, tick: u64) -> Result<Event, VehicleError> {
+        let step = self.agent.step();
+        match self.state {
+            State::Sense {
+                request: None,
+                attempts,
+            } => {
+                if attempts == 0 {
+                    if now < self.next_step_at {
+                        return Ok(Event::Waiting);
+                    }
+                    self.next_step_at = now.saturating_add(self.config.step_period_ms);
+                }
+                if attempts >= self.config.sensor_attempts {
+                    self.queue_measurement(self.heartbeat());
+                    self.state = State::Collect { since: now };
+                    return Ok(Event::NoMeasurement { step });
+                }
+                let attempts = attempts.saturating_add(1);
+                self.state = State::Sense {
+                    request: None,
+                    attempts,
+                };
+                let seq = self.bearing.request().map_err(|e| self.bearing_error(e))?;
+                self.state = State::Sense {
+                    request: Some((seq, now)),
+                    attempts,
+                };
+                Ok(Event::Requested { step, seq })
+            }
+            State::Sense {
+                request: Some((_, at)),
+                attempts,
+            } => match self.bearing.poll_reading() {
+                Ok(Some(r)) => {
+                    self.state = State::Collect { since: now };
+                    match self.agent.sense(r.bearing) {
+                        Ok(m) => {
+                            self.queue_measurement(Message::Measurement(m));
+                            Ok(Event::Sensed { step, z: r.bearing })
+                        }
+                        Err(e) => {
+                            self.queue_measurement(self.heartbeat());
+                            Err(VehicleError::Agent(e))
+                        }
+                    }
+                }
+                Ok(None) if now.saturating_sub(at) >= self.config.sensor_timeout_ms => {
+                    self.state = State::Sense {
+                        request: None,
+                        attempts,
+                    };
+                    Err(self.bearing_error(BearingError::NoReply))
+                }
+                Ok(None) => Ok(Event::Waiting),
+                // A late answer to an earlier request: keep waiting for ours.
+                Err(BearingError::Stale) => Err(self.bearing_error(BearingError::Stale)),
+                Err(e) => {
+                    self.state = State::Sense {
+                        request: None,
+                        attempts,
+                    };
+                    Err(self.bearing_error(e))
+                }
+            },
+            State::Collect { since } => {
+                let timed_out = now.saturating_sub(since) >= self.config.collect_timeout_ms;
+                if !(self.all_heard() || timed_out) {
+                    return Ok(Event::Waiting);
+                }
+                let report = self.agent.fuse();
+                self.state = State::PlanStart;
+                let heard = (self.heard & !bit(self.agent.id())).count_ones();
+                Ok(Event::Fused {
+                    step,
+                    heard: u8::try_from(heard).unwrap_or(u8::MAX),
+                    timed_out: timed_out && !self.all_heard(),
+                    report,
+                })
+            }
+            State::PlanStart => {
+                self.state = State::Planning { since: now };
+                let begun = match self.agent.plan(tick) {
+                    Ok(out) => {
+                        self.queue_proposal(out);
+                        Ok(Event::Planning { step })
+                    }
+                    Err(e) => Err(VehicleError::Agent(e)),
+                };
+                self.replay(tick);
+                begun
+            }
+            State::Planning { since } => {
+                // An agent error is reported, but never keeps the deadline from acting.
+                let polled = match self.agent.poll(tick) {
+                    Ok(out) => {
+                        self.queue_proposal(out);
+                        Ok(Event::Waiting)
+                    }
+                    Err(e) => Err(VehicleError::Agent(e)),
+                };
+                let agreed = self.agent.is_planned();
+                if agreed || now.saturating_sub(since) >= self.config.plan_timeout_ms {
+                    if !agreed {
+                        self.stats.plan_timeouts = self.stats.plan_timeouts.saturating_add(1);
+                    }
+                    let u = self
+                        .agent
+                        .control()
+                        .map(|c| [c[0], c[1]])
+                        .filter(|c| c.iter().all(|x| x.is_finite()))
+                        .unwrap_or([0.0; 2]);
+                    if polled.is_err() {
+                        self.report(polled);
+                    }
+                    self.act(u, agreed, 0, tick)
+                } else {
+                    polled
+                }
+            }
+            State::Act {
+                u,
+                agreed,
+                attempts,
+            } => self.act(u, agreed, attempts, tick),
+        }
+    }
+
+    fn bearing_error(&mut self, e: BearingError) -> VehicleError {
+        self.stats.bearing_errors = self.stats.bearing_errors.saturating_add(1);
+        VehicleError::Bearing(e)
+    }
+
+    /// Writes the setpoint; on success (or the last failure) advances the agent.
+    fn act(
+        &mut self,
+        u: [f32; 2],
+        agreed: bool,
+        attempts: u8,
+        tick: u64,
+    ) -> Result<Event, VehicleError> {
+        let step = self.agent.step();
+        let written = match self.setpoint.apply(step, u) {
+            Ok(()) => true,
+            Err(e) => {
+                let attempts = attempts.saturating_add(1);
+                if attempts < self.config.setpoint_attempts {
+                    self.state = State::Act {
+                        u,
+                        agreed,
+                        attempts,
+                    };
+                    return Err(VehicleError::Setpoint(e));
+                }
+                self.report(Err(VehicleError::Setpoint(e)));
+                false
+            }
+        };
+        let k = self.agent.advance(u.into());
+        self.heard = 0;
+        self.state = State::Sense {
+            request: None,
+            attempts: 0,
+        };
+        self.replay(tick);
+        Ok(Event::Advanced {
+            step,
+            u,
+            agreed,
+            written,
+            position: [k.position[0], k.position[1]],
+        })
+    }
+}
+
+impl<
+        B,
+        L,
+        C,
+        T,
+        S: Sensor,
+        const N: usize,
+        const V: usize,
+        const QMAX: usize,
+        const MEMO: usize,
+    > fmt::Debug for Vehicle<'_, B, L, C, T, S, N, V, QMAX, MEMO>
+{
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.debug_struct("Vehicle")
+            .field("id", &self.agent.id())
+            .field("step", &self.agent.step())
+            .field("state", &self.state)
+            .field("held", &self.held.len())
+            .field("stats", &self.stats)
+            .finish()
+    }
+}

@@ -1,0 +1,465 @@
+//! Host tests of the [`Vehicle`] runtime: two vehicles on the in-memory bus fly the
+//! paper's scenario (small: N = 200 particles, Q = 64 bins) through the real
+//! drivers (simulated bearing sensor behind the serial driver, COBS/CRC link over
+//! the bus, simulated plant), cleanly and with faults injected: bad sensor replies,
+//! garbage and truncated frames on the medium, a full transmitter.
+//!
+//! Invariant checked throughout: every vehicle finishes every step.
+
+use crate::bearing::{BearingError, SerialBearing};
+use crate::bus::{Bus, BusPort};
+use crate::link::{encode_frame, link_buffer_len, LinkError, SerialLink};
+use crate::runtime::{Event, Phase, RuntimeConfig, Vehicle, VehicleError};
+use crate::sim::{SimBearing, SimPlant};
+use crate::testutil::Throttle;
+use crate::time::CellClock;
+use cosearch_core::agent::{Agent, AgentConfig, Strategy};
+use cosearch_core::msg::{Heartbeat, Message, MsgError};
+use cosearch_core::optimize::OptimizerConfig;
+use cosearch_core::penalty::{BetaSchedule, CollisionPenalty};
+use cosearch_core::planner::{Mode, PlannerConfig};
+use cosearch_core::vehicle::{Dynamics, Kinematics};
+use cosearch_core::{BearingSensor, Domain, FilterConfig, MiMethod, Prior, State};
+use embedded_io::Write as _;
+use std::cell::Cell;
+
+const TEAM: usize = 2;
+const STEPS: u32 = 3;
+const TARGET: [f32; 2] = [30.0, 30.0];
+const STARTS: [[f32; 2]; TEAM] = [[5.0, 5.0], [9.0, 5.0]];
+const D_MIN: f32 = 2.0;
+const EPS: f32 = 0.05;
+const BUS_CAP: usize = 2048;
+/// Rounds (1 ms of the shared clock each) before a mission counts as hung.
+const ROUND_CAP: u64 = 20_000;
+
+type TestAgent = Agent<BearingSensor, 200, TEAM, 64>;
+type Port<'a> = BusPort<'a, 3, BUS_CAP>;
+type TestVehicle<'a> = Vehicle<
+    'a,
+    SerialBearing<SimBearing<'a, BearingSensor>>,
+    SerialLink<Throttle<'a, Port<'a>>, { link_buffer_len(TEAM) }>,
+    SimPlant<'a>,
+    CellClock<'a>,
+    BearingSensor,
+    200,
+    TEAM,
+    64,
+>;
+
+fn sensor() -> BearingSensor {
+    BearingSensor::bounded(0.1).unwrap()
+}
+
+fn dynamics() -> Dynamics {
+    let field = Domain::new([0.0, 0.0], [40.0, 40.0]).unwrap();
+    Dynamics::new(1.0, 1.0, 4.0, field).unwrap()
+}
+
+fn at_rest(p: [f32; 2]) -> Kinematics {
+    Kinematics {
+        position: p.into(),
+        velocity: [0.0, 0.0].into(),
+    }
+}
+
+fn agent_config(id: u8) -> AgentConfig {
+    AgentConfig {
+        id,
+        team: TEAM,
+        strategy: Strategy::Pairwise,
+        dynamics: dynamics(),
+        planner: PlannerConfig {
+            mode: Mode::Pairwise,
+            penalty: CollisionPenalty::new(D_MIN, 2.0).unwrap(),
+            schedule: BetaSchedule::new(1.0, 0.5).unwrap(),
+            eps: EPS,
+            settle: 1e-3,
+            round_cap: 10,
+            timeout_ticks: 10,
+            optimizer: OptimizerConfig {
+                max_evals: 60,
+                ..OptimizerConfig::default()
+            },
+        },
+        filter: FilterConfig::default(),
+        particles: 200,
+        prior: Prior::Uniform {
+            lo: State::<2>::new(0.0, 0.0),
+            hi: State::<2>::new(40.0, 40.0),
+        },
+        bins: 64,
+        pair_bins: 64,
+        method: MiMethod::Fast,
+        seed: 11 + u64::from(id),
+        start: at_rest(STARTS[usize::from(id)]),
+    }
+}
+
+fn runtime_config() -> RuntimeConfig {
+    RuntimeConfig::simulated(TEAM)
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Scenario {
+    Clean,
+    /// Vehicle 0 gets two bad replies at step 1; vehicle 1 three (all it asks for)
+    /// at step 2.
+    SensorFaults,
+    /// A third station puts garbage, truncated, corrupt, oversize and foreign frames
+    /// on the medium at steps 1 and 2.
+    LinkGarbage,
+    /// Vehicle 1's transmitter is full for 30 ms once it starts planning step 1.
+    TxFull,
+}
+
+/// What each vehicle reported, and where the vehicles ended.
+struct Flight {
+    events: [Vec<Event>; TEAM],
+    errors: [Vec<VehicleError>; TEAM],
+    truth: [Kinematics; TEAM],
+    model: [Kinematics; TEAM],
+}
+
+fn fly(scenario: Scenario) -> Flight {
+    let clock = Cell::new(0u64);
+    let bus = Bus::<3, BUS_CAP>::new();
+    let truth = STARTS.map(|p| Cell::new(at_rest(p)));
+    let full = [Cell::new(false), Cell::new(false)];
+    let mut agents: Vec<Box<TestAgent>> = (0..TEAM as u8)
+        .map(|i| Box::new(TestAgent::new(&agent_config(i), sensor()).unwrap()))
+        .collect();
+    let mut injector: Port<'_> = bus.port(2).unwrap();
+    let mut vehicles: Vec<TestVehicle<'_>> = agents
+        .iter_mut()
+        .enumerate()
+        .map(|(i, a)| {
+            let port = bus.port(i).unwrap();
+            Vehicle::new(
+                &mut **a,
+                SerialBearing::new(SimBearing::new(sensor(), TARGET, &truth[i], 100 + i as u64)),
+                SerialLink::new(Throttle {
+                    io: port,
+                    full: &full[i],
+                }),
+                SimPlant::new(&truth[i], dynamics()),
+                CellClock::new(&clock),
+                runtime_config(),
+            )
+            .unwrap()
+        })
+        .collect();
+
+    // Fault scripts: (vehicle, step, replies injected one per request).
+    let mut sensor_faults: Vec<(usize, u32, Vec<&'static [u8]>)> = match scenario {
+        Scenario::SensorFaults => vec![
+            (0, 1, vec![b"$BRG,2,0.1*00\r\n", b"garbage\r\n"]),
+            (
+                1,
+                2,
+                vec![
+                    b"$BRG,9,nan*0F\r\n",
+                    b"$BRG,9,4.0*44\r\n",
+                    b"$BRG,9,0.0000000000000000000000000000000000000000000000000000000000000000000000000001*00\r\n",
+                ],
+            ),
+        ],
+        _ => Vec::new(),
+    };
+    let mut garbage_sent = [false; TEAM + 1];
+    let mut throttle_until: Option<u64> = None;
+
+    let mut events: [Vec<Event>; TEAM] = Default::default();
+    let mut errors: [Vec<VehicleError>; TEAM] = Default::default();
+    let mut rounds = 0;
+    while vehicles.iter().any(|v| v.step() < STEPS) {
+        rounds += 1;
+        assert!(rounds < ROUND_CAP, "mission hung: {vehicles:?}");
+        for (i, v) in vehicles.iter_mut().enumerate() {
+            match v.poll() {
+                Ok(Event::Waiting) => {}
+                Ok(e) => events[i].push(e),
+                Err(e) => errors[i].push(e),
+            }
+            // Sensor faults are loaded one at a time, each answering the next request.
+            for (who, step, replies) in sensor_faults.iter_mut() {
+                let now = v.step();
+                let sim = v.bearing_mut().io_mut();
+                if *who == i && now == *step && !sim.injection_pending() {
+                    if let Some(r) = (!replies.is_empty()).then(|| replies.remove(0)) {
+                        sim.inject_reply(r);
+                    }
+                }
+            }
+            if scenario == Scenario::TxFull
+                && i == 1
+                && v.step() == 1
+                && v.phase() == Phase::Plan
+                && throttle_until.is_none()
+            {
+                throttle_until = Some(clock.get() + 30);
+                full[1].set(true);
+            }
+        }
+        if throttle_until.is_some_and(|t| clock.get() >= t) {
+            full[1].set(false);
+        }
+        if scenario == Scenario::LinkGarbage {
+            let step = vehicles[0].step();
+            let phase = vehicles[0].phase();
+            if step == 1 && !garbage_sent[1] {
+                garbage_sent[1] = true;
+                put_garbage(&mut injector);
+            }
+            if step == 2 && phase == Phase::Plan && !garbage_sent[2] {
+                garbage_sent[2] = true;
+                put_garbage(&mut injector);
+            }
+        }
+        clock.set(clock.get() + 1);
+    }
+    assert!(
+        sensor_faults.iter().all(|f| f.2.is_empty()),
+        "faults not all used"
+    );
+    Flight {
+        events,
+        errors,
+        truth: [truth[0].get(), truth[1].get()],
+        model: [
+            vehicles[0].agent().kinematics(),
+            vehicles[1].agent().kinematics(),
+        ],
+    }
+}
+
+/// Writes each kind of bad frame onto the medium, one write per kind.
+fn put_garbage(port: &mut Port<'_>) {
+    let mut frame = [0u8; 64];
+    let hb = Message::<TEAM>::Heartbeat(Heartbeat {
+        vehicle: 1,
+        step: 1,
+    });
+    let n = encode_frame::<TEAM, { link_buffer_len(TEAM) }>(&hb, &mut frame).unwrap();
+    let good = &frame[..n];
+    let mut corrupt = good.to_vec();
+    corrupt[3] ^= 0x40;
+    let foreign = Message::<8>::Heartbeat(Heartbeat {
+        vehicle: 5,
+        step: 1,
+    });
+    let mut big = [0u8; 64];
+    let m = encode_frame::<8, { link_buffer_len(8) }>(&foreign, &mut big).unwrap();
+    let oversize = [0x55u8; 200];
+    for bytes in [
+        &b"\x00\x05hello world\x00"[..],
+        &good[..n - 3],
+        &corrupt,
+        &oversize,
+        &[0x00],
+        &big[..m],
+    ] {
+        port.write(bytes).unwrap();
+    }
+}
+
+fn advanced(events: &[Event]) -> Vec<(u32, bool, bool, [f32; 2])> {
+    events
+        .iter()
+        .filter_map(|e| match *e {
+            Event::Advanced {
+                step,
+                agreed,
+                written,
+                position,
+                ..
+            } => Some((step, agreed, written, position)),
+            _ => None,
+        })
+        .collect()
+}
+
+/// Every vehicle flew steps 0, 1, 2 in order, wrote every setpoint, stayed apart,
+/// and its model matches the plant.
+fn assert_finished(f: &Flight) {
+    let flown: Vec<_> = f.events.iter().map(|e| advanced(e)).collect();
+    for (i, steps) in flown.iter().enumerate() {
+        let ids: Vec<u32> = steps.iter().take(STEPS as usize).map(|s| s.0).collect();
+        assert_eq!(ids, vec![0, 1, 2], "vehicle {i}: {:?}", f.events[i]);
+        assert!(
+            steps.iter().all(|s| s.2),
+            "vehicle {i}: a setpoint was not written"
+        );
+        assert_eq!(
+            f.truth[i], f.model[i],
+            "vehicle {i}: plant and model disagree"
+        );
+    }
+    for t in 0..STEPS as usize {
+        let (a, b) = (flown[0][t].3, flown[1][t].3);
+        let d = ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt();
+        assert!(d >= D_MIN - EPS, "step {t}: {a:?} {b:?} only {d} m apart");
+    }
+}
+
+fn fused(events: &[Event]) -> Vec<(u32, u8, bool, u8)> {
+    events
+        .iter()
+        .filter_map(|e| match *e {
+            Event::Fused {
+                step,
+                heard,
+                timed_out,
+                report,
+            } => Some((step, heard, timed_out, report.fused)),
+            _ => None,
+        })
+        .collect()
+}
+
+#[test]
+fn two_vehicles_on_the_bus_fly_three_steps_of_the_paper_mission() {
+    let f = fly(Scenario::Clean);
+    assert_finished(&f);
+    for i in 0..TEAM {
+        assert_eq!(f.errors[i], vec![], "vehicle {i}");
+        let flown = advanced(&f.events[i]);
+        assert!(
+            flown.iter().all(|s| s.1),
+            "vehicle {i}: a plan was not agreed"
+        );
+        // Each step fused the own bearing and the peer's, heard before the timeout.
+        let fu = fused(&f.events[i]);
+        assert_eq!(
+            &fu[..3],
+            &[(0, 1, false, 2), (1, 1, false, 2), (2, 1, false, 2)]
+        );
+        let sensed = f.events[i]
+            .iter()
+            .filter(|e| matches!(e, Event::Sensed { z, .. } if z.is_finite()))
+            .count();
+        assert!(sensed >= 3);
+    }
+    // The vehicles moved.
+    for i in 0..TEAM {
+        assert_ne!(f.truth[i], at_rest(STARTS[i]));
+    }
+}
+
+#[test]
+fn bad_sensor_replies_are_typed_errors_and_every_step_still_completes() {
+    let f = fly(Scenario::SensorFaults);
+    assert_finished(&f);
+    let bearing = |i: usize| -> Vec<BearingError> {
+        f.errors[i]
+            .iter()
+            .filter_map(|e| match e {
+                VehicleError::Bearing(b) => Some(*b),
+                _ => None,
+            })
+            .collect()
+    };
+    assert_eq!(
+        bearing(0),
+        vec![BearingError::Checksum, BearingError::Malformed]
+    );
+    assert_eq!(
+        bearing(1),
+        vec![
+            BearingError::NotFinite,
+            BearingError::OutOfRange,
+            BearingError::LineTooLong
+        ]
+    );
+    // Vehicle 1 gave up its step-2 bearing and said so; vehicle 0 heard its
+    // heartbeat, so it did not wait for the timeout, and fused its own bearing only.
+    assert!(f.events[1].contains(&Event::NoMeasurement { step: 2 }));
+    assert!(fused(&f.events[0]).contains(&(2, 1, false, 1)));
+    assert!(fused(&f.events[1]).contains(&(2, 1, false, 1)));
+}
+
+#[test]
+fn garbage_and_truncated_frames_are_typed_errors_and_every_step_still_completes() {
+    let f = fly(Scenario::LinkGarbage);
+    assert_finished(&f);
+    for i in 0..TEAM {
+        let link: Vec<LinkError> = f.errors[i]
+            .iter()
+            .filter_map(|e| match e {
+                VehicleError::Link(l) => Some(*l),
+                _ => None,
+            })
+            .collect();
+        // Twice each: garbage, the cut frame, the corrupt one, the oversize run, the
+        // frame from a team of 8.
+        for want in [
+            LinkError::Cobs,
+            LinkError::Crc,
+            LinkError::Oversize,
+            LinkError::Msg(MsgError::Invalid),
+        ] {
+            assert!(
+                link.contains(&want),
+                "vehicle {i}: {want:?} not in {link:?}"
+            );
+        }
+        assert!(link.len() >= 8, "vehicle {i}: {link:?}");
+        assert!(
+            f.errors[i]
+                .iter()
+                .all(|e| matches!(e, VehicleError::Link(_))),
+            "{:?}",
+            f.errors[i]
+        );
+    }
+}
+
+#[test]
+fn a_full_transmitter_is_a_typed_error_and_every_step_still_completes() {
+    let f = fly(Scenario::TxFull);
+    assert_finished(&f);
+    assert!(f.errors[1].contains(&VehicleError::Link(LinkError::TxFull)));
+    assert!(f.errors[0].is_empty(), "{:?}", f.errors[0]);
+}
+
+#[test]
+fn configurations_that_do_not_fit_the_agent_are_refused() {
+    use crate::setpoint::SerialSetpoint;
+    use crate::testutil::ScriptIo;
+    use crate::time::StepClock;
+    let mut agent = Box::new(TestAgent::new(&agent_config(1), sensor()).unwrap());
+    let base = runtime_config();
+    let bad = [
+        RuntimeConfig { team: 0, ..base },
+        RuntimeConfig { team: 3, ..base },
+        RuntimeConfig { team: 1, ..base },
+        RuntimeConfig { tick_ms: 0, ..base },
+        RuntimeConfig {
+            sensor_attempts: 0,
+            ..base
+        },
+        RuntimeConfig {
+            setpoint_attempts: 0,
+            ..base
+        },
+    ];
+    let build = |agent: &mut TestAgent, config| {
+        Vehicle::new(
+            agent,
+            SerialBearing::new(ScriptIo::new()),
+            SerialLink::<_, 128>::new(ScriptIo::new()),
+            SerialSetpoint::new(ScriptIo::new()),
+            StepClock::new(0, 1),
+            config,
+        )
+        .map(|_| ())
+    };
+    for (k, config) in bad.into_iter().enumerate() {
+        assert_eq!(
+            build(&mut agent, config),
+            Err(VehicleError::Config),
+            "config {k}"
+        );
+    }
+    assert_eq!(build(&mut agent, base), Ok(()));
+}

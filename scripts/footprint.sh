@@ -1,0 +1,61 @@
+#!/usr/bin/env bash
+# Footprint of the Cortex-M4F mission image and of one vehicle, against the figures
+# committed in firmware/footprint.txt.
+#
+#   scripts/footprint.sh            print the current figures
+#   scripts/footprint.sh --check    fail when one grew by more than 10 %
+#   scripts/footprint.sh --update   rewrite firmware/footprint.txt
+#
+# text = vector table + .text + .rodata (flash), data = .data, bss = .bss +
+# .uninit (RAM), vehicle_ram_bytes = size_of one mission Agent (N = 1000, Q = 256,
+# 4-vehicle team), stack_peak_bytes = the M4F run's painted-stack peak (the FOOTPRINT
+# line of `firmware/run.sh m4f`; measured when COSEARCH_M4F_LOG names such a log).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+mode="${1:-}"
+file=firmware/footprint.txt
+
+DEFMT_LOG=info cargo build -q -p cosearch-firmware --profile flash --target thumbv7em-none-eabihf --features defmt --bin mission-m4f
+cargo build -q -p cosearch-firmware --release --bin mission
+elf=target/thumbv7em-none-eabihf/flash/mission-m4f
+section() { size -A "$elf" | awk -v s="$1" '$1 == s { print $2 }'; }
+text=$(( $(section .vector_table) + $(section .text) + $(section .rodata) ))
+data=$(( $(section .data) + 0 ))
+bss=$(( $(section .bss) + $(section .uninit) ))
+vehicle=$(target/release/mission --sizes | awk '/vehicle_ram_bytes/ { print $3 }')
+current="text_bytes $text
+data_bytes $data
+bss_bytes $bss
+vehicle_ram_bytes $vehicle"
+if [ -n "${COSEARCH_M4F_LOG:-}" ]; then
+    stack=$(awk '/FOOTPRINT stack_peak_bytes/ { print $3 }' "$COSEARCH_M4F_LOG")
+    [ -n "$stack" ] && current="$current
+stack_peak_bytes $stack"
+fi
+echo "$current"
+
+case "$mode" in
+--update)
+    {
+        echo "# Footprint of the M4F mission image and one vehicle (scripts/footprint.sh --update)."
+        echo "# The test command fails when a figure grows by more than 10 % over these."
+        echo "$current"
+    } >"$file"
+    echo "wrote $file"
+    ;;
+--check)
+    status=0
+    while read -r key value; do
+        committed=$(awk -v k="$key" '$1 == k { print $2 }' "$file")
+        if [ -z "$committed" ]; then
+            echo "footprint: $key is not in $file (run scripts/footprint.sh --update)" >&2
+            status=1
+        elif [ $(( value * 10 )) -gt $(( committed * 11 )) ]; then
+            echo "footprint: $key grew from $committed to $value (> 10 %); update $file if intended" >&2
+            status=1
+        fi
+    done <<<"$current"
+    [ "$status" -eq 0 ] && echo "footprint within 10 % of $file"
+    exit "$status"
+    ;;
+esac
