@@ -52,7 +52,7 @@ m4f)
     timeout "$TIMEOUT" qemu-system-arm -machine mps2-an386 -cpu cortex-m4 -nographic \
         -monitor none -serial none -semihosting-config enable=on,target=native \
         -kernel "$elf" >"$raw" || status=$?
-    defmt-print -e "$elf" <"$raw"
+    timeout 120 defmt-print -e "$elf" <"$raw" || status=1
     exit "$status"
     ;;
 armv7)

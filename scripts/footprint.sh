@@ -7,30 +7,37 @@
 #   scripts/footprint.sh --update   rewrite firmware/footprint.txt
 #
 # text = vector table + .text + .rodata (flash), data = .data, bss = .bss +
-# .uninit (RAM), vehicle_ram_bytes = size_of one mission Agent (N = 1000, Q = 256,
-# 4-vehicle team), stack_peak_bytes = the M4F run's painted-stack peak (the FOOTPRINT
-# line of `firmware/run.sh m4f`; measured when COSEARCH_M4F_LOG names such a log).
+# .uninit (RAM); with COSEARCH_M4F_LOG naming the output of `firmware/run.sh m4f`,
+# also its FOOTPRINT lines: vehicle_ram_bytes = size_of one mission Agent on the M4F
+# (N = 1000, Q = 256, 4-vehicle team) and stack_peak_bytes = the painted-stack peak.
+# Needs the thumbv7em target (firmware/run.sh m4f installs it).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 mode="${1:-}"
 file=firmware/footprint.txt
 
 DEFMT_LOG=info cargo build -q -p cosearch-firmware --profile flash --target thumbv7em-none-eabihf --features defmt --bin mission-m4f
-cargo build -q -p cosearch-firmware --release --bin mission
 elf=target/thumbv7em-none-eabihf/flash/mission-m4f
-section() { size -A "$elf" | awk -v s="$1" '$1 == s { print $2 }'; }
+section() { size -A "$elf" | awk -v s="$1" '$1 == s { v = $2 } END { print v + 0 }'; }
 text=$(( $(section .vector_table) + $(section .text) + $(section .rodata) ))
 data=$(( $(section .data) + 0 ))
 bss=$(( $(section .bss) + $(section .uninit) ))
-vehicle=$(target/release/mission --sizes | awk '/vehicle_ram_bytes/ { print $3 }')
 current="text_bytes $text
 data_bytes $data
-bss_bytes $bss
-vehicle_ram_bytes $vehicle"
+bss_bytes $bss"
 if [ -n "${COSEARCH_M4F_LOG:-}" ]; then
-    stack=$(awk '/FOOTPRINT stack_peak_bytes/ { print $3 }' "$COSEARCH_M4F_LOG")
-    [ -n "$stack" ] && current="$current
-stack_peak_bytes $stack"
+    for key in vehicle_ram_bytes stack_peak_bytes; do
+        value=$(awk -v k="$key" '$1 == "FOOTPRINT" && $2 == k { print $3 }' "$COSEARCH_M4F_LOG")
+        if [ -z "$value" ]; then
+            echo "footprint: $COSEARCH_M4F_LOG has no FOOTPRINT $key line" >&2
+            exit 1
+        fi
+        current="$current
+$key $value"
+    done
+elif [ "$mode" = --update ]; then
+    echo "footprint: --update needs COSEARCH_M4F_LOG (the output of firmware/run.sh m4f)" >&2
+    exit 1
 fi
 echo "$current"
 

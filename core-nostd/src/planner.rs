@@ -34,9 +34,9 @@
 //! controls that is not recursively feasible: vehicles closing at speed can reach a
 //! state from which every control ends closer than d_min (missions of the paper's
 //! scenario did, 1.67 m apart). The planner therefore penalizes and checks the
-//! *stopping-path separation* of each pair of next states, the closest approach if
-//! both then brake to rest ([`Dynamics::stopping_separation`]), beside the paper's
-//! next-position distance. A plan feasible in that sense leaves "everyone brakes" a
+//! *stopping-path separation* of each pair: the closest approach, in continuous
+//! time, over the step and then while both brake to rest
+//! ([`Dynamics::step_separation`]), beside the paper's next-position distance. A plan feasible in that sense leaves "everyone brakes" a
 //! feasible plan at the next step, and the safety repair falls back on it, so a team
 //! that starts safe stays safe. [`Planner::violation`] reports Eq. 25 as written,
 //! [`Planner::stopping_violation`] the constraint enforced.
@@ -377,17 +377,20 @@ impl<const V: usize> Planner<V> {
     }
 
     /// Largest violation of the constraint the planner enforces, metres: d_min
-    /// minus the smallest stopping-path separation of any pair of next states
-    /// ([`Dynamics::stopping_separation`]), or 0. At least [`Self::violation`].
+    /// minus the smallest stopping-path separation of any pair over the step and
+    /// its stopping paths ([`Dynamics::step_separation`]), or 0. At least
+    /// [`Self::violation`].
     pub fn stopping_violation(&self, controls: &[Vector2<f32>]) -> f32 {
         self.safety(controls).stopping
     }
 
     fn safety(&self, controls: &[Vector2<f32>]) -> Safety {
+        let next = self.next_states(controls);
         Safety::of(
             &self.config,
             &self.dynamics,
-            &self.next_states(controls)[..self.n],
+            &self.team[..self.n],
+            &next[..self.n],
         )
     }
 
@@ -486,7 +489,8 @@ impl<const V: usize> Planner<V> {
                     .zip(&agreed)
                     .map(|(a, b)| (a - b).norm_squared())
                     .sum();
-                -collision_penalty(penalty, &self.dynamics, &s[..n]) - REPAIR_PULL * pull
+                -collision_penalty(penalty, &self.dynamics, &self.team[..n], &s[..n])
+                    - REPAIR_PULL * pull
             },
             &self.boxes[..n],
             &mut trial[..n],
@@ -560,15 +564,16 @@ impl<const V: usize> Planner<V> {
                 return false;
             }
             let si = self.dynamics.step(&self.team[i], c);
-            let apart = |sj: &Kinematics| {
+            let apart = |(j, sj): (usize, &Kinematics)| {
                 let d = if stopping {
-                    self.dynamics.stopping_separation(&si, sj)
+                    self.dynamics
+                        .step_separation(&self.team[i], &si, &self.team[j], sj)
                 } else {
                     (si.position - sj.position).norm()
                 };
                 d >= d_min
             };
-            if s[..i].iter().all(apart) {
+            if s[..i].iter().enumerate().all(apart) {
                 chosen[i] = c;
                 s[i] = si;
                 if self.feasible_search(i + 1, agreed, stopping, chosen, s, nodes) {
@@ -594,7 +599,10 @@ impl<const V: usize> Planner<V> {
                 let s = self.dynamics.step(&me, u);
                 let p: f32 = (0..self.n)
                     .filter(|&j| j != i)
-                    .map(|j| pair_penalty(penalty, &self.dynamics, &s, &others[j]))
+                    .map(|j| {
+                        let them = (&self.team[j], &others[j]);
+                        pair_penalty(penalty, &self.dynamics, (&me, &s), them)
+                    })
                     .sum();
                 objective.single(s.position) - p / beta
             },
@@ -625,7 +633,8 @@ impl<const V: usize> Planner<V> {
                     .filter(|&j| j != i)
                     .filter_map(|j| copies[j].as_ref().map(|c| &c[..n])),
             );
-            v - (collision_penalty(penalty, &self.dynamics, &s[..n]) + consensus) / beta
+            v - (collision_penalty(penalty, &self.dynamics, &self.team[..n], &s[..n]) + consensus)
+                / beta
         };
         maximize_blocks(
             f,
@@ -660,19 +669,29 @@ fn positions<const V: usize>(states: &[Kinematics]) -> [Vector2<f32>; V] {
 
 /// Eqs. 24-25 for one pair of next states, on both separations the planner keeps:
 /// the next positions' (the paper's) and the stopping paths'
-/// ([`Dynamics::stopping_separation`], which is never larger). The first term keeps
+/// ([`Dynamics::step_separation`], which is never larger). The first term keeps
 /// the next step safe even where the stronger constraint cannot be met.
-fn pair_penalty(p: &CollisionPenalty, dynamics: &Dynamics, a: &Kinematics, b: &Kinematics) -> f32 {
+fn pair_penalty(
+    p: &CollisionPenalty,
+    dynamics: &Dynamics,
+    (from_a, a): (&Kinematics, &Kinematics),
+    (from_b, b): (&Kinematics, &Kinematics),
+) -> f32 {
     p.of_separation((a.position - b.position).norm())
-        + p.of_separation(dynamics.stopping_separation(a, b))
+        + p.of_separation(dynamics.step_separation(from_a, a, from_b, b))
 }
 
-/// [`pair_penalty`] summed over every pair of `states`.
-fn collision_penalty(p: &CollisionPenalty, dynamics: &Dynamics, states: &[Kinematics]) -> f32 {
+/// [`pair_penalty`] summed over every pair of the team moving from `from` to `states`.
+fn collision_penalty(
+    p: &CollisionPenalty,
+    dynamics: &Dynamics,
+    from: &[Kinematics],
+    states: &[Kinematics],
+) -> f32 {
     let mut total = 0.0;
     for i in 0..states.len() {
         for k in i + 1..states.len() {
-            total += pair_penalty(p, dynamics, &states[i], &states[k]);
+            total += pair_penalty(p, dynamics, (&from[i], &states[i]), (&from[k], &states[k]));
         }
     }
     total
@@ -691,14 +710,31 @@ impl Safety {
     /// The key of a plan that meets both constraints within eps.
     const FEASIBLE: (bool, bool, u32) = (false, false, 0);
 
-    fn of(config: &PlannerConfig, dynamics: &Dynamics, states: &[Kinematics]) -> Self {
+    /// The violations of the team moving from `from` to `states`.
+    fn of(
+        config: &PlannerConfig,
+        dynamics: &Dynamics,
+        from: &[Kinematics],
+        states: &[Kinematics],
+    ) -> Self {
         let (mut next, mut stopping) = (0.0f32, 0.0f32);
         let d_min = config.penalty.d_min();
+        // A NaN separation is no separation at all.
+        let violation = |d: f32| {
+            if d >= d_min {
+                0.0
+            } else if d.is_nan() {
+                f32::INFINITY
+            } else {
+                d_min - d
+            }
+        };
         for i in 0..states.len() {
             for k in i + 1..states.len() {
                 let (a, b) = (&states[i], &states[k]);
-                next = next.max(d_min - (a.position - b.position).norm());
-                stopping = stopping.max(d_min - dynamics.stopping_separation(a, b));
+                next = next.max(violation((a.position - b.position).norm()));
+                let path = dynamics.step_separation(&from[i], a, &from[k], b);
+                stopping = stopping.max(violation(path));
             }
         }
         Self { next, stopping }
@@ -811,7 +847,8 @@ pub fn centralized<const V: usize>(
             |u| {
                 let s = states(u);
                 let x = positions::<V>(&s[..n]);
-                objective(&x[..n]) - collision_penalty(&config.penalty, dynamics, &s[..n]) / beta
+                objective(&x[..n])
+                    - collision_penalty(&config.penalty, dynamics, team, &s[..n]) / beta
             },
             &boxes[..n],
             &mut controls[..n],
@@ -821,9 +858,21 @@ pub fn centralized<const V: usize>(
             .map(|i| (controls[i] - before[i]).abs().max())
             .fold(0.0f32, f32::max);
         let s = states(&controls[..n]);
-        if Safety::of(config, dynamics, &s[..n]).stopping <= config.eps && moved <= config.settle {
+        if Safety::of(config, dynamics, team, &s[..n]).stopping <= config.eps
+            && moved <= config.settle
+        {
             break;
         }
+    }
+    // As in the distributed repair: if everyone braking is safer, fly that.
+    let mut brake = controls;
+    for i in 0..n {
+        brake[i] = boxes[i].clamp(dynamics.braking_control(&team[i]));
+    }
+    let safety =
+        |u: &[Vector2<f32>]| Safety::of(config, dynamics, team, &states(u)[..n]).key(config.eps);
+    if safety(&brake[..n]) < safety(&controls[..n]) {
+        controls = brake;
     }
     Ok(controls)
 }

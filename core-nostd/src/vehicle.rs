@@ -24,8 +24,8 @@
 
 use crate::filter::Domain;
 
-/// Most braking steps [`Dynamics::stopping_separation`] simulates (the paper's
-/// limits need 4); beyond, the stopping paths are cut there.
+/// Most braking steps a vehicle may need to stop, `v_max / (u_max dt)` (the
+/// paper's limits need 4); [`Dynamics::new`] refuses limits beyond.
 pub const MAX_STOPPING_STEPS: usize = 64;
 use core::fmt;
 use nalgebra::Vector2;
@@ -34,7 +34,8 @@ use nalgebra::Vector2;
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
 pub enum VehicleError {
-    /// dt, u_max, v_max must be finite and > 0.
+    /// dt, u_max, v_max must be finite and > 0, and a vehicle must stop within
+    /// [`MAX_STOPPING_STEPS`] steps (`v_max <= 64 u_max dt`).
     InvalidLimits,
     /// Position outside the field, speed above v_max, or non-finite values.
     InvalidState,
@@ -43,7 +44,9 @@ pub enum VehicleError {
 impl fmt::Display for VehicleError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
-            Self::InvalidLimits => f.write_str("dt, u_max and v_max must be finite and > 0"),
+            Self::InvalidLimits => {
+                f.write_str("dt, u_max and v_max must be finite and > 0, with v_max <= 64 u_max dt")
+            }
             Self::InvalidState => {
                 f.write_str("vehicle state must be finite, inside the field, with |v| <= v_max")
             }
@@ -107,7 +110,9 @@ impl Dynamics {
     /// Dynamics with time step `dt`, per-axis bounds `u_max`, `v_max`, in `field`.
     pub fn new(dt: f32, u_max: f32, v_max: f32, field: Domain<2>) -> Result<Self, VehicleError> {
         let ok = |x: f32| x.is_finite() && x > 0.0;
-        if ok(dt) && ok(u_max) && ok(v_max) && ok(u_max * dt) {
+        // Stopping paths are simulated step by step: keep them bounded.
+        let stops = v_max / (u_max * dt) <= MAX_STOPPING_STEPS as f32;
+        if ok(dt) && ok(u_max) && ok(v_max) && ok(u_max * dt) && stops {
             Ok(Self {
                 dt,
                 u_max,
@@ -235,11 +240,13 @@ impl Dynamics {
         k.velocity.map(|v| (-v).clamp(-a, a) / self.dt)
     }
 
-    /// Smallest distance between two vehicles in states `a` and `b` over the steps
-    /// in which both brake at full deceleration to rest, the states themselves
-    /// included (at most [`MAX_STOPPING_STEPS`] braking steps).
+    /// Smallest distance between two vehicles in states `a` and `b` while both
+    /// brake at full deceleration to rest, the states themselves included. Within a
+    /// step each moves in a straight line at its new velocity, so the closest
+    /// approach on every step's segment counts, not only at the step instants
+    /// (vehicles cannot pass through each other between samples).
     ///
-    /// This is the separation the planner constrains. The paper's constraint on the
+    /// With [`Self::step_separation`] this is the separation the planner constrains. The paper's constraint on the
     /// next positions alone is not recursively feasible with bounded controls: two
     /// vehicles closing at speed (or one pushed towards the other by the braking a
     /// wall demands) can reach a state from which every control pair ends closer than
@@ -248,6 +255,7 @@ impl Dynamics {
     /// always exists. Braking takes at most `ceil(v_max / (u_max dt))` steps.
     pub fn stopping_separation(&self, a: &Kinematics, b: &Kinematics) -> f32 {
         let a_max = self.u_max * self.dt;
+        // `new` keeps this within MAX_STOPPING_STEPS.
         let steps = crate::math::ceil_to_usize(self.v_max / a_max).min(MAX_STOPPING_STEPS);
         let brake = |v: Vector2<f32>| v - v.map(|c| c.clamp(-a_max, a_max));
         let (mut pa, mut va, mut pb, mut vb) = (a.position, a.velocity, b.position, b.velocity);
@@ -258,17 +266,50 @@ impl Dynamics {
             }
             va = brake(va);
             vb = brake(vb);
-            pa += va * self.dt;
-            pb += vb * self.dt;
-            closest = closest.min((pa - pb).norm());
+            let (qa, qb) = (pa + va * self.dt, pb + vb * self.dt);
+            closest = closest.min(segment_separation(pa, qa, pb, qb));
+            (pa, pb) = (qa, qb);
         }
         closest
+    }
+
+    /// Smallest distance between two vehicles over one step, from positions
+    /// `from_a`, `from_b` to the next states `a`, `b`, then over their stopping
+    /// paths ([`Self::stopping_separation`]).
+    pub fn step_separation(
+        &self,
+        from_a: &Kinematics,
+        a: &Kinematics,
+        from_b: &Kinematics,
+        b: &Kinematics,
+    ) -> f32 {
+        segment_separation(from_a.position, a.position, from_b.position, b.position)
+            .min(self.stopping_separation(a, b))
     }
 
     /// Next position under `u` (clamped into the box): what the planner scores.
     pub fn next_position(&self, k: &Kinematics, u: Vector2<f32>) -> Vector2<f32> {
         self.step(k, u).position
     }
+}
+
+/// Smallest distance between two points moving at constant velocities over the same
+/// interval, one from `a0` to `a1`, the other from `b0` to `b1` (NaN for NaN input).
+pub fn segment_separation(
+    a0: Vector2<f32>,
+    a1: Vector2<f32>,
+    b0: Vector2<f32>,
+    b1: Vector2<f32>,
+) -> f32 {
+    let r0 = a0 - b0;
+    let d = (a1 - b1) - r0;
+    let dd = d.norm_squared();
+    let s = if dd > 0.0 {
+        (-r0.dot(&d) / dd).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    (r0 + d * s).norm()
 }
 
 /// On [a, b], the boundary of the set where `ok` holds, for `ok` monotone: if
@@ -347,23 +388,28 @@ mod tests {
                 "{a:?}: braking {u:?} outside the box"
             );
             // Flying the braking controls with `step` visits the stopping path, so
-            // its closest approach to a resting vehicle is what stopping_separation says.
+            // its closest approach to a resting vehicle (densely sampled between the
+            // steps, where each moves in a straight line) is what stopping_separation
+            // says.
             let rest = Kinematics {
                 velocity: Vector2::zeros(),
                 ..b
             };
             let (mut k, mut closest) = (a, (a.position - rest.position).norm());
             for _ in 0..8 {
-                k = d.step(&k, d.braking_control(&k));
-                closest = closest.min((k.position - rest.position).norm());
+                let next = d.step(&k, d.braking_control(&k));
+                for t in 1..=200 {
+                    let p = k.position + (next.position - k.position) * (t as f32 / 200.0);
+                    closest = closest.min((p - rest.position).norm());
+                }
+                k = next;
             }
-            assert_eq!(
-                k.velocity,
-                Vector2::zeros(),
-                "{a:?} did not stop in 4 steps"
-            );
+            assert_eq!(k.velocity, Vector2::zeros(), "{a:?} did not stop");
             let s = d.stopping_separation(&a, &rest);
-            assert!((s - closest).abs() <= 1e-4, "{a:?}: {s} vs flown {closest}");
+            assert!(
+                s <= closest + 1e-4 && s >= closest - 0.05,
+                "{a:?}: {s} vs flown {closest}"
+            );
             assert!(d.stopping_separation(&a, &b) <= (a.position - b.position).norm());
         }
     }
@@ -388,6 +434,41 @@ mod tests {
             ..k
         };
         assert_eq!(d.stopping_separation(&at_rest(a), &at_rest(b)), 2.0);
+    }
+
+    #[test]
+    fn segments_catch_vehicles_that_pass_through_each_other_between_steps() {
+        let d = paper();
+        let o = Vector2::zeros();
+        // Head-on along x: 1.5 m apart, then 1.5 m apart on the other side.
+        let (a0, a1) = (Vector2::new(-1.5, 0.0), Vector2::new(1.5, 0.0));
+        assert_eq!(segment_separation(a0, a1, o, o), 0.0);
+        // Parallel motion keeps its distance; a stationary pair too.
+        let dy = Vector2::new(0.0, 2.0);
+        assert_eq!(segment_separation(a0, a1, a0 + dy, a1 + dy), 2.0);
+        assert_eq!(segment_separation(o, o, dy, dy), 2.0);
+        // Closing at 8 m/s from 3 m apart: the braking samples 3, 3, 7, 9 hide the
+        // crossing in the first braking step.
+        let a = Kinematics {
+            position: Vector2::new(10.0, 20.0),
+            velocity: Vector2::new(4.0, 0.0),
+        };
+        let b = Kinematics {
+            position: Vector2::new(13.0, 20.0),
+            velocity: Vector2::new(-4.0, 0.0),
+        };
+        assert!(d.stopping_separation(&a, &b) < 0.5);
+        assert!(segment_separation(o, o, Vector2::new(f32::NAN, 0.0), o).is_nan());
+    }
+
+    #[test]
+    fn limits_that_need_too_many_braking_steps_are_refused() {
+        let f = Domain::new([0.0, 0.0], [40.0, 40.0]).unwrap();
+        assert!(Dynamics::new(1.0, 1.0, 64.0, f).is_ok());
+        assert_eq!(
+            Dynamics::new(0.05, 1.0, 4.0, f),
+            Err(VehicleError::InvalidLimits)
+        );
     }
 
     #[test]

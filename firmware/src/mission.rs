@@ -7,8 +7,10 @@
 //! The same function runs on the host, in the Cortex-M4F image under QEMU and in the
 //! ARM Linux builds (armv7 and the soft-float PXA255 class); it is deterministic
 //! from its seed, so all of them must print the same bits (`firmware/run.sh`
-//! compares them). Every parameter comes from `host-sim/presets/paper.toml`
-//! ([`paper`], generated at build time).
+//! compares them). The parameters come from `host-sim/presets/paper.toml`
+//! ([`paper`], generated at build time, which also checks that the preset still
+//! makes the choices this module hardcodes: bounded sensor, residual resampling,
+//! uniform prior, fast MI).
 //!
 //! Invariants: allocation-free (the caller provides the agents, which are large);
 //! the planning loop of a step ends by a tick cap; every error is returned, none

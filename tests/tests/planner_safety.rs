@@ -55,7 +55,7 @@ mod planning_common;
 
 use cosearch_core::optimize::{maximize_2d, OptimizerConfig};
 use cosearch_core::planner::{Mode, Planner, PlannerConfig, Proposal, TeamObjective};
-use cosearch_core::vehicle::{ControlBox, Dynamics, Kinematics};
+use cosearch_core::vehicle::{segment_separation, ControlBox, Dynamics, Kinematics};
 use cosearch_core::{BearingSensor, Mi, MiMethod, MiScratch, Quadrature, Rng, Sensor};
 use nalgebra::Vector2;
 use planning_common::{self as common, Cloud, D_MIN, EPS, ROUND_CAP, TIMEOUT_TICKS};
@@ -533,7 +533,8 @@ fn pairwise_mode_individual_goal_plans_are_safe() {
 /// 12 m square, and plan every step towards one common goal 10-25 m away, which
 /// jumps to the opposite side of the start after `STEPS / 2` steps, so the team
 /// arrives at speed, has to stop together, then turns back through itself. Returns
-/// (steps flown, steps ending closer than d_min - eps, smallest separation seen).
+/// (steps flown, steps in which two vehicles came closer than d_min - eps at any
+/// time, smallest separation seen).
 fn flights(mode: Mode, flights: usize, seed: u64) -> (usize, usize, f32) {
     const STEPS: usize = 10;
     let dynamics = common::paper_dynamics();
@@ -569,11 +570,24 @@ fn flights(mode: Mode, flights: usize, seed: u64) -> (usize, usize, f32) {
             let mut objs: Vec<Attraction> =
                 (0..n).map(|_| Attraction { goal, bump: None }).collect();
             let out = run(config, &team, &mut objs, None, lossless_ticks(n));
+            let before = team.clone();
             for (k, u) in team.iter_mut().zip(&out.controls) {
                 *k = dynamics.step(k, *u);
             }
-            let x: Vec<Vector2<f32>> = team.iter().map(|k| k.position).collect();
-            let d = common::min_separation(&x);
+            // Closest approach during the step, not only at its end: within a step
+            // each vehicle moves in a straight line.
+            let mut d = f32::INFINITY;
+            for i in 0..n {
+                for j in i + 1..n {
+                    let (a, b) = ((&before[i], &team[i]), (&before[j], &team[j]));
+                    d = d.min(segment_separation(
+                        a.0.position,
+                        a.1.position,
+                        b.0.position,
+                        b.1.position,
+                    ));
+                }
+            }
             steps += 1;
             closest = closest.min(d);
             if d < D_MIN - EPS {

@@ -10,7 +10,7 @@
 //!
 //! Invariants: a hit returns exactly the value stored for bit-identical positions
 //! of the same kind (single or pair) since the last [`MiMemo::clear`]; the memo is a
-//! cache, so when its probe window is full a new entry replaces the oldest one there
+//! cache, so when its probe window is full a new entry replaces the one in its home slot
 //! (never a wrong answer, only a recomputation). `M` is a power of two (checked at
 //! compile time). Clearing is O(1) (a generation counter).
 

@@ -65,7 +65,8 @@ pub struct Quadrature<const QMAX: usize> {
 }
 
 impl<const QMAX: usize> Quadrature<QMAX> {
-    const CAPACITY_OK: () = assert!(QMAX >= MIN_BINS && QMAX <= u16::MAX as usize);
+    // Bins (plus one) are stored as u16 and `Q - 1e-3` must round below Q in f32.
+    const CAPACITY_OK: () = assert!(QMAX >= MIN_BINS && QMAX <= 32_768);
 
     /// Tabulates `noise` on `q` bins.
     pub fn new(noise: &impl NoiseModel, q: usize) -> Result<Self, MiError> {

@@ -29,6 +29,10 @@ mod bare {
         paint_stack();
         let result = run();
         defmt::println!("FOOTPRINT stack_peak_bytes {=u32}", stack_peak());
+        defmt::println!(
+            "FOOTPRINT vehicle_ram_bytes {=u32}",
+            core::mem::size_of::<MissionAgent>() as u32
+        );
         let status = match result {
             Ok(true) => EXIT_SUCCESS,
             Ok(false) => {
