@@ -71,11 +71,6 @@ impl CollisionPenalty {
         self.gamma
     }
 
-    /// Constraint value `g = d_min - |a - b|` (Eq. 25); satisfied when <= 0.
-    pub fn constraint(&self, a: &Vector2<f32>, b: &Vector2<f32>) -> f32 {
-        self.d_min - (a - b).norm()
-    }
-
     /// `max(0, g)^gamma` for one pair at points `a` and `b`.
     pub fn pair(&self, a: &Vector2<f32>, b: &Vector2<f32>) -> f32 {
         self.of_separation((a - b).norm())
@@ -86,17 +81,16 @@ impl CollisionPenalty {
         power((self.d_min - d).max(0.0), self.gamma)
     }
 
-    /// Eq. 24: the sum of the pair penalties over `separations` (one vehicle's
-    /// pairs, or every pair of the team for the pairwise mode's team copy).
-    pub fn sum(&self, separations: impl IntoIterator<Item = f32>) -> f32 {
-        separations.into_iter().map(|d| self.of_separation(d)).sum()
-    }
-
-    /// Largest constraint violation `max(0, max_k g_k)` over `separations`, metres.
-    pub fn max_violation(&self, separations: impl IntoIterator<Item = f32>) -> f32 {
-        separations
-            .into_iter()
-            .fold(0.0f32, |worst, d| worst.max(self.d_min - d))
+    /// How far separation `d` falls short of d_min (Eq. 25's `max(0, g)`), metres;
+    /// infinite for a NaN separation, which is no separation at all.
+    pub fn violation(&self, d: f32) -> f32 {
+        if d >= self.d_min {
+            0.0
+        } else if d.is_nan() {
+            f32::INFINITY
+        } else {
+            self.d_min - d
+        }
     }
 
     /// Consensus penalty (Eq. 27) between a team copy and the copies of others.
@@ -195,10 +189,11 @@ mod tests {
         assert_eq!(p.pair(&o, &Vector2::new(2.0, 0.0)), 0.0);
         assert!((p.pair(&o, &Vector2::new(1.0, 0.0)) - 1.0).abs() < 1e-6);
         assert!((p.pair(&o, &o) - 4.0).abs() < 1e-6);
-        let separations = [1.0, 10.0, 9.0];
-        assert!((p.sum(separations) - 1.0).abs() < 1e-6);
-        assert!((p.max_violation(separations) - 1.0).abs() < 1e-6);
-        assert_eq!(p.max_violation([3.0, 2.5]), 0.0);
+        assert!((p.of_separation(1.0) - 1.0).abs() < 1e-6);
+        assert_eq!(p.of_separation(10.0), 0.0);
+        assert!((p.violation(1.0) - 1.0).abs() < 1e-6);
+        assert_eq!(p.violation(2.5), 0.0);
+        assert_eq!(p.violation(f32::NAN), f32::INFINITY);
         let a = [o, o];
         let b = [Vector2::new(3.0, 4.0), o];
         assert!((p.consensus(&a, [&b[..]]) - 25.0).abs() < 1e-4);

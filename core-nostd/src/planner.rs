@@ -718,17 +718,7 @@ impl Safety {
         states: &[Kinematics],
     ) -> Self {
         let (mut next, mut stopping) = (0.0f32, 0.0f32);
-        let d_min = config.penalty.d_min();
-        // A NaN separation is no separation at all.
-        let violation = |d: f32| {
-            if d >= d_min {
-                0.0
-            } else if d.is_nan() {
-                f32::INFINITY
-            } else {
-                d_min - d
-            }
-        };
+        let violation = |d: f32| config.penalty.violation(d);
         for i in 0..states.len() {
             for k in i + 1..states.len() {
                 let (a, b) = (&states[i], &states[k]);

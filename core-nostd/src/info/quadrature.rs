@@ -24,8 +24,9 @@
 //! The pairwise sweep also weighs each particle by the exact kernel at row centres,
 //! off the grid; a fine table of `g` over offsets `[0, (R + 1) h]` at
 //! `FINE_POINTS` intervals, read by Catmull-Rom interpolation, gives it without a
-//! transcendental per particle and row (relative error about 1e-7 at sigma/h = 1,
-//! where the spacing is sigma/32).
+//! transcendental per particle and row (the spacing is (R + 1) h / 256, sigma/37
+//! at sigma/h = 1, where a cubic through four samples of a Gaussian is far more
+//! exact than the deposit it feeds).
 //!
 //! Invariants: `4 <= Q <= QMAX`; all table entries finite.
 
