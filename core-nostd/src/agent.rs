@@ -17,7 +17,7 @@
 //! rejected call returns an [`AgentError`] and changes nothing it has not reported.
 
 use crate::filter::{Domain, FilterConfig, FilterError, FilterScratch, ParticleFilter, Prior};
-use crate::info::{Mi, MiError, MiMemo, MiMethod, MiScratch, Quadrature};
+use crate::info::{Mi, MiError, MiMemo, MiMethod, MiScratch, Quadrature, DEFAULT_RING};
 use crate::msg::{Measurement, Message, ProposalWire};
 use crate::planner::{centralized, Mode, PlanError, Planner, PlannerConfig, TeamObjective};
 use crate::rng::Rng;
@@ -127,8 +127,10 @@ pub struct FuseReport {
 /// Default capacity of an agent's MI memo (see [`MiMemo`]): 24 bytes a slot.
 pub const DEFAULT_MEMO: usize = 512;
 
-/// One vehicle with capacity N particles, team of up to V, QMAX bins, and an MI
-/// memo of MEMO entries (a power of two).
+/// One vehicle with capacity N particles, team of up to V, QMAX bins, an MI memo of
+/// MEMO entries (a power of two), and a pairwise-sweep ring of RING floats (a
+/// pairwise agent whose pair grid needs more, [`Mi::pair_ring_floats`], is refused
+/// by [`Agent::new`]).
 #[derive(Debug, Clone)]
 pub struct Agent<
     S: Sensor,
@@ -136,6 +138,7 @@ pub struct Agent<
     const V: usize,
     const QMAX: usize,
     const MEMO: usize = DEFAULT_MEMO,
+    const RING: usize = DEFAULT_RING,
 > {
     id: usize,
     n: usize,
@@ -147,7 +150,7 @@ pub struct Agent<
     method: MiMethod,
     filter: ParticleFilter<N>,
     filter_scratch: FilterScratch<N>,
-    mi_scratch: MiScratch<N, QMAX>,
+    mi_scratch: MiScratch<N, QMAX, RING>,
     /// MI values on the current particle set; cleared whenever the filter changes.
     memo: MiMemo<MEMO>,
     planner: Planner<V>,
@@ -163,15 +166,22 @@ pub struct Agent<
 }
 
 /// The planner's view of the information in this agent's particle set.
-struct FilterObjective<'a, S: Sensor, const N: usize, const QMAX: usize, const MEMO: usize> {
+struct FilterObjective<
+    'a,
+    S: Sensor,
+    const N: usize,
+    const QMAX: usize,
+    const MEMO: usize,
+    const RING: usize,
+> {
     mi: Mi<'a, S, QMAX>,
     filter: &'a ParticleFilter<N>,
-    scratch: &'a mut MiScratch<N, QMAX>,
+    scratch: &'a mut MiScratch<N, QMAX, RING>,
     memo: &'a mut MiMemo<MEMO>,
 }
 
-impl<S: Sensor, const N: usize, const QMAX: usize, const MEMO: usize>
-    FilterObjective<'_, S, N, QMAX, MEMO>
+impl<S: Sensor, const N: usize, const QMAX: usize, const MEMO: usize, const RING: usize>
+    FilterObjective<'_, S, N, QMAX, MEMO, RING>
 {
     /// The exact joint MI of a team of up to 3 at `x` (NaN on error).
     fn joint(&mut self, x: &[Vector2<f32>]) -> f32 {
@@ -181,8 +191,8 @@ impl<S: Sensor, const N: usize, const QMAX: usize, const MEMO: usize>
     }
 }
 
-impl<S: Sensor, const N: usize, const QMAX: usize, const MEMO: usize> TeamObjective
-    for FilterObjective<'_, S, N, QMAX, MEMO>
+impl<S: Sensor, const N: usize, const QMAX: usize, const MEMO: usize, const RING: usize>
+    TeamObjective for FilterObjective<'_, S, N, QMAX, MEMO, RING>
 {
     fn single(&mut self, at: Vector2<f32>) -> f32 {
         let Self {
@@ -210,8 +220,14 @@ impl<S: Sensor, const N: usize, const QMAX: usize, const MEMO: usize> TeamObject
     }
 }
 
-impl<S: Sensor, const N: usize, const V: usize, const QMAX: usize, const MEMO: usize>
-    Agent<S, N, V, QMAX, MEMO>
+impl<
+        S: Sensor,
+        const N: usize,
+        const V: usize,
+        const QMAX: usize,
+        const MEMO: usize,
+        const RING: usize,
+    > Agent<S, N, V, QMAX, MEMO, RING>
 {
     /// Builds the agent (filter drawn from the prior with the seed).
     pub fn new(config: &AgentConfig, sensor: S) -> Result<Self, AgentError> {
@@ -236,6 +252,17 @@ impl<S: Sensor, const N: usize, const V: usize, const QMAX: usize, const MEMO: u
         let quad = Quadrature::new(sensor.noise(), config.bins).map_err(AgentError::Mi)?;
         let pair_quad =
             Quadrature::new(sensor.noise(), config.pair_bins).map_err(AgentError::Mi)?;
+        if config.strategy == Strategy::Pairwise && config.method == MiMethod::Fast {
+            let needed = Mi::with_pair_grid(&sensor, &quad, &pair_quad, config.method)
+                .map_err(AgentError::Mi)?
+                .pair_ring_floats();
+            if needed > RING {
+                return Err(AgentError::Mi(MiError::RingTooSmall {
+                    needed,
+                    capacity: RING,
+                }));
+            }
+        }
         let planner_config = PlannerConfig {
             mode: match config.strategy {
                 Strategy::Single => Mode::Single,
@@ -469,7 +496,7 @@ impl<S: Sensor, const N: usize, const V: usize, const QMAX: usize, const MEMO: u
     /// The planner and, borrowed beside it, the MI objective on this agent's filter.
     fn planner_and_objective(
         &mut self,
-    ) -> Result<(&mut Planner<V>, FilterObjective<'_, S, N, QMAX, MEMO>), AgentError> {
+    ) -> Result<(&mut Planner<V>, FilterObjective<'_, S, N, QMAX, MEMO, RING>), AgentError> {
         let Self {
             planner,
             sensor,

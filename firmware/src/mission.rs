@@ -44,12 +44,16 @@ pub const TEAM: usize = 4;
 pub const QMAX: usize = 256;
 /// MI memo entries per vehicle (24 bytes each).
 pub const MEMO: usize = 256;
+/// Floats of the fast pairwise ring: what the paper's 64-bin pair grid at sigma =
+/// 0.1 needs, `(2 * 6 + 1 + 8) * 64` (`Mi::pair_ring_floats`; `build` fails if the
+/// preset ever needs more).
+pub const RING: usize = 1344;
 
 const FITS: () =
     assert!(paper::PARTICLES <= N && paper::BINS <= QMAX && paper::PAIR_BINS <= QMAX && TEAM <= 4);
 
 /// One mission vehicle.
-pub type MissionAgent = Agent<BearingSensor, N, TEAM, QMAX, MEMO>;
+pub type MissionAgent = Agent<BearingSensor, N, TEAM, QMAX, MEMO, RING>;
 
 /// Why a mission stopped.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -204,6 +208,7 @@ pub type MissionVehicle<'a> = Vehicle<
     TEAM,
     QMAX,
     MEMO,
+    RING,
 >;
 
 /// Polling rounds (1 ms of the mission clock each) before a mission counts as hung.

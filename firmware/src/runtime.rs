@@ -138,6 +138,7 @@ use crate::setpoint::{SetpointError, SetpointSink};
 use crate::time::TimeBase;
 use core::fmt;
 use cosearch_core::agent::{Agent, AgentError, FuseReport, DEFAULT_MEMO};
+use cosearch_core::info::DEFAULT_RING;
 use cosearch_core::msg::{Heartbeat, Message};
 use cosearch_core::Sensor;
 
@@ -379,7 +380,7 @@ impl State {
 /// One vehicle: an agent and its drivers (see the module docs).
 ///
 /// `B` bearing source, `L` link, `C` setpoint sink, `T` time base; `S`, `N`, `V`,
-/// `QMAX`, `MEMO` are the agent's parameters.
+/// `QMAX`, `MEMO`, `RING` are the agent's parameters.
 pub struct Vehicle<
     'a,
     B,
@@ -391,8 +392,9 @@ pub struct Vehicle<
     const V: usize,
     const QMAX: usize,
     const MEMO: usize = DEFAULT_MEMO,
+    const RING: usize = DEFAULT_RING,
 > {
-    agent: &'a mut Agent<S, N, V, QMAX, MEMO>,
+    agent: &'a mut Agent<S, N, V, QMAX, MEMO, RING>,
     bearing: B,
     link: L,
     setpoint: C,
@@ -417,8 +419,19 @@ fn bit(id: usize) -> u32 {
         .unwrap_or(0)
 }
 
-impl<'a, B, L, C, T, S, const N: usize, const V: usize, const QMAX: usize, const MEMO: usize>
-    Vehicle<'a, B, L, C, T, S, N, V, QMAX, MEMO>
+impl<
+        'a,
+        B,
+        L,
+        C,
+        T,
+        S,
+        const N: usize,
+        const V: usize,
+        const QMAX: usize,
+        const MEMO: usize,
+        const RING: usize,
+    > Vehicle<'a, B, L, C, T, S, N, V, QMAX, MEMO, RING>
 where
     B: BearingSource,
     L: Link,
@@ -430,7 +443,7 @@ where
     /// `Err(Config)` if `config` does not fit (team outside `1..=V`, the agent's id
     /// outside the team, zero `tick_ms` or attempts).
     pub fn new(
-        agent: &'a mut Agent<S, N, V, QMAX, MEMO>,
+        agent: &'a mut Agent<S, N, V, QMAX, MEMO, RING>,
         bearing: B,
         link: L,
         setpoint: C,
@@ -509,13 +522,13 @@ where
     }
 
     /// The agent.
-    pub fn agent(&self) -> &Agent<S, N, V, QMAX, MEMO> {
+    pub fn agent(&self) -> &Agent<S, N, V, QMAX, MEMO, RING> {
         &*self.agent
     }
 
     /// The agent, e.g. to feed it a navigation solution
     /// ([`Agent::set_kinematics`]) between steps.
-    pub fn agent_mut(&mut self) -> &mut Agent<S, N, V, QMAX, MEMO> {
+    pub fn agent_mut(&mut self) -> &mut Agent<S, N, V, QMAX, MEMO, RING> {
         &mut *self.agent
     }
 
@@ -883,7 +896,8 @@ impl<
         const V: usize,
         const QMAX: usize,
         const MEMO: usize,
-    > fmt::Debug for Vehicle<'_, B, L, C, T, S, N, V, QMAX, MEMO>
+        const RING: usize,
+    > fmt::Debug for Vehicle<'_, B, L, C, T, S, N, V, QMAX, MEMO, RING>
 {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         f.debug_struct("Vehicle")

@@ -6,8 +6,12 @@ use nalgebra::Vector2;
 use serde::Serialize;
 use std::path::Path;
 
-/// MI scratch sized for the CLI's capacities.
-pub type CliScratch = MiScratch<MAX_PARTICLES, MAX_BINS>;
+/// Ring of the fast pairwise sweep: enough for 1024 bins at sigma >= 0.1
+/// (`Mi::pair_ring_floats`); a finer pair grid is refused with a message.
+pub const CLI_RING: usize = 180_224;
+
+/// MI scratch for any particle file and grid the CLI accepts.
+pub type CliScratch = MiScratch<MAX_PARTICLES, MAX_BINS, CLI_RING>;
 
 /// Sensor and grid options shared by `mi` and `mi-map`.
 #[derive(Debug, Clone, Copy)]

@@ -25,8 +25,20 @@ use cosearch_core::{BearingSensor, Rng, Sensor};
 use nalgebra::Vector2;
 use serde::{Deserialize, Serialize};
 
+/// Ring of the agents' fast pairwise sweep: enough for a 256-bin pair grid at
+/// sigma = 0.1 (13 056 floats, `Mi::pair_ring_floats`); an agent whose pair grid
+/// needs more is refused at construction.
+pub const SIM_RING: usize = 16_384;
+
 /// The simulator's agent type.
-pub type SimAgent = Agent<BearingSensor, MAX_PARTICLES, MAX_TEAM, MAX_BINS>;
+pub type SimAgent = Agent<
+    BearingSensor,
+    MAX_PARTICLES,
+    MAX_TEAM,
+    MAX_BINS,
+    { cosearch_core::agent::DEFAULT_MEMO },
+    SIM_RING,
+>;
 
 /// What went wrong building or running a mission.
 #[derive(Debug, Clone, PartialEq)]

@@ -2,6 +2,13 @@
 //! for the cross-crate property and accuracy tests in `tests/tests/`.
 
 pub mod filter_ref;
+
+/// A fast-pairwise ring no pair grid of up to `qmax` bins can outgrow, whatever
+/// the noise width: at most Q pending rows plus 8 deposits of Q floats
+/// (`Mi::pair_ring_floats`).
+pub const fn full_ring(qmax: usize) -> usize {
+    (qmax + 8) * qmax
+}
 pub mod mi_ref;
 
 use cosearch_core::msg::Message;

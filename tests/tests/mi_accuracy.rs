@@ -55,7 +55,11 @@
 //! Since then the issue's headline tolerances (fast 2e-3, direct 5e-4 at sigma =
 //! 0.1, Q = 256) hold for every model; `--nocapture` prints the current maxima
 //! (bounded single at Q = 256: fast 2.8e-4, direct 1.9e-4; bounded fast pair at
-//! Q = 256: 1.9e-4). `seam_*` and `pair_f32_summation` are the minimal
+//! Q = 256: 2.2e-4). The fast pair path has since become a 2-D cloud-in-cell
+//! deposit (the first axis was an exact kernel before); its maxima now are, at
+//! Q = 64 / 128 / 256: bounded 3.1e-2 / 7.2e-3 / 2.2e-4, wrapped eps 0
+//! 1.5e-3 / 9.1e-5 / 3.2e-5, eps 0.05 1.1e-3 / 1.8e-4 / 2.9e-5, eps 0.2
+//! 4.7e-3 / 3.4e-4 / 1.9e-5. `seam_*` and `pair_f32_summation` are the minimal
 //! reproductions of the old shortfalls, kept as regression tests.
 
 use cosearch_core::{
@@ -68,7 +72,9 @@ use std::f64::consts::PI;
 
 const CAP: usize = 4096;
 const QMAX: usize = 512;
-type Scratch = MiScratch<CAP, QMAX>;
+/// Ring for the finest pair grid swept here (256 bins at sigma = 0.1 need 13 056).
+const RING: usize = 16_384;
+type Scratch = MiScratch<CAP, QMAX, RING>;
 
 /// The issue's tolerance for the fast path at sigma = 0.1, Q = 256 (nats).
 const ISSUE_FAST: f64 = 2e-3;

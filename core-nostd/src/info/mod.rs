@@ -24,19 +24,23 @@
 //! | path | single | pairwise | needs |
 //! | --- | --- | --- | --- |
 //! | direct | O(N Q) kernel evaluations | O(N Q^2) | 2 N f32 (single), 4 N f32 (pair) |
-//! | fast | O(N + Q R) | O(N R + Q^2 R) | 2 Q f32 (single); 3 N f32 + N u16 + 4 Q f32 + Q u16 (pair) |
+//! | fast | O(N + Q R) | O(N + Q^2 R) | 2 Q f32 (single); 3 N f32 + N u16 + 4 Q f32 + Q u16 + (2 R + 9) Q f32 (pair) |
 //!
 //! with R the kernel half-width in bins ([`Quadrature`]). The fast path deposits
 //! predictions on the grid by linear (cloud-in-cell) weights with a curvature
 //! correction and convolves with the tabulated kernel (see [`quadrature`]). The fast
-//! pairwise path never holds the Q x Q grid: it sweeps it row by row, with the
-//! particles counting-sorted by their first bearing bin (and stored in that order)
-//! so each row reads one contiguous run of the particles within the kernel's reach,
-//! weighs each by the exact first-axis kernel (from the fine table of
-//! [`Quadrature`]) and deposits its second bearing, split into its linear weights
-//! once per call; it holds one row (O(N + Q) memory).
-//! [`MiScratch`] holds all of it; at N = 1000, Q = 256 it is 22 608 bytes (asserted
-//! by a unit test).
+//! pairwise path is the same on both axes, a 2-D cloud-in-cell deposit convolved
+//! with the product kernel, but it never holds the Q x Q grid: the particles are
+//! counting-sorted by their first bearing bin, each bin's second bearings are
+//! deposited once (with the particle's two linear first-axis weights, into that
+//! bin's deposit and the next one's), the bin's densities along the second axis
+//! are computed once and scattered into the at most 2 R + 1 pending rows within the
+//! kernel's reach (the ring), and a row's entropy is summed as soon as its last bin
+//! is in. Its error budget is the 1-D one on each axis.
+//! [`MiScratch`] holds all of it; at N = 1000, Q = 256 and the default ring it is
+//! 30 800 bytes (asserted by a unit test). The ring's capacity is a const generic
+//! (`RING` floats); a pair grid that needs more ([`Mi::pair_ring_floats`]) is an
+//! `Err`, never a truncation.
 //!
 //! Invariants: results are finite for finite inputs; `mi >= 0`; an `Err` is
 //! returned for a non-finite vehicle position, a bad team size or index, or a
@@ -47,6 +51,10 @@ pub mod quadrature;
 
 pub use memo::MiMemo;
 pub use quadrature::Quadrature;
+
+/// Default ring capacity of [`MiScratch`] (floats): a 64-bin pair grid at sigma = 0.1
+/// needs 1 344 ([`Mi::pair_ring_floats`]).
+pub const DEFAULT_RING: usize = 2048;
 
 use crate::filter::ParticleFilter;
 use crate::math;
@@ -74,6 +82,13 @@ pub enum MiError {
     TeamSize,
     /// Vehicle index not in the team, or a pair of one vehicle with itself.
     VehicleIndex,
+    /// The [`MiScratch`] ring is too small for the pair grid ([`Mi::pair_ring_floats`]).
+    RingTooSmall {
+        /// Floats the pair grid needs.
+        needed: usize,
+        /// The compile-time ring capacity.
+        capacity: usize,
+    },
 }
 
 impl fmt::Display for MiError {
@@ -93,6 +108,10 @@ impl fmt::Display for MiError {
             Self::NonFinitePosition => f.write_str("vehicle position is not finite"),
             Self::TeamSize => f.write_str("team size not supported by this MI call"),
             Self::VehicleIndex => f.write_str("vehicle index out of range or paired with itself"),
+            Self::RingTooSmall { needed, capacity } => write!(
+                f,
+                "the pair grid needs a scratch ring of {needed} floats, capacity is {capacity}"
+            ),
         }
     }
 }
@@ -134,7 +153,7 @@ impl MiResult {
 
 /// Working memory for MI evaluations over up to N particles and QMAX bins.
 #[derive(Debug, Clone)]
-pub struct MiScratch<const N: usize, const QMAX: usize> {
+pub struct MiScratch<const N: usize, const QMAX: usize, const RING: usize = DEFAULT_RING> {
     weight: [f32; N],
     psi: [[f32; N]; 3],
     order: [u16; N],
@@ -143,9 +162,11 @@ pub struct MiScratch<const N: usize, const QMAX: usize> {
     var: [f32; QMAX],
     marg_a: [f32; QMAX],
     marg_b: [f32; QMAX],
+    /// The fast pairwise sweep's pending rows and per-bin deposits.
+    ring: [f32; RING],
 }
 
-impl<const N: usize, const QMAX: usize> MiScratch<N, QMAX> {
+impl<const N: usize, const QMAX: usize, const RING: usize> MiScratch<N, QMAX, RING> {
     /// Zeroed scratch.
     pub const fn new() -> Self {
         Self {
@@ -157,11 +178,12 @@ impl<const N: usize, const QMAX: usize> MiScratch<N, QMAX> {
             var: [0.0; QMAX],
             marg_a: [0.0; QMAX],
             marg_b: [0.0; QMAX],
+            ring: [0.0; RING],
         }
     }
 }
 
-impl<const N: usize, const QMAX: usize> Default for MiScratch<N, QMAX> {
+impl<const N: usize, const QMAX: usize, const RING: usize> Default for MiScratch<N, QMAX, RING> {
     fn default() -> Self {
         Self::new()
     }
@@ -256,14 +278,15 @@ impl<'a, S: Sensor, const QMAX: usize> Mi<'a, S, QMAX> {
     /// An engine whose fast pairwise path sweeps the coarser grid `pair_quad`.
     ///
     /// The 2-D density is smooth on the scale of sigma and the sweep costs
-    /// O(N R + Q^2 R), so a planner may trade accuracy for speed here: at sigma =
+    /// O(N + Q^2 R), so a planner may trade accuracy for speed here: at sigma =
     /// 0.1 a 64-bin pair grid has a quarter of the rows and of the kernel taps of
     /// the 256-bin one, and its error against the exact value, measured over random
-    /// clouds by the accuracy tests (`tests/tests/mi_accuracy.rs`), is up to 8.5e-4
-    /// nats for the wrapped model (2.8e-3 with clutter eps = 0.2) and up to 1.6e-2
+    /// clouds by the accuracy tests (`tests/tests/mi_accuracy.rs`), is up to 1.5e-3
+    /// nats for the wrapped model (4.7e-3 with clutter eps = 0.2) and up to 3.1e-2
     /// nats for the bounded model when both vehicles see the cloud within a few
-    /// sigma of bearing +-pi (where the grid is too coarse for the end correction);
-    /// 256 bins keep it below 2e-4.
+    /// sigma of bearing +-pi (where the grid is too coarse for the end correction,
+    /// and the direct sum on the same grid errs 2.9e-2); 256 bins keep it below
+    /// 2.2e-4.
     /// The direct path and the single and joint MI keep `quad`.
     pub fn with_pair_grid(
         sensor: &'a S,
@@ -288,11 +311,11 @@ impl<'a, S: Sensor, const QMAX: usize> Mi<'a, S, QMAX> {
     }
 
     /// Single-vehicle MI `I(z; theta)` for a vehicle measuring from `at` (Eq. 19).
-    pub fn single<const N: usize, const D: usize>(
+    pub fn single<const N: usize, const D: usize, const RING: usize>(
         &self,
         filter: &ParticleFilter<N, D>,
         at: Vector2<f32>,
-        scratch: &mut MiScratch<N, QMAX>,
+        scratch: &mut MiScratch<N, QMAX, RING>,
     ) -> Result<MiResult, MiError> {
         check_position(&at)?;
         Ok(match self.method {
@@ -303,29 +326,29 @@ impl<'a, S: Sensor, const QMAX: usize> Mi<'a, S, QMAX> {
 
     /// Pairwise MI `I(z_i, z_j; theta)` for vehicles at `a` and `b`; `h_z` is the joint
     /// entropy `H(z_i, z_j)`.
-    pub fn pair<const N: usize, const D: usize>(
+    pub fn pair<const N: usize, const D: usize, const RING: usize>(
         &self,
         filter: &ParticleFilter<N, D>,
         a: Vector2<f32>,
         b: Vector2<f32>,
-        scratch: &mut MiScratch<N, QMAX>,
+        scratch: &mut MiScratch<N, QMAX, RING>,
     ) -> Result<MiResult, MiError> {
         check_position(&a)?;
         check_position(&b)?;
         Ok(match self.method {
-            MiMethod::Fast => self.pair_fast(filter, &a, &b, scratch),
+            MiMethod::Fast => self.pair_fast(filter, &a, &b, scratch)?,
             MiMethod::Direct => self.pair_direct(filter, &a, &b, scratch),
         })
     }
 
     /// The pairwise objective `V_p` of vehicle `i` in a team at `team` (Eq. 21). For a
     /// team of one it is the single MI.
-    pub fn pairwise_objective<const N: usize, const D: usize>(
+    pub fn pairwise_objective<const N: usize, const D: usize, const RING: usize>(
         &self,
         filter: &ParticleFilter<N, D>,
         team: &[Vector2<f32>],
         i: usize,
-        scratch: &mut MiScratch<N, QMAX>,
+        scratch: &mut MiScratch<N, QMAX, RING>,
     ) -> Result<f32, MiError> {
         if team.is_empty() {
             return Err(MiError::TeamSize);
@@ -351,11 +374,11 @@ impl<'a, S: Sensor, const QMAX: usize> Mi<'a, S, QMAX> {
     /// The joint MI `I(z_1, ..., z_n; theta)` of a team of 1 to 3 vehicles on the
     /// Q^n grid (Eq. 11 with Eqs. 15-18). For n = 3 the fast path is exact in the
     /// first two measurements and binned in the third: O(Q^2 (N + Q R)).
-    pub fn joint<const N: usize, const D: usize>(
+    pub fn joint<const N: usize, const D: usize, const RING: usize>(
         &self,
         filter: &ParticleFilter<N, D>,
         team: &[Vector2<f32>],
-        scratch: &mut MiScratch<N, QMAX>,
+        scratch: &mut MiScratch<N, QMAX, RING>,
     ) -> Result<MiResult, MiError> {
         for x in team {
             check_position(x)?;
@@ -374,11 +397,11 @@ impl<'a, S: Sensor, const QMAX: usize> Mi<'a, S, QMAX> {
 
     /// Fills `weight[..m]` and `psi[v][..m]` for each vehicle `v` in `at`, keeping only
     /// particles of non-zero weight; returns m.
-    fn prepare<const N: usize, const D: usize>(
+    fn prepare<const N: usize, const D: usize, const RING: usize>(
         &self,
         filter: &ParticleFilter<N, D>,
         at: &[&Vector2<f32>],
-        scratch: &mut MiScratch<N, QMAX>,
+        scratch: &mut MiScratch<N, QMAX, RING>,
     ) -> usize {
         let mut m = 0;
         for (s, &lw) in filter.states().iter().zip(filter.log_weights()) {
@@ -408,11 +431,11 @@ impl<'a, S: Sensor, const QMAX: usize> Mi<'a, S, QMAX> {
         self.peak_at(q, psi) + self.noise().floor(psi)
     }
 
-    fn single_fast<const N: usize, const D: usize>(
+    fn single_fast<const N: usize, const D: usize, const RING: usize>(
         &self,
         filter: &ParticleFilter<N, D>,
         at: &Vector2<f32>,
-        scratch: &mut MiScratch<N, QMAX>,
+        scratch: &mut MiScratch<N, QMAX, RING>,
     ) -> MiResult {
         let quad = self.quad;
         let noise = self.noise();
@@ -445,11 +468,11 @@ impl<'a, S: Sensor, const QMAX: usize> Mi<'a, S, QMAX> {
         MiResult::new(sum.integral(quad.bin_width(), correct), h_cond)
     }
 
-    fn single_direct<const N: usize, const D: usize>(
+    fn single_direct<const N: usize, const D: usize, const RING: usize>(
         &self,
         filter: &ParticleFilter<N, D>,
         at: &Vector2<f32>,
-        scratch: &mut MiScratch<N, QMAX>,
+        scratch: &mut MiScratch<N, QMAX, RING>,
     ) -> MiResult {
         let m = self.prepare(filter, &[at], scratch);
         let noise = self.noise();
@@ -473,12 +496,12 @@ impl<'a, S: Sensor, const QMAX: usize> Mi<'a, S, QMAX> {
         MiResult::new(sum.integral(self.quad.bin_width(), correct), h_cond)
     }
 
-    fn pair_direct<const N: usize, const D: usize>(
+    fn pair_direct<const N: usize, const D: usize, const RING: usize>(
         &self,
         filter: &ParticleFilter<N, D>,
         a: &Vector2<f32>,
         b: &Vector2<f32>,
-        scratch: &mut MiScratch<N, QMAX>,
+        scratch: &mut MiScratch<N, QMAX, RING>,
     ) -> MiResult {
         let m = self.prepare(filter, &[a, b], scratch);
         let noise = self.noise();
@@ -508,168 +531,224 @@ impl<'a, S: Sensor, const QMAX: usize> Mi<'a, S, QMAX> {
         MiResult::new(rows.integral(hw, correct), h_cond)
     }
 
-    fn pair_fast<const N: usize, const D: usize>(
+    /// Floats of [`MiScratch`] ring the fast pairwise path needs on this engine's
+    /// pair grid: `(H + 8) Q` for Q bins, with H = min(2 R + 1, Q) pending rows
+    /// (R the kernel half-width) and four deposits for each of two bins.
+    pub fn pair_ring_floats(&self) -> usize {
+        let quad = self.pair_quad;
+        let (q, r) = (quad.bins(), quad.radius());
+        let (before, after) = ring_window(q, r, quad.domain().periodic);
+        ((before + after + 1).min(q) + 8) * q
+    }
+
+    fn pair_fast<const N: usize, const D: usize, const RING: usize>(
         &self,
         filter: &ParticleFilter<N, D>,
         a: &Vector2<f32>,
         b: &Vector2<f32>,
-        scratch: &mut MiScratch<N, QMAX>,
-    ) -> MiResult {
-        let m = self.prepare(filter, &[a, b], scratch);
+        scratch: &mut MiScratch<N, QMAX, RING>,
+    ) -> Result<MiResult, MiError> {
+        let needed = self.pair_ring_floats();
+        if needed > RING {
+            return Err(MiError::RingTooSmall {
+                needed,
+                capacity: RING,
+            });
+        }
         let quad = self.pair_quad;
         let noise = self.noise();
-        let q = quad.bins();
+        let (q, r) = (quad.bins(), quad.radius());
+        let periodic = quad.domain().periodic;
+        let (before, after) = ring_window(q, r, periodic);
+        let height = (before + after + 1).min(q);
         let MiScratch {
-            weight,
-            psi,
+            weight: coord_a,
+            psi: [weight, coord_b, _],
             order,
             bin_start,
             mass,
             var,
             marg_a,
             marg_b,
+            ring,
         } = scratch;
-        let (w, psi_a, psi_b) = (&weight[..m], &psi[0][..m], &psi[1][..m]);
+        let (states, log_weights) = (filter.states(), filter.log_weights());
 
         // p(z_a, z_b) = S(a, b) + A(a) + B(b) + C, splitting each density into peak
         // and floor: S = sum w g g, A = sum w f_b g_a, B = sum w f_a g_b, C = sum w f_a f_b.
-        let mut h_cond = 0.0f32;
-        let mut c = 0.0f32;
-        let mut any_floor = false;
-        for k in 0..m {
-            h_cond +=
-                w[k] * (noise.conditional_entropy(psi_a[k]) + noise.conditional_entropy(psi_b[k]));
-            let (fa, fb) = (noise.floor(psi_a[k]), noise.floor(psi_b[k]));
-            c += w[k] * fa * fb;
-            any_floor |= fa > 0.0 || fb > 0.0;
-        }
-        for (marg, (along, other)) in [
-            (&mut *marg_a, (psi_a, psi_b)),
-            (&mut *marg_b, (psi_b, psi_a)),
-        ] {
-            marg[..q].fill(0.0);
-            if any_floor {
-                let mut dep = Deposit::new(&mut mass[..q], &mut var[..q]);
-                for k in 0..m {
-                    dep.put(quad, along[k], w[k] * noise.floor(other[k]));
+        // Pass 1: the separable terms, H(z | theta), and each particle's weight and
+        // grid coordinates (a-coordinate NaN for a particle of zero weight).
+        let (mut h_cond, mut c) = (0.0f32, 0.0f32);
+        {
+            let (mb, rest) = ring.split_at_mut(q);
+            let mut dep_a = Deposit::new(&mut mass[..q], &mut var[..q]);
+            let mut dep_b = Deposit::new(mb, &mut rest[..q]);
+            for (i, (s, &lw)) in states.iter().zip(log_weights).enumerate() {
+                let w = math::exp(lw);
+                let xa = &mut coord_a[i];
+                if !(w > 0.0) {
+                    *xa = f32::NAN;
+                    continue;
                 }
-                for (i, v) in marg[..q].iter_mut().enumerate() {
-                    *v = dep.density_at(quad, i);
-                }
+                let (pa, pb) = (self.sensor.predict(a, s), self.sensor.predict(b, s));
+                let (fa, ca) = noise.floor_and_entropy(pa);
+                let (fb, cb) = noise.floor_and_entropy(pb);
+                h_cond += w * (ca + cb);
+                c += w * fa * fb;
+                dep_a.put(quad, pa, w * fb);
+                dep_b.put(quad, pb, w * fa);
+                *xa = quad.coordinate(pa);
+                weight[i] = w;
+                coord_b[i] = quad.coordinate(pb);
+            }
+            for (i, (ma, mb)) in marg_a[..q].iter_mut().zip(&mut marg_b[..q]).enumerate() {
+                *ma = dep_a.density_at(quad, i);
+                *mb = dep_b.density_at(quad, i);
             }
         }
 
-        // Counting sort of the particles by the bin of their first prediction.
-        bin_start[..q].fill(0);
-        let bin_of = |psi: f32| {
-            let x = (psi - quad.domain().lo) / quad.bin_width();
-            (math::floor(x).max(0.0) as usize).min(q - 1)
+        // Counting sort of the particles by the a-bin of their lower linear weight:
+        // key j + 1 (j >= -1) on a bounded Z, j mod Q on a periodic one. `bin_start[i]`
+        // is where key i + 1 starts (key 0 starts at 0); `mass` is the fill cursor.
+        let key = |x: f32| {
+            let j = Quadrature::<QMAX>::split(x).0;
+            if periodic {
+                j.rem_euclid(q as isize) as usize
+            } else {
+                (j + 1) as usize
+            }
         };
-        for &p in psi_a {
-            bin_start[bin_of(p)] += 1;
+        bin_start[..q].fill(0);
+        let mut key0 = 0u16;
+        for &x in coord_a[..states.len()].iter().filter(|x| !x.is_nan()) {
+            match key(x) {
+                0 => key0 += 1,
+                k => bin_start[k - 1] += 1,
+            }
         }
-        let mut acc = 0u16;
+        let mut acc = key0;
         for s in &mut bin_start[..q] {
             let count = *s;
             *s = acc;
             acc += count;
         }
-        {
-            // Scatter, using `mass` as the per-bin fill cursor (integers < 2^24 are exact in f32).
-            let cursor = &mut mass[..q];
-            cursor.fill(0.0);
-            for k in 0..m {
-                let bin = bin_of(psi_a[k]);
-                let slot = usize::from(bin_start[bin]) + cursor[bin] as usize;
-                order[slot] = k as u16;
-                cursor[bin] += 1.0;
-            }
-        }
-        // The sweep's inputs in sorted order, so a row reads one contiguous run of
-        // particles (two where its window wraps). Each permutation writes the buffer
-        // the previous step freed; b is split into its linear deposit once here, not
-        // once per row: `order` ends up holding the bin j + 1 (j >= -1).
-        let [p0, p1, p2] = psi;
-        for (x, &p) in p2[..m].iter_mut().zip(&p1[..m]) {
-            *x = quad.coordinate(p);
-        }
-        for (dst, &k) in p1[..m].iter_mut().zip(&order[..m]) {
-            *dst = p0[usize::from(k)];
-        }
-        for (dst, &k) in p0[..m].iter_mut().zip(&order[..m]) {
-            *dst = p2[usize::from(k)];
-        }
-        for (dst, &k) in p2[..m].iter_mut().zip(&order[..m]) {
-            *dst = weight[usize::from(k)];
-        }
-        for s in 0..m {
-            let (j, f) = Quadrature::<QMAX>::split(p0[s]);
-            let w = p2[s];
-            p0[s] = (1.0 - f) * w;
-            p2[s] = f * w;
-            weight[s] = f * (1.0 - f);
-            order[s] = (j + 1) as u16;
-        }
-        let (sorted_a, m0, m1, g, j1) = (&p1[..m], &p0[..m], &p2[..m], &weight[..m], &order[..m]);
-        let start = |bin: usize| usize::from(bin_start[bin]);
-        let end = |bin: usize| if bin + 1 < q { start(bin + 1) } else { m };
-
-        let r = quad.radius();
-        let reach = (r as f32 + 0.5) * quad.bin_width();
-        let periodic = quad.domain().periodic;
-        let window = 2 * r + 3;
-        let (hw, correct) = (quad.bin_width(), quad.end_corrected());
-        let mut rows = AxisSum::new();
-        for qa in 0..q {
-            let za = quad.center(qa);
-            let mut dep = Deposit::new(&mut mass[..q], &mut var[..q]);
-            let mut run = |slots: core::ops::Range<usize>| {
-                for s in slots {
-                    let d = if periodic {
-                        noise.offset(za, sorted_a[s])
-                    } else {
-                        za - sorted_a[s]
-                    };
-                    if d.abs() <= reach {
-                        let k = quad.kernel(d);
-                        let j = j1[s] as isize - 1;
-                        dep.put_split(q, periodic, j, k * m0[s], k * m1[s], g[s]);
-                    }
-                }
-            };
-            if periodic && window >= q {
-                run(0..m);
-            } else if periodic {
-                let (lo, hi) = ((qa + q - r - 1) % q, (qa + r + 1) % q);
-                if lo <= hi {
-                    run(start(lo)..end(hi));
-                } else {
-                    run(start(lo)..m);
-                    run(0..end(hi));
-                }
+        let m = usize::from(acc);
+        let start = |k: usize| {
+            if k == 0 {
+                0
             } else {
-                run(start(qa.saturating_sub(r + 1))..end((qa + r + 1).min(q - 1)));
+                usize::from(bin_start[k - 1])
             }
-            let support = dep.support(quad);
+        };
+        let end = |k: usize| if k < q { usize::from(bin_start[k]) } else { m };
+        {
+            let (mut cursor0, cursor) = (0usize, &mut mass[..q]);
+            cursor.fill(0.0);
+            for (i, &x) in coord_a[..states.len()].iter().enumerate() {
+                if x.is_nan() {
+                    continue;
+                }
+                let k = key(x);
+                let slot = if k == 0 {
+                    cursor0 += 1;
+                    cursor0 - 1
+                } else {
+                    // Integers below 2^24 are exact in f32.
+                    cursor[k - 1] += 1.0;
+                    start(k) + cursor[k - 1] as usize - 1
+                };
+                order[slot] = i as u16;
+            }
+        }
+
+        // Pass 2, bin by bin along a: each particle's b-prediction deposited with its
+        // two linear a-weights into the deposits of its bin and the next (the mass,
+        // and the a-variance share as in the 1-D path), and each complete bin's b
+        // densities scattered into the pending rows within R (ring of H rows).
+        let (rows, banks) = ring[..needed].split_at_mut(height * q);
+        rows.fill(0.0);
+        let (bank0, bank1) = banks.split_at_mut(4 * q);
+        let (mut cur, mut next) = (deposit_pair(bank0, q), deposit_pair(bank1, q));
+        let (peak, curv) = quad.kernel_taps();
+        let (hw, correct) = (quad.bin_width(), quad.end_corrected());
+        let mut out = AxisSum::new();
+        let mut closed = 0usize;
+        let mut close = |qa: usize, rows: &mut [f32]| {
+            let row = &mut rows[(qa % height) * q..][..q];
             let base = marg_a[qa] + c;
             let mut cells = AxisSum::new();
-            for qb in 0..q {
-                let s = match support {
-                    Some((lo, hi)) if (lo..=hi).contains(&qb) => dep.density_at(quad, qb),
-                    _ => 0.0,
-                };
-                cells.push(neg_p_ln_p(s + base + marg_b[qb]));
+            for (v, &mb) in row.iter_mut().zip(&marg_b[..q]) {
+                cells.push(neg_p_ln_p(*v + base + mb));
+                *v = 0.0;
             }
-            rows.push(cells.integral(hw, correct));
+            out.push(cells.integral(hw, correct));
+        };
+        // A periodic Z starts one bin early so the first bin scattered has its
+        // neighbour's upper weights; that warm-up bin itself is not scattered.
+        let (first, last) = if periodic {
+            (-(before as isize) - 1, (q - 1 + after) as isize)
+        } else {
+            (-1, q as isize)
+        };
+        for s in first..=last {
+            let k = if periodic {
+                s.rem_euclid(q as isize) as usize
+            } else {
+                (s + 1) as usize
+            };
+            // The upper guard bin (key Q + 1) holds no particle of its own.
+            let run = if k <= q { start(k)..end(k) } else { 0..0 };
+            for &i in &order[run] {
+                let i = usize::from(i);
+                let w = weight[i];
+                let fa = Quadrature::<QMAX>::split(coord_a[i]).1;
+                let (w0, w1, ga) = ((1.0 - fa) * w, fa * w, fa * (1.0 - fa));
+                let (j, fb) = Quadrature::<QMAX>::split(coord_b[i]);
+                let gb = fb * (1.0 - fb);
+                for (dep, wt) in [
+                    (&mut cur.0, w0),
+                    (&mut cur.1, w0 * ga),
+                    (&mut next.0, w1),
+                    (&mut next.1, w1 * ga),
+                ] {
+                    dep.put_split(q, periodic, j, (1.0 - fb) * wt, fb * wt, gb);
+                }
+            }
+            let lo = (s - after as isize).max(0);
+            let hi = (s + before as isize).min(q as isize - 1);
+            if !(periodic && s == first) && lo <= hi {
+                if let Some((b0, b1)) = cur.0.support(quad) {
+                    for qb in b0..=b1 {
+                        let dm = cur.0.density_at(quad, qb);
+                        let dv = cur.1.density_at(quad, qb);
+                        for qa in lo as usize..=hi as usize {
+                            let t = (qa as isize - s).unsigned_abs();
+                            rows[(qa % height) * q + qb] += peak[t] * dm - curv[t] * dv;
+                        }
+                    }
+                }
+            }
+            // Rows whose window [qa - R, qa + after] is now all in.
+            while closed < q && (closed + after) as isize <= s {
+                close(closed, rows);
+                closed += 1;
+            }
+            core::mem::swap(&mut cur, &mut next);
+            next.0.clear();
+            next.1.clear();
         }
-        MiResult::new(rows.integral(hw, correct), h_cond)
+        while closed < q {
+            close(closed, rows);
+            closed += 1;
+        }
+        Ok(MiResult::new(out.integral(hw, correct), h_cond))
     }
 
-    fn joint3<const N: usize, const D: usize>(
+    fn joint3<const N: usize, const D: usize, const RING: usize>(
         &self,
         filter: &ParticleFilter<N, D>,
         at: [&Vector2<f32>; 3],
-        scratch: &mut MiScratch<N, QMAX>,
+        scratch: &mut MiScratch<N, QMAX, RING>,
     ) -> MiResult {
         let m = self.prepare(filter, &at, scratch);
         let quad = self.quad;
@@ -726,6 +805,25 @@ impl<'a, S: Sensor, const QMAX: usize> Mi<'a, S, QMAX> {
             planes.push(rows.integral(hw, correct));
         }
         MiResult::new(planes.integral(hw, correct), h_cond)
+    }
+}
+
+/// Two deposits over Q bins each, carved from the first 4 Q floats of `bank`.
+fn deposit_pair(bank: &mut [f32], q: usize) -> (Deposit<'_>, Deposit<'_>) {
+    let (m, rest) = bank.split_at_mut(q);
+    let (v, rest) = rest.split_at_mut(q);
+    let (mv, vv) = rest.split_at_mut(q);
+    (Deposit::new(m, v), Deposit::new(mv, &mut vv[..q]))
+}
+
+/// Rows before and after a bin that its kernel reaches in the pairwise sweep:
+/// `(R, R)` on a bounded Z; on a periodic one `(R, min(R, Q - 1 - R))`, so a window
+/// never holds a bin twice (R <= Q/2 there).
+fn ring_window(q: usize, r: usize, periodic: bool) -> (usize, usize) {
+    if periodic {
+        (r, r.min(q.saturating_sub(1 + r)))
+    } else {
+        (r, r)
     }
 }
 
@@ -799,16 +897,42 @@ mod tests {
         assert!(Mi::new(&clean, &quad, MiMethod::Fast).is_ok());
     }
 
+    /// Ring of a 256-bin pair grid at sigma = 0.1: (2 * 21 + 1 + 8) * 256 floats.
+    const RING_256: usize = 13_056;
+
     #[test]
     fn scratch_size_is_as_documented() {
         // Weights (N f32), three prediction arrays (3 N f32), order (N u16), bin
-        // starts (Q u16), four row arrays (4 Q f32): 18 N + 18 Q bytes.
-        assert_eq!(core::mem::size_of::<MiScratch<1000, 256>>(), 22_608);
+        // starts (Q u16), four row arrays (4 Q f32), the ring (RING f32):
+        // 18 N + 18 Q + 4 RING bytes.
+        assert_eq!(core::mem::size_of::<MiScratch<1000, 256>>(), 30_800);
+    }
+
+    #[test]
+    fn a_ring_too_small_for_the_pair_grid_is_an_error() {
+        let sensor = BearingSensor::bounded(0.1).unwrap();
+        let quad = Quadrature::<256>::new(sensor.noise(), 256).unwrap();
+        let mi = Mi::new(&sensor, &quad, MiMethod::Fast).unwrap();
+        assert_eq!(mi.pair_ring_floats(), RING_256);
+        let f = cloud(1, (20.0, 20.0), 4.0, 100);
+        let (a, b) = (Vector2::new(5.0, 5.0), Vector2::new(35.0, 10.0));
+        let mut small = Box::new(MiScratch::<2000, 256, { RING_256 - 1 }>::new());
+        assert_eq!(
+            mi.pair(&f, a, b, &mut small),
+            Err(MiError::RingTooSmall {
+                needed: RING_256,
+                capacity: RING_256 - 1
+            })
+        );
+        let mut exact = Box::new(MiScratch::<2000, 256, RING_256>::new());
+        assert!(mi.pair(&f, a, b, &mut exact).is_ok());
+        // The single MI needs no ring.
+        assert!(mi.single(&f, a, &mut small).is_ok());
     }
 
     #[test]
     fn fast_and_direct_agree_on_varied_clouds() {
-        let mut scratch = Box::new(MiScratch::<2000, 256>::new());
+        let mut scratch = Box::new(MiScratch::<2000, 256, RING_256>::new());
         for sensor in [
             BearingSensor::bounded(0.1).unwrap(),
             BearingSensor::wrapped(0.1, 0.05).unwrap(),

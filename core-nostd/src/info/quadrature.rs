@@ -21,13 +21,6 @@
 //! `min(Q, QMAX - 1)` otherwise (a kernel wider than the grid is truncated at its
 //! span; this only happens for sigma comparable to |Z|).
 //!
-//! The pairwise sweep also weighs each particle by the exact kernel at row centres,
-//! off the grid; a fine table of `g` over offsets `[0, (R + 1) h]` at
-//! `FINE_POINTS` intervals, read by Catmull-Rom interpolation, gives it without a
-//! transcendental per particle and row (the spacing is (R + 1) h / 256, sigma/37
-//! at sigma/h = 1, where a cubic through four samples of a Gaussian is far more
-//! exact than the deposit it feeds).
-//!
 //! Invariants: `4 <= Q <= QMAX`; all table entries finite.
 
 use super::MiError;
@@ -39,9 +32,6 @@ const END_CORRECTION_MAX_H: f32 = 0.3;
 
 /// Kernel reach in standard deviations.
 const REACH_SIGMAS: f32 = 5.0;
-
-/// Intervals of the fine kernel table.
-const FINE_POINTS: usize = 256;
 
 /// The smallest grid accepted.
 pub const MIN_BINS: usize = 4;
@@ -59,10 +49,6 @@ pub struct Quadrature<const QMAX: usize> {
     radius: usize,
     peak: [f32; QMAX],
     curvature: [f32; QMAX],
-    /// `g` at offsets `(i - 1) s`, `i = 0..FINE_POINTS + 3` (a ghost point each end).
-    fine: [f32; FINE_POINTS + 3],
-    /// `1 / s`.
-    fine_inv_step: f32,
 }
 
 impl<const QMAX: usize> Quadrature<QMAX> {
@@ -95,17 +81,7 @@ impl<const QMAX: usize> Quadrature<QMAX> {
             peak[t] = noise.peak(d);
             curvature[t] = 0.5 * h * h * noise.peak_curvature(d);
         }
-        let step = (radius + 1) as f32 * h / FINE_POINTS as f32;
-        let mut fine = [0.0; FINE_POINTS + 3];
-        for (i, v) in fine.iter_mut().enumerate() {
-            *v = noise.peak((i as f32 - 1.0) * step);
-        }
-        if peak
-            .iter()
-            .chain(&curvature)
-            .chain(&fine)
-            .any(|v| !v.is_finite())
-        {
+        if peak.iter().chain(&curvature).any(|v| !v.is_finite()) {
             return Err(MiError::InvalidBins {
                 requested: q,
                 capacity: QMAX,
@@ -120,23 +96,12 @@ impl<const QMAX: usize> Quadrature<QMAX> {
             radius,
             peak,
             curvature,
-            fine,
-            fine_inv_step: 1.0 / step,
         })
     }
 
-    /// The kernel `g(d)` at any offset, from the fine table; 0 beyond `(R + 1) h`
-    /// (where the grid's kernel is truncated too) and for NaN.
-    #[inline]
-    pub(super) fn kernel(&self, d: f32) -> f32 {
-        let x = d.abs() * self.fine_inv_step;
-        if !(x < FINE_POINTS as f32) {
-            return 0.0;
-        }
-        let i = x as usize;
-        let w = math::catmull_rom(x - i as f32);
-        let t = &self.fine[i..i + 4];
-        w[0] * t[0] + w[1] * t[1] + w[2] * t[2] + w[3] * t[3]
+    /// The kernel taps `g(t h)` and `h^2 / 2 g''(t h)`, `t = 0..=R`.
+    pub(super) fn kernel_taps(&self) -> (&[f32], &[f32]) {
+        (&self.peak[..=self.radius], &self.curvature[..=self.radius])
     }
 
     /// Number of bins Q.
@@ -239,6 +204,23 @@ impl<'a> Deposit<'a> {
             lo: isize::MAX,
             hi: isize::MIN,
         }
+    }
+
+    /// Empties the deposit (zeroing only what it touched).
+    pub fn clear(&mut self) {
+        if self.lo <= self.hi {
+            let q = self.mass.len() as isize;
+            let (lo, hi) = (self.lo.max(0) as usize, self.hi.min(q - 1));
+            if hi >= lo as isize {
+                let hi = hi as usize;
+                self.mass[lo..=hi].fill(0.0);
+                self.var[lo..=hi].fill(0.0);
+            }
+        }
+        self.guard_lo = (0.0, 0.0);
+        self.guard_hi = (0.0, 0.0);
+        self.lo = isize::MAX;
+        self.hi = isize::MIN;
     }
 
     #[inline]
