@@ -9,6 +9,10 @@
 #   firmware/run.sh pxa255  armv5te-unknown-linux-gnueabi (soft-float, built from
 #                           rust-src) under qemu-arm -cpu pxa255
 #   firmware/run.sh host    the same mission natively, for comparison
+#   firmware/run.sh bench-armv7|bench-pxa255|bench-host [ARGS]
+#                           the `bench` binary (the report of `cosearch bench`:
+#                           what each operation costs) instead of the mission,
+#                           e.g. `firmware/run.sh bench-pxa255 --budget-ms 50`
 #
 # What is missing (Debian packages, rustup targets and components, defmt-print) is
 # installed first. The mission's lines go to stdout; the `RESULT` lines carry the
@@ -18,6 +22,15 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 
 target="${1:-}"
+bin=mission
+features=()
+case "$target" in
+bench-*)
+    bin=bench
+    features=(--features std)
+    target="${target#bench-}"
+    ;;
+esac
 TIMEOUT="${COSEARCH_QEMU_TIMEOUT:-900}"
 
 need_apt() {
@@ -60,9 +73,9 @@ armv7)
     need_target armv7-unknown-linux-gnueabihf
     CARGO_TARGET_ARMV7_UNKNOWN_LINUX_GNUEABIHF_LINKER=arm-linux-gnueabihf-gcc \
         cargo build -q -p cosearch-firmware --release \
-        --target armv7-unknown-linux-gnueabihf --bin mission >&2
+        --target armv7-unknown-linux-gnueabihf --bin "$bin" "${features[@]}" >&2
     exec timeout "$TIMEOUT" qemu-arm -L /usr/arm-linux-gnueabihf \
-        target/armv7-unknown-linux-gnueabihf/release/mission "${@:2}"
+        "target/armv7-unknown-linux-gnueabihf/release/$bin" "${@:2}"
     ;;
 pxa255)
     need_apt qemu-user gcc-arm-linux-gnueabi libc6-dev-armel-cross
@@ -71,16 +84,16 @@ pxa255)
     # RUSTC_BOOTSTRAP for -Zbuild-std).
     RUSTC_BOOTSTRAP=1 CARGO_TARGET_ARMV5TE_UNKNOWN_LINUX_GNUEABI_LINKER=arm-linux-gnueabi-gcc \
         cargo build -q -Zbuild-std=std,panic_abort -p cosearch-firmware --release \
-        --target armv5te-unknown-linux-gnueabi --bin mission >&2
+        --target armv5te-unknown-linux-gnueabi --bin "$bin" "${features[@]}" >&2
     exec timeout "$TIMEOUT" qemu-arm -cpu pxa255 -L /usr/arm-linux-gnueabi \
-        target/armv5te-unknown-linux-gnueabi/release/mission "${@:2}"
+        "target/armv5te-unknown-linux-gnueabi/release/$bin" "${@:2}"
     ;;
 host)
-    cargo build -q -p cosearch-firmware --release --bin mission >&2
-    exec target/release/mission "${@:2}"
+    cargo build -q -p cosearch-firmware --release --bin "$bin" "${features[@]}" >&2
+    exec "target/release/$bin" "${@:2}"
     ;;
 *)
-    echo "usage: firmware/run.sh m4f|armv7|pxa255|host" >&2
+    echo "usage: firmware/run.sh m4f|armv7|pxa255|host|bench-armv7|bench-pxa255|bench-host [ARGS]" >&2
     exit 2
     ;;
 esac

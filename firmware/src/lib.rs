@@ -23,6 +23,9 @@
 //! - [`time`]: the millisecond time base, with two clocks for tests and simulations.
 //! - [`runtime`]: [`Vehicle`], one agent and its drivers as a non-blocking state machine.
 //! - [`sim`]: a simulated bearing sensor (core's sensor model) and plant.
+//! - [`bench`](mod@bench): the cost workloads (MI, filter, planning, a full step) that
+//!   `cosearch bench`, the `bench` binary and the criterion benches time; with the
+//!   `std` feature, the timed report.
 //! - [`mission`]: the paper's mission flown by a team of [`Vehicle`]s on one
 //!   [`Bus`], the same code in the Cortex-M4F image (`mission-m4f` bin, under QEMU),
 //!   the ARM Linux builds and on the host (`mission` bin); see `firmware/run.sh`.
@@ -31,7 +34,7 @@
 //! defmt, and the public types implement `defmt::Format`; without it nothing of
 //! defmt is compiled.
 
-#![cfg_attr(not(test), no_std)]
+#![cfg_attr(not(any(test, feature = "std")), no_std)]
 #![forbid(unsafe_code)]
 #![deny(missing_docs)]
 
@@ -40,6 +43,7 @@ mod log;
 mod io;
 
 pub mod bearing;
+pub mod bench;
 pub mod bus;
 pub mod line;
 pub mod link;

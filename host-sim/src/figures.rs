@@ -377,3 +377,131 @@ impl Figure for CompareFig<'_> {
         root.present().map_err(e)
     }
 }
+
+/// Cost against N (Q = 256) and against Q (N = 1000), log-log, for the fast and
+/// direct single MI and the bearings-only floor, from a `cosearch bench --sweep`
+/// report: `stem.png` and `stem.svg` in `dir`.
+pub fn write_bench(
+    report: &cosearch_firmware::bench::report::Report,
+    dir: &Path,
+    stem: &str,
+) -> Result<Vec<PathBuf>, String> {
+    both(dir, stem, (900, 420), BenchFig { report })
+}
+
+struct BenchFig<'a> {
+    report: &'a cosearch_firmware::bench::report::Report,
+}
+
+impl BenchFig<'_> {
+    /// `(x, seconds)` of `op`/`variant` along N (Q = 256) or along Q (N = 1000).
+    fn series(&self, op: &str, variant: &str, along_n: bool) -> Vec<(f64, f64)> {
+        let mut v: Vec<(f64, f64)> = self
+            .report
+            .entries
+            .iter()
+            .filter(|e| e.op == op && e.variant == variant)
+            .filter(|e| {
+                if along_n {
+                    e.q == 256 || e.q == 0
+                } else {
+                    e.n == 1000
+                }
+            })
+            .map(|e| ((if along_n { e.n } else { e.q }) as f64, e.seconds))
+            .collect();
+        if !along_n {
+            // Entries without a grid (the bearings floor) span the swept grids.
+            if let Some(&(_, floor)) = v.iter().find(|p| p.0 == 0.0) {
+                let qs = self
+                    .report
+                    .entries
+                    .iter()
+                    .filter(|e| e.q > 0)
+                    .map(|e| e.q as f64);
+                let (lo, hi) = qs.fold((f64::MAX, 0.0f64), |(a, b), q| (a.min(q), b.max(q)));
+                v = vec![(lo, floor), (hi, floor)];
+            }
+        }
+        v.sort_by(|a, b| a.0.total_cmp(&b.0));
+        v.dedup_by(|a, b| a.0 == b.0);
+        v
+    }
+}
+
+impl Figure for BenchFig<'_> {
+    fn draw<DB: DrawingBackend>(&self, root: DrawingArea<DB, Shift>) -> Res {
+        let e = |x: DrawingAreaErrorKind<DB::ErrorType>| x.to_string();
+        root.fill(&WHITE).map_err(e)?;
+        let panels = root.split_evenly((1, 2));
+        let lines = [
+            ("single MI", "direct", "direct single MI, O(N Q)"),
+            ("single MI", "fast", "fast single MI, O(N + Q R)"),
+            ("bearings only", "", "N bearings (the floor)"),
+        ];
+        for (k, area) in panels.iter().enumerate() {
+            let along_n = k == 0;
+            let all: Vec<(f64, f64)> = lines
+                .iter()
+                .flat_map(|(op, var, _)| self.series(op, var, along_n))
+                .collect();
+            if all.is_empty() {
+                return Err("the report has no sweep: run `cosearch bench --sweep`".into());
+            }
+            let (x0, x1) = all
+                .iter()
+                .fold((f64::MAX, 0.0f64), |(a, b), p| (a.min(p.0), b.max(p.0)));
+            let (y0, y1) = all
+                .iter()
+                .fold((f64::MAX, 0.0f64), |(a, b), p| (a.min(p.1), b.max(p.1)));
+            let mut chart = ChartBuilder::on(area)
+                .caption(
+                    if along_n {
+                        "cost against N (Q = 256)"
+                    } else {
+                        "cost against Q (N = 1000)"
+                    },
+                    ("sans-serif", 18),
+                )
+                .margin(10)
+                .x_label_area_size(30)
+                .y_label_area_size(55)
+                .build_cartesian_2d(
+                    (x0 / 1.3..x1 * 1.3).log_scale(),
+                    (y0 / 2.0..y1 * 2.0).log_scale(),
+                )
+                .map_err(e)?;
+            chart
+                .configure_mesh()
+                .x_desc(if along_n { "particles N" } else { "bins Q" })
+                .x_labels(4)
+                .x_label_formatter(&|v| format!("{v:.0}"))
+                .y_desc("seconds per call")
+                .y_label_formatter(&|v| format!("{v:.0e}"))
+                .draw()
+                .map_err(e)?;
+            for (i, (op, var, label)) in lines.iter().enumerate() {
+                let c = VEHICLE[i % VEHICLE.len()];
+                let pts = self.series(op, var, along_n);
+                chart
+                    .draw_series(LineSeries::new(pts.iter().copied(), c.stroke_width(2)))
+                    .map_err(e)?
+                    .label(*label)
+                    .legend(move |(x, y)| {
+                        PathElement::new([(x, y), (x + 15, y)], c.stroke_width(2))
+                    });
+                chart
+                    .draw_series(pts.iter().map(|&p| Circle::new(p, 3, c.filled())))
+                    .map_err(e)?;
+            }
+            chart
+                .configure_series_labels()
+                .position(SeriesLabelPosition::UpperLeft)
+                .background_style(WHITE.mix(0.85))
+                .border_style(BLACK)
+                .draw()
+                .map_err(e)?;
+        }
+        root.present().map_err(e)
+    }
+}

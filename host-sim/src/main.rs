@@ -179,6 +179,28 @@ enum Command {
         #[arg(long)]
         out: PathBuf,
     },
+    /// Time core's operations on this machine (N = 1000, Q = 256): per-op cost, the
+    /// fast/direct ratios and the MI difference between the paths.
+    Bench {
+        /// Print the report as JSON.
+        #[arg(long)]
+        json: bool,
+        /// Also sweep N in {256, 1000, 4096} and Q in {64, 256, 1024}.
+        #[arg(long)]
+        sweep: bool,
+        /// Minimum run time per op, milliseconds.
+        #[arg(long, default_value_t = 200)]
+        budget_ms: u64,
+        /// Write the report as Markdown (BENCHMARKS.md) here.
+        #[arg(long)]
+        markdown: Option<PathBuf>,
+        /// With --markdown: the commit named in it.
+        #[arg(long, default_value = "unknown")]
+        commit: String,
+        /// Write the log-log cost plot (needs --sweep) as DIR/bench-cost.png and .svg.
+        #[arg(long)]
+        plot: Option<PathBuf>,
+    },
     /// Heat map of single-vehicle MI over the field, particles drawn on it (PNG or SVG).
     MiMap {
         #[command(flatten)]
@@ -396,6 +418,53 @@ fn run(cli: Cli) -> Result<String, InputError> {
             write_json(&out.join("compare.json"), &rows)?;
             figures::write_compare(&rows, &out).map_err(|e| InputError(format!("figures: {e}")))?;
             Ok(table)
+        }
+        Command::Bench {
+            json,
+            sweep,
+            budget_ms,
+            markdown,
+            commit,
+            plot,
+        } => {
+            use cosearch_firmware::bench::report;
+            if plot.is_some() && !sweep {
+                return Err(InputError("--plot draws the sweep: add --sweep".into()));
+            }
+            let options = report::Options {
+                sweep,
+                budget: std::time::Duration::from_millis(budget_ms),
+            };
+            let r = report::run(&options).map_err(|e| InputError(format!("bench: {e}")))?;
+            let mut plotted = None;
+            if let Some(dir) = &plot {
+                std::fs::create_dir_all(dir)
+                    .map_err(|e| InputError(format!("{}: {e}", dir.display())))?;
+                let files = figures::write_bench(&r, dir, "bench-cost")
+                    .map_err(|e| InputError(format!("plot: {e}")))?;
+                plotted = files.first().cloned();
+            }
+            if let Some(path) = &markdown {
+                let base = path.parent().unwrap_or(std::path::Path::new("."));
+                let rel = plotted
+                    .as_ref()
+                    .map(|p| p.strip_prefix(base).unwrap_or(p).display().to_string());
+                let command = format!(
+                    "cosearch bench{}{} --budget-ms {budget_ms}",
+                    if sweep { " --sweep" } else { "" },
+                    if json { " --json" } else { "" }
+                );
+                let text = cosearch_sim::bench_doc::markdown(&r, &command, &commit, rel.as_deref());
+                std::fs::write(path, text)
+                    .map_err(|e| InputError(format!("{}: {e}", path.display())))?;
+            }
+            if json {
+                serde_json::to_string_pretty(&r)
+                    .map(|s| s + "\n")
+                    .map_err(|e| InputError(format!("json: {e}")))
+            } else {
+                Ok(r.to_string())
+            }
         }
         Command::MiMap {
             sensor,

@@ -387,3 +387,63 @@ fn bad_scenarios_are_usage_errors_and_write_nothing() {
     );
     assert_usage_error(&cosearch(&["merge", "/nonexistent-dir"]), "runs.json");
 }
+
+#[test]
+fn bench_reports_every_op_and_the_paths_agree() {
+    let dir = temp_dir("bench");
+    let md = dir.join("BENCHMARKS.md");
+    let out = cosearch(&[
+        "bench",
+        "--budget-ms",
+        "0",
+        "--json",
+        "--markdown",
+        md.to_str().unwrap(),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let r: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON report");
+    let entries = r["entries"].as_array().expect("entries");
+    for (op, variant) in [
+        ("single MI", "fast"),
+        ("single MI", "direct"),
+        ("bearings only", ""),
+        ("pair MI", "fast"),
+        ("pair MI", "direct"),
+        ("filter update + resample", ""),
+        ("planning step", "single"),
+        ("planning step", "pairwise"),
+        ("team step", "pairwise"),
+    ] {
+        let e = entries
+            .iter()
+            .find(|e| e["op"] == op && e["variant"] == variant)
+            .unwrap_or_else(|| panic!("no {op} {variant}"));
+        assert!(e["calls"].as_u64().unwrap() >= 3, "{e}");
+        let s = e["seconds"].as_f64().unwrap();
+        assert!(s.is_finite() && s >= 0.0, "{e}");
+    }
+    // Fast and direct are the same quantity on the same grid: the benchmark cloud's
+    // values agree within the accuracy tests' budgets (single Q = 256, pair 64 bins).
+    let a = &r["agreement"];
+    let diff = |x: &str, y: &str| (a[x].as_f64().unwrap() - a[y].as_f64().unwrap()).abs();
+    assert!(diff("single_fast", "single_direct") < 1e-3, "{a}");
+    assert!(diff("pair_fast", "pair_direct") < 3e-2, "{a}");
+    assert!(
+        a["pair_fast"].as_f64().unwrap() > a["single_fast"].as_f64().unwrap(),
+        "{a}"
+    );
+    let text = std::fs::read_to_string(&md).expect("markdown written");
+    assert!(text.contains("| single MI | fast | 1000 | 256 |"), "{text}");
+    assert!(text.contains("direct / fast"), "{text}");
+}
+
+#[test]
+fn bench_rejects_a_plot_without_a_sweep() {
+    let dir = temp_dir("bench-plot");
+    let out = cosearch(&["bench", "--budget-ms", "0", "--plot", dir.to_str().unwrap()]);
+    assert_usage_error(&out, "--sweep");
+}

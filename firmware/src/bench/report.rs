@@ -1,0 +1,360 @@
+//! The timed run of every workload in [`super`] on this machine (wall clock), as a
+//! text table or JSON: what `cosearch bench` and the `bench` binary print.
+//!
+//! Each op is repeated until it has run for the time budget (at least three calls)
+//! and reported as the mean per call. The team workloads restore their agents from
+//! a template before every call; that copy is timed on its own and subtracted.
+
+use super::{first_step, plan_team, team_step, BenchError, MiBench};
+use crate::mission::{self, MissionAgent};
+use cosearch_core::agent::Strategy;
+use cosearch_core::{MiMethod, Rng};
+use serde::Serialize;
+use std::boxed::Box;
+use std::format;
+use std::hint::black_box;
+use std::string::{String, ToString};
+use std::time::{Duration, Instant};
+use std::vec::Vec;
+
+/// Largest particle count of the sweep.
+pub const MAX_N: usize = 4096;
+/// Largest bin count of the sweep.
+pub const MAX_Q: usize = 1024;
+/// Ring for the 64-bin pair grid (and any up to 256 bins at sigma = 0.1).
+pub const RING: usize = 16_384;
+
+/// The MI fixture of the report.
+pub type Fixture = MiBench<MAX_N, MAX_Q, RING>;
+
+/// What to run.
+#[derive(Debug, Clone, Copy)]
+pub struct Options {
+    /// Also sweep N in {256, 1000, 4096} and Q in {64, 256, 1024}.
+    pub sweep: bool,
+    /// Minimum run time per op.
+    pub budget: Duration,
+}
+
+impl Default for Options {
+    fn default() -> Self {
+        Self {
+            sweep: false,
+            budget: Duration::from_millis(200),
+        }
+    }
+}
+
+/// One timed op.
+#[derive(Debug, Clone, Serialize)]
+pub struct Entry {
+    /// Operation.
+    pub op: String,
+    /// Path or strategy (`fast`, `direct`, `single`, `pairwise`, or empty).
+    pub variant: String,
+    /// Particles.
+    pub n: usize,
+    /// Bins (0 where none).
+    pub q: usize,
+    /// Vehicles (0 where none).
+    pub vehicles: usize,
+    /// Calls timed.
+    pub calls: u64,
+    /// Mean seconds per call.
+    pub seconds: f64,
+}
+
+/// The ratios at N = 1000, Q = 256 (pair grid 64).
+#[derive(Debug, Clone, Serialize)]
+pub struct Ratios {
+    /// Direct over fast single MI (target >= 50).
+    pub single_direct_over_fast: f64,
+    /// Fast single MI over the bearings-only loop (target <= 2).
+    pub single_fast_over_bearings: f64,
+    /// Direct over fast pairwise MI, both on the 64-bin grid (target >= 20).
+    pub pair_direct_over_fast: f64,
+}
+
+/// The MI each path gave on the benchmark cloud (nats).
+#[derive(Debug, Clone, Serialize)]
+pub struct Agreement {
+    /// Fast single MI, Q = 256.
+    pub single_fast: f32,
+    /// Direct single MI, Q = 256.
+    pub single_direct: f32,
+    /// Fast pairwise MI, 64-bin grid.
+    pub pair_fast: f32,
+    /// Direct pairwise MI, 64-bin grid.
+    pub pair_direct: f32,
+}
+
+/// Everything a run measured.
+#[derive(Debug, Clone, Serialize)]
+pub struct Report {
+    /// CPU model, architecture and cores, as far as the OS tells.
+    pub machine: String,
+    /// The unit of `seconds` (wall clock).
+    pub clock: String,
+    /// Every op.
+    pub entries: Vec<Entry>,
+    /// The headline ratios.
+    pub ratios: Ratios,
+    /// The MI values behind them.
+    pub agreement: Agreement,
+}
+
+fn time(
+    budget: Duration,
+    mut op: impl FnMut() -> Result<f32, BenchError>,
+) -> Result<(u64, f64, f32), BenchError> {
+    let start = Instant::now();
+    let (mut calls, mut last) = (0u64, 0.0);
+    while calls < 3 || start.elapsed() < budget {
+        last = black_box(op()?);
+        calls += 1;
+    }
+    Ok((calls, start.elapsed().as_secs_f64() / calls as f64, last))
+}
+
+struct Recorder {
+    budget: Duration,
+    entries: Vec<Entry>,
+}
+
+impl Recorder {
+    fn run(
+        &mut self,
+        op: &str,
+        variant: &str,
+        (n, q, vehicles): (usize, usize, usize),
+        f: impl FnMut() -> Result<f32, BenchError>,
+    ) -> Result<(f64, f32), BenchError> {
+        let (calls, seconds, value) = time(self.budget, f)?;
+        self.entries.push(Entry {
+            op: op.to_string(),
+            variant: variant.to_string(),
+            n,
+            q,
+            vehicles,
+            calls,
+            seconds,
+        });
+        Ok((seconds, value))
+    }
+}
+
+/// The MI fixture for `n` particles, boxed (it is about 0.25 MB).
+pub fn fixture(n: usize) -> Result<Box<Fixture>, BenchError> {
+    Ok(Box::new(Fixture::new(n)?))
+}
+
+/// Builds a team of `n` mission agents with `strategy` at their first step.
+pub fn team(n: usize, strategy: Strategy) -> Result<Vec<MissionAgent>, BenchError> {
+    let mut agents = Vec::with_capacity(n);
+    for id in 0..n {
+        agents.push(mission::build(id, n, strategy, 1)?);
+    }
+    first_step(&mut agents, &mut Rng::new(1))?;
+    Ok(agents)
+}
+
+/// Runs every workload.
+pub fn run(options: &Options) -> Result<Report, BenchError> {
+    let mut rec = Recorder {
+        budget: options.budget,
+        entries: Vec::new(),
+    };
+    let paper_n = 1000;
+    let mut mi = fixture(paper_n)?;
+    let (q256, q64) = (mi.grid(256)?, mi.grid(64)?);
+
+    let (fast, single_fast) = rec.run("single MI", "fast", (paper_n, 256, 1), || {
+        mi.single(&q256, MiMethod::Fast)
+    })?;
+    let (direct, single_direct) = rec.run("single MI", "direct", (paper_n, 256, 1), || {
+        mi.single(&q256, MiMethod::Direct)
+    })?;
+    let (floor, _) = rec.run("bearings only", "", (paper_n, 0, 1), || Ok(mi.bearings()))?;
+    let (pfast, pair_fast) = rec.run("pair MI", "fast", (paper_n, 64, 2), || {
+        mi.pair(&q256, &q64, MiMethod::Fast)
+    })?;
+    let (pdirect, pair_direct) = rec.run("pair MI", "direct", (paper_n, 64, 2), || {
+        mi.pair(&q64, &q64, MiMethod::Direct)
+    })?;
+    let sizes: &[usize] = if options.sweep {
+        &[256, 1000, 4096]
+    } else {
+        &[1000]
+    };
+    for &n in sizes {
+        let mut f = fixture(n)?;
+        rec.run("filter update + resample", "", (n, 0, 0), || {
+            f.filter_update()
+        })?;
+        if options.sweep && n != paper_n {
+            for method in [MiMethod::Fast, MiMethod::Direct] {
+                rec.run("single MI", name(method), (n, 256, 1), || {
+                    f.single(&q256, method)
+                })?;
+            }
+            rec.run("bearings only", "", (n, 0, 1), || Ok(f.bearings()))?;
+        }
+    }
+    if options.sweep {
+        for q in [64, 1024] {
+            let grid = mi.grid(q)?;
+            for method in [MiMethod::Fast, MiMethod::Direct] {
+                rec.run("single MI", name(method), (paper_n, q, 1), || {
+                    mi.single(&grid, method)
+                })?;
+            }
+        }
+    }
+    drop(mi);
+
+    for strategy in [Strategy::Single, Strategy::Pairwise] {
+        for n in 2..=4 {
+            let template = team(n, strategy)?;
+            let mut work = template.clone();
+            let (_, copy, _) = time(options.budget, || {
+                work.clone_from_slice(&template);
+                Ok(0.0)
+            })?;
+            let mut tick = 1u64;
+            let (seconds, _) = rec.run(
+                "planning step",
+                strategy_name(strategy),
+                (paper_n, 256, n),
+                || {
+                    work.clone_from_slice(&template);
+                    plan_team(&mut work, &mut tick).map(f32::from)
+                },
+            )?;
+            subtract_last(&mut rec, seconds, copy);
+        }
+    }
+    let template = team(4, Strategy::Pairwise)?;
+    let mut work = template.clone();
+    let (_, copy, _) = time(options.budget, || {
+        work.clone_from_slice(&template);
+        Ok(0.0)
+    })?;
+    let (mut world, mut tick) = (Rng::new(7), 1u64);
+    let (seconds, _) = rec.run("team step", "pairwise", (paper_n, 256, 4), || {
+        work.clone_from_slice(&template);
+        team_step(&mut work, &mut world, &mut tick).map(|()| 0.0)
+    })?;
+    subtract_last(&mut rec, seconds, copy);
+
+    Ok(Report {
+        machine: machine(),
+        clock: "wall clock, seconds per call".to_string(),
+        entries: rec.entries,
+        ratios: Ratios {
+            single_direct_over_fast: direct / fast,
+            single_fast_over_bearings: fast / floor,
+            pair_direct_over_fast: pdirect / pfast,
+        },
+        agreement: Agreement {
+            single_fast,
+            single_direct,
+            pair_fast,
+            pair_direct,
+        },
+    })
+}
+
+fn subtract_last(rec: &mut Recorder, seconds: f64, copy: f64) {
+    if let Some(e) = rec.entries.last_mut() {
+        e.seconds = (seconds - copy).max(0.0);
+    }
+}
+
+fn name(m: MiMethod) -> &'static str {
+    match m {
+        MiMethod::Fast => "fast",
+        MiMethod::Direct => "direct",
+    }
+}
+
+fn strategy_name(s: Strategy) -> &'static str {
+    match s {
+        Strategy::Single => "single",
+        Strategy::Pairwise => "pairwise",
+        Strategy::Joint => "joint",
+    }
+}
+
+/// CPU model, architecture and core count, from `/proc/cpuinfo` where there is one.
+pub fn machine() -> String {
+    let cpu = std::fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("model name") || l.starts_with("Processor"))
+                .and_then(|l| l.split(':').nth(1))
+                .map(|v| v.trim().to_string())
+        })
+        .unwrap_or_else(|| "unknown CPU".to_string());
+    let cores = std::thread::available_parallelism().map_or(0, |n| n.get());
+    format!("{cpu}, {}, {cores} cores", std::env::consts::ARCH)
+}
+
+fn human(seconds: f64) -> String {
+    match seconds {
+        s if s >= 1.0 => format!("{s:.2} s"),
+        s if s >= 1e-3 => format!("{:.2} ms", s * 1e3),
+        s => format!("{:.1} us", s * 1e6),
+    }
+}
+
+impl core::fmt::Display for Report {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        writeln!(f, "cosearch bench on {} ({})", self.machine, self.clock)?;
+        writeln!(
+            f,
+            "{:<26} {:<9} {:>5} {:>5} {:>3} {:>7} {:>10}",
+            "op", "variant", "N", "Q", "n_v", "calls", "per call"
+        )?;
+        for e in &self.entries {
+            writeln!(
+                f,
+                "{:<26} {:<9} {:>5} {:>5} {:>3} {:>7} {:>10}",
+                e.op,
+                e.variant,
+                e.n,
+                e.q,
+                e.vehicles,
+                e.calls,
+                human(e.seconds)
+            )?;
+        }
+        let r = &self.ratios;
+        writeln!(
+            f,
+            "single MI, direct / fast: {:.0}x (target >= 50x)",
+            r.single_direct_over_fast
+        )?;
+        writeln!(
+            f,
+            "single MI, fast / bearings only: {:.2}x (target <= 2x)",
+            r.single_fast_over_bearings
+        )?;
+        writeln!(
+            f,
+            "pair MI, direct / fast (64 bins): {:.0}x (target >= 20x)",
+            r.pair_direct_over_fast
+        )?;
+        let a = &self.agreement;
+        writeln!(
+            f,
+            "MI, fast vs direct: single {:.6} vs {:.6} nats ({:+.2e}); pair {:.6} vs {:.6} nats ({:+.2e})",
+            a.single_fast,
+            a.single_direct,
+            a.single_fast - a.single_direct,
+            a.pair_fast,
+            a.pair_direct,
+            a.pair_fast - a.pair_direct
+        )
+    }
+}
