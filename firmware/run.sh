@@ -62,7 +62,8 @@ m4f)
     raw="$(mktemp)"
     trap 'rm -f "$raw"' EXIT
     status=0
-    timeout "$TIMEOUT" qemu-system-arm -machine mps2-an386 -cpu cortex-m4 -nographic \
+    # -icount shift=0: one instruction per virtual ns, so SysTick counts instructions.
+    timeout "$TIMEOUT" qemu-system-arm -machine mps2-an386 -cpu cortex-m4 -icount shift=0 -nographic \
         -monitor none -serial none -semihosting-config enable=on,target=native \
         -kernel "$elf" >"$raw" || status=$?
     timeout 120 defmt-print -e "$elf" <"$raw" || status=1

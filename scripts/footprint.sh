@@ -9,7 +9,11 @@
 # text = vector table + .text + .rodata (flash), data = .data, bss = .bss +
 # .uninit (RAM); with COSEARCH_M4F_LOG naming the output of `firmware/run.sh m4f`,
 # also its FOOTPRINT lines: vehicle_ram_bytes = size_of one mission Agent on the M4F
-# (N = 1000, Q = 256, 4-vehicle team) and stack_peak_bytes = the painted-stack peak.
+# (N = 1000, Q = 256, 4-vehicle team) and stack_peak_bytes = the painted-stack peak,
+# and its ICOUNT lines, instructions counted under `-icount shift=0`:
+# single_mi_instructions (one fast single MI, N = 1000, Q = 256),
+# team_step_max_instructions (the dearest full step of the 4-vehicle pairwise team
+# on the one core) and agent_step_instructions (its quarter: one vehicle's step).
 # Needs the thumbv7em target (firmware/run.sh m4f installs it).
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -26,10 +30,11 @@ current="text_bytes $text
 data_bytes $data
 bss_bytes $bss"
 if [ -n "${COSEARCH_M4F_LOG:-}" ]; then
-    for key in vehicle_ram_bytes stack_peak_bytes; do
-        value=$(awk -v k="$key" '$1 == "FOOTPRINT" && $2 == k { print $3 }' "$COSEARCH_M4F_LOG")
+    for key in vehicle_ram_bytes stack_peak_bytes single_mi_instructions \
+        team_step_max_instructions agent_step_instructions; do
+        value=$(awk -v k="$key" '($1 == "FOOTPRINT" || $1 == "ICOUNT") && $2 == k { print $3 }' "$COSEARCH_M4F_LOG")
         if [ -z "$value" ]; then
-            echo "footprint: $COSEARCH_M4F_LOG has no FOOTPRINT $key line" >&2
+            echo "footprint: $COSEARCH_M4F_LOG has no FOOTPRINT/ICOUNT $key line" >&2
             exit 1
         fi
         current="$current
@@ -44,7 +49,8 @@ echo "$current"
 case "$mode" in
 --update)
     {
-        echo "# Footprint of the M4F mission image and one vehicle (scripts/footprint.sh --update)."
+        echo "# Footprint and instruction counts of the M4F mission image and one vehicle"
+        echo "# (scripts/footprint.sh --update; the keys are explained in that script)."
         echo "# The test command fails when a figure grows by more than 10 % over these."
         echo "$current"
     } >"$file"
@@ -52,6 +58,14 @@ case "$mode" in
     ;;
 --check)
     status=0
+    if [ -n "${COSEARCH_M4F_LOG:-}" ]; then
+        # The instruction counts assume SysTick ticks once per 40 instructions.
+        cal=$(awk '$1 == "ICOUNT" && $2 == "calibration_per_mille" { print $3 }' "$COSEARCH_M4F_LOG")
+        if [ -z "$cal" ] || [ "$cal" -lt 995 ] || [ "$cal" -gt 1005 ]; then
+            echo "footprint: SysTick calibration ${cal:-missing} per mille, not 1000: the instruction counts are off" >&2
+            status=1
+        fi
+    fi
     while read -r key value; do
         committed=$(awk -v k="$key" '$1 == k { print $2 }' "$file")
         if [ -z "$committed" ]; then

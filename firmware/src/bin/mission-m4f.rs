@@ -8,25 +8,113 @@
 //! program exits through semihosting with status 0 only when the target was
 //! localized within D; an error, a panic or a HardFault exits 1. On the host it is
 //! an empty program, so workspace builds stay target-independent.
+//!
+//! Cost, counted in instructions: `firmware/run.sh m4f` runs QEMU with
+//! `-icount shift=0`, so virtual time advances 1 ns per instruction and SysTick,
+//! clocked at the board's 25 MHz, ticks once per 40 instructions (a calibration
+//! loop of known length checks that ratio, `ICOUNT calibration_per_mille`).
+//! `ICOUNT` lines give one fast single MI evaluation (N = 1000, Q = 256) and the
+//! dearest full step of the team (sense, exchange, fuse, plan, act, for all four
+//! vehicles on this one core) and its quarter, one vehicle's step.
 
 #![cfg_attr(target_os = "none", no_std)]
 #![cfg_attr(target_os = "none", no_main)]
 
 #[cfg(target_os = "none")]
 mod bare {
-    use cortex_m as _;
+    use core::sync::atomic::{AtomicU32, Ordering};
+    use cortex_m::peripheral::syst::SystClkSource;
+    use cortex_m::peripheral::SYST;
     use cortex_m_rt::{entry, exception, ExceptionFrame};
     use cortex_m_semihosting::debug::{self, EXIT_FAILURE, EXIT_SUCCESS};
     use cosearch_core::agent::Strategy;
-    use cosearch_firmware::mission::{self, paper, MissionAgent, MissionError};
+    use cosearch_core::{Mi, MiMethod, MiScratch, Quadrature, Sensor};
+    use cosearch_firmware::mission::{self, paper, MissionAgent, MissionError, N, QMAX, RING};
     use defmt_semihosting as _;
 
     const SEED: u64 = 1;
     const TEAM: usize = 4;
 
+    /// SysTick reload: the full 24-bit range.
+    const RELOAD: u32 = 0x00FF_FFFF;
+    /// Instructions per SysTick tick under `-icount shift=0` on a 25 MHz board.
+    const INSTRUCTIONS_PER_TICK: u64 = 40;
+    /// SysTick wraps so far (its exception counts them).
+    static WRAPS: AtomicU32 = AtomicU32::new(0);
+
+    #[exception]
+    fn SysTick() {
+        WRAPS.fetch_add(1, Ordering::Relaxed);
+    }
+
+    fn start_ticks() {
+        if let Some(p) = cortex_m::Peripherals::take() {
+            let mut syst = p.SYST;
+            syst.set_clock_source(SystClkSource::Core);
+            syst.set_reload(RELOAD);
+            syst.clear_current();
+            syst.enable_interrupt();
+            syst.enable_counter();
+            // The current value reads 0 until the first tick loads the reload value.
+            while SYST::get_current() == 0 {}
+        }
+    }
+
+    /// SysTick ticks since [`start_ticks`] (a wrap between the two reads retries).
+    fn ticks() -> u64 {
+        loop {
+            let w = WRAPS.load(Ordering::Relaxed);
+            let current = SYST::get_current();
+            if WRAPS.load(Ordering::Relaxed) == w {
+                return u64::from(w) * (u64::from(RELOAD) + 1) + u64::from(RELOAD - current);
+            }
+        }
+    }
+
+    fn instructions(from: u64, to: u64) -> u32 {
+        ((to - from) * INSTRUCTIONS_PER_TICK).min(u64::from(u32::MAX)) as u32
+    }
+
+    /// Counts a loop of exactly 2 instructions per iteration (`subs`, `bne`): per
+    /// mille of the expected count, 1000 when the tick ratio is right.
+    #[allow(unsafe_code)]
+    fn calibration() -> u32 {
+        const ITERATIONS: u32 = 2_000_000;
+        let t0 = ticks();
+        // SAFETY: a register-only countdown loop; no memory, no stack.
+        unsafe {
+            core::arch::asm!(
+                "1:",
+                "subs {n}, {n}, #1",
+                "bne 1b",
+                n = inout(reg) ITERATIONS => _,
+                options(nomem, nostack),
+            );
+        }
+        let t1 = ticks();
+        let measured = instructions(t0, t1);
+        (u64::from(measured) * 1000 / (2 * u64::from(ITERATIONS))) as u32
+    }
+
+    /// One fast single MI at N = 1000, Q = 256 on `agent`'s filter (its prior).
+    fn single_mi_instructions(agent: &MissionAgent) -> Result<u32, MissionError> {
+        let quad = Quadrature::<QMAX>::new(agent.sensor().noise(), paper::BINS)
+            .map_err(|_| MissionError::Config)?;
+        let mi =
+            Mi::new(agent.sensor(), &quad, MiMethod::Fast).map_err(|_| MissionError::Config)?;
+        let mut scratch = MiScratch::<N, QMAX, RING>::new();
+        let at = agent.kinematics().position;
+        let t0 = ticks();
+        let r = mi.single(agent.filter(), at, &mut scratch);
+        let n = instructions(t0, ticks());
+        r.map(|_| n).map_err(|_| MissionError::Config)
+    }
+
     #[entry]
     fn main() -> ! {
         paint_stack();
+        start_ticks();
+        defmt::println!("ICOUNT calibration_per_mille {=u32}", calibration());
         let result = run();
         defmt::println!("FOOTPRINT stack_peak_bytes {=u32}", stack_peak());
         defmt::println!(
@@ -54,8 +142,16 @@ mod bare {
         let build = |id| mission::build(id, TEAM, Strategy::Pairwise, SEED);
         // About 55 KB each, on the 4 MiB stack of the board.
         let mut agents: [MissionAgent; TEAM] = [build(0)?, build(1)?, build(2)?, build(3)?];
+        defmt::println!(
+            "ICOUNT single_mi_instructions {=u32}",
+            single_mi_instructions(&agents[0])?
+        );
         let bus = mission::MissionBus::new();
+        let (mut last, mut dearest) = (ticks(), 0u32);
         let outcome = mission::fly(&mut agents, &bus, SEED, paper::TARGET, |r| {
+            let now = ticks();
+            dearest = dearest.max(instructions(last, now));
+            last = now;
             defmt::println!(
                 "RESULT step {=u32} estimate {=u32:x} {=u32:x} rounds {=u8}",
                 r.step,
@@ -71,6 +167,11 @@ mod bare {
                 r.min_separation_m
             );
         })?;
+        defmt::println!("ICOUNT team_step_max_instructions {=u32}", dearest);
+        defmt::println!(
+            "ICOUNT agent_step_instructions {=u32}",
+            dearest / TEAM as u32
+        );
         let e = outcome.last.estimate;
         defmt::println!(
             "RESULT final estimate {=u32:x} {=u32:x} localized {=u8}",
