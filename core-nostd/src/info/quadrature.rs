@@ -43,6 +43,8 @@ pub struct Quadrature<const QMAX: usize> {
     q: usize,
     domain: MeasurementDomain,
     h: f32,
+    /// `1 / h`, so placing a prediction on the grid takes no division.
+    inv_h: f32,
     sigma: f32,
     /// `peak(0)` and `floor(0)` of the model tabulated, to recognize it.
     signature: (f32, f32),
@@ -91,6 +93,7 @@ impl<const QMAX: usize> Quadrature<QMAX> {
             q,
             domain,
             h,
+            inv_h: 1.0 / h,
             sigma,
             signature: (noise.peak(0.0), noise.floor(0.0)),
             radius,
@@ -149,7 +152,7 @@ impl<const QMAX: usize> Quadrature<QMAX> {
     /// prediction many times.
     #[inline]
     pub(super) fn coordinate(&self, psi: f32) -> f32 {
-        let x = (psi - self.domain.lo) / self.h - 0.5;
+        let x = (psi - self.domain.lo) * self.inv_h - 0.5;
         if !x.is_finite() {
             return 0.0;
         }
@@ -255,10 +258,14 @@ impl<'a> Deposit<'a> {
     #[inline]
     pub fn put_coordinate<const QMAX: usize>(&mut self, quad: &Quadrature<QMAX>, x: f32, w: f32) {
         let (j, f) = Quadrature::<QMAX>::split(x);
-        let v = w * f * (1.0 - f);
-        let (q, periodic) = (quad.q as isize, quad.domain.periodic);
-        self.add(q, periodic, j, (1.0 - f) * w, (1.0 - f) * v);
-        self.add(q, periodic, j + 1, f * w, f * v);
+        self.put_split(
+            quad.q,
+            quad.domain.periodic,
+            j,
+            (1.0 - f) * w,
+            f * w,
+            f * (1.0 - f),
+        );
     }
 
     /// Deposits a prediction already split by [`Quadrature::split`] into bin `j` and
