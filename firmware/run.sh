@@ -25,6 +25,10 @@ target="${1:-}"
 bin=mission
 features=()
 case "$target" in
+bench-m4f)
+    echo "run.sh: the bench binary needs std; on the M4F, firmware/run.sh m4f prints the ICOUNT figures" >&2
+    exit 2
+    ;;
 bench-*)
     bin=bench
     features=(--features std)

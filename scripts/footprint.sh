@@ -12,8 +12,8 @@
 # (N = 1000, Q = 256, 4-vehicle team) and stack_peak_bytes = the painted-stack peak,
 # and its ICOUNT lines, instructions counted under `-icount shift=0`:
 # single_mi_instructions (one fast single MI, N = 1000, Q = 256),
-# team_step_max_instructions (the dearest full step of the 4-vehicle pairwise team
-# on the one core) and agent_step_instructions (its quarter: one vehicle's step).
+# team_step_max_instructions (the dearest interval between two step reports: a full
+# step of the 4-vehicle pairwise team on the one core, with its log lines) and agent_step_instructions (its quarter: one vehicle's step).
 # Needs the thumbv7em target (firmware/run.sh m4f installs it).
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -30,9 +30,16 @@ current="text_bytes $text
 data_bytes $data
 bss_bytes $bss"
 if [ -n "${COSEARCH_M4F_LOG:-}" ]; then
+    # The instruction counts assume SysTick ticks once per 40 instructions; a run
+    # whose calibration loop says otherwise is neither checked nor recorded.
+    cal=$(awk '$1 == "ICOUNT" && $2 == "calibration_per_mille" { print $3; exit }' "$COSEARCH_M4F_LOG")
+    if ! [[ "$cal" =~ ^[0-9]+$ ]] || [ "$cal" -lt 995 ] || [ "$cal" -gt 1005 ]; then
+        echo "footprint: SysTick calibration '${cal:-missing}' per mille, not 1000: the instruction counts are off" >&2
+        exit 1
+    fi
     for key in vehicle_ram_bytes stack_peak_bytes single_mi_instructions \
         team_step_max_instructions agent_step_instructions; do
-        value=$(awk -v k="$key" '($1 == "FOOTPRINT" || $1 == "ICOUNT") && $2 == k { print $3 }' "$COSEARCH_M4F_LOG")
+        value=$(awk -v k="$key" '($1 == "FOOTPRINT" || $1 == "ICOUNT") && $2 == k { print $3; exit }' "$COSEARCH_M4F_LOG")
         if [ -z "$value" ]; then
             echo "footprint: $COSEARCH_M4F_LOG has no FOOTPRINT/ICOUNT $key line" >&2
             exit 1
@@ -58,14 +65,6 @@ case "$mode" in
     ;;
 --check)
     status=0
-    if [ -n "${COSEARCH_M4F_LOG:-}" ]; then
-        # The instruction counts assume SysTick ticks once per 40 instructions.
-        cal=$(awk '$1 == "ICOUNT" && $2 == "calibration_per_mille" { print $3 }' "$COSEARCH_M4F_LOG")
-        if [ -z "$cal" ] || [ "$cal" -lt 995 ] || [ "$cal" -gt 1005 ]; then
-            echo "footprint: SysTick calibration ${cal:-missing} per mille, not 1000: the instruction counts are off" >&2
-            status=1
-        fi
-    fi
     while read -r key value; do
         committed=$(awk -v k="$key" '$1 == k { print $2 }' "$file")
         if [ -z "$committed" ]; then

@@ -252,7 +252,10 @@ impl<
         let quad = Quadrature::new(sensor.noise(), config.bins).map_err(AgentError::Mi)?;
         let pair_quad =
             Quadrature::new(sensor.noise(), config.pair_bins).map_err(AgentError::Mi)?;
-        if config.strategy == Strategy::Pairwise && config.method == MiMethod::Fast {
+        // The pairwise strategy and a joint team of two both sweep the pair grid.
+        let sweeps_pairs =
+            config.strategy == Strategy::Pairwise || (config.strategy == Strategy::Joint && n == 2);
+        if sweeps_pairs && config.method == MiMethod::Fast {
             let needed = Mi::with_pair_grid(&sensor, &quad, &pair_quad, config.method)
                 .map_err(AgentError::Mi)?
                 .pair_ring_floats();
@@ -695,6 +698,36 @@ mod tests {
             assert!(same_bits(agents[0].filter(), again[0].filter()));
             assert_eq!(agents[2].kinematics(), again[2].kinematics());
         }
+    }
+
+    #[test]
+    fn a_ring_too_small_for_the_pair_grid_is_refused_up_front() {
+        let sensor = || BearingSensor::bounded(0.1).unwrap();
+        // 64 pair bins at sigma = 0.1 need 1 344 floats.
+        type Small = Agent<BearingSensor, 300, 4, 64, 64, 1343>;
+        for (team, strategy) in [(2, Strategy::Pairwise), (2, Strategy::Joint)] {
+            let c = AgentConfig {
+                pair_bins: 64,
+                ..config(0, team, strategy, 1)
+            };
+            let e = Small::new(&c, sensor()).map(|_| ()).unwrap_err();
+            assert_eq!(
+                e,
+                AgentError::Mi(MiError::RingTooSmall {
+                    needed: 1344,
+                    capacity: 1343
+                }),
+                "{strategy:?}"
+            );
+            let ok = Agent::<BearingSensor, 300, 4, 64, 64, 1344>::new(&c, sensor());
+            assert!(ok.is_ok(), "{strategy:?}");
+        }
+        // A single-strategy agent never sweeps the pair grid.
+        let c = AgentConfig {
+            pair_bins: 64,
+            ..config(0, 2, Strategy::Single, 1)
+        };
+        assert!(Small::new(&c, sensor()).is_ok());
     }
 
     #[test]

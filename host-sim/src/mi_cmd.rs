@@ -6,8 +6,9 @@ use nalgebra::Vector2;
 use serde::Serialize;
 use std::path::Path;
 
-/// Ring of the fast pairwise sweep: enough for 1024 bins at sigma >= 0.1
-/// (`Mi::pair_ring_floats`); a finer pair grid is refused with a message.
+/// Ring of the fast pairwise sweep: enough for 1024 bins at sigma <= 0.1 (the ring
+/// grows with sigma Q^2, `Mi::pair_ring_floats`); a pairwise evaluation that needs
+/// more is refused with a message naming both sizes (exit code 2).
 pub const CLI_RING: usize = 180_224;
 
 /// MI scratch for any particle file and grid the CLI accepts.

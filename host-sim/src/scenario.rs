@@ -19,6 +19,10 @@ pub const MAX_TEAM: usize = 8;
 pub const MAX_PARTICLES: usize = 4096;
 /// Largest bin count the simulator runs.
 pub const MAX_BINS: usize = 512;
+/// Ring of the agents' fast pairwise sweep: enough for a 256-bin pair grid at
+/// sigma = 0.1 (13 056 floats, `Mi::pair_ring_floats`); [`Scenario::validate`]
+/// refuses a pair grid that needs more.
+pub const SIM_RING: usize = 16_384;
 
 /// A whole mission description.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -361,6 +365,25 @@ impl Scenario {
         Ok(s)
     }
 
+    /// Floats of pair ring the scenario's sensor and pair grid need.
+    fn pair_ring_floats(&self) -> Result<usize, InputError> {
+        let sensor = match self.sensor.model {
+            SensorModel::Bounded => cosearch_core::BearingSensor::bounded(self.sensor.sigma),
+            SensorModel::Wrapped => {
+                cosearch_core::BearingSensor::wrapped(self.sensor.sigma, self.sensor.outlier)
+            }
+        }
+        .map_err(|e| bad("sensor", e.to_string()))?;
+        let quad = cosearch_core::Quadrature::<MAX_BINS>::new(
+            cosearch_core::Sensor::noise(&sensor),
+            self.mi.pair_bins,
+        )
+        .map_err(|e| bad("mi.pair_bins", e.to_string()))?;
+        cosearch_core::Mi::new(&sensor, &quad, cosearch_core::MiMethod::Fast)
+            .map(|mi| mi.pair_ring_floats())
+            .map_err(|e| bad("mi.pair_bins", e.to_string()))
+    }
+
     /// Checks every value; the message names the field and the reason.
     pub fn validate(&self) -> Result<(), InputError> {
         let finite_pos = |name: &str, v: f32| {
@@ -453,6 +476,21 @@ impl Scenario {
         if p.strategy == StrategyName::Joint && n > 3 {
             return Err(bad("planner.strategy", "joint supports teams of up to 3"));
         }
+        let sweeps_pairs =
+            p.strategy == StrategyName::Pairwise || (p.strategy == StrategyName::Joint && n == 2);
+        if sweeps_pairs && self.mi.method == MethodName::Fast {
+            let needed = self.pair_ring_floats()?;
+            if needed > SIM_RING {
+                return Err(bad(
+                    "mi.pair_bins",
+                    format!(
+                        "{} bins at sensor.sigma = {} need a pair ring of {needed} floats, \
+                         the simulator has {SIM_RING}: use fewer bins",
+                        self.mi.pair_bins, self.sensor.sigma
+                    ),
+                ));
+            }
+        }
         finite_pos("planner.d_min", p.d_min)?;
         if !(p.gamma.is_finite() && p.gamma >= 2.0) {
             return Err(bad("planner.gamma", "must be finite and >= 2"));
@@ -533,6 +571,22 @@ mod tests {
             Scenario::preset("paper-2-joint").unwrap().team.starts.len(),
             2
         );
+    }
+
+    #[test]
+    fn a_pair_grid_too_fine_for_the_ring_is_refused_by_name() {
+        let mut s = Scenario::preset("paper-4-pairwise").unwrap();
+        s.mi.pair_bins = 256;
+        assert!(s.validate().is_ok(), "256 bins at sigma 0.1 fit the ring");
+        s.mi.pair_bins = 512;
+        let e = s.validate().unwrap_err().to_string();
+        assert!(e.contains("mi.pair_bins") && e.contains("ring"), "{e}");
+        // The single strategy never sweeps the pair grid; a joint team of two does.
+        s.planner.strategy = StrategyName::Single;
+        assert!(s.validate().is_ok());
+        let mut j = Scenario::preset("paper-2-joint").unwrap();
+        j.mi.pair_bins = 512;
+        assert!(j.validate().is_err());
     }
 
     #[test]

@@ -11,7 +11,7 @@
 
 use crate::scenario::{
     MethodName, PriorSpec, ResamplerName, Scenario, SensorModel, StrategyName, MAX_BINS,
-    MAX_PARTICLES, MAX_TEAM,
+    MAX_PARTICLES, MAX_TEAM, SIM_RING,
 };
 use cosearch_core::agent::{Agent, AgentConfig, Strategy};
 use cosearch_core::filter::{Domain, FilterConfig, Prior, Resampler, State};
@@ -24,11 +24,6 @@ use cosearch_core::vehicle::{Dynamics, Kinematics};
 use cosearch_core::{BearingSensor, Rng, Sensor};
 use nalgebra::Vector2;
 use serde::{Deserialize, Serialize};
-
-/// Ring of the agents' fast pairwise sweep: enough for a 256-bin pair grid at
-/// sigma = 0.1 (13 056 floats, `Mi::pair_ring_floats`); an agent whose pair grid
-/// needs more is refused at construction.
-pub const SIM_RING: usize = 16_384;
 
 /// The simulator's agent type.
 pub type SimAgent = Agent<

@@ -33,7 +33,8 @@
 //! with the product kernel, but it never holds the Q x Q grid: the particles are
 //! counting-sorted by their first bearing bin, each bin's second bearings are
 //! deposited once (with the particle's two linear first-axis weights, into that
-//! bin's deposit and the next one's), the bin's densities along the second axis
+//! bin's deposit and the next one's; on a periodic domain the bins within reach of
+//! the seam are visited twice, once on each side), the bin's densities along the second axis
 //! are computed once and scattered into the at most 2 R + 1 pending rows within the
 //! kernel's reach (the ring), and a row's entropy is summed as soon as its last bin
 //! is in. Its error budget is the 1-D one on each axis.
@@ -287,7 +288,8 @@ impl<'a, S: Sensor, const QMAX: usize> Mi<'a, S, QMAX> {
     /// sigma of bearing +-pi (where the grid is too coarse for the end correction,
     /// and the direct sum on the same grid errs 2.9e-2); 256 bins keep it below
     /// 2.2e-4.
-    /// The direct path and the single and joint MI keep `quad`.
+    /// The direct path, the single MI and the joint MI of three vehicles keep
+    /// `quad`; the joint MI of two is the pairwise term, on `pair_quad`.
     pub fn with_pair_grid(
         sensor: &'a S,
         quad: &'a Quadrature<QMAX>,
@@ -586,7 +588,8 @@ impl<'a, S: Sensor, const QMAX: usize> Mi<'a, S, QMAX> {
             for (i, (s, &lw)) in states.iter().zip(log_weights).enumerate() {
                 let w = math::exp(lw);
                 let xa = &mut coord_a[i];
-                if !(w > 0.0) {
+                // The same test as `prepare` and `single_fast`.
+                if w <= 0.0 {
                     *xa = f32::NAN;
                     continue;
                 }

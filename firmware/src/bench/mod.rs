@@ -16,9 +16,11 @@
 //!
 //! With the `std` feature, `report` times them all and writes the report.
 //!
-//! Invariant: an op never changes what the next call of the same op sees, except
-//! the filter update (its cloud moves, its cost does not), so repeated calls time
-//! the same work.
+//! Invariants: the MI ops leave their fixture as they found it, so repeated calls
+//! time the same work; the filter update moves its cloud but not its cost; the
+//! team ops change their agents (filters, planners, memos), so a caller timing
+//! them repeatedly restores the agents from a template before each call, as
+//! `report` does.
 
 #[cfg(feature = "std")]
 pub mod report;

@@ -14,8 +14,10 @@
 //! clocked at the board's 25 MHz, ticks once per 40 instructions (a calibration
 //! loop of known length checks that ratio, `ICOUNT calibration_per_mille`).
 //! `ICOUNT` lines give one fast single MI evaluation (N = 1000, Q = 256) and the
-//! dearest full step of the team (sense, exchange, fuse, plan, act, for all four
-//! vehicles on this one core) and its quarter, one vehicle's step.
+//! dearest interval between two step reports of the mission, which is one full
+//! step of the team (sense, exchange, fuse, plan, act, for all four vehicles on
+//! this one core) plus the previous report's log lines (the first interval also
+//! holds the mission's setup), and its quarter, one vehicle's step.
 
 #![cfg_attr(target_os = "none", no_std)]
 #![cfg_attr(target_os = "none", no_main)]
