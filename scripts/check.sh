@@ -13,6 +13,8 @@ apt_needed=()
 command -v pkg-config >/dev/null 2>&1 || apt_needed+=(pkg-config)
 pkg-config --exists fontconfig 2>/dev/null || apt_needed+=(libfontconfig1-dev)
 pkg-config --exists freetype2 2>/dev/null || apt_needed+=(libfreetype-dev)
+# cargo-fuzz builds libFuzzer, which is C++.
+command -v c++ >/dev/null 2>&1 || apt_needed+=(g++)
 { command -v fc-list >/dev/null 2>&1 && [ -n "$(fc-list 2>/dev/null | head -n 1)" ]; } || apt_needed+=(fontconfig fonts-dejavu-core)
 if [ ${#apt_needed[@]} -gt 0 ]; then
   step "apt-get install ${apt_needed[*]}"
@@ -54,5 +56,8 @@ cargo build -p cosearch-firmware --release --target thumbv7em-none-eabihf --bin 
 
 step "the mission on x86_64, Cortex-M4F, armv7 and PXA255 under QEMU: same bits, footprint"
 bash scripts/firmware-missions.sh
+
+step "fuzz the message decoder and the link framing (20 s each, from the seed corpora)"
+bash scripts/fuzz.sh
 
 step "all checks passed"
