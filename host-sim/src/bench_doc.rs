@@ -1,16 +1,8 @@
 //! `BENCHMARKS.md` from a `cosearch bench` report: every figure in it comes from the
 //! report, none is typed by hand.
 
-use cosearch_firmware::bench::report::{Entry, Report};
+use cosearch_firmware::bench::report::{human, Entry, Report};
 use std::fmt::Write as _;
-
-fn human(seconds: f64) -> String {
-    match seconds {
-        s if s >= 1.0 => format!("{s:.2} s"),
-        s if s >= 1e-3 => format!("{:.2} ms", s * 1e3),
-        s => format!("{:.1} us", s * 1e6),
-    }
-}
 
 fn dash(v: usize) -> String {
     if v == 0 {

@@ -141,6 +141,31 @@ impl Recorder {
         });
         Ok((seconds, value))
     }
+
+    /// Times `op` on a fresh copy of `template` per call; the copy is timed on its
+    /// own and subtracted.
+    fn run_team(
+        &mut self,
+        op: &str,
+        variant: &str,
+        dims: (usize, usize, usize),
+        template: &[MissionAgent],
+        mut f: impl FnMut(&mut [MissionAgent]) -> Result<f32, BenchError>,
+    ) -> Result<(), BenchError> {
+        let mut work = template.to_vec();
+        let (_, copy, _) = time(self.budget, || {
+            work.clone_from_slice(template);
+            Ok(0.0)
+        })?;
+        self.run(op, variant, dims, || {
+            work.clone_from_slice(template);
+            f(&mut work)
+        })?;
+        if let Some(e) = self.entries.last_mut() {
+            e.seconds = (e.seconds - copy).max(0.0);
+        }
+        Ok(())
+    }
 }
 
 /// The MI fixture for `n` particles, boxed (it is about 0.25 MB).
@@ -215,36 +240,26 @@ pub fn run(options: &Options) -> Result<Report, BenchError> {
     for strategy in [Strategy::Single, Strategy::Pairwise] {
         for n in 2..=4 {
             let template = team(n, strategy)?;
-            let mut work = template.clone();
-            let (_, copy, _) = time(options.budget, || {
-                work.clone_from_slice(&template);
-                Ok(0.0)
-            })?;
             let mut tick = 1u64;
-            let (seconds, _) = rec.run(
+            let dims = (paper_n, 256, n);
+            rec.run_team(
                 "planning step",
                 strategy_name(strategy),
-                (paper_n, 256, n),
-                || {
-                    work.clone_from_slice(&template);
-                    plan_team(&mut work, &mut tick).map(f32::from)
-                },
+                dims,
+                &template,
+                |work| plan_team(work, &mut tick).map(f32::from),
             )?;
-            subtract_last(&mut rec, seconds, copy);
         }
     }
     let template = team(4, Strategy::Pairwise)?;
-    let mut work = template.clone();
-    let (_, copy, _) = time(options.budget, || {
-        work.clone_from_slice(&template);
-        Ok(0.0)
-    })?;
     let (mut world, mut tick) = (Rng::new(7), 1u64);
-    let (seconds, _) = rec.run("team step", "pairwise", (paper_n, 256, 4), || {
-        work.clone_from_slice(&template);
-        team_step(&mut work, &mut world, &mut tick).map(|()| 0.0)
-    })?;
-    subtract_last(&mut rec, seconds, copy);
+    rec.run_team(
+        "team step",
+        "pairwise",
+        (paper_n, 256, 4),
+        &template,
+        |work| team_step(work, &mut world, &mut tick).map(|()| 0.0),
+    )?;
 
     Ok(Report {
         machine: machine(),
@@ -262,12 +277,6 @@ pub fn run(options: &Options) -> Result<Report, BenchError> {
             pair_direct,
         },
     })
-}
-
-fn subtract_last(rec: &mut Recorder, seconds: f64, copy: f64) {
-    if let Some(e) = rec.entries.last_mut() {
-        e.seconds = (seconds - copy).max(0.0);
-    }
 }
 
 fn name(m: MiMethod) -> &'static str {
@@ -300,7 +309,8 @@ pub fn machine() -> String {
     format!("{cpu}, {}, {cores} cores", std::env::consts::ARCH)
 }
 
-fn human(seconds: f64) -> String {
+/// `seconds` in s, ms or us, as the tables print it.
+pub fn human(seconds: f64) -> String {
     match seconds {
         s if s >= 1.0 => format!("{s:.2} s"),
         s if s >= 1e-3 => format!("{:.2} ms", s * 1e3),
