@@ -19,7 +19,9 @@
 use crate::filter::{Domain, FilterConfig, FilterError, FilterScratch, ParticleFilter, Prior};
 use crate::info::{Mi, MiError, MiMemo, MiMethod, MiScratch, Quadrature, DEFAULT_RING};
 use crate::msg::{Measurement, Message, ProposalWire};
-use crate::planner::{centralized, Mode, PlanError, Planner, PlannerConfig, TeamObjective};
+use crate::planner::{
+    centralized, Mode, PlanError, Planner, PlannerConfig, Staleness, TeamObjective, LOST_AFTER,
+};
 use crate::rng::Rng;
 use crate::sensor::Sensor;
 use crate::vehicle::{Dynamics, Kinematics, VehicleError};
@@ -325,14 +327,15 @@ impl<
         Ok(())
     }
 
-    /// Sets a teammate's state as known before any message (e.g. the mission's
-    /// start positions); later measurements from it replace it.
+    /// Sets a teammate's state at the current step as known before any message
+    /// (e.g. the mission's start positions); later messages from it replace it.
     pub fn set_peer(&mut self, id: usize, k: Kinematics) -> Result<(), AgentError> {
         if id >= self.n || id == self.id {
             return Err(AgentError::UnknownVehicle);
         }
         self.dynamics.check(&k).map_err(AgentError::Vehicle)?;
         self.team[id] = k;
+        self.team_step[id] = Some(self.step);
         Ok(())
     }
 
@@ -410,17 +413,14 @@ impl<
                 };
                 // The newest valid peer state feeds the plan (late ones too: with a
                 // delayed radio a step-old state beats none); older ones are ignored.
-                let newest = self.team_step[from].is_none_or(|s| m.step >= s);
-                if newest && from != self.id && self.dynamics.check(&k).is_ok() {
-                    self.team[from] = k;
-                    self.team_step[from] = Some(m.step);
-                }
+                self.heard(from, m.step, &k);
                 Ok(None)
             }
             Message::Proposal(p) => {
                 let Some(p) = p.to_proposal() else {
                     return Ok(None);
                 };
+                self.heard(from, p.step, &p.state);
                 let (planner, mut objective) = self.planner_and_objective()?;
                 Ok(planner
                     .on_proposal(&p, tick, &mut objective)
@@ -428,6 +428,35 @@ impl<
             }
             Message::Heartbeat(_) => Ok(None),
         }
+    }
+
+    /// Records peer `from`'s state at `step` if it is the newest heard and valid;
+    /// one of the step being planned also reaches the plan under way.
+    fn heard(&mut self, from: usize, step: u32, k: &Kinematics) {
+        let newest = self.team_step[from].is_none_or(|s| step >= s);
+        if newest && from != self.id && self.dynamics.check(k).is_ok() {
+            self.team[from] = *k;
+            self.team_step[from] = Some(step);
+            self.planner.observe(from, step, k);
+        }
+    }
+
+    /// Which peers' states are older than this step ([`Staleness`]): not heard
+    /// this step, and presumed failed once silent for [`LOST_AFTER`] steps.
+    fn staleness(&self) -> Staleness {
+        let mut st = Staleness::default();
+        for (i, heard) in self.team_step[..self.n].iter().enumerate() {
+            if i == self.id || *heard == Some(self.step) {
+                continue;
+            }
+            let age = self.step.saturating_sub(heard.unwrap_or(0));
+            if age >= LOST_AFTER {
+                st.lost |= 1 << i;
+            } else {
+                st.stale |= 1 << i;
+            }
+        }
+        st
     }
 
     /// Fuses every queued measurement in (step, vehicle id) order, so the result
@@ -478,9 +507,10 @@ impl<
             return Ok(None);
         }
         self.joint_control = None;
+        let staleness = self.staleness();
         let (planner, mut objective) = self.planner_and_objective()?;
         let out = planner
-            .begin(step, &team[..n], tick, &mut objective)
+            .begin_from(step, &team[..n], staleness, tick, &mut objective)
             .map_err(AgentError::Plan)?;
         Ok(out.map(|p| Message::Proposal(ProposalWire::from(&p))))
     }
@@ -524,19 +554,24 @@ impl<
         ))
     }
 
-    /// Whether this step's control is agreed.
+    /// Whether this step's control is settled: for Algorithm 1, the plan agreed and
+    /// every live teammate heard holding it ([`Planner::is_confirmed`]); until then
+    /// [`Agent::control`] brakes, and a caller out of time flies that.
     pub fn is_planned(&self) -> bool {
         match self.strategy {
             Strategy::Joint => self.joint_control.is_some(),
-            _ => self.planner.is_done(),
+            _ => self.planner.is_confirmed(),
         }
     }
 
-    /// The control to apply: the agreed one once planned, else the best known.
+    /// The control to apply: for Algorithm 1, the own entry of a flyable agreed
+    /// plan, else braking ([`Planner::flight_control`]: safe whatever the radio
+    /// lost); for the joint strategy, the centralized solution. `None` before
+    /// [`Agent::plan`].
     pub fn control(&self) -> Option<Vector2<f32>> {
         match self.strategy {
             Strategy::Joint => self.joint_control,
-            _ => self.planner.control(),
+            _ => self.planner.flight_control(),
         }
     }
 

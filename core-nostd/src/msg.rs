@@ -4,7 +4,7 @@
 //! (varint integers, little-endian f32) of a [`Message`]: a measurement, a planner
 //! proposal or a heartbeat, each carrying its sender and time step. A frame is at
 //! most [`max_frame_len`] bytes for a team capacity V (the 4-vehicle proposal is
-//! 80 bytes at most).
+//! 106 bytes at most).
 //!
 //! The decoder is total: empty, truncated, oversized, trailing-garbage, wrong-version
 //! and structurally invalid input (a sender id outside the team, a team size above
@@ -16,18 +16,19 @@
 //! planner ignores it.
 
 use crate::planner::Proposal;
+use crate::vehicle::Kinematics;
 use core::fmt;
 use heapless::Vec;
 use nalgebra::Vector2;
 use serde::{Deserialize, Serialize};
 
 /// Version byte of the current encoding; bump on any change of the layout.
-pub const WIRE_VERSION: u8 = 1;
+pub const WIRE_VERSION: u8 = 2;
 
-/// Largest frame for team capacity V: version, tag, proposal header, and two
-/// vectors of V points (varints at their widest).
+/// Largest frame for team capacity V: version, tag, proposal header, two vectors
+/// of V points, the sender's state and two masks (varints at their widest).
 pub const fn max_frame_len(v: usize) -> usize {
-    1 + 1 + (1 + 5 + 1 + 4 + 1 + 1) + 2 * (1 + 8 * v) + 16
+    1 + 1 + (1 + 5 + 1 + 4 + 1 + 1) + 2 * (1 + 8 * v) + 16 + 2 * 5 + 16
 }
 
 /// Why a frame was not decoded (or not encoded).
@@ -100,6 +101,10 @@ pub struct ProposalWire<const V: usize> {
     done: bool,
     controls: Vec<[f32; 2], V>,
     reference: Vec<[f32; 2], V>,
+    /// Sender position and velocity.
+    state: [f32; 4],
+    stale: u32,
+    lost: u32,
 }
 
 /// Any message between vehicles, for a team of up to V.
@@ -125,6 +130,14 @@ impl<const V: usize> From<&Proposal<V>> for ProposalWire<V> {
             done: p.done,
             controls: pack(&p.controls),
             reference: pack(&p.reference),
+            state: [
+                p.state.position[0],
+                p.state.position[1],
+                p.state.velocity[0],
+                p.state.velocity[1],
+            ],
+            stale: p.stale,
+            lost: p.lost,
         }
     }
 }
@@ -152,6 +165,12 @@ impl<const V: usize> ProposalWire<V> {
             n: n as u8,
             controls: unpack(&self.controls),
             reference: unpack(&self.reference),
+            state: Kinematics {
+                position: Vector2::new(self.state[0], self.state[1]),
+                velocity: Vector2::new(self.state[2], self.state[3]),
+            },
+            stale: self.stale,
+            lost: self.lost,
         })
     }
 }
@@ -235,6 +254,12 @@ mod tests {
                 Vector2::new(-1.0, 1.0),
             ],
             reference: [Vector2::new(-0.1, 0.2); 4],
+            state: Kinematics {
+                position: Vector2::new(12.5, 3.0),
+                velocity: Vector2::new(-2.0, 0.5),
+            },
+            stale: 0b1000,
+            lost: 0b0001,
         }
     }
 
@@ -273,7 +298,7 @@ mod tests {
             .encode(&mut buf)
             .unwrap()
             .len();
-        assert!(frame_len <= 80, "{frame_len}");
+        assert!(frame_len <= 106, "{frame_len}");
         if let Message::Proposal(p) = Message::<4>::decode(&buf[..frame_len]).unwrap() {
             assert_eq!(p.to_proposal().unwrap(), proposal());
         }

@@ -41,6 +41,19 @@
 //! that starts safe stays safe. [`Planner::violation`] reports Eq. 25 as written,
 //! [`Planner::stopping_violation`] the constraint enforced.
 //!
+//! **Losses.** A radio that loses frames can leave vehicles planning from stale
+//! teammate states, or finishing on different agreed plans, or on none. So every
+//! proposal carries its sender's exact state (receivers adopt it, [`Planner::observe`])
+//! and which teammates' states of this step its sender lacked; a plan is agreed
+//! only from every teammate's state of this step (or at the round cap, then not
+//! flyable), save those silent for [`LOST_AFTER`] steps, presumed failed. A vehicle
+//! that agrees re-broadcasts the plan ("I hold it"), never switches plans after,
+//! and flies its entry only once every teammate not presumed failed has been heard
+//! holding that same plan ([`Planner::is_confirmed`]); otherwise it brakes
+//! ([`Planner::flight_control`]). Every plan is checked with any of its vehicles
+//! braking instead, so whoever flies and whoever brakes, the team keeps its
+//! separation. Outside the guarantee: a live vehicle presumed failed.
+//!
 //! Invariants: controls in every proposal lie in their vehicle's feasible box; all
 //! calls are total (bad input gets a [`PlanError`], unknown or stale proposals are
 //! ignored).
@@ -146,9 +159,30 @@ pub struct Proposal<const V: usize> {
     pub controls: [Vector2<f32>; V],
     /// The controls at the start of this round, for the settle test.
     pub reference: [Vector2<f32>; V],
+    /// The sender's own state this step (exact: peers adopt it).
+    pub state: Kinematics,
+    /// Vehicles whose state this step the sender did not hold when it planned
+    /// (bit i: vehicle i), apart from those in `lost`.
+    pub stale: u32,
+    /// Vehicles the sender presumed failed: not heard for [`LOST_AFTER`] steps.
+    pub lost: u32,
 }
 
 impl<const V: usize> Proposal<V> {
+    /// Whether vehicle `id` may fly its entry: an agreed plan made from every
+    /// teammate's state of this step (presumed-failed ones aside), `id`'s included.
+    pub fn flyable_by(&self, id: usize) -> bool {
+        self.done && self.stale == 0 && self.lost & bit(id) == 0
+    }
+
+    /// Whether `other` is the same agreed plan for a team of `n` (whoever sent it).
+    fn same_plan(&self, other: &Self, n: usize) -> bool {
+        self.round == other.round
+            && self.stale == other.stale
+            && self.lost == other.lost
+            && self.controls[..n] == other.controls[..n]
+    }
+
     /// Ordering key: the agreed (done) solution is newest; then later rounds, then
     /// later positions in the order.
     fn key(&self) -> (bool, u8, u8) {
@@ -159,8 +193,34 @@ impl<const V: usize> Proposal<V> {
 #[derive(Debug, Clone, Copy, PartialEq)]
 enum Phase {
     Idle,
-    Waiting { since: u64 },
-    Done,
+    Waiting {
+        since: u64,
+    },
+    /// Agreed; the plan is broadcast again every timeout from `since`.
+    Done {
+        since: u64,
+    },
+}
+
+/// Steps without a state from a teammate after which the planner presumes it
+/// failed: it stays in the plan at its last known state, but no longer keeps the
+/// team from agreeing (a silent vehicle cannot stall everyone's plan for ever).
+pub const LOST_AFTER: u32 = 2;
+
+/// Which teammates' states a plan starts from are not this step's: `stale` (still
+/// expected) and `lost` (presumed failed, [`LOST_AFTER`]); bit i is vehicle i.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct Staleness {
+    /// States older than this step, of vehicles still expected.
+    pub stale: u32,
+    /// States of vehicles presumed failed.
+    pub lost: u32,
+}
+
+/// Bit of vehicle `i` in a [`Staleness`] mask (0 outside the mask's 32 vehicles).
+fn bit(i: usize) -> u32 {
+    1u32.checked_shl(i as u32).unwrap_or(0)
 }
 
 /// Weight of the pull towards the agreed controls in the safety repair: small
@@ -180,11 +240,16 @@ pub struct Planner<const V: usize> {
     dynamics: Dynamics,
     step: u32,
     team: [Kinematics; V],
+    /// Each vehicle's next state if it brakes instead of flying the plan.
+    braked: [Kinematics; V],
     boxes: [ControlBox; V],
     latest: Option<Proposal<V>>,
     copies: [Option<[Vector2<f32>; V]>; V],
     phase: Phase,
     rounds_acted: u8,
+    staleness: Staleness,
+    /// Vehicles heard holding the agreed plan (the own bit once done).
+    confirmed: u32,
 }
 
 impl<const V: usize> Planner<V> {
@@ -213,11 +278,14 @@ impl<const V: usize> Planner<V> {
             dynamics,
             step: 0,
             team: [Kinematics::default(); V],
+            braked: [Kinematics::default(); V],
             boxes: [zero_box; V],
             latest: None,
             copies: [None; V],
             phase: Phase::Idle,
             rounds_acted: 0,
+            staleness: Staleness::default(),
+            confirmed: 0,
         })
     }
 
@@ -227,12 +295,27 @@ impl<const V: usize> Planner<V> {
     }
 
     /// Starts planning time step `step` for the team in state `team` (all n
-    /// vehicles, by id). Vehicle 0 acts at once and returns its proposal; the others
-    /// wait. The state is unchanged on `Err`.
+    /// vehicles, by id), every state of this step. Vehicle 0 acts at once and
+    /// returns its proposal; the others wait. The state is unchanged on `Err`.
     pub fn begin(
         &mut self,
         step: u32,
         team: &[Kinematics],
+        tick: u64,
+        objective: &mut impl TeamObjective,
+    ) -> Result<Option<Proposal<V>>, PlanError> {
+        self.begin_from(step, team, Staleness::default(), tick, objective)
+    }
+
+    /// [`Self::begin`] from states of which `staleness` are older than this step:
+    /// the team keeps planning until proposals carrying those states arrive (or the
+    /// round cap), and a plan made without them is not flyable
+    /// ([`Proposal::flyable_by`]). The own bit is ignored.
+    pub fn begin_from(
+        &mut self,
+        step: u32,
+        team: &[Kinematics],
+        staleness: Staleness,
         tick: u64,
         objective: &mut impl TeamObjective,
     ) -> Result<Option<Proposal<V>>, PlanError> {
@@ -242,8 +325,15 @@ impl<const V: usize> Planner<V> {
         for k in team {
             self.dynamics.check(k).map_err(PlanError::State)?;
         }
+        let own = !bit(self.id);
+        let lost = staleness.lost & own;
+        self.staleness = Staleness {
+            stale: staleness.stale & own & !lost,
+            lost,
+        };
         self.step = step;
         self.team[..self.n].copy_from_slice(team);
+        self.braked = braked_states(&self.dynamics, team);
         for i in 0..self.n {
             self.boxes[i] = self.dynamics.control_box(&team[i]);
         }
@@ -262,10 +352,14 @@ impl<const V: usize> Planner<V> {
             n: self.n as u8,
             controls,
             reference: controls,
+            state: team[self.n - 1],
+            stale: 0,
+            lost: 0,
         };
         self.latest = Some(initial);
         self.copies = [None; V];
         self.rounds_acted = 0;
+        self.confirmed = 0;
         self.phase = Phase::Waiting { since: tick };
         Ok(if self.id == 0 {
             Some(self.act(initial, tick, objective))
@@ -276,8 +370,9 @@ impl<const V: usize> Planner<V> {
 
     /// Takes a proposal heard on the radio; returns this vehicle's proposal when it
     /// is its turn. Proposals for another step, from outside the team, malformed
-    /// (controls outside their boxes or non-finite) or older than the newest known
-    /// are ignored.
+    /// (non-finite, controls beyond u_max, an invalid sender state) or older than
+    /// the newest known are ignored, except that a well-formed one still delivers
+    /// its sender's state ([`Self::observe`]).
     pub fn on_proposal(
         &mut self,
         p: &Proposal<V>,
@@ -287,17 +382,28 @@ impl<const V: usize> Planner<V> {
         if self.phase == Phase::Idle || !self.well_formed(p) {
             return None;
         }
-        let newer = self.latest.is_none_or(|l| p.key() > l.key());
-        // Once done, only a later agreed plan may replace ours, so that vehicles
-        // that finished on different proposals converge on one plan.
-        if !newer || (self.phase == Phase::Done && !p.done) {
+        let from = usize::from(p.from);
+        self.observe(from, p.step, &p.state);
+        if self.is_done() {
+            // Never switch plans once done (others may count us as holding ours);
+            // a teammate heard holding the same plan confirms it.
+            if self
+                .latest
+                .is_some_and(|l| p.done && l.same_plan(p, self.n))
+            {
+                self.confirmed |= bit(from);
+            }
+            return None;
+        }
+        if self.latest.is_some_and(|l| p.key() <= l.key()) {
             return None;
         }
         self.latest = Some(*p);
-        self.copies[usize::from(p.from)] = Some(p.controls);
+        self.copies[from] = Some(p.controls);
         if p.done {
-            self.phase = Phase::Done;
-            return None;
+            self.phase = Phase::Done { since: tick };
+            self.confirmed = bit(self.id) | bit(from);
+            return Some(self.rebroadcast(p));
         }
         self.phase = Phase::Waiting { since: tick };
         if usize::from(p.from) == (self.id + self.n - 1) % self.n {
@@ -307,14 +413,70 @@ impl<const V: usize> Planner<V> {
         }
     }
 
+    /// The agreed plan `p` as this vehicle broadcasts it: "I hold it too".
+    fn rebroadcast(&self, p: &Proposal<V>) -> Proposal<V> {
+        Proposal {
+            from: self.id as u8,
+            state: self.team[self.id],
+            ..*p
+        }
+    }
+
+    /// Whether every teammate the agreed plan does not presume failed has been
+    /// heard holding it: only then can no teammate fly another plan, so only then
+    /// is it flown ([`Self::flight_control`]). False before the plan is agreed.
+    pub fn is_confirmed(&self) -> bool {
+        let all = if self.n >= 32 {
+            u32::MAX
+        } else {
+            (1u32 << self.n) - 1
+        };
+        match self.latest {
+            Some(p) if self.is_done() => (self.confirmed | p.lost) & all == all,
+            _ => false,
+        }
+    }
+
+    /// Takes teammate `id`'s state at `step` (from its measurement or proposal):
+    /// if that is the step being planned, the plan uses it from now on. Ignored for
+    /// the own id, ids outside the team, invalid states, and before [`Self::begin`].
+    pub fn observe(&mut self, id: usize, step: u32, state: &Kinematics) {
+        if self.phase == Phase::Idle || step != self.step || id >= self.n || id == self.id {
+            return;
+        }
+        if self.dynamics.check(state).is_err() {
+            return;
+        }
+        self.team[id] = *state;
+        self.braked[id] = self
+            .dynamics
+            .step(state, self.dynamics.braking_control(state));
+        self.boxes[id] = self.dynamics.control_box(state);
+        self.staleness.stale &= !bit(id);
+        self.staleness.lost &= !bit(id);
+    }
+
+    /// The teammates whose states this step the plan still lacks.
+    pub fn staleness(&self) -> Staleness {
+        self.staleness
+    }
+
     /// Advances time: after `timeout_ticks` without hearing a proposal, acts on the
-    /// newest known one (skipping the silent predecessor).
+    /// newest known one (skipping the silent predecessor). Once done, returns the
+    /// agreed plan again every `timeout_ticks`, so that teammates that missed it can
+    /// still adopt it, and confirm it ([`Self::is_confirmed`]), before the deadline.
     pub fn poll(&mut self, tick: u64, objective: &mut impl TeamObjective) -> Option<Proposal<V>> {
         match (self.phase, self.latest) {
             (Phase::Waiting { since }, Some(latest))
                 if tick.saturating_sub(since) >= self.timeout_for(&latest) =>
             {
                 Some(self.act(latest, tick, objective))
+            }
+            (Phase::Done { since }, Some(latest))
+                if tick.saturating_sub(since) >= self.config.timeout_ticks =>
+            {
+                self.phase = Phase::Done { since: tick };
+                Some(self.rebroadcast(&latest))
             }
             _ => None,
         }
@@ -332,14 +494,34 @@ impl<const V: usize> Planner<V> {
 
     /// Whether the step's plan is agreed (or given up on by the round cap).
     pub fn is_done(&self) -> bool {
-        self.phase == Phase::Done
+        matches!(self.phase, Phase::Done { .. })
     }
 
     /// This vehicle's control from the newest known proposal: the agreed one once
-    /// done, else the best known so far (what to fly if the caller cannot wait).
+    /// done, else the best known so far (not necessarily safe to fly: see
+    /// [`Self::flight_control`]).
     pub fn control(&self) -> Option<Vector2<f32>> {
         self.latest
             .map(|p| self.boxes[self.id].clamp(p.controls[self.id]))
+    }
+
+    /// The control to fly this step: the own entry of a confirmed agreed plan
+    /// ([`Self::is_confirmed`]) that is flyable ([`Proposal::flyable_by`]), else
+    /// the braking control. Every plan is
+    /// checked against any of its vehicles braking instead, so a team in which
+    /// each vehicle flies the agreed plan or brakes keeps its separation, whatever
+    /// the radio lost. `None` before [`Self::begin`].
+    pub fn flight_control(&self) -> Option<Vector2<f32>> {
+        if self.phase == Phase::Idle {
+            return None;
+        }
+        let bx = &self.boxes[self.id];
+        Some(match self.latest {
+            Some(p) if self.is_confirmed() && p.flyable_by(self.id) => {
+                bx.clamp(p.controls[self.id])
+            }
+            _ => bx.clamp(self.dynamics.braking_control(&self.team[self.id])),
+        })
     }
 
     /// The newest proposal known.
@@ -352,18 +534,19 @@ impl<const V: usize> Planner<V> {
         self.rounds_acted
     }
 
+    /// Structure only: entries are checked against this vehicle's boxes when it
+    /// acts (a sender may hold newer states, so boxes, than this vehicle).
     fn well_formed(&self, p: &Proposal<V>) -> bool {
         let n = usize::from(p.n);
+        let u_max = self.dynamics.u_max();
+        let ok = |u: &Vector2<f32>| u.iter().all(|c| c.is_finite() && c.abs() <= u_max);
         p.step == self.step
             && n == self.n
             && usize::from(p.from) < self.n
             && p.beta.is_finite()
             && p.beta > 0.0
-            && (0..n).all(|i| {
-                let ok =
-                    |u: &Vector2<f32>| u.iter().all(|c| c.is_finite()) && self.boxes[i].contains(u);
-                ok(&p.controls[i]) && ok(&p.reference[i])
-            })
+            && self.dynamics.check(&p.state).is_ok()
+            && (0..n).all(|i| ok(&p.controls[i]) && ok(&p.reference[i]))
     }
 
     fn next_states(&self, controls: &[Vector2<f32>]) -> [Kinematics; V] {
@@ -378,8 +561,8 @@ impl<const V: usize> Planner<V> {
 
     /// Largest violation of the constraint the planner enforces, metres: d_min
     /// minus the smallest stopping-path separation of any pair over the step and
-    /// its stopping paths ([`Dynamics::step_separation`]), or 0. At least
-    /// [`Self::violation`].
+    /// its stopping paths ([`Dynamics::step_separation`]), with both flying the
+    /// plan or either braking instead, or 0. At least [`Self::violation`].
     pub fn stopping_violation(&self, controls: &[Vector2<f32>]) -> f32 {
         self.safety(controls).stopping
     }
@@ -391,6 +574,7 @@ impl<const V: usize> Planner<V> {
             &self.dynamics,
             &self.team[..self.n],
             &next[..self.n],
+            &self.braked[..self.n],
         )
     }
 
@@ -404,14 +588,17 @@ impl<const V: usize> Planner<V> {
 
     fn act(
         &mut self,
-        token: Proposal<V>,
+        mut token: Proposal<V>,
         tick: u64,
         objective: &mut impl TeamObjective,
     ) -> Proposal<V> {
+        for i in 0..self.n {
+            token.controls[i] = self.boxes[i].clamp(token.controls[i]);
+        }
         let wrapped = usize::from(token.from) >= self.id;
         let (round, beta, reference) = if wrapped {
-            if token.round >= 1 && (token.round >= self.config.round_cap || self.converged(&token))
-            {
+            let agreed = self.staleness.stale == 0 && self.converged(&token);
+            if token.round >= 1 && (token.round >= self.config.round_cap || agreed) {
                 let mut controls = token.controls;
                 if self.stopping_violation(&controls[..self.n]) > self.config.eps {
                     // The cap came before feasibility: repair the plan for safety alone.
@@ -421,10 +608,14 @@ impl<const V: usize> Planner<V> {
                     from: self.id as u8,
                     done: true,
                     controls,
+                    state: self.team[self.id],
+                    stale: self.staleness.stale,
+                    lost: self.staleness.lost,
                     ..token
                 };
                 self.latest = Some(done);
-                self.phase = Phase::Done;
+                self.phase = Phase::Done { since: tick };
+                self.confirmed = bit(self.id);
                 return done;
             }
             (
@@ -449,6 +640,9 @@ impl<const V: usize> Planner<V> {
             n: self.n as u8,
             controls,
             reference,
+            state: self.team[self.id],
+            stale: self.staleness.stale,
+            lost: self.staleness.lost,
         };
         self.rounds_acted = self.rounds_acted.saturating_add(1);
         self.latest = Some(out);
@@ -489,8 +683,13 @@ impl<const V: usize> Planner<V> {
                     .zip(&agreed)
                     .map(|(a, b)| (a - b).norm_squared())
                     .sum();
-                -collision_penalty(penalty, &self.dynamics, &self.team[..n], &s[..n])
-                    - REPAIR_PULL * pull
+                -collision_penalty(
+                    penalty,
+                    &self.dynamics,
+                    &self.team[..n],
+                    &s[..n],
+                    &self.braked[..n],
+                ) - REPAIR_PULL * pull
             },
             &self.boxes[..n],
             &mut trial[..n],
@@ -566,8 +765,17 @@ impl<const V: usize> Planner<V> {
             let si = self.dynamics.step(&self.team[i], c);
             let apart = |(j, sj): (usize, &Kinematics)| {
                 let d = if stopping {
-                    self.dynamics
-                        .step_separation(&self.team[i], &si, &self.team[j], sj)
+                    let me = Move {
+                        from: &self.team[i],
+                        to: &si,
+                        brake: &self.braked[i],
+                    };
+                    let them = Move {
+                        from: &self.team[j],
+                        to: sj,
+                        brake: &self.braked[j],
+                    };
+                    stopping_separation(&self.dynamics, me, them)
                 } else {
                     (si.position - sj.position).norm()
                 };
@@ -597,11 +805,16 @@ impl<const V: usize> Planner<V> {
         let opt = maximize_2d(
             |u| {
                 let s = self.dynamics.step(&me, u);
+                let mine = Move {
+                    from: &me,
+                    to: &s,
+                    brake: &self.braked[i],
+                };
                 let p: f32 = (0..self.n)
                     .filter(|&j| j != i)
                     .map(|j| {
-                        let them = (&self.team[j], &others[j]);
-                        pair_penalty(penalty, &self.dynamics, (&me, &s), them)
+                        let them = Move::of(&self.team, &others, &self.braked, j);
+                        pair_penalty(penalty, &self.dynamics, mine, them)
                     })
                     .sum();
                 objective.single(s.position) - p / beta
@@ -633,8 +846,14 @@ impl<const V: usize> Planner<V> {
                     .filter(|&j| j != i)
                     .filter_map(|j| copies[j].as_ref().map(|c| &c[..n])),
             );
-            v - (collision_penalty(penalty, &self.dynamics, &self.team[..n], &s[..n]) + consensus)
-                / beta
+            let collision = collision_penalty(
+                penalty,
+                &self.dynamics,
+                &self.team[..n],
+                &s[..n],
+                &self.braked[..n],
+            );
+            v - (collision + consensus) / beta
         };
         maximize_blocks(
             f,
@@ -667,31 +886,72 @@ fn positions<const V: usize>(states: &[Kinematics]) -> [Vector2<f32>; V] {
     x
 }
 
-/// Eqs. 24-25 for one pair of next states, on both separations the planner keeps:
-/// the next positions' (the paper's) and the stopping paths'
-/// ([`Dynamics::step_separation`], which is never larger). The first term keeps
-/// the next step safe even where the stronger constraint cannot be met.
-fn pair_penalty(
-    p: &CollisionPenalty,
-    dynamics: &Dynamics,
-    (from_a, a): (&Kinematics, &Kinematics),
-    (from_b, b): (&Kinematics, &Kinematics),
-) -> f32 {
-    p.of_separation((a.position - b.position).norm())
-        + p.of_separation(dynamics.step_separation(from_a, a, from_b, b))
+/// The next state of each vehicle of `team` under its braking control: what a
+/// vehicle flies when it holds no flyable plan ([`Planner::flight_control`]).
+fn braked_states<const V: usize>(dynamics: &Dynamics, team: &[Kinematics]) -> [Kinematics; V] {
+    let mut s = [Kinematics::default(); V];
+    for (s, k) in s.iter_mut().zip(team) {
+        *s = dynamics.step(k, dynamics.braking_control(k));
+    }
+    s
 }
 
-/// [`pair_penalty`] summed over every pair of the team moving from `from` to `states`.
+/// One vehicle's move over a step: from its state, to its planned next state, or
+/// to its braked one instead.
+#[derive(Clone, Copy)]
+struct Move<'a> {
+    from: &'a Kinematics,
+    to: &'a Kinematics,
+    brake: &'a Kinematics,
+}
+
+impl<'a> Move<'a> {
+    /// Vehicle `i`'s move in a team moving from `from` to `to` (or `brake`).
+    fn of(from: &'a [Kinematics], to: &'a [Kinematics], brake: &'a [Kinematics], i: usize) -> Self {
+        Self {
+            from: &from[i],
+            to: &to[i],
+            brake: &brake[i],
+        }
+    }
+}
+
+/// The stopping-path separation of a pair ([`Dynamics::step_separation`]) when
+/// both fly the plan, or either brakes instead: the smallest of the three. Both
+/// braking is the previous plan's stopping path, kept by that plan.
+fn stopping_separation(dynamics: &Dynamics, a: Move<'_>, b: Move<'_>) -> f32 {
+    let sep = |x: &Kinematics, y: &Kinematics| dynamics.step_separation(a.from, x, b.from, y);
+    sep(a.to, b.to)
+        .min(sep(a.to, b.brake))
+        .min(sep(a.brake, b.to))
+}
+
+/// Eqs. 24-25 for one pair of moves, on both separations the planner keeps: the
+/// next positions' (the paper's) and the stopping paths' ([`stopping_separation`],
+/// which is never larger). The first term keeps the next step safe even where the
+/// stronger constraint cannot be met.
+fn pair_penalty(p: &CollisionPenalty, dynamics: &Dynamics, a: Move<'_>, b: Move<'_>) -> f32 {
+    p.of_separation((a.to.position - b.to.position).norm())
+        + p.of_separation(stopping_separation(dynamics, a, b))
+}
+
+/// [`pair_penalty`] summed over every pair of the team moving from `from` to
+/// `states` (or `brake`).
 fn collision_penalty(
     p: &CollisionPenalty,
     dynamics: &Dynamics,
     from: &[Kinematics],
     states: &[Kinematics],
+    brake: &[Kinematics],
 ) -> f32 {
     let mut total = 0.0;
     for i in 0..states.len() {
         for k in i + 1..states.len() {
-            total += pair_penalty(p, dynamics, (&from[i], &states[i]), (&from[k], &states[k]));
+            let (a, b) = (
+                Move::of(from, states, brake, i),
+                Move::of(from, states, brake, k),
+            );
+            total += pair_penalty(p, dynamics, a, b);
         }
     }
     total
@@ -710,21 +970,24 @@ impl Safety {
     /// The key of a plan that meets both constraints within eps.
     const FEASIBLE: (bool, bool, u32) = (false, false, 0);
 
-    /// The violations of the team moving from `from` to `states`.
+    /// The violations of the team moving from `from` to `states` (or `brake`).
     fn of(
         config: &PlannerConfig,
         dynamics: &Dynamics,
         from: &[Kinematics],
         states: &[Kinematics],
+        brake: &[Kinematics],
     ) -> Self {
         let (mut next, mut stopping) = (0.0f32, 0.0f32);
         let violation = |d: f32| config.penalty.violation(d);
         for i in 0..states.len() {
             for k in i + 1..states.len() {
-                let (a, b) = (&states[i], &states[k]);
-                next = next.max(violation((a.position - b.position).norm()));
-                let path = dynamics.step_separation(&from[i], a, &from[k], b);
-                stopping = stopping.max(violation(path));
+                let (a, b) = (
+                    Move::of(from, states, brake, i),
+                    Move::of(from, states, brake, k),
+                );
+                next = next.max(violation((a.to.position - b.to.position).norm()));
+                stopping = stopping.max(violation(stopping_separation(dynamics, a, b)));
             }
         }
         Self { next, stopping }
@@ -829,6 +1092,7 @@ pub fn centralized<const V: usize>(
         controls[i] = boxes[i].clamp(Vector2::zeros());
     }
     let states = |u: &[Vector2<f32>]| next_states::<V>(dynamics, team, u);
+    let braked = braked_states::<V>(dynamics, team);
     let mut beta = config.schedule.beta0();
     for _ in 0..config.round_cap {
         beta = config.schedule.next(beta);
@@ -838,7 +1102,8 @@ pub fn centralized<const V: usize>(
                 let s = states(u);
                 let x = positions::<V>(&s[..n]);
                 objective(&x[..n])
-                    - collision_penalty(&config.penalty, dynamics, team, &s[..n]) / beta
+                    - collision_penalty(&config.penalty, dynamics, team, &s[..n], &braked[..n])
+                        / beta
             },
             &boxes[..n],
             &mut controls[..n],
@@ -848,7 +1113,7 @@ pub fn centralized<const V: usize>(
             .map(|i| (controls[i] - before[i]).abs().max())
             .fold(0.0f32, f32::max);
         let s = states(&controls[..n]);
-        if Safety::of(config, dynamics, team, &s[..n]).stopping <= config.eps
+        if Safety::of(config, dynamics, team, &s[..n], &braked[..n]).stopping <= config.eps
             && moved <= config.settle
         {
             break;
@@ -859,8 +1124,9 @@ pub fn centralized<const V: usize>(
     for i in 0..n {
         brake[i] = boxes[i].clamp(dynamics.braking_control(&team[i]));
     }
-    let safety =
-        |u: &[Vector2<f32>]| Safety::of(config, dynamics, team, &states(u)[..n]).key(config.eps);
+    let safety = |u: &[Vector2<f32>]| {
+        Safety::of(config, dynamics, team, &states(u)[..n], &braked[..n]).key(config.eps)
+    };
     if safety(&brake[..n]) < safety(&controls[..n]) {
         controls = brake;
     }

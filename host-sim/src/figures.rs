@@ -104,8 +104,8 @@ fn field_panel<DB: DrawingBackend>(
     }
     let steps: Vec<_> = trace.steps.iter().filter(|s| s.step <= upto).collect();
     for st in &steps {
-        for m in &st.measurements {
-            let end = (m.from[0] + RAY * m.z.cos(), m.from[1] + RAY * m.z.sin());
+        for (m, z) in st.measurements.iter().filter_map(|m| Some((m, m.z?))) {
+            let end = (m.from[0] + RAY * z.cos(), m.from[1] + RAY * z.sin());
             chart
                 .draw_series(LineSeries::new(
                     [(m.from[0], m.from[1]), end],

@@ -24,6 +24,9 @@ pub const MAX_BINS: usize = 512;
 /// refuses a pair grid that needs more.
 pub const SIM_RING: usize = 16_384;
 
+/// Name of the preset with radio loss, a vehicle failure and sensor faults on.
+pub const FAULTS_PRESET: &str = "faults-4-pairwise";
+
 /// A whole mission description.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -61,6 +64,9 @@ pub struct Scenario {
     /// Vehicles that fail mid-mission.
     #[serde(default)]
     pub failures: Vec<Failure>,
+    /// Faulty sensor readings.
+    #[serde(default)]
+    pub sensor_faults: SensorFaults,
 }
 
 /// Rectangular field.
@@ -299,6 +305,45 @@ pub struct Failure {
     pub at_step: u32,
 }
 
+/// Faulty bearing readings, drawn per vehicle and step from their own random
+/// stream (so turning faults on never shifts the measurement noise).
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SensorFaults {
+    /// Probability that a reading is missing (nothing sensed or shared).
+    pub dropout: f32,
+    /// Probability that a reading is NaN.
+    pub nan: f32,
+    /// Probability that a reading is +infinity or -infinity.
+    pub inf: f32,
+    /// Sensors that freeze from a step on.
+    #[serde(default)]
+    pub stuck: Vec<StuckSensor>,
+}
+
+/// A sensor that, from a step on, repeats its last reading before that step.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StuckSensor {
+    /// Vehicle id.
+    pub vehicle: usize,
+    /// First step whose reading is the stale one.
+    pub at_step: u32,
+}
+
+impl SensorFaults {
+    /// The faults at `level` in [0, 1] of the `faults-4-pairwise` preset's mix:
+    /// dropout 0.2 level, NaN and infinity 0.1 level each.
+    pub fn at_level(level: f32) -> Self {
+        Self {
+            dropout: 0.2 * level,
+            nan: 0.1 * level,
+            inf: 0.1 * level,
+            stuck: Vec::new(),
+        }
+    }
+}
+
 fn bad(field: &str, reason: impl std::fmt::Display) -> InputError {
     InputError(format!("{field}: {reason}"))
 }
@@ -339,7 +384,30 @@ impl Scenario {
                 names.push(format!("paper-{n}-{}", s.name()));
             }
         }
+        names.push(FAULTS_PRESET.into());
         names
+    }
+
+    /// `faults-4-pairwise`: `paper-4-pairwise` with 20% radio loss, vehicle 3
+    /// failing at step 7, vehicle 1's sensor stuck from step 5, and the faults of
+    /// [`SensorFaults::at_level`]`(0.5)`: readings missing 10%, NaN 5%, infinite 5%.
+    fn faults_preset() -> Result<Self, InputError> {
+        let mut s = Self::preset("paper-4-pairwise")?;
+        s.name = FAULTS_PRESET.into();
+        s.radio.loss = 0.2;
+        s.failures = vec![Failure {
+            vehicle: 3,
+            at_step: 7,
+        }];
+        s.sensor_faults = SensorFaults {
+            stuck: vec![StuckSensor {
+                vehicle: 1,
+                at_step: 5,
+            }],
+            ..SensorFaults::at_level(0.5)
+        };
+        s.validate()?;
+        Ok(s)
     }
 
     /// A preset by name.
@@ -352,6 +420,9 @@ impl Scenario {
         };
         if !Self::preset_names().iter().any(|n| n == name) {
             return Err(unknown());
+        }
+        if name == FAULTS_PRESET {
+            return Self::faults_preset();
         }
         let rest = name.strip_prefix("paper-").ok_or_else(unknown)?;
         let (n, strategy) = rest.split_once('-').ok_or_else(unknown)?;
@@ -536,6 +607,26 @@ impl Scenario {
                 return Err(bad(
                     &format!("failures[{k}].vehicle"),
                     format!("no vehicle {} in a team of {n}", fl.vehicle),
+                ));
+            }
+        }
+        let f = &self.sensor_faults;
+        for (name, p) in [("dropout", f.dropout), ("nan", f.nan), ("inf", f.inf)] {
+            if !(p.is_finite() && (0.0..=1.0).contains(&p)) {
+                return Err(bad(&format!("sensor_faults.{name}"), "must be in [0, 1]"));
+            }
+        }
+        if !(f.dropout + f.nan + f.inf <= 1.0) {
+            return Err(bad(
+                "sensor_faults",
+                "dropout + nan + inf must be at most 1",
+            ));
+        }
+        for (k, st) in f.stuck.iter().enumerate() {
+            if st.vehicle >= n {
+                return Err(bad(
+                    &format!("sensor_faults.stuck[{k}].vehicle"),
+                    format!("no vehicle {} in a team of {n}", st.vehicle),
                 ));
             }
         }

@@ -9,6 +9,7 @@
 //! A failed vehicle stops sensing, talking and moving; the others skip it by
 //! timeout and keep flying around its last position.
 
+use crate::scenario::SensorFaults;
 use crate::scenario::{
     MethodName, PriorSpec, ResamplerName, Scenario, SensorModel, StrategyName, MAX_BINS,
     MAX_PARTICLES, MAX_TEAM, SIM_RING,
@@ -58,8 +59,66 @@ pub struct MeasurementRecord {
     pub vehicle: usize,
     /// Where it measured from.
     pub from: [f32; 2],
-    /// The bearing, radians.
-    pub z: f32,
+    /// The bearing, radians; `None` for a missing or non-finite reading.
+    pub z: Option<f32>,
+    /// The injected sensor fault, if any.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub fault: Option<SensorFault>,
+}
+
+/// A faulty reading injected by [`SensorFaults`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum SensorFault {
+    /// No reading: nothing sensed or shared this step.
+    Dropout,
+    /// A NaN reading.
+    Nan,
+    /// A reading of +infinity or -infinity.
+    Inf,
+    /// The sensor's last reading before it froze.
+    Stuck,
+}
+
+/// The reading vehicle `vehicle` reports at step `step` (1-based) when its true
+/// one is `z`: the faults of `faults`, drawn from `draw` (one draw a call, so the
+/// stream stays aligned whatever happens), and `last`, its last real reading.
+fn faulty_reading(
+    faults: &SensorFaults,
+    vehicle: usize,
+    step: u32,
+    z: f32,
+    last: Option<f32>,
+    draw: f32,
+) -> (Option<f32>, Option<SensorFault>) {
+    let stuck = faults
+        .stuck
+        .iter()
+        .any(|st| st.vehicle == vehicle && step >= st.at_step);
+    if stuck {
+        return match last {
+            Some(old) => (Some(old), Some(SensorFault::Stuck)),
+            None => (None, Some(SensorFault::Dropout)),
+        };
+    }
+    let nan_from = faults.dropout;
+    let inf_from = nan_from + faults.nan;
+    let inf_to = inf_from + faults.inf;
+    if draw < nan_from {
+        (None, Some(SensorFault::Dropout))
+    } else if draw < inf_from {
+        (Some(f32::NAN), Some(SensorFault::Nan))
+    } else if draw < inf_to {
+        // The first half of the interval reads +inf, the second -inf.
+        let sign = if draw < 0.5 * (inf_from + inf_to) {
+            1.0
+        } else {
+            -1.0
+        };
+        (Some(sign * f32::INFINITY), Some(SensorFault::Inf))
+    } else {
+        (Some(z), None)
+    }
 }
 
 /// One step of a mission, after fusing that step's measurements and moving.
@@ -130,6 +189,11 @@ struct Frame {
     to: usize,
     bytes: Vec<u8>,
 }
+
+/// Stream index of the radio's loss draws (far from any vehicle's).
+const RADIO_STREAM: usize = 0x5241_4449;
+/// Stream index of the sensor-fault draws.
+const FAULT_STREAM: usize = 0x4641_554C;
 
 /// Per-vehicle seed from the world seed (SplitMix-style mixing, so neighbours differ).
 fn vehicle_seed(seed: u64, i: usize) -> u64 {
@@ -262,6 +326,11 @@ pub fn run_mission(s: &Scenario, seed: u64, target: [f32; 2]) -> Result<Trace, W
     }
     let target_state = State::<2>::from(target);
     let mut world = Rng::new(seed);
+    // Losses draw from their own stream, so that the radio's chatter (how many
+    // frames a plan took) never shifts the sensor noise.
+    let mut radio = Rng::new(vehicle_seed(seed, RADIO_STREAM));
+    let mut fault_draws = Rng::new(vehicle_seed(seed, FAULT_STREAM));
+    let mut last_reading: Vec<Option<f32>> = vec![None; n];
     let mut in_flight: Vec<Frame> = Vec::new();
     let mut tick = 0u64;
     let mut baseline = Baseline::new(s, seed);
@@ -287,21 +356,31 @@ pub fn run_mission(s: &Scenario, seed: u64, target: [f32; 2]) -> Result<Trace, W
         // 1-2. sense and share.
         let mut measurements = Vec::new();
         for i in (0..n).filter(|&i| alive[i]) {
-            let z = su
+            let truth = su
                 .sensor
                 .sample(&kin[i].position, &target_state, &mut world);
-            let m = agents[i].sense(z).map_err(werr)?;
+            let draw = fault_draws.uniform();
+            let (z, fault) =
+                faulty_reading(&s.sensor_faults, i, t + 1, truth, last_reading[i], draw);
+            if fault.is_none() {
+                last_reading[i] = Some(truth);
+            }
             measurements.push(MeasurementRecord {
                 vehicle: i,
                 from: [kin[i].position[0], kin[i].position[1]],
-                z,
+                z: z.filter(|z| z.is_finite()),
+                fault,
             });
+            // A missing reading is neither fused nor shared; a non-finite one is
+            // shared like any other, and every filter rejects it at fusion.
+            let Some(z) = z else { continue };
+            let m = agents[i].sense(z).map_err(werr)?;
             let bytes = Message::<MAX_TEAM>::Measurement(m)
                 .encode(&mut buf)
                 .map_err(werr)?
                 .to_vec();
             for to in (0..n).filter(|&j| j != i) {
-                if world.uniform() >= s.radio.loss {
+                if radio.uniform() >= s.radio.loss {
                     in_flight.push(Frame {
                         due_step: t + s.radio.delay_steps,
                         to,
@@ -344,7 +423,7 @@ pub fn run_mission(s: &Scenario, seed: u64, target: [f32; 2]) -> Result<Trace, W
         // 4. plan.
         let (controls, rounds) = match strategy {
             StrategyName::Single | StrategyName::Pairwise => {
-                plan_over_radio(&mut agents, &alive, s, &mut world, &mut tick, &mut buf)?
+                plan_over_radio(&mut agents, &alive, s, &mut radio, &mut tick, &mut buf)?
             }
             StrategyName::Joint => {
                 let mut u = vec![Vector2::zeros(); n];
@@ -395,13 +474,15 @@ pub fn run_mission(s: &Scenario, seed: u64, target: [f32; 2]) -> Result<Trace, W
     Ok(trace)
 }
 
-/// Runs Algorithm 1 over the simulated radio until every live vehicle is done (or
-/// a tick cap, after which each flies its best known control).
+/// Runs Algorithm 1 over the simulated radio until every live vehicle holds a
+/// confirmed plan (or a tick cap); each then flies its
+/// [`Agent::control`](cosearch_core::agent::Agent::control): the agreed plan if
+/// it is flyable, else braking.
 fn plan_over_radio(
     agents: &mut [Box<SimAgent>],
     alive: &[bool],
     s: &Scenario,
-    world: &mut Rng,
+    radio: &mut Rng,
     tick: &mut u64,
     buf: &mut [u8],
 ) -> Result<(Vec<Vector2<f32>>, u8), WorldError> {
@@ -430,7 +511,7 @@ fn plan_over_radio(
         for (from, bytes) in &sent {
             let msg = Message::<MAX_TEAM>::decode(bytes).map_err(werr)?;
             for to in (0..n).filter(|&j| j != *from && alive[j]) {
-                if world.uniform() < s.radio.loss {
+                if radio.uniform() < s.radio.loss {
                     continue;
                 }
                 let out = agents[to].receive(&msg, *tick).map_err(werr)?;

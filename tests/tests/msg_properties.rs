@@ -28,6 +28,7 @@
 
 use cosearch_core::msg::{max_frame_len, Heartbeat, Measurement, Message, MsgError, WIRE_VERSION};
 use cosearch_core::planner::Proposal;
+use cosearch_core::vehicle::Kinematics;
 use nalgebra::Vector2;
 use proptest::prelude::*;
 use proptest::test_runner::Config as ProptestConfig;
@@ -94,23 +95,34 @@ fn sized_proposal<const V: usize>(
             any::<bool>(),
             proptest::collection::vec(any_point(), n),
             proptest::collection::vec(any_point(), n),
+            (any_point(), any_point()),
+            any::<u32>(),
+            any::<u32>(),
         )
-            .prop_map(move |(from, step, round, beta, done, c, r)| {
-                let mut controls = [Vector2::zeros(); V];
-                let mut reference = [Vector2::zeros(); V];
-                controls[..n].copy_from_slice(&c);
-                reference[..n].copy_from_slice(&r);
-                Proposal {
-                    from,
-                    step,
-                    round,
-                    beta,
-                    done,
-                    n: n as u8,
-                    controls,
-                    reference,
-                }
-            })
+            .prop_map(
+                move |(from, step, round, beta, done, c, r, (p, v), stale, lost)| {
+                    let mut controls = [Vector2::zeros(); V];
+                    let mut reference = [Vector2::zeros(); V];
+                    controls[..n].copy_from_slice(&c);
+                    reference[..n].copy_from_slice(&r);
+                    Proposal {
+                        from,
+                        step,
+                        round,
+                        beta,
+                        done,
+                        n: n as u8,
+                        controls,
+                        reference,
+                        state: Kinematics {
+                            position: p,
+                            velocity: v,
+                        },
+                        stale,
+                        lost,
+                    }
+                },
+            )
     })
 }
 
@@ -388,6 +400,12 @@ fn team_proposal(n: u8, from: u8, round: u8, done: bool) -> Message<4> {
             n,
             controls,
             reference,
+            state: Kinematics {
+                position: Vector2::new(9.0, 5.0),
+                velocity: Vector2::new(1.0, -0.5),
+            },
+            stale: 0,
+            lost: 0,
         })
             .into(),
     )

@@ -617,6 +617,118 @@ fn whole_flights_never_come_closer_than_d_min() {
     }
 }
 
+/// One step of Algorithm 1 over a radio that loses each proposal to each receiver
+/// with probability `loss`: runs until every vehicle holds a confirmed plan (or a
+/// tick cap), then returns what each flies ([`Planner::flight_control`])
+/// and how many brake for want of a flyable plan.
+fn lossy_step<O: TeamObjective>(
+    config: PlannerConfig,
+    team: &[Kinematics],
+    objs: &mut [O],
+    loss: f32,
+    rng: &mut Rng,
+) -> (Vec<Vector2<f32>>, usize) {
+    let n = team.len();
+    let dynamics = common::paper_dynamics();
+    let mut planners: Vec<Planner<V>> = (0..n)
+        .map(|i| Planner::new(i, n, config, dynamics).unwrap())
+        .collect();
+    let mut air: Vec<Proposal<V>> = Vec::new();
+    for i in 0..n {
+        air.extend(planners[i].begin(0, team, 0, &mut objs[i]).unwrap());
+    }
+    for tick in 1..=lossy_ticks(n) {
+        if planners.iter().all(|p| p.is_confirmed()) {
+            break;
+        }
+        for p in std::mem::take(&mut air) {
+            for i in (0..n).filter(|&i| i != usize::from(p.from)) {
+                if rng.uniform() >= loss {
+                    air.extend(planners[i].on_proposal(&p, tick, &mut objs[i]));
+                }
+            }
+        }
+        for i in 0..n {
+            air.extend(planners[i].poll(tick, &mut objs[i]));
+        }
+    }
+    let controls: Vec<Vector2<f32>> = planners
+        .iter()
+        .map(|p| p.flight_control().unwrap())
+        .collect();
+    let braking = (0..n)
+        .filter(|&i| controls[i] == dynamics.braking_control(&team[i]))
+        .filter(|&i| planners[i].control() != Some(controls[i]))
+        .count();
+    (controls, braking)
+}
+
+// Under losses vehicles may finish on different plans or on none: each flies the
+// agreed plan if it holds a flyable one, else brakes, and every plan is checked
+// against any of its vehicles braking instead, and flown only once every teammate
+// has been heard holding it. Measured at 50% loss (seed 43, 150 flights of 10
+// steps): 224 of 4510 vehicle-steps braked, closest 1.951 m. Before plans were
+// confirmed, two vehicles flying different agreed plans came 1.49 m apart.
+#[test]
+fn lossy_flights_keep_d_min_when_vehicles_brake_without_a_plan() {
+    const STEPS: usize = 10;
+    let dynamics = common::paper_dynamics();
+    let mut rng = Rng::new(43);
+    let (mut steps, mut braked, mut flown, mut closest) = (0, 0, 0, f32::INFINITY);
+    for (mode, count) in [(Mode::Single, 100), (Mode::Pairwise, 50)] {
+        let config = paper(mode);
+        for _ in 0..count {
+            let n = 2 + rng.below(3) as usize;
+            let mut team = loop {
+                let t: Vec<Kinematics> = (0..n)
+                    .map(|_| Kinematics {
+                        position: Vector2::new(
+                            rng.uniform_in(10.0, 18.0),
+                            rng.uniform_in(10.0, 18.0),
+                        ),
+                        velocity: Vector2::zeros(),
+                    })
+                    .collect();
+                let x: Vec<Vector2<f32>> = t.iter().map(|k| k.position).collect();
+                if common::min_separation(&x) >= D_MIN {
+                    break t;
+                }
+            };
+            for step in 0..STEPS {
+                // Everyone drawn to one point that moves: the penalty alone keeps them apart.
+                let goal = Vector2::new(
+                    14.0 + (step as f32).cos() * 6.0,
+                    14.0 + (step as f32).sin() * 6.0,
+                );
+                let mut objs: Vec<Attraction> =
+                    (0..n).map(|_| Attraction { goal, bump: None }).collect();
+                let (controls, brakes) = lossy_step(config, &team, &mut objs, 0.5, &mut rng);
+                let before = team.clone();
+                for (k, u) in team.iter_mut().zip(&controls) {
+                    *k = dynamics.step(k, *u);
+                }
+                for i in 0..n {
+                    for j in i + 1..n {
+                        closest = closest.min(segment_separation(
+                            before[i].position,
+                            team[i].position,
+                            before[j].position,
+                            team[j].position,
+                        ));
+                    }
+                }
+                steps += 1;
+                braked += brakes;
+                flown += n;
+            }
+        }
+    }
+    eprintln!(
+        "50% loss: {steps} steps, {braked} of {flown} vehicle-steps braked; closest {closest:.3} m"
+    );
+    assert!(closest >= D_MIN - EPS, "closest {closest} m");
+}
+
 /// The real objective: MI of a 300-particle Gaussian cloud within 10 m of the team
 /// (fast path, Q = 64), shared by every vehicle.
 fn mi_cases(mode: Mode, cases: usize, seed: u64) -> Tally {
