@@ -296,6 +296,51 @@ pub fn compare_markdown(rows: &[CompareRow]) -> String {
     s
 }
 
+/// One fault level of `cosearch faults`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FaultRow {
+    /// The level ([`Scenario::at_fault_level`]); `None` for the faults preset.
+    pub level: Option<f32>,
+    /// Radio loss probability.
+    pub radio_loss: f32,
+    /// Sensor faults.
+    pub faults: crate::scenario::SensorFaults,
+    /// The batch summary.
+    pub summary: BatchSummary,
+}
+
+/// The fault sweep as a Markdown table.
+pub fn faults_markdown(rows: &[FaultRow]) -> String {
+    let mut s = String::from(
+        "| fault level | radio loss | missing / NaN / inf readings | runs | final P(D) | localized | min separation [m] |\n\
+         | --- | ---: | ---: | ---: | ---: | ---: | ---: |\n",
+    );
+    let pct = |p: f32| format!("{:.0}%", 100.0 * p);
+    for r in rows {
+        let b = &r.summary;
+        let level = match r.level {
+            Some(l) => format!("{l}"),
+            None => format!("{} (+ a failure, a stuck sensor)", b.scenario),
+        };
+        let p = match (b.p_in_d_final.mean, b.p_in_d_final.ci95) {
+            (Some(a), Some(c)) => format!("{a:.3} ± {c:.3}"),
+            (Some(a), None) => format!("{a:.3}"),
+            _ => "-".into(),
+        };
+        s += &format!(
+            "| {level} | {} | {} / {} / {} | {} | {p} | {:.0}% | {:.3} |\n",
+            pct(r.radio_loss),
+            pct(r.faults.dropout),
+            pct(r.faults.nan),
+            pct(r.faults.inf),
+            b.runs,
+            100.0 * b.localized_fraction,
+            b.min_separation_m
+        );
+    }
+    s
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -301,6 +301,65 @@ fn both(
     Ok(vec![png, svg])
 }
 
+/// Localization rate and final P(D) against fault level, for `cosearch faults`:
+/// `faults.png` and `faults.svg`.
+pub fn write_faults(rows: &[crate::batch::FaultRow], dir: &Path) -> Result<Vec<PathBuf>, String> {
+    both(dir, "faults", (800, 500), FaultsFig { rows })
+}
+
+/// Localization rate and final P(D) against the fault level (levelled rows only).
+struct FaultsFig<'a> {
+    rows: &'a [crate::batch::FaultRow],
+}
+
+impl Figure for FaultsFig<'_> {
+    fn draw<DB: DrawingBackend>(&self, root: DrawingArea<DB, Shift>) -> Res {
+        let e = |x: DrawingAreaErrorKind<DB::ErrorType>| x.to_string();
+        root.fill(&WHITE).map_err(e)?;
+        let mut chart = ChartBuilder::on(&root)
+            .caption("paper-4-pairwise against fault level", ("sans-serif", 18))
+            .margin(10)
+            .x_label_area_size(35)
+            .y_label_area_size(45)
+            .build_cartesian_2d(-0.05f64..1.05, 0.0f64..1.05)
+            .map_err(e)?;
+        chart
+            .configure_mesh()
+            .x_desc("fault level (radio loss 50%, missing 20%, NaN 10%, inf 10% at 1)")
+            .draw()
+            .map_err(e)?;
+        type Of = fn(&crate::batch::BatchSummary) -> f64;
+        let series: [(&str, Of); 2] = [
+            ("localized fraction", |b| b.localized_fraction),
+            ("mean final P(D)", |b| b.p_in_d_final.mean.unwrap_or(0.0)),
+        ];
+        for (k, (label, y)) in series.into_iter().enumerate() {
+            let c = VEHICLE[k % VEHICLE.len()];
+            let pts: Vec<(f64, f64)> = self
+                .rows
+                .iter()
+                .filter_map(|r| r.level.map(|l| (f64::from(l), y(&r.summary))))
+                .collect();
+            chart
+                .draw_series(LineSeries::new(pts.iter().copied(), c.stroke_width(2)))
+                .map_err(e)?
+                .label(label)
+                .legend(move |(x, y)| PathElement::new([(x, y), (x + 15, y)], c.stroke_width(2)));
+            chart
+                .draw_series(pts.iter().map(|&p| Circle::new(p, 4, c.filled())))
+                .map_err(e)?;
+        }
+        chart
+            .configure_series_labels()
+            .position(SeriesLabelPosition::LowerLeft)
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK)
+            .draw()
+            .map_err(e)?;
+        root.present().map_err(e)
+    }
+}
+
 /// P(D) and error against time, one line per strategy, for `cosearch compare`.
 pub fn write_compare(
     rows: &[crate::batch::CompareRow],

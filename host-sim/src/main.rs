@@ -6,7 +6,7 @@ use cosearch_core::MiMethod;
 use cosearch_sim::batch::{self, CompareRow, Shard};
 use cosearch_sim::input::{parse_pair, parse_point, InputError, SensorKind};
 use cosearch_sim::mi_cmd::{self, Evaluator, SensorOptions};
-use cosearch_sim::scenario::Scenario;
+use cosearch_sim::scenario::{self, Scenario};
 use cosearch_sim::summary::MissionSummary;
 use cosearch_sim::{figures, filter_demo, mi_map, world};
 use std::path::PathBuf;
@@ -148,6 +148,26 @@ enum Command {
         /// Run only the I-th of K disjoint slices of the runs (e.g. a Slurm array task).
         #[arg(long, value_parser = Shard::parse)]
         shard: Option<Shard>,
+        /// Output directory (created).
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// Batches of paper-4-pairwise at rising fault levels (radio loss, missing,
+    /// NaN and infinite readings), plus the faults-4-pairwise preset: faults.md,
+    /// faults.json and a plot of the localization rate against the level.
+    Faults {
+        /// Runs per level.
+        #[arg(long)]
+        runs: u64,
+        /// Comma-separated fault levels in [0, 1].
+        #[arg(long, value_delimiter = ',', default_value = "0,0.25,0.5,0.75,1")]
+        levels: Vec<f32>,
+        /// Base seed.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Worker threads (default: all cores).
+        #[arg(long)]
+        jobs: Option<usize>,
         /// Output directory (created).
         #[arg(long)]
         out: PathBuf,
@@ -378,6 +398,40 @@ fn run(cli: Cli) -> Result<String, InputError> {
             )?;
             let summary = batch::write_batch(&file, &out)?;
             Ok(serde_json::to_string_pretty(&summary).expect("serializes") + "\n")
+        }
+        Command::Faults {
+            runs,
+            levels,
+            seed,
+            jobs,
+            out,
+        } => {
+            if runs == 0 {
+                return Err(InputError("--runs must be >= 1".into()));
+            }
+            let mut scenarios = levels
+                .iter()
+                .map(|&l| Scenario::at_fault_level(l).map(|s| (Some(l), s)))
+                .collect::<Result<Vec<_>, _>>()?;
+            scenarios.push((None, Scenario::preset(scenario::FAULTS_PRESET)?));
+            let mut rows = Vec::new();
+            for (level, s) in &scenarios {
+                let file = batch::run_batch(s, seed, runs, None, jobs.unwrap_or_else(cores))?;
+                rows.push(batch::FaultRow {
+                    level: *level,
+                    radio_loss: s.radio.loss,
+                    faults: s.sensor_faults.clone(),
+                    summary: batch::BatchSummary::of(&s.name, seed, &file.runs),
+                });
+            }
+            std::fs::create_dir_all(&out)
+                .map_err(|e| InputError(format!("{}: {e}", out.display())))?;
+            let table = batch::faults_markdown(&rows);
+            std::fs::write(out.join("faults.md"), &table)
+                .map_err(|e| InputError(format!("{}: {e}", out.display())))?;
+            write_json(&out.join("faults.json"), &rows)?;
+            figures::write_faults(&rows, &out).map_err(|e| InputError(format!("figures: {e}")))?;
+            Ok(table)
         }
         Command::Merge { dirs, out } => {
             let refs: Vec<&std::path::Path> = dirs.iter().map(|d| d.as_path()).collect();

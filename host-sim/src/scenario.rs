@@ -388,24 +388,37 @@ impl Scenario {
         names
     }
 
-    /// `faults-4-pairwise`: `paper-4-pairwise` with 20% radio loss, vehicle 3
-    /// failing at step 7, vehicle 1's sensor stuck from step 5, and the faults of
-    /// [`SensorFaults::at_level`]`(0.5)`: readings missing 10%, NaN 5%, infinite 5%.
-    fn faults_preset() -> Result<Self, InputError> {
+    /// `paper-4-pairwise` at fault level `level` in [0, 1]: radio loss 50% times
+    /// the level, and the sensor faults of [`SensorFaults::at_level`].
+    pub fn at_fault_level(level: f32) -> Result<Self, InputError> {
+        if !(0.0..=1.0).contains(&level) {
+            return Err(bad(
+                "fault level",
+                format!("must be in [0, 1], got {level}"),
+            ));
+        }
         let mut s = Self::preset("paper-4-pairwise")?;
+        s.name = format!("{FAULTS_PRESET}@{level}");
+        s.radio.loss = 0.5 * level;
+        s.sensor_faults = SensorFaults::at_level(level);
+        s.validate()?;
+        Ok(s)
+    }
+
+    /// `faults-4-pairwise`: fault level 0.5 ([`Self::at_fault_level`]: 25% radio
+    /// loss; readings missing 10%, NaN 5%, infinite 5%), vehicle 3 failing at
+    /// step 7 and vehicle 1's sensor stuck from step 5.
+    fn faults_preset() -> Result<Self, InputError> {
+        let mut s = Self::at_fault_level(0.5)?;
         s.name = FAULTS_PRESET.into();
-        s.radio.loss = 0.2;
         s.failures = vec![Failure {
             vehicle: 3,
             at_step: 7,
         }];
-        s.sensor_faults = SensorFaults {
-            stuck: vec![StuckSensor {
-                vehicle: 1,
-                at_step: 5,
-            }],
-            ..SensorFaults::at_level(0.5)
-        };
+        s.sensor_faults.stuck = vec![StuckSensor {
+            vehicle: 1,
+            at_step: 5,
+        }];
         s.validate()?;
         Ok(s)
     }

@@ -1,4 +1,4 @@
-//! The `faults-4-pairwise` preset (20% radio loss, a vehicle failing at step 7, a
+//! The `faults-4-pairwise` preset (25% radio loss, a vehicle failing at step 7, a
 //! stuck sensor, missing, NaN and infinite readings) and a 50% radio loss, on a
 //! smaller batch than the README's (fewer particles, coarser grids): no run
 //! panics or errs, no NaN or infinity appears in any trace's state, estimate,
