@@ -19,7 +19,8 @@
 //! - [`WrappedGaussian`]: `g = (1 - eps) sum_m N(2 pi m, sigma^2)` wrapped onto the
 //!   circle, `f = eps / (2 pi)` (clutter). `c` is a constant, computed once.
 //!
-//! Invariants: constructors reject `sigma <= 0`, non-finite values and `eps` outside
+//! Invariants: constructors reject `sigma <= 0`, non-finite values, a `sigma` whose
+//! square or inverse square overflows f32, and `eps` outside
 //! [0, 1) with a [`SensorError`]; densities are finite and > 0 on Z for finite
 //! inputs (the bounded model's floor can underflow to 0 far from the ends of Z;
 //! log-likelihoods are then `-inf`, which the filter accepts).
@@ -34,7 +35,8 @@ use nalgebra::Vector2;
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
 pub enum SensorError {
-    /// `sigma` must be finite and > 0.
+    /// `sigma` must be finite and > 0, with `sigma^2` and `1 / sigma^2` finite too
+    /// (about `1.1e-19 <= sigma <= 1.8e19` radians).
     InvalidSigma,
     /// The outlier weight must be finite and in [0, 1).
     InvalidOutlier,
@@ -43,7 +45,9 @@ pub enum SensorError {
 impl fmt::Display for SensorError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
-            Self::InvalidSigma => f.write_str("noise sigma must be finite and > 0"),
+            Self::InvalidSigma => f.write_str(
+                "noise sigma must be finite and > 0, with sigma^2 and 1 / sigma^2 finite",
+            ),
             Self::InvalidOutlier => f.write_str("outlier weight must be finite and in [0, 1)"),
         }
     }
@@ -147,7 +151,9 @@ impl Gaussian {
         }
         let inv_two_var = 0.5 / (sigma * sigma);
         let norm = 1.0 / (sigma * math::sqrt(TAU));
-        if !(inv_two_var.is_finite() && norm.is_finite()) {
+        // The variance itself must be finite too, or the curvature `g''` (which
+        // divides by it) is NaN and no quadrature can tabulate the model.
+        if !(inv_two_var.is_finite() && norm.is_finite() && (sigma * sigma).is_finite()) {
             return Err(SensorError::InvalidSigma);
         }
         Ok(Self {
