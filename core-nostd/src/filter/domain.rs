@@ -54,7 +54,8 @@ impl<const D: usize> Domain<D> {
 
     /// Mirror-reflects each finite coordinate into `[lo, hi]` (any distance away: the
     /// reflection is periodic with period `2 (hi - lo)`). A non-finite coordinate
-    /// becomes the axis midpoint, so the result is always inside.
+    /// (or one whose reflection overflows f32, on a box wider than half the f32
+    /// range) becomes the axis midpoint, so the result is always inside.
     pub fn fold(&self, s: &mut State<D>) {
         for a in 0..D {
             let (lo, hi) = (self.lo[a], self.hi[a]);
@@ -74,7 +75,14 @@ impl<const D: usize> Domain<D> {
             if y > w {
                 y = 2.0 * w - y;
             }
-            s[a] = (lo + y).clamp(lo, hi);
+            let r = lo + y;
+            // On a box wider than half the f32 range, `x - lo` or `2 w` can overflow
+            // and make the reflection NaN: fall back on the midpoint, as for non-finite x.
+            s[a] = if r.is_nan() {
+                lo + 0.5 * (hi - lo)
+            } else {
+                r.clamp(lo, hi)
+            };
         }
     }
 }

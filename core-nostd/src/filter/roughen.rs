@@ -6,7 +6,8 @@
 //! `E_a = max - min` of the particles on axis a, K the configured constant.
 //!
 //! Invariants: jittered particles are folded back into the domain by reflection
-//! ([`super::Domain::fold`]), so they always stay inside; a cloud with zero spread on
+//! ([`super::Domain::fold`]), so they always stay inside (a jitter that overflows
+//! f32, from a huge K, redraws the coordinate uniformly over its axis instead); a cloud with zero spread on
 //! an axis (all particles equal there, or n = 1) gets no jitter on it: roughening
 //! cannot invent a spread the data does not have.
 
@@ -37,10 +38,19 @@ impl<const N: usize, const D: usize> ParticleFilter<N, D> {
             return;
         }
         let domain = self.domain;
+        let (lo, hi) = (domain.lo(), domain.hi());
         for s in &mut self.states[..self.len] {
             for a in 0..D {
                 if sigma[a] > 0.0 {
-                    s[a] += sigma[a] * rng.normal();
+                    let x = s[a] + sigma[a] * rng.normal();
+                    // A jitter too wide for f32 is uniform over the axis (the limit of
+                    // an ever wider folded Gaussian), not the axis midpoint `fold`
+                    // would make of it: that collapsed the whole cloud onto one point.
+                    s[a] = if x.is_finite() {
+                        x
+                    } else {
+                        rng.uniform_in(lo[a], hi[a])
+                    };
                 }
             }
             domain.fold(s);
