@@ -52,11 +52,23 @@ impl Rng {
     /// clamped so rounding never reaches `hi`).
     #[inline]
     pub fn uniform_in(&mut self, lo: f32, hi: f32) -> f32 {
-        let x = lo + (hi - lo) * self.uniform();
+        let u = self.uniform();
+        let w = hi - lo;
+        if !w.is_finite() {
+            // The width overflows f32 (e.g. [-MAX, MAX)): step by half-widths.
+            let h = 0.5 * hi - 0.5 * lo;
+            let x = lo + h * u + h * u;
+            return if x < hi {
+                x
+            } else {
+                lo.max(hi - h * (2.0 * f32::EPSILON))
+            };
+        }
+        let x = lo + w * u;
         if x < hi {
             x
         } else {
-            lo.max(hi - (hi - lo) * f32::EPSILON)
+            lo.max(hi - w * f32::EPSILON)
         }
     }
 
