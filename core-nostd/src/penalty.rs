@@ -11,7 +11,9 @@
 //! - Schedule (Eq. 28): `beta <- alpha beta` before every round, alpha in (0, 1),
 //!   so the weight `1 / beta` of the penalties grows geometrically.
 //!
-//! Invariants: penalties are finite and >= 0 for finite positions.
+//! Invariants: penalties are finite and >= 0 for finite positions (the collision
+//! penalty peaks at `d_min^gamma`, which [`CollisionPenalty::new`] checks is finite;
+//! the consensus penalty saturates at `f32::MAX`).
 
 use crate::math;
 use core::fmt;
@@ -27,6 +29,9 @@ pub enum PenaltyError {
     InvalidSeparation,
     /// beta_0 must be finite and > 0, alpha in (0, 1).
     InvalidSchedule,
+    /// `d_min^gamma`, the penalty of two vehicles at one point, overflows f32: the
+    /// penalty would be infinite (or flat at its cap) for every close pair.
+    Overflow,
 }
 
 impl fmt::Display for PenaltyError {
@@ -35,6 +40,9 @@ impl fmt::Display for PenaltyError {
             Self::InvalidGamma => f.write_str("penalty exponent gamma must be finite and >= 2"),
             Self::InvalidSeparation => f.write_str("minimum separation must be finite and > 0"),
             Self::InvalidSchedule => f.write_str("beta_0 must be > 0 and alpha in (0, 1)"),
+            Self::Overflow => {
+                f.write_str("d_min^gamma overflows f32: use a smaller d_min or gamma")
+            }
         }
     }
 }
@@ -50,13 +58,24 @@ pub struct CollisionPenalty {
 }
 
 impl CollisionPenalty {
-    /// `d_min > 0`, `gamma >= 2`, both finite.
+    /// `d_min > 0`, `gamma >= 2`, both finite, and `d_min^gamma` finite
+    /// ([`PenaltyError::Overflow`] otherwise).
     pub fn new(d_min: f32, gamma: f32) -> Result<Self, PenaltyError> {
         if !(gamma.is_finite() && gamma >= 2.0) {
             return Err(PenaltyError::InvalidGamma);
         }
         if !(d_min.is_finite() && d_min > 0.0) {
             return Err(PenaltyError::InvalidSeparation);
+        }
+        // The largest collision penalty, two vehicles at one point, before `power`
+        // saturates it.
+        let peak = if gamma == 2.0 {
+            d_min * d_min
+        } else {
+            math::powf(d_min, gamma)
+        };
+        if !peak.is_finite() {
+            return Err(PenaltyError::Overflow);
         }
         Ok(Self { d_min, gamma })
     }
@@ -109,15 +128,18 @@ impl CollisionPenalty {
     }
 }
 
-/// `x^gamma` for x >= 0, exact multiplication for the common gamma = 2.
+/// `x^gamma` for x >= 0, exact multiplication for the common gamma = 2; saturates
+/// at `f32::MAX` (a consensus gap of 1e20 is not infinitely bad, and an infinite
+/// penalty would make every candidate tie).
 fn power(x: f32, gamma: f32) -> f32 {
-    if x == 0.0 {
+    let p = if x == 0.0 {
         0.0
     } else if gamma == 2.0 {
         x * x
     } else {
         math::powf(x, gamma)
-    }
+    };
+    p.min(f32::MAX)
 }
 
 /// The penalty-weight schedule (Eq. 28): round r (from 1) uses `beta_0 alpha^r`.
