@@ -15,7 +15,8 @@
 //! compile time). Clearing is O(1) (a generation counter).
 
 /// Positions of one memoized term: `[a_x, a_y, b_x, b_y]` as f32 bits; a single
-/// term's `b` is a NaN pattern no finite position can have.
+/// term's `b` is the all-ones NaN pattern, which a pair's `b` never has (its NaNs
+/// are keyed as the canonical NaN).
 type Key = [u32; 4];
 
 /// Slots probed from a key's home slot before one is replaced.
@@ -79,13 +80,17 @@ impl<const M: usize> MiMemo<M> {
 
     /// The value for the pair term at `(a, b)`, computing it with `f` on a miss.
     pub fn pair(&mut self, a: [f32; 2], b: [f32; 2], f: impl FnOnce() -> f32) -> f32 {
+        // Every NaN `b` is keyed as the canonical NaN, so no pair key is a single's
+        // (whose `b` is the all-ones NaN pattern).
+        let b_bits = |x: f32| {
+            if x.is_nan() {
+                f32::NAN.to_bits()
+            } else {
+                x.to_bits()
+            }
+        };
         self.get_or(
-            [
-                a[0].to_bits(),
-                a[1].to_bits(),
-                b[0].to_bits(),
-                b[1].to_bits(),
-            ],
+            [a[0].to_bits(), a[1].to_bits(), b_bits(b[0]), b_bits(b[1])],
             f,
         )
     }
