@@ -22,7 +22,8 @@ use nalgebra::Vector2;
 pub struct OptimizerConfig {
     /// Grid points per axis of the coarse pass (>= 2).
     pub coarse: usize,
-    /// Refinement stops when the step falls below this fraction of the box width.
+    /// Refinement stops when the step falls below this fraction of the box width
+    /// (or reaches 0: a negative fraction refines until then; NaN does not refine).
     pub min_step: f32,
     /// Hard cap on evaluations of f (per call).
     pub max_evals: usize,
@@ -119,10 +120,16 @@ pub fn maximize_2d(
                     0.5
                 }
             };
-            let x = Vector2::new(
-                bx.lo[0] + width[0] * t(i, axis_points(0)),
-                bx.lo[1] + width[1] * t(j, axis_points(1)),
-            );
+            let at = |a: usize, t: f32| {
+                let x = bx.lo[a] + width[a] * t;
+                if x.is_finite() {
+                    x
+                } else {
+                    // The width overflows f32 (a box wider than f32::MAX).
+                    bx.lo[a] * (1.0 - t) + bx.hi[a] * t
+                }
+            };
+            let x = Vector2::new(at(0, t(i, axis_points(0))), at(1, t(j, axis_points(1))));
             match c.eval(x) {
                 Some(v) => offer(v, x),
                 None => break 'grid,
@@ -167,7 +174,10 @@ fn compass<F: FnMut(Vector2<f32>) -> f32>(
     min_step: Vector2<f32>,
 ) -> (f32, Vector2<f32>) {
     let (mut v, mut x) = start;
-    while (step[0] > min_step[0] || step[1] > min_step[1]) && c.evals < c.cap {
+    // `step > 0` too: a negative `min_step` must not keep a zero step (which
+    // evaluates nothing) looping forever.
+    let open = |a: usize, step: &Vector2<f32>| step[a] > min_step[a] && step[a] > 0.0;
+    while (open(0, &step) || open(1, &step)) && c.evals < c.cap {
         let mut moved = false;
         let mut cand = (v, x);
         for (a, s) in [(0, 1.0f32), (0, -1.0), (1, 1.0), (1, -1.0)] {

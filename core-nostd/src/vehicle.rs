@@ -77,9 +77,10 @@ pub struct ControlBox {
 impl ControlBox {
     /// The point of the box nearest to `u` (NaN components go to the box centre).
     pub fn clamp(&self, u: Vector2<f32>) -> Vector2<f32> {
+        let center = self.center();
         Vector2::from_fn(|a, _| {
             if u[a].is_nan() {
-                0.5 * (self.lo[a] + self.hi[a])
+                center[a]
             } else {
                 u[a].clamp(self.lo[a], self.hi[a])
             }
@@ -91,9 +92,16 @@ impl ControlBox {
         (0..2).all(|a| u[a] >= self.lo[a] && u[a] <= self.hi[a])
     }
 
-    /// Box centre.
+    /// Box centre (halves first where `lo + hi` overflows f32).
     pub fn center(&self) -> Vector2<f32> {
-        0.5 * (self.lo + self.hi)
+        Vector2::from_fn(|a, _| {
+            let c = 0.5 * (self.lo[a] + self.hi[a]);
+            if c.is_finite() {
+                c
+            } else {
+                0.5 * self.lo[a] + 0.5 * self.hi[a]
+            }
+        })
     }
 }
 
