@@ -14,6 +14,9 @@ use cosearch_core::Rng;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
+/// Most runs one `batch` or one preset of a `compare` does.
+pub const MAX_RUNS: u64 = 1_000_000;
+
 /// World seed of run `r` of a batch with base seed `base`.
 pub fn run_seed(base: u64, r: u64) -> u64 {
     base.wrapping_mul(0x2545_F491_4F6C_DD1D)

@@ -12,6 +12,10 @@ use serde::Serialize;
 
 /// Capacity of the demo's filter.
 pub const CAPACITY: usize = 4096;
+/// Most fixes one demo fuses.
+pub const MAX_STEPS: usize = 100_000;
+/// Side of the demo's square field, metres.
+pub const FIELD_SIDE: f32 = 40.0;
 
 /// Demo parameters.
 #[derive(Debug, Clone, Copy)]
@@ -53,6 +57,56 @@ pub struct DemoStep {
     pub resampled: bool,
 }
 
+/// Checks the parameters before a run; the message names the `cosearch filter`
+/// option at fault (particle counts are left to the filter, whose message names
+/// the capacity).
+pub fn check(p: &DemoParams) -> Result<(), String> {
+    if p.steps > MAX_STEPS {
+        return Err(format!("--steps: at most {MAX_STEPS}, got {}", p.steps));
+    }
+    if !p
+        .target
+        .iter()
+        .all(|x| x.is_finite() && (0.0..=FIELD_SIDE).contains(x))
+    {
+        return Err(format!(
+            "--target: must lie in the {FIELD_SIDE} m field [0, {FIELD_SIDE}]^2, got {:?}",
+            p.target
+        ));
+    }
+    let s = p.fix_sigma;
+    let var = s * s;
+    if !(s.is_finite() && s > 0.0 && var.is_finite() && (1.0 / var).is_finite()) {
+        return Err(format!(
+            "--sigma: must be finite and > 0 with a finite variance and inverse, got {s}"
+        ));
+    }
+    if !(p.d_side.is_finite() && p.d_side > 0.0) {
+        return Err(format!(
+            "--d-side: must be finite and > 0, got {}",
+            p.d_side
+        ));
+    }
+    // The filter's own rule for the histogram grid, asked of a one-particle filter.
+    let domain = Domain::new([0.0, 0.0], [FIELD_SIDE, FIELD_SIDE]).map_err(|e| e.to_string())?;
+    let probe = ParticleFilter::<1>::from_particles(
+        domain,
+        FilterConfig::default(),
+        &[State::<2>::zeros()],
+        &[1.0],
+    )
+    .map_err(|e| e.to_string())?;
+    probe
+        .entropy(p.entropy_cell, &mut FilterScratch::new())
+        .map_err(|_| {
+            format!(
+                "--cell: must be finite, > 0 and coarse enough for at most 2^24 cells, got {}",
+                p.entropy_cell
+            )
+        })?;
+    Ok(())
+}
+
 /// Runs the demo on the paper's 40 m x 40 m field with a uniform prior.
 pub fn run(p: &DemoParams) -> Result<Vec<DemoStep>, FilterError> {
     run_keep(p).map(|(steps, _)| steps)
@@ -67,7 +121,7 @@ pub fn run_keep(
         lo: State::<2>::new(0.0, 0.0),
         hi: State::<2>::new(40.0, 40.0),
     };
-    if !(p.fix_sigma.is_finite() && p.fix_sigma > 0.0) {
+    if !(p.fix_sigma.is_finite() && p.fix_sigma > 0.0) || p.steps > MAX_STEPS {
         return Err(FilterError::InvalidArgument);
     }
     let mut rng = Rng::new(p.seed);

@@ -73,13 +73,13 @@ impl SensorArgs {
 enum Command {
     /// Particle filter alone: localize a fixed target on the 40 m field from noisy position fixes.
     Filter {
-        /// Active particles (at most 4096).
+        /// Active particles (1..=4096).
         #[arg(long, default_value_t = 1000)]
         particles: usize,
-        /// Number of fixes to fuse.
+        /// Number of fixes to fuse (at most 100000).
         #[arg(long, default_value_t = 10)]
         steps: usize,
-        /// True target position X,Y in metres.
+        /// True target position X,Y in metres, inside the field [0, 40]^2.
         #[arg(long, default_value = "30,30", value_parser = parse_point)]
         target: [f32; 2],
         /// Standard deviation of each fix, metres.
@@ -279,6 +279,7 @@ fn run(cli: Cli) -> Result<String, InputError> {
                 entropy_cell: cell,
                 seed,
             };
+            filter_demo::check(&params).map_err(InputError)?;
             let (steps, filter) =
                 filter_demo::run_keep(&params).map_err(|e| InputError(e.to_string()))?;
             if let Some(path) = particles_out {
@@ -366,8 +367,11 @@ fn run(cli: Cli) -> Result<String, InputError> {
             out,
         } => {
             let s = scenario.load()?;
-            if runs == 0 {
-                return Err(InputError("--runs must be >= 1".into()));
+            if runs == 0 || runs > batch::MAX_RUNS {
+                return Err(InputError(format!(
+                    "--runs must be in 1..={}, got {runs}",
+                    batch::MAX_RUNS
+                )));
             }
             let file = batch::run_batch(
                 &s,
@@ -395,8 +399,11 @@ fn run(cli: Cli) -> Result<String, InputError> {
             jobs,
             out,
         } => {
-            if runs == 0 {
-                return Err(InputError("--runs must be >= 1".into()));
+            if runs == 0 || runs > batch::MAX_RUNS {
+                return Err(InputError(format!(
+                    "--runs must be in 1..={}, got {runs}",
+                    batch::MAX_RUNS
+                )));
             }
             let scenarios = presets
                 .iter()
