@@ -96,7 +96,8 @@ pub fn parse_particles(
 }
 
 /// A filter holding the given particles, on a domain that is their bounding box
-/// grown by 1 m (the domain only bounds where particles may go).
+/// grown by 1 m (the domain only bounds where particles may go; far from the origin,
+/// where 1 m is below f32 resolution, by a few units in the last place instead).
 pub fn filter_from(states: &[State<2>], weights: &[f32]) -> Result<Box<CliFilter>, InputError> {
     let (mut lo, mut hi) = ([f32::INFINITY; 2], [f32::NEG_INFINITY; 2]);
     for s in states {
@@ -105,8 +106,17 @@ pub fn filter_from(states: &[State<2>], weights: &[f32]) -> Result<Box<CliFilter
             hi[a] = hi[a].max(s[a]);
         }
     }
-    let domain =
-        Domain::new(lo.map(|v| v - 1.0), hi.map(|v| v + 1.0)).map_err(|e| err(e.to_string()))?;
+    let pad = |v: f32| 1.0f32.max(4.0 * f32::EPSILON * v.abs());
+    let domain = Domain::new(
+        lo.map(|v| (v - pad(v)).max(-f32::MAX)),
+        hi.map(|v| (v + pad(v)).min(f32::MAX)),
+    )
+    .map_err(|_| {
+        err(format!(
+            "particles span [{}, {}] x [{}, {}]: too wide for f32 (the width must be finite)",
+            lo[0], hi[0], lo[1], hi[1]
+        ))
+    })?;
     CliFilter::from_particles(domain, FilterConfig::default(), states, weights)
         .map(Box::new)
         .map_err(|e| err(e.to_string()))

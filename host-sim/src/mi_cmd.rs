@@ -74,7 +74,8 @@ impl Evaluator {
     /// Loads `particles` and builds the sensor and grid.
     pub fn new(particles: &Path, opts: &SensorOptions) -> Result<Self, InputError> {
         let (states, weights) = input::read_particles(particles)?;
-        let filter = input::filter_from(&states, &weights)?;
+        let filter = input::filter_from(&states, &weights)
+            .map_err(|e| InputError(format!("{}: {e}", particles.display())))?;
         Self::from_filter(filter, opts)
     }
 

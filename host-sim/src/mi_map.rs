@@ -47,6 +47,11 @@ pub fn evaluate(ev: &mut Evaluator, field: [f32; 4], cells: usize) -> Result<MiM
     if !(x1 > x0 && y1 > y0) {
         return Err(InputError("--field: need X0 < X1 and Y0 < Y1".into()));
     }
+    if !((x1 - x0).is_finite() && (y1 - y0).is_finite()) {
+        return Err(InputError(
+            "--field: the width X1 - X0 and height Y1 - Y0 must be finite in f32".into(),
+        ));
+    }
     if !(2..=400).contains(&cells) {
         return Err(InputError(
             "--grid: cells per axis must be in 2..=400".into(),
