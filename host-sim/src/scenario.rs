@@ -365,15 +365,59 @@ impl Scenario {
         Ok(s)
     }
 
-    /// Floats of pair ring the scenario's sensor and pair grid need.
-    fn pair_ring_floats(&self) -> Result<usize, InputError> {
-        let sensor = match self.sensor.model {
+    /// The scenario's bearing sensor, as core builds it.
+    fn bearing_sensor(&self) -> Result<cosearch_core::BearingSensor, InputError> {
+        match self.sensor.model {
             SensorModel::Bounded => cosearch_core::BearingSensor::bounded(self.sensor.sigma),
             SensorModel::Wrapped => {
                 cosearch_core::BearingSensor::wrapped(self.sensor.sigma, self.sensor.outlier)
             }
         }
-        .map_err(|e| bad("sensor", e.to_string()))?;
+        .map_err(|e| bad("sensor.sigma", format!("{e}, got {}", self.sensor.sigma)))
+    }
+
+    /// What only core can tell: the field, dynamics, penalty and entropy grid it
+    /// would refuse (a mission would otherwise fail on them mid-run, with core's
+    /// message naming no field).
+    fn validate_with_core(&self) -> Result<(), InputError> {
+        use cosearch_core::filter::{Domain, FilterScratch, ParticleFilter, State};
+        let field = Domain::new(self.field.lo, self.field.hi).map_err(|_| {
+            bad(
+                "field",
+                "the width hi - lo must be finite in f32 on both axes",
+            )
+        })?;
+        cosearch_core::vehicle::Dynamics::new(
+            self.dt,
+            self.dynamics.u_max,
+            self.dynamics.v_max,
+            field,
+        )
+        .map_err(|e| bad("dt/dynamics.u_max/dynamics.v_max", e))?;
+        cosearch_core::penalty::CollisionPenalty::new(self.planner.d_min, self.planner.gamma)
+            .map_err(|e| bad("planner.d_min/planner.gamma", e))?;
+        self.bearing_sensor()?;
+        let probe = ParticleFilter::<1>::from_particles(
+            field,
+            cosearch_core::FilterConfig::default(),
+            &[State::<2>::from(self.field.lo)],
+            &[1.0],
+        )
+        .map_err(|e| bad("field", e))?;
+        probe
+            .entropy(self.filter.entropy_cell, &mut FilterScratch::new())
+            .map_err(|_| {
+                bad(
+                    "filter.entropy_cell",
+                    "too small for the field: the entropy grid may have at most 2^24 cells",
+                )
+            })?;
+        Ok(())
+    }
+
+    /// Floats of pair ring the scenario's sensor and pair grid need.
+    fn pair_ring_floats(&self) -> Result<usize, InputError> {
+        let sensor = self.bearing_sensor()?;
         let quad = cosearch_core::Quadrature::<MAX_BINS>::new(
             cosearch_core::Sensor::noise(&sensor),
             self.mi.pair_bins,
@@ -539,7 +583,7 @@ impl Scenario {
                 ));
             }
         }
-        Ok(())
+        self.validate_with_core()
     }
 }
 
