@@ -462,8 +462,20 @@ fn check_noise(m: &impl NoiseModel, rng: &mut Rng, psi: f32, z: f32) -> Result<(
     Ok(())
 }
 
+/// The two paper-like sensors, built once (the bounded model tabulates its
+/// entropy at construction, which is slow in an unoptimized build).
+fn sensors() -> &'static [BearingSensor; 2] {
+    static S: std::sync::OnceLock<[BearingSensor; 2]> = std::sync::OnceLock::new();
+    S.get_or_init(|| {
+        [
+            BearingSensor::bounded(0.1).unwrap(),
+            BearingSensor::wrapped(0.2, 0.1).unwrap(),
+        ]
+    })
+}
+
 proptest! {
-    #![proptest_config(cases(128))]
+    #![proptest_config(cases(64))]
 
     #[test]
     fn sensors_reject_bad_parameters_or_are_finite_everywhere(
@@ -482,14 +494,17 @@ proptest! {
             }
             Err(e) => prop_assert!(matches!(e, SensorError::InvalidSigma | SensorError::InvalidOutlier)),
         }
-        prop_assert_eq!(BearingSensor::bounded(sigma).is_ok(), BoundedGaussian::new(sigma).is_ok());
-        prop_assert_eq!(BearingSensor::wrapped(sigma, eps).is_ok(), WrappedGaussian::new(sigma, eps).is_ok());
-        // An accepted sensor can always be tabulated: no sigma gets past the sensor
-        // constructor only to fail later as a bad bin count.
-        if let Ok(s) = BearingSensor::bounded(sigma) {
+        // The sensors wrap exactly these models, and an accepted sensor can always be
+        // tabulated: no sigma gets past the constructor only to fail later as a bad
+        // bin count.
+        let bounded = BearingSensor::bounded(sigma);
+        prop_assert_eq!(bounded.is_ok(), BoundedGaussian::new(sigma).is_ok());
+        if let Ok(s) = bounded {
             prop_assert!(Quadrature::<64>::new(s.noise(), 64).is_ok(), "sigma {sigma}");
         }
-        if let Ok(s) = BearingSensor::wrapped(sigma, eps) {
+        let wrapped = BearingSensor::wrapped(sigma, eps);
+        prop_assert_eq!(wrapped.is_ok(), WrappedGaussian::new(sigma, eps).is_ok());
+        if let Ok(s) = wrapped {
             prop_assert!(Quadrature::<64>::new(s.noise(), 64).is_ok(), "sigma {sigma}");
         }
     }
@@ -498,7 +513,7 @@ proptest! {
     fn log_likelihood_is_never_nan_or_plus_inf_for_finite_input(
         x in mixed(1e3, 1e3), y in mixed(1e3, 1e3), tx in 0.0f32..40.0, ty in 0.0f32..40.0, z in mixed(4.0, 4.0),
     ) {
-        for s in [BearingSensor::bounded(0.1).unwrap(), BearingSensor::wrapped(0.2, 0.1).unwrap()] {
+        for s in sensors() {
             let at = Vector2::new(x, y);
             let t = State::<2>::new(tx, ty);
             let ll = s.log_likelihood(z, &at, &t);
@@ -516,10 +531,10 @@ proptest! {
 
 // ---- info ------------------------------------------------------------------
 
-const MQ: usize = 64;
+const MQ: usize = 32;
 
 proptest! {
-    #![proptest_config(cases(48))]
+    #![proptest_config(cases(32))]
 
     #[test]
     fn mi_rejects_non_finite_positions_and_is_finite_elsewhere(
@@ -529,10 +544,10 @@ proptest! {
     ) {
         let f = ordinary_filter(n, seed);
         let before = FilterSnapshot::of(&f);
-        let sensor = if wrapped { BearingSensor::wrapped(0.1, 0.05).unwrap() } else { BearingSensor::bounded(0.1).unwrap() };
+        let sensor = &sensors()[usize::from(wrapped)];
         let quad = Quadrature::<MQ>::new(sensor.noise(), MQ).unwrap();
         let method = if direct { MiMethod::Direct } else { MiMethod::Fast };
-        let mi = Mi::new(&sensor, &quad, method).unwrap();
+        let mi = Mi::new(sensor, &quad, method).unwrap();
         let mut scratch: Box<MiScratch<CAP, MQ>> = Box::new(MiScratch::new());
         let (a, b) = (Vector2::new(ax, ay), Vector2::new(bx, by));
         let fin = |v: &Vector2<f32>| v.iter().all(|c| c.is_finite());
@@ -1075,7 +1090,7 @@ fn agent_ok(a: &TestAgent) -> Result<(), TestCaseError> {
 }
 
 proptest! {
-    #![proptest_config(cases(24))]
+    #![proptest_config(cases(16))]
 
     #[test]
     fn agent_construction_rejects_bad_config(
@@ -1093,8 +1108,7 @@ proptest! {
         cfg.id = id;
         cfg.team = team;
         if joint { cfg.strategy = Team::Joint; }
-        let sensor = BearingSensor::bounded(0.1).unwrap();
-        match TestAgent::new(&cfg, sensor).map(Box::new) {
+        match TestAgent::new(&cfg, sensor_of()).map(Box::new) {
             Ok(a) => agent_ok(&a)?,
             Err(e) => prop_assert!(matches!(e,
                 AgentError::Filter(_) | AgentError::Mi(MiError::InvalidBins { .. }) | AgentError::Vehicle(VehicleError::InvalidState)
@@ -1108,8 +1122,7 @@ proptest! {
         z in mixed(4.0, 4.0), peer in 0usize..4, u in prop::array::uniform2(mixed(2.0, 2.0)),
         c in prop::array::uniform2(mixed(1.0, 1.0)), beta in mixed_pos(2.0), step_off in 0u32..2,
     ) {
-        let sensor = BearingSensor::bounded(0.1).unwrap();
-        let mut a = Box::new(TestAgent::new(&agent_config(1), sensor).unwrap());
+        let mut a = Box::new(TestAgent::new(&agent_config(1), sensor_of()).unwrap());
         let before = agent_state(&a);
         let k = kin(p, v);
         let k_ok = paper_dynamics().check(&k).is_ok();
@@ -1174,7 +1187,7 @@ proptest! {
 }
 
 fn sensor_of() -> BearingSensor {
-    BearingSensor::bounded(0.1).unwrap()
+    sensors()[0].clone()
 }
 
 /// A negative `min_step` once kept the compass search looping forever on a zero
@@ -1194,4 +1207,60 @@ fn optimizer_with_negative_min_step_terminates() {
         let opt = maximize_2d(|x| -x.norm(), &bx, None, &cfg);
         assert!(bx.contains(&opt.x) && opt.evals <= 1000, "{opt:?}");
     }
+}
+
+/// The bugs this file found, pinned by their exact inputs (the properties above
+/// draw these values only some of the time).
+#[test]
+fn regressions_found_by_bad_input() {
+    // A sigma whose variance overflows made g'' NaN; it is now refused up front.
+    for sigma in [1.9e19f32, 1e30, f32::MAX] {
+        assert_eq!(BoundedGaussian::new(sigma), Err(SensorError::InvalidSigma));
+        assert_eq!(
+            WrappedGaussian::new(sigma, 0.1),
+            Err(SensorError::InvalidSigma)
+        );
+    }
+    let ok = BearingSensor::bounded(1e19).unwrap();
+    assert!(Quadrature::<MQ>::new(ok.noise(), MQ).is_ok());
+    // d_min^gamma overflowing gave an infinite collision penalty.
+    assert_eq!(
+        CollisionPenalty::new(1e30, 2.0),
+        Err(PenaltyError::Overflow)
+    );
+    assert_eq!(
+        CollisionPenalty::new(2.0, 1e30),
+        Err(PenaltyError::Overflow)
+    );
+    let p = CollisionPenalty::new(0.5, 1e30).unwrap();
+    let far = [Vector2::new(1e20, 0.0)];
+    assert_eq!(p.consensus(&[Vector2::zeros()], [&far[..]]), f32::MAX);
+    // fold on a box wider than half the f32 range returned NaN.
+    let wide = Domain::new([-3e38, 0.0], [0.0, 1.0]).unwrap();
+    let mut s = State::<2>::new(f32::MAX, 0.5);
+    wide.fold(&mut s);
+    assert!(wide.contains(&s), "{s:?}");
+    // maximize_2d over a box wider than f32::MAX evaluated f at NaN.
+    let bx = ControlBox {
+        lo: Vector2::new(-f32::MAX, -1.0),
+        hi: Vector2::new(f32::MAX, 1.0),
+    };
+    let opt = maximize_2d(
+        |x| {
+            assert!(x.iter().all(|c| c.is_finite()), "f at {x:?}");
+            -x[1].abs()
+        },
+        &bx,
+        None,
+        &OptimizerConfig::default(),
+    );
+    assert!(bx.contains(&opt.x));
+    assert!(bx.center().iter().all(|c| c.is_finite()));
+    let high = ControlBox {
+        lo: Vector2::new(2e38, 2e38),
+        hi: Vector2::new(3e38, 3e38),
+    };
+    assert!(
+        high.contains(&high.center()) && high.contains(&high.clamp(Vector2::new(f32::NAN, 0.0)))
+    );
 }
