@@ -978,14 +978,16 @@ proptest! {
         which in 0usize..3, pairwise in any::<bool>(),
         values in prop::collection::vec(mixed(1.0, 1.0), 1..8),
         c in prop::array::uniform4(mixed(1.0, 1.0)), beta in mixed_pos(2.0),
-        step_off in 0u32..2, n_off in 0u8..2, from in 0u8..4,
+        step_off in 0u32..2, n_off in 0u8..2, from in 0u8..4, optimizer in cfg_strategy(),
     ) {
         let mode = if pairwise { Mode::Pairwise } else { Mode::Single };
         let d = paper_dynamics();
         let mut obj = Nasty { values, k: 0 };
         let mut team = ordinary_team();
-        // Vehicle 1 so that `begin` does not act at once.
-        let mut pl = Planner::<PV>::new(1, PV, planner_config(mode, 0.05, 1e-3, 4, 2), d).unwrap();
+        // Vehicle 1 so that `begin` does not act at once; any optimizer budget and
+        // step (a negative min_step once hung the planner).
+        let cfg = PlannerConfig { optimizer, ..planner_config(mode, 0.05, 1e-3, 4, 2) };
+        let mut pl = Planner::<PV>::new(1, PV, cfg, d).unwrap();
         prop_assert!(pl.begin(7, &team, 0, &mut obj).unwrap().is_none());
         let before = planner_state(&pl);
         // A bad team state: Err, nothing changed.
@@ -1099,8 +1101,13 @@ proptest! {
         prior in prior_strategy(),
         p in prop::array::uniform2(mixed(0.0, 40.0)), v in prop::array::uniform2(mixed(4.0, 4.0)),
         id in 0u8..4, team in 0usize..5, joint in any::<bool>(),
+        eps in mixed_pos(0.1), neff_fraction in prop_oneof![3 => 0.1f32..=1.0, 1 => nasty()],
+        roughening in prop_oneof![3 => 0.0f32..1.0, 1 => nasty()],
     ) {
         let mut cfg = agent_config(0);
+        cfg.planner.eps = eps;
+        cfg.filter.neff_fraction = neff_fraction;
+        cfg.filter.roughening = roughening;
         cfg.particles = particles;
         cfg.bins = bins;
         cfg.prior = prior;
@@ -1112,7 +1119,7 @@ proptest! {
             Ok(a) => agent_ok(&a)?,
             Err(e) => prop_assert!(matches!(e,
                 AgentError::Filter(_) | AgentError::Mi(MiError::InvalidBins { .. }) | AgentError::Vehicle(VehicleError::InvalidState)
-                | AgentError::Plan(PlanError::Team) | AgentError::JointTeamTooLarge), "{e:?}"),
+                | AgentError::Plan(PlanError::Team | PlanError::InvalidConfig) | AgentError::JointTeamTooLarge), "{e:?}"),
         }
     }
 
