@@ -228,8 +228,10 @@ fn bit(i: usize) -> u32 {
 const REPAIR_PULL: f32 = 1e-4;
 /// Grid points per axis of the repair's feasibility search.
 const REPAIR_GRID: usize = 5;
-/// Most candidates the repair's feasibility search tries (about a millisecond).
-const REPAIR_NODES: usize = 20_000;
+/// Most candidates the repair's feasibility search tries (a few milliseconds on a
+/// host, spent only when the round cap comes with the plan unsafe). 20 000 left 3
+/// of 2000 crowded 4-vehicle cases unrepaired that a 5 x 5 grid can separate.
+const REPAIR_NODES: usize = 100_000;
 
 /// One vehicle's side of Algorithm 1, for teams of up to V vehicles.
 #[derive(Debug, Clone)]
@@ -743,10 +745,11 @@ impl<const V: usize> Planner<V> {
         for a in 0..REPAIR_GRID {
             for b in 0..REPAIR_GRID {
                 let t = |k: usize| k as f32 / (REPAIR_GRID - 1) as f32;
-                cands[2 + a * REPAIR_GRID + b] = Vector2::new(
+                // Clamped: lo + (hi - lo) can round one step past hi.
+                cands[2 + a * REPAIR_GRID + b] = bx.clamp(Vector2::new(
                     bx.lo[0] + (bx.hi[0] - bx.lo[0]) * t(a),
                     bx.lo[1] + (bx.hi[1] - bx.lo[1]) * t(b),
-                );
+                ));
             }
         }
         cands[2..].sort_unstable_by(|p, q| {
