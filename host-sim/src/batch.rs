@@ -17,6 +17,16 @@ use std::path::Path;
 /// Most runs one `batch` or one preset of a `compare` does.
 pub const MAX_RUNS: u64 = 1_000_000;
 
+/// `--runs` must be in `1..=MAX_RUNS`.
+pub fn check_runs(runs: u64) -> Result<(), InputError> {
+    if runs == 0 || runs > MAX_RUNS {
+        return Err(InputError(format!(
+            "--runs must be in 1..={MAX_RUNS}, got {runs}"
+        )));
+    }
+    Ok(())
+}
+
 /// World seed of run `r` of a batch with base seed `base`.
 pub fn run_seed(base: u64, r: u64) -> u64 {
     base.wrapping_mul(0x2545_F491_4F6C_DD1D)
@@ -318,7 +328,10 @@ pub fn faults_markdown(rows: &[FaultRow]) -> String {
         "| fault level | radio loss | missing / NaN / inf readings | runs | final P(D) | localized | min separation [m] |\n\
          | --- | ---: | ---: | ---: | ---: | ---: | ---: |\n",
     );
-    let pct = |p: f32| format!("{:.0}%", 100.0 * p);
+    let pct = |p: f32| {
+        let s = format!("{:.1}", 100.0 * p);
+        format!("{}%", s.strip_suffix(".0").unwrap_or(&s))
+    };
     for r in rows {
         let b = &r.summary;
         let level = match r.level {

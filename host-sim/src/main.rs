@@ -387,12 +387,7 @@ fn run(cli: Cli) -> Result<String, InputError> {
             out,
         } => {
             let s = scenario.load()?;
-            if runs == 0 || runs > batch::MAX_RUNS {
-                return Err(InputError(format!(
-                    "--runs must be in 1..={}, got {runs}",
-                    batch::MAX_RUNS
-                )));
-            }
+            batch::check_runs(runs)?;
             let file = batch::run_batch(
                 &s,
                 seed.unwrap_or(s.seed),
@@ -410,9 +405,7 @@ fn run(cli: Cli) -> Result<String, InputError> {
             jobs,
             out,
         } => {
-            if runs == 0 {
-                return Err(InputError("--runs must be >= 1".into()));
-            }
+            batch::check_runs(runs)?;
             let mut scenarios = levels
                 .iter()
                 .map(|&l| Scenario::at_fault_level(l).map(|s| (Some(l), s)))
@@ -453,12 +446,7 @@ fn run(cli: Cli) -> Result<String, InputError> {
             jobs,
             out,
         } => {
-            if runs == 0 || runs > batch::MAX_RUNS {
-                return Err(InputError(format!(
-                    "--runs must be in 1..={}, got {runs}",
-                    batch::MAX_RUNS
-                )));
-            }
+            batch::check_runs(runs)?;
             let scenarios = presets
                 .iter()
                 .map(|p| Scenario::preset(p))

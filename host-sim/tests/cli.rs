@@ -339,6 +339,25 @@ fn presets_run_batch_merge_and_compare() {
     let table = std::fs::read_to_string(cmp.join("compare.md")).unwrap();
     assert!(table.contains("| paper-2-stay |") && table.contains("| paper-2-to-estimate |"));
     assert!(cmp.join("compare.json").exists() && cmp.join("compare.png").exists());
+
+    let faults = dir.join("faults");
+    let f = cosearch(&[
+        "faults",
+        "--runs",
+        "1",
+        "--levels",
+        "1",
+        "--out",
+        faults.to_str().unwrap(),
+    ]);
+    assert!(f.status.success(), "{}", String::from_utf8_lossy(&f.stderr));
+    let table = std::fs::read_to_string(faults.join("faults.md")).unwrap();
+    assert!(
+        table.contains("| 1 | 50% | 20% / 10% / 10% | 1 |"),
+        "{table}"
+    );
+    assert!(table.contains("| faults-4-pairwise (+ a failure, a stuck sensor) | 25% |"));
+    assert!(faults.join("faults.json").exists() && faults.join("faults.png").exists());
 }
 
 #[test]
@@ -894,6 +913,25 @@ fn every_bad_value_is_a_usage_error_table() {
                 "--presets",
                 "paper-2-stay",
                 &format!("--runs={v}"),
+                "--out",
+                &out_s,
+            ],
+        );
+    }
+    for v in ["0", "1000001", "-1", "x"] {
+        add(
+            "faults --runs",
+            &["faults", &format!("--runs={v}"), "--out", &out_s],
+        );
+    }
+    for v in ["nan", "-0.5", "1.5", "inf", "0.5,x", ""] {
+        add(
+            "faults --levels",
+            &[
+                "faults",
+                "--runs",
+                "1",
+                &format!("--levels={v}"),
                 "--out",
                 &out_s,
             ],
