@@ -211,6 +211,46 @@ pub type MissionVehicle<'a> = Vehicle<
     RING,
 >;
 
+/// Mission vehicle number `i` of its team (its place in [`fly`]'s slice, which is
+/// its id): `agent` flown with `runtime` on port `i` of `bus`, a simulated bearing
+/// sensor measuring the target at `target` from the true state `truth` (noise
+/// seeded from `seed` and `i`), the simulated plant moving `truth`, and the
+/// mission clock `clock` (ms). [`fly`] builds every vehicle of its team so.
+pub fn vehicle<'a>(
+    i: usize,
+    agent: &'a mut MissionAgent,
+    bus: &'a MissionBus,
+    runtime: RuntimeConfig,
+    seed: u64,
+    target: [f32; 2],
+    truth: &'a Cell<Kinematics>,
+    clock: &'a Cell<u64>,
+) -> Result<MissionVehicle<'a>, MissionError> {
+    let port = bus.port(i).ok_or(MissionError::Team)?;
+    let noise = seed
+        .wrapping_mul(0x2545_F491_4F6C_DD1D)
+        .wrapping_add(i as u64);
+    Vehicle::new(
+        agent,
+        SerialBearing::new(SimBearing::new(sensor()?, target, truth, noise)),
+        SerialLink::new(port),
+        SimPlant::new(truth, dynamics()?),
+        CellClock::new(clock),
+        runtime,
+    )
+    .map_err(MissionError::Vehicle)
+}
+
+/// What the mission reads from a vehicle after it advanced: its MMSE estimate, the
+/// P(target within D) around it (0 if the filter cannot say) and the planner
+/// rounds of the step.
+pub fn observe(v: &MissionVehicle<'_>) -> ([f32; 2], f32, u8) {
+    let f = v.agent().filter();
+    let est = f.position_estimate();
+    let p = f.prob_near_estimate(paper::D_SIDE).unwrap_or(0.0);
+    ([est[0], est[1]], p, v.agent().planner().rounds())
+}
+
 /// Polling rounds (1 ms of the mission clock each) before a mission counts as hung.
 const ROUND_CAP: u64 = 100_000;
 
@@ -241,22 +281,18 @@ pub fn fly(
             agents[i].set_peer(j, start)?;
         }
     }
-    let dynamics = dynamics()?;
     let mut vehicles: heapless::Vec<MissionVehicle<'_>, TEAM> = heapless::Vec::new();
-    for (i, a) in agents.iter_mut().enumerate() {
-        let port = bus.port(i).ok_or(MissionError::Team)?;
-        let noise = seed
-            .wrapping_mul(0x2545_F491_4F6C_DD1D)
-            .wrapping_add(i as u64);
-        let v = Vehicle::new(
+    for ((i, a), t) in agents.iter_mut().enumerate().zip(truth.iter()) {
+        let v = vehicle(
+            i,
             a,
-            SerialBearing::new(SimBearing::new(sensor()?, target, &truth[i], noise)),
-            SerialLink::new(port),
-            SimPlant::new(&truth[i], dynamics),
-            CellClock::new(&clock),
+            bus,
             RuntimeConfig::simulated(n),
-        )
-        .map_err(MissionError::Vehicle)?;
+            seed,
+            target,
+            t,
+            &clock,
+        )?;
         vehicles.push(v).map_err(|_| MissionError::Team)?;
     }
     // Vehicle 0's estimate and planner rounds when it finished each step.
@@ -273,11 +309,8 @@ pub fn fly(
         for (i, v) in vehicles.iter_mut().enumerate() {
             match v.poll() {
                 Ok(Event::Advanced { step, .. }) if i == 0 => {
-                    let f = v.agent().filter();
-                    let est = f.position_estimate();
-                    let p = f.prob_near_estimate(paper::D_SIDE).unwrap_or(0.0);
                     let slot = seen.get_mut(step as usize).ok_or(MissionError::Hung)?;
-                    *slot = Some(([est[0], est[1]], p, v.agent().planner().rounds()));
+                    *slot = Some(observe(v));
                 }
                 Ok(_) => {}
                 Err(e) => return Err(MissionError::Vehicle(e)),
