@@ -14,6 +14,22 @@ pub const PI: f32 = core::f32::consts::PI;
 /// 2 pi as f32.
 pub const TAU: f32 = core::f32::consts::TAU;
 
+/// `x.clamp(lo, hi)` without its panic on `lo > hi` or a NaN bound: exactly
+/// `f32::clamp`'s body after its assertion, so the same bits whenever `clamp` would
+/// not panic (below `lo` gives `lo`, then above `hi` gives `hi`, else `x`; NaN stays
+/// NaN). With `lo > hi` it returns `hi` for `x < lo`.
+#[inline]
+pub fn clamp(x: f32, lo: f32, hi: f32) -> f32 {
+    let mut x = x;
+    if x < lo {
+        x = lo;
+    }
+    if x > hi {
+        x = hi;
+    }
+    x
+}
+
 /// e^x.
 #[inline]
 pub fn exp(x: f32) -> f32 {

@@ -23,6 +23,7 @@
 //! `|u| <= u_max` and keeps `|v'| <= v_max` for a valid state.
 
 use crate::filter::Domain;
+use crate::math;
 
 /// Most braking steps a vehicle may need to stop, `v_max / (u_max dt)` (the
 /// paper's limits need 4); [`Dynamics::new`] refuses limits beyond.
@@ -82,7 +83,7 @@ impl ControlBox {
             if u[a].is_nan() {
                 center[a]
             } else {
-                u[a].clamp(self.lo[a], self.hi[a])
+                math::clamp(u[a], self.lo[a], self.hi[a])
             }
         })
     }
@@ -197,9 +198,13 @@ impl Dynamics {
 
     fn axis_box(&self, x: f32, v: f32, wall_lo: f32, wall_hi: f32) -> (f32, f32) {
         let (dt, vm) = (self.dt, self.v_max);
-        let v = if v.is_finite() { v.clamp(-vm, vm) } else { 0.0 };
+        let v = if v.is_finite() {
+            math::clamp(v, -vm, vm)
+        } else {
+            0.0
+        };
         let x = if x.is_finite() {
-            x.clamp(wall_lo, wall_hi)
+            math::clamp(x, wall_lo, wall_hi)
         } else {
             0.5 * (wall_lo + wall_hi)
         };
@@ -220,7 +225,7 @@ impl Dynamics {
         if u_lo <= u_hi {
             (u_lo, u_hi)
         } else {
-            let m = (0.5 * (u_lo + u_hi)).clamp(a, b);
+            let m = math::clamp(0.5 * (u_lo + u_hi), a, b);
             (m, m)
         }
     }
@@ -229,13 +234,13 @@ impl Dynamics {
     /// components become the box centre).
     pub fn step(&self, k: &Kinematics, u: Vector2<f32>) -> Kinematics {
         let u = self.control_box(k).clamp(u);
-        let velocity = (k.velocity + u * self.dt).map(|v| v.clamp(-self.v_max, self.v_max));
+        let velocity = (k.velocity + u * self.dt).map(|v| math::clamp(v, -self.v_max, self.v_max));
         let position = k.position + velocity * self.dt;
         // The box keeps the vehicle inside; the clamp only absorbs f32 rounding at a wall.
         let (lo, hi) = (self.field.lo(), self.field.hi());
         let position = Vector2::new(
-            position[0].clamp(lo[0], hi[0]),
-            position[1].clamp(lo[1], hi[1]),
+            math::clamp(position[0], lo[0], hi[0]),
+            math::clamp(position[1], lo[1], hi[1]),
         );
         Kinematics { position, velocity }
     }
@@ -245,7 +250,7 @@ impl Dynamics {
     /// box of every valid state, since the box is built around braking.
     pub fn braking_control(&self, k: &Kinematics) -> Vector2<f32> {
         let a = self.u_max * self.dt;
-        k.velocity.map(|v| (-v).clamp(-a, a) / self.dt)
+        k.velocity.map(|v| math::clamp(-v, -a, a) / self.dt)
     }
 
     /// Smallest distance between two vehicles in states `a` and `b` while both
@@ -265,7 +270,7 @@ impl Dynamics {
         let a_max = self.u_max * self.dt;
         // `new` keeps this within MAX_STOPPING_STEPS.
         let steps = crate::math::ceil_to_usize(self.v_max / a_max).min(MAX_STOPPING_STEPS);
-        let brake = |v: Vector2<f32>| v - v.map(|c| c.clamp(-a_max, a_max));
+        let brake = |v: Vector2<f32>| v - v.map(|c| math::clamp(c, -a_max, a_max));
         let (mut pa, mut va, mut pb, mut vb) = (a.position, a.velocity, b.position, b.velocity);
         let mut closest = (pa - pb).norm();
         for _ in 0..steps {

@@ -6,6 +6,7 @@
 //! which keeps a uniform density uniform (clamping would pile mass on the walls).
 
 use super::{FilterError, State};
+use crate::math;
 
 /// Axis-aligned box `[lo, hi]` in D dimensions.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -81,7 +82,7 @@ impl<const D: usize> Domain<D> {
             s[a] = if r.is_nan() {
                 lo + 0.5 * (hi - lo)
             } else {
-                r.clamp(lo, hi)
+                math::clamp(r, lo, hi)
             };
         }
     }
