@@ -276,7 +276,7 @@ impl<const N: usize, const D: usize> ParticleFilter<N, D> {
     where
         F: FnMut(&State<D>) -> f32,
     {
-        let n = self.len;
+        let n = self.n();
         let staged = &mut scratch.values[..n];
         // First the likelihoods alone, to find their maximum: shifting them by it keeps
         // a huge common offset (which cancels in Eq. 12) from swamping the prior
@@ -316,7 +316,7 @@ impl<const N: usize, const D: usize> ParticleFilter<N, D> {
     pub fn neff(&self) -> f32 {
         let s: f32 = self.weights().map(|w| w * w).sum();
         if s > 0.0 {
-            (1.0 / s).clamp(1.0, self.len as f32)
+            math::clamp(1.0 / s, 1.0, self.len as f32)
         } else {
             1.0
         }
@@ -335,7 +335,7 @@ impl<const N: usize, const D: usize> ParticleFilter<N, D> {
 
     /// Resamples now with `scheme`, leaving n equally weighted particles. Does not roughen.
     pub fn resample(&mut self, scheme: Resampler, rng: &mut Rng, scratch: &mut FilterScratch<N>) {
-        let n = self.len;
+        let n = self.n();
         let FilterScratch { values, counts } = scratch;
         // Linear weights: values[k] = w_k.
         for (v, &lw) in values[..n].iter_mut().zip(&self.log_weights[..n]) {
@@ -353,6 +353,12 @@ impl<const N: usize, const D: usize> ParticleFilter<N, D> {
         self.set_uniform_weights();
     }
 
+    /// Active particle count as an index bound: `len`, which every constructor and
+    /// setter keeps in `1..=N` (the `min` only lets the optimizer see it).
+    fn n(&self) -> usize {
+        self.len.min(N)
+    }
+
     /// Active particle count n.
     pub fn len(&self) -> usize {
         self.len
@@ -365,12 +371,12 @@ impl<const N: usize, const D: usize> ParticleFilter<N, D> {
 
     /// The active particle states.
     pub fn states(&self) -> &[State<D>] {
-        &self.states[..self.len]
+        &self.states[..self.n()]
     }
 
     /// The active normalized log-weights.
     pub fn log_weights(&self) -> &[f32] {
-        &self.log_weights[..self.len]
+        &self.log_weights[..self.n()]
     }
 
     /// The active normalized linear weights.
@@ -419,14 +425,15 @@ impl<const N: usize, const D: usize> ParticleFilter<N, D> {
 
     fn set_uniform_weights(&mut self) {
         let lw = -math::ln(self.len as f32);
-        self.log_weights[..self.len].fill(lw);
+        let n = self.n();
+        self.log_weights[..n].fill(lw);
     }
 
     /// Renormalizes log-weights known to contain a finite maximum.
     fn normalize_in_place(&mut self) {
-        if let LogSumExp::Finite { max, ln_sum } = math::log_sum_exp(&self.log_weights[..self.len])
-        {
-            for lw in &mut self.log_weights[..self.len] {
+        let n = self.n();
+        if let LogSumExp::Finite { max, ln_sum } = math::log_sum_exp(&self.log_weights[..n]) {
+            for lw in &mut self.log_weights[..n] {
                 *lw = (*lw - max) - ln_sum;
             }
         }

@@ -50,9 +50,12 @@ pub fn systematic_counts(weights: &[f32], u0: f32, counts: &mut [u16]) {
         // Stop at `last`: rounding may leave the cumulative sum a hair below 1.
         while u >= cum && k < last {
             k += 1;
-            cum += weights[k];
+            // k <= last < n: always there.
+            cum += weights.get(k).copied().unwrap_or(0.0);
         }
-        counts[k] += 1;
+        if let Some(c) = counts.get_mut(k) {
+            *c += 1;
+        }
     }
 }
 

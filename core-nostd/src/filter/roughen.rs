@@ -39,7 +39,8 @@ impl<const N: usize, const D: usize> ParticleFilter<N, D> {
         }
         let domain = self.domain;
         let (lo, hi) = (domain.lo(), domain.hi());
-        for s in &mut self.states[..self.len] {
+        let n = self.n();
+        for s in &mut self.states[..n] {
             for a in 0..D {
                 if sigma[a] > 0.0 {
                     let x = s[a] + sigma[a] * rng.normal();

@@ -36,7 +36,7 @@ impl<const N: usize, const D: usize> ParticleFilter<N, D> {
         }
         // The mean of points in a box is in the box; rounding must not push it out.
         let (lo, hi) = (self.domain.lo(), self.domain.hi());
-        State::from_fn(|a, _| m[a].clamp(lo[a], hi[a]))
+        State::from_fn(|a, _| math::clamp(m[a], lo[a], hi[a]))
     }
 
     /// MMSE estimate of the position (axes 0 and 1).
@@ -108,7 +108,7 @@ impl<const N: usize, const D: usize> ParticleFilter<N, D> {
             let iy = math::floor((s[1] - lo[1]) / cell) as u64;
             iy * cols + ix
         };
-        let n = self.len;
+        let n = self.n();
         let order = &mut scratch.counts[..n];
         for (k, o) in order.iter_mut().enumerate() {
             *o = k as u16;
