@@ -278,7 +278,9 @@ impl<
         let planner = Planner::new(usize::from(config.id), n, planner_config, config.dynamics)
             .map_err(AgentError::Plan)?;
         let mut team = [config.start; V];
-        team[usize::from(config.id)] = config.start;
+        if let Some(own) = team.get_mut(usize::from(config.id)) {
+            *own = config.start;
+        }
         Ok(Self {
             id: usize::from(config.id),
             n,
@@ -433,7 +435,11 @@ impl<
     /// Records peer `from`'s state at `step` if it is the newest heard and valid;
     /// one of the step being planned also reaches the plan under way.
     fn heard(&mut self, from: usize, step: u32, k: &Kinematics) {
-        let newest = self.team_step[from].is_none_or(|s| step >= s);
+        // `receive` checked `from < n`; a slot outside the team is never heard.
+        let Some(last) = self.team_step.get(from).copied() else {
+            return;
+        };
+        let newest = last.is_none_or(|s| step >= s);
         if newest && from != self.id && self.dynamics.check(k).is_ok() {
             self.team[from] = *k;
             self.team_step[from] = Some(step);
@@ -445,7 +451,7 @@ impl<
     /// this step, and presumed failed once silent for [`LOST_AFTER`] steps.
     fn staleness(&self) -> Staleness {
         let mut st = Staleness::default();
-        for (i, heard) in self.team_step[..self.n].iter().enumerate() {
+        for (i, heard) in self.team_step[..self.n.min(V)].iter().enumerate() {
             if i == self.id || *heard == Some(self.step) {
                 continue;
             }
@@ -465,7 +471,18 @@ impl<
     /// impossible are rejected and counted.
     pub fn fuse(&mut self) -> FuseReport {
         let mut report = FuseReport::default();
-        self.inbox.sort_unstable_by_key(|m| (m.step, m.vehicle));
+        // (step, sender) is unique in the inbox (`queue` replaces repeats), so this
+        // insertion sort gives the one sorted order; unlike `sort_unstable` it has
+        // no panic path in it (the flight image's panic-never check).
+        let key = |m: &Measurement| (m.step, m.vehicle);
+        let queued = self.inbox.as_mut_slice();
+        for i in 1..queued.len() {
+            let mut j = i;
+            while j > 0 && key(&queued[j - 1]) > key(&queued[j]) {
+                queued.swap(j - 1, j);
+                j -= 1;
+            }
+        }
         let inbox = core::mem::take(&mut self.inbox);
         for m in &inbox {
             let at = Vector2::from(m.position);
@@ -495,15 +512,18 @@ impl<
     /// Starts planning this step from the team states last heard (own state exact).
     /// Returns the proposal to broadcast, if this vehicle moves first.
     pub fn plan(&mut self, tick: u64) -> Result<Option<Message<V>>, AgentError> {
-        self.team[self.id] = self.own;
+        if let Some(own) = self.team.get_mut(self.id) {
+            *own = self.own;
+        }
         let team = self.team;
-        let (n, id, step) = (self.n, self.id, self.step);
+        // `new` keeps the team within V (the `min` lets the optimizer see it).
+        let (n, id, step) = (self.n.min(V), self.id, self.step);
         if self.strategy == Strategy::Joint {
             let (dynamics, config) = (self.dynamics, self.planner_config);
             let (_, mut objective) = self.planner_and_objective()?;
             let controls = centralized::<V>(&team[..n], &dynamics, &config, |x| objective.joint(x))
                 .map_err(AgentError::Plan)?;
-            self.joint_control = Some(controls[id]);
+            self.joint_control = controls.get(id).copied();
             return Ok(None);
         }
         self.joint_control = None;
@@ -579,7 +599,9 @@ impl<
     /// next step. Returns the new state.
     pub fn advance(&mut self, u: Vector2<f32>) -> Kinematics {
         self.own = self.dynamics.step(&self.own, u);
-        self.team[self.id] = self.own;
+        if let Some(own) = self.team.get_mut(self.id) {
+            *own = self.own;
+        }
         self.step = self.step.wrapping_add(1);
         self.inbox.clear();
         self.joint_control = None;

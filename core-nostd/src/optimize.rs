@@ -180,7 +180,9 @@ fn compass<F: FnMut(Vector2<f32>) -> f32>(
     while (open(0, &step) || open(1, &step)) && c.evals < c.cap {
         let mut moved = false;
         let mut cand = (v, x);
-        for (a, s) in [(0, 1.0f32), (0, -1.0), (1, 1.0), (1, -1.0)] {
+        for (a, s) in [(0usize, 1.0f32), (0, -1.0), (1, 1.0), (1, -1.0)] {
+            // `a` is 0 or 1; the `min` lets the optimizer see the index in bounds.
+            let a = a.min(1);
             if step[a] <= 0.0 {
                 continue;
             }
@@ -226,7 +228,8 @@ pub fn maximize_blocks(
     let blocks = n.saturating_mul(cfg.sweeps.max(1));
     let mut remaining = cfg.max_evals.saturating_sub(1);
     for k in 0..blocks {
-        let b = k % n;
+        // `n > 0` here (else `blocks` is 0); `max` spares a division-by-zero path.
+        let b = k % n.max(1);
         // Spread what is left evenly over the blocks still to do.
         if remaining == 0 {
             break;
@@ -235,28 +238,33 @@ pub fn maximize_blocks(
         if budget == 0 {
             continue;
         }
-        let keep = x[b];
+        let (Some(&keep), Some(bx)) = (x.get(b), boxes.get(b)) else {
+            break; // b < n, within both: never
+        };
         let sub = OptimizerConfig {
             max_evals: budget,
             ..*cfg
         };
         let opt = maximize_2d(
             |y| {
-                x[b] = y;
+                if let Some(xb) = x.get_mut(b) {
+                    *xb = y;
+                }
                 f(x)
             },
-            &boxes[b],
+            bx,
             Some(keep),
             &sub,
         );
         evals += opt.evals;
         remaining -= opt.evals;
         // The seed is evaluated first, so opt.value >= f(keep) unless f is impure.
-        if opt.value >= value {
-            x[b] = opt.x;
+        let better = opt.value >= value;
+        if better {
             value = opt.value;
-        } else {
-            x[b] = keep;
+        }
+        if let Some(xb) = x.get_mut(b) {
+            *xb = if better { opt.x } else { keep };
         }
     }
     Optimum {

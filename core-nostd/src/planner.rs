@@ -291,6 +291,17 @@ impl<const V: usize> Planner<V> {
         })
     }
 
+    /// Team size as an index bound: `n`, which [`Self::new`] keeps in `1..=V`
+    /// (the clamp only lets the optimizer see it, for the panic-never check).
+    fn n(&self) -> usize {
+        self.n.clamp(1, V)
+    }
+
+    /// Own id as an index bound: `id`, which [`Self::new`] keeps below `n <= V`.
+    fn id(&self) -> usize {
+        self.id.min(V - 1)
+    }
+
     /// The configuration.
     pub fn config(&self) -> &PlannerConfig {
         &self.config
@@ -321,40 +332,42 @@ impl<const V: usize> Planner<V> {
         tick: u64,
         objective: &mut impl TeamObjective,
     ) -> Result<Option<Proposal<V>>, PlanError> {
-        if team.len() != self.n {
+        if team.len() != self.n() {
             return Err(PlanError::Team);
         }
         for k in team {
             self.dynamics.check(k).map_err(PlanError::State)?;
         }
-        let own = !bit(self.id);
+        let own = !bit(self.id());
         let lost = staleness.lost & own;
         self.staleness = Staleness {
             stale: staleness.stale & own & !lost,
             lost,
         };
         self.step = step;
-        self.team[..self.n].copy_from_slice(team);
+        let n = self.n();
+        self.team[..n].copy_from_slice(team);
         self.braked = braked_states(&self.dynamics, team);
-        for i in 0..self.n {
-            self.boxes[i] = self.dynamics.control_box(&team[i]);
+        for (b, k) in self.boxes.iter_mut().zip(team) {
+            *b = self.dynamics.control_box(k);
         }
         // Everyone builds the same initial solution (round 0: hover, clamped into the
         // boxes), as if vehicle n-1 had sent it.
         let mut controls = [Vector2::zeros(); V];
-        for i in 0..self.n {
-            controls[i] = self.boxes[i].clamp(Vector2::zeros());
+        for (c, b) in controls.iter_mut().zip(head(&self.boxes, n)) {
+            *c = b.clamp(Vector2::zeros());
         }
         let initial = Proposal {
-            from: (self.n - 1) as u8,
+            from: (n - 1) as u8,
             step,
             round: 0,
             beta: self.config.schedule.beta0(),
             done: false,
-            n: self.n as u8,
+            n: self.n() as u8,
             controls,
             reference: controls,
-            state: team[self.n - 1],
+            // `team` holds n >= 1 states (checked above).
+            state: team.last().copied().unwrap_or_default(),
             stale: 0,
             lost: 0,
         };
@@ -363,7 +376,7 @@ impl<const V: usize> Planner<V> {
         self.rounds_acted = 0;
         self.confirmed = 0;
         self.phase = Phase::Waiting { since: tick };
-        Ok(if self.id == 0 {
+        Ok(if self.id() == 0 {
             Some(self.act(initial, tick, objective))
         } else {
             None
@@ -391,7 +404,7 @@ impl<const V: usize> Planner<V> {
             // a teammate heard holding the same plan confirms it.
             if self
                 .latest
-                .is_some_and(|l| p.done && l.same_plan(p, self.n))
+                .is_some_and(|l| p.done && l.same_plan(p, self.n()))
             {
                 self.confirmed |= bit(from);
             }
@@ -401,14 +414,17 @@ impl<const V: usize> Planner<V> {
             return None;
         }
         self.latest = Some(*p);
-        self.copies[from] = Some(p.controls);
+        // `well_formed` checked from < n <= V.
+        if let Some(copy) = self.copies.get_mut(from) {
+            *copy = Some(p.controls);
+        }
         if p.done {
             self.phase = Phase::Done { since: tick };
-            self.confirmed = bit(self.id) | bit(from);
+            self.confirmed = bit(self.id()) | bit(from);
             return Some(self.rebroadcast(p));
         }
         self.phase = Phase::Waiting { since: tick };
-        if usize::from(p.from) == (self.id + self.n - 1) % self.n {
+        if usize::from(p.from) == (self.id() + self.n() - 1) % self.n() {
             Some(self.act(*p, tick, objective))
         } else {
             None
@@ -418,8 +434,8 @@ impl<const V: usize> Planner<V> {
     /// The agreed plan `p` as this vehicle broadcasts it: "I hold it too".
     fn rebroadcast(&self, p: &Proposal<V>) -> Proposal<V> {
         Proposal {
-            from: self.id as u8,
-            state: self.team[self.id],
+            from: self.id() as u8,
+            state: self.team[self.id()],
             ..*p
         }
     }
@@ -428,10 +444,10 @@ impl<const V: usize> Planner<V> {
     /// heard holding it: only then can no teammate fly another plan, so only then
     /// is it flown ([`Self::flight_control`]). False before the plan is agreed.
     pub fn is_confirmed(&self) -> bool {
-        let all = if self.n >= 32 {
+        let all = if self.n() >= 32 {
             u32::MAX
         } else {
-            (1u32 << self.n) - 1
+            (1u32 << self.n()) - 1
         };
         match self.latest {
             Some(p) if self.is_done() => (self.confirmed | p.lost) & all == all,
@@ -443,7 +459,7 @@ impl<const V: usize> Planner<V> {
     /// if that is the step being planned, the plan uses it from now on. Ignored for
     /// the own id, ids outside the team, invalid states, and before [`Self::begin`].
     pub fn observe(&mut self, id: usize, step: u32, state: &Kinematics) {
-        if self.phase == Phase::Idle || step != self.step || id >= self.n || id == self.id {
+        if self.phase == Phase::Idle || step != self.step || id >= self.n() || id == self.id() {
             return;
         }
         if self.dynamics.check(state).is_err() {
@@ -490,7 +506,7 @@ impl<const V: usize> Planner<V> {
     /// silent too, and the sender itself last.
     fn timeout_for(&self, latest: &Proposal<V>) -> u64 {
         let from = usize::from(latest.from);
-        let d = (self.id + self.n - from - 1) % self.n + 1;
+        let d = (self.id() + self.n() - from - 1) % self.n() + 1;
         self.config.timeout_ticks.saturating_mul(d as u64)
     }
 
@@ -504,7 +520,7 @@ impl<const V: usize> Planner<V> {
     /// [`Self::flight_control`]).
     pub fn control(&self) -> Option<Vector2<f32>> {
         self.latest
-            .map(|p| self.boxes[self.id].clamp(p.controls[self.id]))
+            .map(|p| self.boxes[self.id()].clamp(p.controls[self.id()]))
     }
 
     /// The control to fly this step: the own entry of a confirmed agreed plan
@@ -517,12 +533,12 @@ impl<const V: usize> Planner<V> {
         if self.phase == Phase::Idle {
             return None;
         }
-        let bx = &self.boxes[self.id];
+        let bx = &self.boxes[self.id()];
         Some(match self.latest {
-            Some(p) if self.is_confirmed() && p.flyable_by(self.id) => {
-                bx.clamp(p.controls[self.id])
+            Some(p) if self.is_confirmed() && p.flyable_by(self.id()) => {
+                bx.clamp(p.controls[self.id()])
             }
-            _ => bx.clamp(self.dynamics.braking_control(&self.team[self.id])),
+            _ => bx.clamp(self.dynamics.braking_control(&self.team[self.id()])),
         })
     }
 
@@ -543,16 +559,20 @@ impl<const V: usize> Planner<V> {
         let u_max = self.dynamics.u_max();
         let ok = |u: &Vector2<f32>| u.iter().all(|c| c.is_finite() && c.abs() <= u_max);
         p.step == self.step
-            && n == self.n
-            && usize::from(p.from) < self.n
+            && n == self.n()
+            && usize::from(p.from) < self.n()
             && p.beta.is_finite()
             && p.beta > 0.0
             && self.dynamics.check(&p.state).is_ok()
-            && (0..n).all(|i| ok(&p.controls[i]) && ok(&p.reference[i]))
+            && p.controls
+                .iter()
+                .zip(&p.reference)
+                .take(n)
+                .all(|(c, r)| ok(c) && ok(r))
     }
 
     fn next_states(&self, controls: &[Vector2<f32>]) -> [Kinematics; V] {
-        next_states(&self.dynamics, &self.team[..self.n], controls)
+        next_states(&self.dynamics, head(&self.team, self.n()), controls)
     }
 
     /// Largest violation of Eq. 25 by a team solution, metres: d_min minus the
@@ -574,14 +594,14 @@ impl<const V: usize> Planner<V> {
         Safety::of(
             &self.config,
             &self.dynamics,
-            &self.team[..self.n],
-            &next[..self.n],
-            &self.braked[..self.n],
+            head(&self.team, self.n()),
+            head(&next, self.n()),
+            head(&self.braked, self.n()),
         )
     }
 
     fn converged(&self, p: &Proposal<V>) -> bool {
-        let n = self.n;
+        let n = self.n();
         let moved = (0..n)
             .map(|i| (p.controls[i] - p.reference[i]).abs().max())
             .fold(0.0f32, f32::max);
@@ -594,30 +614,30 @@ impl<const V: usize> Planner<V> {
         tick: u64,
         objective: &mut impl TeamObjective,
     ) -> Proposal<V> {
-        for i in 0..self.n {
-            token.controls[i] = self.boxes[i].clamp(token.controls[i]);
+        for (c, b) in token.controls.iter_mut().zip(head(&self.boxes, self.n())) {
+            *c = b.clamp(*c);
         }
-        let wrapped = usize::from(token.from) >= self.id;
+        let wrapped = usize::from(token.from) >= self.id();
         let (round, beta, reference) = if wrapped {
             let agreed = self.staleness.stale == 0 && self.converged(&token);
             if token.round >= 1 && (token.round >= self.config.round_cap || agreed) {
                 let mut controls = token.controls;
-                if self.stopping_violation(&controls[..self.n]) > self.config.eps {
+                if self.stopping_violation(head(&controls, self.n())) > self.config.eps {
                     // The cap came before feasibility: repair the plan for safety alone.
                     self.repair(&mut controls);
                 }
                 let done = Proposal {
-                    from: self.id as u8,
+                    from: self.id() as u8,
                     done: true,
                     controls,
-                    state: self.team[self.id],
+                    state: self.team[self.id()],
                     stale: self.staleness.stale,
                     lost: self.staleness.lost,
                     ..token
                 };
                 self.latest = Some(done);
                 self.phase = Phase::Done { since: tick };
-                self.confirmed = bit(self.id);
+                self.confirmed = bit(self.id());
                 return done;
             }
             (
@@ -634,21 +654,21 @@ impl<const V: usize> Planner<V> {
             Mode::Pairwise => self.optimize_pairwise(&mut controls, beta, objective),
         }
         let out = Proposal {
-            from: self.id as u8,
+            from: self.id() as u8,
             step: self.step,
             round,
             beta,
             done: false,
-            n: self.n as u8,
+            n: self.n() as u8,
             controls,
             reference,
-            state: self.team[self.id],
+            state: self.team[self.id()],
             stale: self.staleness.stale,
             lost: self.staleness.lost,
         };
         self.rounds_acted = self.rounds_acted.saturating_add(1);
         self.latest = Some(out);
-        self.copies[self.id] = Some(controls);
+        self.copies[self.id()] = Some(controls);
         self.phase = Phase::Waiting { since: tick };
         out
     }
@@ -662,12 +682,12 @@ impl<const V: usize> Planner<V> {
     /// ([`Safety::key`]). Deterministic, so every vehicle that acts on the same
     /// proposal repairs it the same way.
     fn repair(&self, controls: &mut [Vector2<f32>; V]) {
-        let n = self.n;
+        let n = self.n();
         let agreed = *controls;
         let penalty = &self.config.penalty;
         let eps = self.config.eps;
         let keep = |c: &[Vector2<f32>; V], best: &mut [Vector2<f32>; V]| {
-            if self.safety(&c[..n]).key(eps) < self.safety(&best[..n]).key(eps) {
+            if self.safety(head(c, n)).key(eps) < self.safety(head(&best[..], n)).key(eps) {
                 *best = *c;
             }
         };
@@ -688,20 +708,20 @@ impl<const V: usize> Planner<V> {
                 -collision_penalty(
                     penalty,
                     &self.dynamics,
-                    &self.team[..n],
-                    &s[..n],
-                    &self.braked[..n],
+                    head(&self.team, n),
+                    head(&s, n),
+                    head(&self.braked, n),
                 ) - REPAIR_PULL * pull
             },
-            &self.boxes[..n],
-            &mut trial[..n],
+            head(&self.boxes, n),
+            head_mut(&mut trial, n),
             &budget,
         );
         keep(&trial, controls);
         // Descent can jam when two vehicles must move at once: search the grid of
         // each box, nearest to the plan first, for a feasible plan.
         for stopping in [true, false] {
-            if self.safety(&controls[..n]).key(eps) <= Safety::FEASIBLE {
+            if self.safety(head(&controls[..], n)).key(eps) <= Safety::FEASIBLE {
                 break;
             }
             let mut chosen = *controls;
@@ -735,7 +755,9 @@ impl<const V: usize> Planner<V> {
         s: &mut [Kinematics; V],
         nodes: &mut usize,
     ) -> bool {
-        if i == self.n {
+        // `>=`, not `==`: the same for the calls made (0, 1, ..., n), and it keeps
+        // `i` visibly inside the arrays.
+        if i >= self.n() {
             return true;
         }
         let bx = &self.boxes[i];
@@ -752,11 +774,9 @@ impl<const V: usize> Planner<V> {
                 ));
             }
         }
+        let target = agreed[i];
         cands[2..].sort_unstable_by(|p, q| {
-            let (dp, dq) = (
-                (p - agreed[i]).norm_squared(),
-                (q - agreed[i]).norm_squared(),
-            );
+            let (dp, dq) = ((p - target).norm_squared(), (q - target).norm_squared());
             dp.total_cmp(&dq)
         });
         let d_min = self.config.penalty.d_min();
@@ -765,18 +785,24 @@ impl<const V: usize> Planner<V> {
             if *nodes > REPAIR_NODES {
                 return false;
             }
-            let si = self.dynamics.step(&self.team[i], c);
+            let (from_i, brake_i) = (&self.team[i], &self.braked[i]);
+            let si = self.dynamics.step(from_i, c);
             let apart = |(j, sj): (usize, &Kinematics)| {
                 let d = if stopping {
                     let me = Move {
-                        from: &self.team[i],
+                        from: from_i,
                         to: &si,
-                        brake: &self.braked[i],
+                        brake: brake_i,
+                    };
+                    // j < i < n: always there.
+                    let (Some(from_j), Some(brake_j)) = (self.team.get(j), self.braked.get(j))
+                    else {
+                        return false;
                     };
                     let them = Move {
-                        from: &self.team[j],
+                        from: from_j,
                         to: sj,
-                        brake: &self.braked[j],
+                        brake: brake_j,
                     };
                     stopping_separation(&self.dynamics, me, them)
                 } else {
@@ -801,23 +827,23 @@ impl<const V: usize> Planner<V> {
         beta: f32,
         objective: &mut impl TeamObjective,
     ) {
-        let i = self.id;
+        let i = self.id();
         let others = self.next_states(&controls[..]);
         let penalty = &self.config.penalty;
-        let me = self.team[i];
+        let (me, brake_i) = (self.team[i], &self.braked[i]);
         let opt = maximize_2d(
             |u| {
                 let s = self.dynamics.step(&me, u);
                 let mine = Move {
                     from: &me,
                     to: &s,
-                    brake: &self.braked[i],
+                    brake: brake_i,
                 };
-                let p: f32 = (0..self.n)
+                let p: f32 = (0..self.n())
                     .filter(|&j| j != i)
-                    .map(|j| {
-                        let them = Move::of(&self.team, &others, &self.braked, j);
-                        pair_penalty(penalty, &self.dynamics, mine, them)
+                    .filter_map(|j| {
+                        let them = Move::of(&self.team, &others, &self.braked, j)?;
+                        Some(pair_penalty(penalty, &self.dynamics, mine, them))
                     })
                     .sum();
                 objective.single(s.position) - p / beta
@@ -835,36 +861,52 @@ impl<const V: usize> Planner<V> {
         beta: f32,
         objective: &mut impl TeamObjective,
     ) {
-        let (i, n) = (self.id, self.n);
+        let (i, n) = (self.id(), self.n());
         let penalty = &self.config.penalty;
         let copies = &self.copies;
         let mut cache = TermCache::<V>::default();
         let f = |u: &[Vector2<f32>]| {
             let s = self.next_states(u);
-            let x = positions::<V>(&s[..n]);
-            let v = cache.pairwise_objective(objective, &x[..n], i);
+            let x = positions::<V>(head(&s, n));
+            let v = cache.pairwise_objective(objective, head(&x, n), i);
             let consensus = penalty.consensus(
-                &u[..n],
+                head(&u, n),
                 (0..n)
                     .filter(|&j| j != i)
-                    .filter_map(|j| copies[j].as_ref().map(|c| &c[..n])),
+                    .filter_map(|j| copies.get(j)?.as_ref().map(|c| head(c, n))),
             );
             let collision = collision_penalty(
                 penalty,
                 &self.dynamics,
-                &self.team[..n],
-                &s[..n],
-                &self.braked[..n],
+                head(&self.team, n),
+                head(&s, n),
+                head(&self.braked, n),
             );
             v - (collision + consensus) / beta
         };
         maximize_blocks(
             f,
-            &self.boxes[..n],
-            &mut controls[..n],
+            head(&self.boxes, n),
+            head_mut(&mut controls[..], n),
             &self.config.optimizer,
         );
     }
+}
+
+/// The first `n` entries of `s` (all of them if it is shorter): a team's entries
+/// for `n` its size, which every caller keeps within `s`. Unlike `&s[..n]` it has
+/// no panic path, also where the optimizer cannot see `n <= s.len()` (a captured
+/// `n` in a closure), which the panic-never check needs.
+#[inline]
+fn head<T>(s: &[T], n: usize) -> &[T] {
+    &s[..n.min(s.len())]
+}
+
+/// [`head`], mutable.
+#[inline]
+fn head_mut<T>(s: &mut [T], n: usize) -> &mut [T] {
+    let n = n.min(s.len());
+    &mut s[..n]
 }
 
 /// The next state of each vehicle of `team` under its entry of `controls`.
@@ -910,12 +952,19 @@ struct Move<'a> {
 
 impl<'a> Move<'a> {
     /// Vehicle `i`'s move in a team moving from `from` to `to` (or `brake`).
-    fn of(from: &'a [Kinematics], to: &'a [Kinematics], brake: &'a [Kinematics], i: usize) -> Self {
-        Self {
-            from: &from[i],
-            to: &to[i],
-            brake: &brake[i],
-        }
+    /// `None` if a slice lacks entry `i` (never, for the equally long team slices
+    /// callers pass with `i` inside them).
+    fn of(
+        from: &'a [Kinematics],
+        to: &'a [Kinematics],
+        brake: &'a [Kinematics],
+        i: usize,
+    ) -> Option<Self> {
+        Some(Self {
+            from: from.get(i)?,
+            to: to.get(i)?,
+            brake: brake.get(i)?,
+        })
     }
 }
 
@@ -938,6 +987,18 @@ fn pair_penalty(p: &CollisionPenalty, dynamics: &Dynamics, a: Move<'_>, b: Move<
         + p.of_separation(stopping_separation(dynamics, a, b))
 }
 
+/// The three per-vehicle slices of a team's move cut to their common length
+/// (callers pass them equally long, so this changes nothing; it lets the optimizer
+/// see every `Move::of` in bounds).
+fn same_len<'a>(
+    from: &'a [Kinematics],
+    states: &'a [Kinematics],
+    brake: &'a [Kinematics],
+) -> (&'a [Kinematics], &'a [Kinematics], &'a [Kinematics]) {
+    let n = states.len().min(from.len()).min(brake.len());
+    (head(&from, n), head(&states, n), head(&brake, n))
+}
+
 /// [`pair_penalty`] summed over every pair of the team moving from `from` to
 /// `states` (or `brake`).
 fn collision_penalty(
@@ -947,14 +1008,16 @@ fn collision_penalty(
     states: &[Kinematics],
     brake: &[Kinematics],
 ) -> f32 {
+    let (from, states, brake) = same_len(from, states, brake);
     let mut total = 0.0;
     for i in 0..states.len() {
         for k in i + 1..states.len() {
-            let (a, b) = (
+            if let (Some(a), Some(b)) = (
                 Move::of(from, states, brake, i),
                 Move::of(from, states, brake, k),
-            );
-            total += pair_penalty(p, dynamics, a, b);
+            ) {
+                total += pair_penalty(p, dynamics, a, b);
+            }
         }
     }
     total
@@ -983,14 +1046,16 @@ impl Safety {
     ) -> Self {
         let (mut next, mut stopping) = (0.0f32, 0.0f32);
         let violation = |d: f32| config.penalty.violation(d);
+        let (from, states, brake) = same_len(from, states, brake);
         for i in 0..states.len() {
             for k in i + 1..states.len() {
-                let (a, b) = (
+                if let (Some(a), Some(b)) = (
                     Move::of(from, states, brake, i),
                     Move::of(from, states, brake, k),
-                );
-                next = next.max(violation((a.to.position - b.to.position).norm()));
-                stopping = stopping.max(violation(stopping_separation(dynamics, a, b)));
+                ) {
+                    next = next.max(violation((a.to.position - b.to.position).norm()));
+                    stopping = stopping.max(violation(stopping_separation(dynamics, a, b)));
+                }
             }
         }
         Self { next, stopping }
@@ -1041,11 +1106,15 @@ impl<const V: usize> TermCache<V> {
         i: usize,
     ) -> f32 {
         let n = x.len();
+        // Callers pass their own index in the team; NaN (never picked) otherwise.
+        let Some(&own) = x.get(i) else {
+            return f32::NAN;
+        };
         let single = match self.single {
-            Some((at, v)) if at == x[i] => v,
+            Some((at, v)) if at == own => v,
             _ => {
-                let v = objective.single(x[i]);
-                self.single = Some((x[i], v));
+                let v = objective.single(own);
+                self.single = Some((own, v));
                 v
             }
         };
@@ -1053,12 +1122,16 @@ impl<const V: usize> TermCache<V> {
             return single;
         }
         let mut total = -((n - 2) as f32) * single;
-        for j in (0..n).filter(|&j| j != i) {
-            total += match self.pairs[j] {
-                Some((a, b, v)) if a == x[i] && b == x[j] => v,
+        for (j, &other) in x.iter().enumerate().filter(|&(j, _)| j != i) {
+            // x holds at most V positions, so every j has its slot.
+            let slot = self.pairs.get_mut(j);
+            total += match slot.as_deref().copied().flatten() {
+                Some((a, b, v)) if a == own && b == other => v,
                 _ => {
-                    let v = objective.pair(x[i], x[j]);
-                    self.pairs[j] = Some((x[i], x[j], v));
+                    let v = objective.pair(own, other);
+                    if let Some(slot) = slot {
+                        *slot = Some((own, other, v));
+                    }
                     v
                 }
             };
@@ -1090,9 +1163,9 @@ pub fn centralized<const V: usize>(
         hi: Vector2::zeros(),
     }; V];
     let mut controls = [Vector2::zeros(); V];
-    for i in 0..n {
-        boxes[i] = dynamics.control_box(&team[i]);
-        controls[i] = boxes[i].clamp(Vector2::zeros());
+    for ((b, c), k) in boxes.iter_mut().zip(controls.iter_mut()).zip(team) {
+        *b = dynamics.control_box(k);
+        *c = b.clamp(Vector2::zeros());
     }
     let states = |u: &[Vector2<f32>]| next_states::<V>(dynamics, team, u);
     let braked = braked_states::<V>(dynamics, team);
@@ -1103,20 +1176,25 @@ pub fn centralized<const V: usize>(
         maximize_blocks(
             |u| {
                 let s = states(u);
-                let x = positions::<V>(&s[..n]);
-                objective(&x[..n])
-                    - collision_penalty(&config.penalty, dynamics, team, &s[..n], &braked[..n])
-                        / beta
+                let x = positions::<V>(head(&s, n));
+                objective(head(&x, n))
+                    - collision_penalty(
+                        &config.penalty,
+                        dynamics,
+                        team,
+                        head(&s, n),
+                        head(&braked, n),
+                    ) / beta
             },
-            &boxes[..n],
-            &mut controls[..n],
+            head(&boxes, n),
+            head_mut(&mut controls, n),
             &config.optimizer,
         );
         let moved = (0..n)
             .map(|i| (controls[i] - before[i]).abs().max())
             .fold(0.0f32, f32::max);
-        let s = states(&controls[..n]);
-        if Safety::of(config, dynamics, team, &s[..n], &braked[..n]).stopping <= config.eps
+        let s = states(head(&controls, n));
+        if Safety::of(config, dynamics, team, head(&s, n), head(&braked, n)).stopping <= config.eps
             && moved <= config.settle
         {
             break;
@@ -1124,13 +1202,20 @@ pub fn centralized<const V: usize>(
     }
     // As in the distributed repair: if everyone braking is safer, fly that.
     let mut brake = controls;
-    for i in 0..n {
-        brake[i] = boxes[i].clamp(dynamics.braking_control(&team[i]));
+    for ((u, b), k) in brake.iter_mut().zip(&boxes).zip(team) {
+        *u = b.clamp(dynamics.braking_control(k));
     }
     let safety = |u: &[Vector2<f32>]| {
-        Safety::of(config, dynamics, team, &states(u)[..n], &braked[..n]).key(config.eps)
+        Safety::of(
+            config,
+            dynamics,
+            team,
+            head(&states(u), n),
+            head(&braked, n),
+        )
+        .key(config.eps)
     };
-    if safety(&brake[..n]) < safety(&controls[..n]) {
+    if safety(head(&brake, n)) < safety(head(&controls, n)) {
         controls = brake;
     }
     Ok(controls)
