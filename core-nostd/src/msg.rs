@@ -121,7 +121,14 @@ pub enum Message<const V: usize> {
 impl<const V: usize> From<&Proposal<V>> for ProposalWire<V> {
     fn from(p: &Proposal<V>) -> Self {
         let n = usize::from(p.n).min(V);
-        let pack = |xs: &[Vector2<f32>; V]| xs[..n].iter().map(|x| [x[0], x[1]]).collect();
+        let pack = |xs: &[Vector2<f32>; V]| {
+            let mut v = heapless::Vec::new();
+            for x in &xs[..n] {
+                // n <= V entries: every push fits (`collect` would panic if not).
+                let _ = v.push([x[0], x[1]]);
+            }
+            v
+        };
         Self {
             from: p.from,
             step: p.step,
@@ -209,7 +216,8 @@ impl<const V: usize> Message<V> {
         let used = postcard::to_slice(self, body)
             .map_err(|_| MsgError::BufferTooSmall)?
             .len();
-        Ok(&buf[..1 + used])
+        // `used` bytes of `body`, which follows the version byte: always there.
+        buf.get(..1 + used).ok_or(MsgError::BufferTooSmall)
     }
 
     /// Decodes one frame (see the module docs for what is rejected).

@@ -270,6 +270,8 @@ impl BoundedGaussian {
         match at {
             None => table[TABLE_POINTS],
             Some((i, w)) => {
+                // `interpolation` gives i <= TABLE_POINTS - 2; the `min` shows it.
+                let i = i.min(TABLE_POINTS - 2);
                 w[0] * table[i] + w[1] * table[i + 1] + w[2] * table[i + 2] + w[3] * table[i + 3]
             }
         }

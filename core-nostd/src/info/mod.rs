@@ -411,13 +411,19 @@ impl<'a, S: Sensor, const QMAX: usize> Mi<'a, S, QMAX> {
             if w <= 0.0 {
                 continue;
             }
-            scratch.weight[m] = w;
-            for (v, x) in at.iter().enumerate() {
-                scratch.psi[v][m] = self.sensor.predict(x, s);
+            // At most one slot per particle, so m < n <= N here.
+            let Some(slot) = scratch.weight.get_mut(m) else {
+                break;
+            };
+            *slot = w;
+            for (psi, x) in scratch.psi.iter_mut().zip(at) {
+                if let Some(p) = psi.get_mut(m) {
+                    *p = self.sensor.predict(x, s);
+                }
             }
             m += 1;
         }
-        m
+        m.min(N)
     }
 
     /// `p(z | psi)` split as in the noise model: the peak at bin centre `q`.

@@ -75,13 +75,19 @@ impl<const QMAX: usize> Quadrature<QMAX> {
             q.min(QMAX - 1)
         };
         let want = math::ceil_to_usize(REACH_SIGMAS * sigma / h);
-        let radius = want.min(cap);
+        // cap <= QMAX - 1 already (q / 2 < QMAX); the second `min` shows it.
+        let radius = want.min(cap).min(QMAX - 1);
         let mut peak = [0.0; QMAX];
         let mut curvature = [0.0; QMAX];
-        for t in 0..=radius {
+        for (t, (p, c)) in peak
+            .iter_mut()
+            .zip(&mut curvature)
+            .enumerate()
+            .take(radius + 1)
+        {
             let d = t as f32 * h;
-            peak[t] = noise.peak(d);
-            curvature[t] = 0.5 * h * h * noise.peak_curvature(d);
+            *p = noise.peak(d);
+            *c = 0.5 * h * h * noise.peak_curvature(d);
         }
         if peak.iter().chain(&curvature).any(|v| !v.is_finite()) {
             return Err(MiError::InvalidBins {
@@ -104,12 +110,15 @@ impl<const QMAX: usize> Quadrature<QMAX> {
 
     /// The kernel taps `g(t h)` and `h^2 / 2 g''(t h)`, `t = 0..=R`.
     pub(super) fn kernel_taps(&self) -> (&[f32], &[f32]) {
-        (&self.peak[..=self.radius], &self.curvature[..=self.radius])
+        // `new` keeps radius <= QMAX - 1; the `min` shows it.
+        let r = self.radius.min(QMAX - 1);
+        (&self.peak[..=r], &self.curvature[..=r])
     }
 
     /// Number of bins Q.
     pub fn bins(&self) -> usize {
-        self.q
+        // `new` keeps q <= QMAX; the `min` lets the optimizer see it.
+        self.q.min(QMAX)
     }
 
     /// Bin width h.
@@ -157,7 +166,7 @@ impl<const QMAX: usize> Quadrature<QMAX> {
             return 0.0;
         }
         // Predictions lie in Z; the clamp only guards against rounding at its ends.
-        x.clamp(-1.0, self.q as f32 - 1e-3)
+        math::clamp(x, -1.0, self.q as f32 - 1e-3)
     }
 
     /// A [`Self::coordinate`] as bin and fraction.
@@ -179,6 +188,12 @@ impl<const QMAX: usize> Quadrature<QMAX> {
         }
         (t <= self.radius).then_some(t)
     }
+}
+
+/// `v[from..=to]`, or nothing if that is not inside `v` (callers stay inside).
+#[inline]
+fn span(v: &[f32], from: usize, to: usize) -> &[f32] {
+    v.get(from..=to).unwrap_or(&[])
 }
 
 /// A deposit of linear (cloud-in-cell) masses and their variance correction on Q
@@ -216,8 +231,12 @@ impl<'a> Deposit<'a> {
             let (lo, hi) = (self.lo.max(0) as usize, self.hi.min(q - 1));
             if hi >= lo as isize {
                 let hi = hi as usize;
-                self.mass[lo..=hi].fill(0.0);
-                self.var[lo..=hi].fill(0.0);
+                if let Some(m) = self.mass.get_mut(lo..=hi) {
+                    m.fill(0.0);
+                }
+                if let Some(v) = self.var.get_mut(lo..=hi) {
+                    v.fill(0.0);
+                }
             }
         }
         self.guard_lo = (0.0, 0.0);
@@ -229,7 +248,7 @@ impl<'a> Deposit<'a> {
     #[inline]
     fn add(&mut self, q: isize, periodic: bool, j: isize, m: f32, v: f32) {
         let j = if periodic && (j < 0 || j >= q) {
-            j.rem_euclid(q)
+            j.rem_euclid(q.max(1))
         } else {
             j
         };
@@ -241,10 +260,12 @@ impl<'a> Deposit<'a> {
         } else if j >= q {
             self.guard_hi.0 += m;
             self.guard_hi.1 += v;
-        } else {
-            let i = j as usize;
-            self.mass[i] += m;
-            self.var[i] += v;
+        } else if let (Some(mi), Some(vi)) =
+            (self.mass.get_mut(j as usize), self.var.get_mut(j as usize))
+        {
+            // 0 <= j < q, the deposit's length.
+            *mi += m;
+            *vi += v;
         }
     }
 
@@ -302,51 +323,55 @@ impl<'a> Deposit<'a> {
         let bi = b as isize;
         let n = quad.q as isize;
         let r = quad.radius as isize;
-        let (peak, curv) = (&quad.peak[..=quad.radius], &quad.curvature[..=quad.radius]);
+        let (peak, curv) = quad.kernel_taps();
+        // Offsets are at most R, within the taps; a tap beyond would weigh nothing.
+        let tap = |t: usize| match (peak.get(t), curv.get(t)) {
+            (Some(&p), Some(&c)) => (p, c),
+            _ => (0.0, 0.0),
+        };
         if quad.domain.periodic && (bi < r || bi + r >= n || 2 * r + 1 >= n) {
             // Windows that wrap around the circle: index modulo Q.
             let mut s = 0.0;
             for j in 0..n {
-                if let Some(t) = quad.offset(j, bi) {
-                    s += self.mass[j as usize] * peak[t] - self.var[j as usize] * curv[t];
+                if let (Some(t), Some(m), Some(v)) = (
+                    quad.offset(j, bi),
+                    self.mass.get(j as usize),
+                    self.var.get(j as usize),
+                ) {
+                    let (p, c) = tap(t);
+                    s += m * p - v * c;
                 }
             }
             return s;
         }
         // Bins left of b (offsets b - j) and right of b (offsets j - b), as slices
-        // so the loops run without bounds checks.
+        // so the loops run without bounds checks (`span`: within the grid always).
         let a0 = (bi - r).max(self.lo).max(0);
         let a1 = (bi + r).min(self.hi).min(n - 1);
         let mut s = 0.0;
         if a0 <= bi && a0 <= a1 {
             let (from, to) = (a0 as usize, bi.min(a1) as usize);
-            for (k, (m, v)) in self.mass[from..=to]
-                .iter()
-                .zip(&self.var[from..=to])
-                .enumerate()
-            {
-                let t = b - from - k;
-                s += m * peak[t] - v * curv[t];
+            let (ms, vs) = (span(self.mass, from, to), span(self.var, from, to));
+            for (k, (m, v)) in ms.iter().zip(vs).enumerate() {
+                let (p, c) = tap(b - from - k);
+                s += m * p - v * c;
             }
         }
         if a1 > bi && (bi + 1).max(a0) <= a1 {
             let (from, to) = ((bi + 1).max(a0) as usize, a1 as usize);
-            for (k, (m, v)) in self.mass[from..=to]
-                .iter()
-                .zip(&self.var[from..=to])
-                .enumerate()
-            {
-                let t = from + k - b;
-                s += m * peak[t] - v * curv[t];
+            let (ms, vs) = (span(self.mass, from, to), span(self.var, from, to));
+            for (k, (m, v)) in ms.iter().zip(vs).enumerate() {
+                let (p, c) = tap(from + k - b);
+                s += m * p - v * c;
             }
         }
         if self.lo < 0 && bi < r {
-            let t = (bi + 1) as usize;
-            s += self.guard_lo.0 * peak[t] - self.guard_lo.1 * curv[t];
+            let (p, c) = tap((bi + 1) as usize);
+            s += self.guard_lo.0 * p - self.guard_lo.1 * c;
         }
         if self.hi >= n && n - bi <= r {
-            let t = (n - bi) as usize;
-            s += self.guard_hi.0 * peak[t] - self.guard_hi.1 * curv[t];
+            let (p, c) = tap((n - bi) as usize);
+            s += self.guard_hi.0 * p - self.guard_hi.1 * c;
         }
         s
     }
