@@ -602,8 +602,10 @@ impl<const V: usize> Planner<V> {
 
     fn converged(&self, p: &Proposal<V>) -> bool {
         let n = self.n();
-        let moved = (0..n)
-            .map(|i| (p.controls[i] - p.reference[i]).abs().max())
+        let moved = head(&p.controls, n)
+            .iter()
+            .zip(&p.reference)
+            .map(|(c, r)| (c - r).abs().max())
             .fold(0.0f32, f32::max);
         self.stopping_violation(&p.controls[..n]) <= self.config.eps && moved <= self.config.settle
     }
@@ -734,8 +736,8 @@ impl<const V: usize> Planner<V> {
         // Everyone braking continues the stopping paths the previous step's plan kept
         // apart, so it is feasible whenever that plan was.
         let mut brake = *controls;
-        for i in 0..n {
-            brake[i] = self.boxes[i].clamp(self.dynamics.braking_control(&self.team[i]));
+        for ((u, b), k) in brake.iter_mut().zip(head(&self.boxes, n)).zip(&self.team) {
+            *u = b.clamp(self.dynamics.braking_control(k));
         }
         keep(&brake, controls);
     }
@@ -870,7 +872,7 @@ impl<const V: usize> Planner<V> {
             let x = positions::<V>(head(&s, n));
             let v = cache.pairwise_objective(objective, head(&x, n), i);
             let consensus = penalty.consensus(
-                head(&u, n),
+                head(u, n),
                 (0..n)
                     .filter(|&j| j != i)
                     .filter_map(|j| copies.get(j)?.as_ref().map(|c| head(c, n))),
@@ -996,7 +998,7 @@ fn same_len<'a>(
     brake: &'a [Kinematics],
 ) -> (&'a [Kinematics], &'a [Kinematics], &'a [Kinematics]) {
     let n = states.len().min(from.len()).min(brake.len());
-    (head(&from, n), head(&states, n), head(&brake, n))
+    (head(from, n), head(states, n), head(brake, n))
 }
 
 /// [`pair_penalty`] summed over every pair of the team moving from `from` to
@@ -1190,8 +1192,10 @@ pub fn centralized<const V: usize>(
             head_mut(&mut controls, n),
             &config.optimizer,
         );
-        let moved = (0..n)
-            .map(|i| (controls[i] - before[i]).abs().max())
+        let moved = head(&controls, n)
+            .iter()
+            .zip(&before)
+            .map(|(c, b)| (c - b).abs().max())
             .fold(0.0f32, f32::max);
         let s = states(head(&controls, n));
         if Safety::of(config, dynamics, team, head(&s, n), head(&braked, n)).stopping <= config.eps

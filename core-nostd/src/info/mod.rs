@@ -588,12 +588,14 @@ impl<'a, S: Sensor, const QMAX: usize> Mi<'a, S, QMAX> {
         // grid coordinates (a-coordinate NaN for a particle of zero weight).
         let (mut h_cond, mut c) = (0.0f32, 0.0f32);
         {
-            let (mb, rest) = ring.split_at_mut(q);
+            let (mb, rest) = split_mut(ring, q);
             let mut dep_a = Deposit::new(&mut mass[..q], &mut var[..q]);
-            let mut dep_b = Deposit::new(mb, &mut rest[..q]);
-            for (i, (s, &lw)) in states.iter().zip(log_weights).enumerate() {
+            let mut dep_b = Deposit::new(mb, split_mut(rest, q).0);
+            let slots = coord_a
+                .iter_mut()
+                .zip(weight.iter_mut().zip(coord_b.iter_mut()));
+            for ((s, &lw), (xa, (wt, xb))) in states.iter().zip(log_weights).zip(slots) {
                 let w = math::exp(lw);
-                let xa = &mut coord_a[i];
                 // The same test as `prepare` and `single_fast`.
                 if w <= 0.0 {
                     *xa = f32::NAN;
@@ -607,8 +609,8 @@ impl<'a, S: Sensor, const QMAX: usize> Mi<'a, S, QMAX> {
                 dep_a.put(quad, pa, w * fb);
                 dep_b.put(quad, pb, w * fa);
                 *xa = quad.coordinate(pa);
-                weight[i] = w;
-                coord_b[i] = quad.coordinate(pb);
+                *wt = w;
+                *xb = quad.coordinate(pb);
             }
             for (i, (ma, mb)) in marg_a[..q].iter_mut().zip(&mut marg_b[..q]).enumerate() {
                 *ma = dep_a.density_at(quad, i);
@@ -622,7 +624,8 @@ impl<'a, S: Sensor, const QMAX: usize> Mi<'a, S, QMAX> {
         let key = |x: f32| {
             let j = Quadrature::<QMAX>::split(x).0;
             if periodic {
-                j.rem_euclid(q as isize) as usize
+                // q >= MIN_BINS; `max` spares the division-by-zero path.
+                j.rem_euclid((q as isize).max(1)) as usize
             } else {
                 (j + 1) as usize
             }
@@ -632,7 +635,12 @@ impl<'a, S: Sensor, const QMAX: usize> Mi<'a, S, QMAX> {
         for &x in coord_a[..states.len()].iter().filter(|x| !x.is_nan()) {
             match key(x) {
                 0 => key0 += 1,
-                k => bin_start[k - 1] += 1,
+                // Keys are at most Q (coordinates are clamped below Q).
+                k => {
+                    if let Some(b) = bin_start.get_mut(k - 1) {
+                        *b += 1;
+                    }
+                }
             }
         }
         let mut acc = key0;
@@ -642,14 +650,21 @@ impl<'a, S: Sensor, const QMAX: usize> Mi<'a, S, QMAX> {
             acc += count;
         }
         let m = usize::from(acc);
+        // Run bounds of key k (k <= Q, so the entries are there; 0 and m otherwise).
         let start = |k: usize| {
             if k == 0 {
                 0
             } else {
-                usize::from(bin_start[k - 1])
+                bin_start.get(k - 1).map_or(0, |&b| usize::from(b))
             }
         };
-        let end = |k: usize| if k < q { usize::from(bin_start[k]) } else { m };
+        let end = |k: usize| {
+            if k < q {
+                bin_start.get(k).map_or(m, |&b| usize::from(b))
+            } else {
+                m
+            }
+        };
         {
             let (mut cursor0, cursor) = (0usize, &mut mass[..q]);
             cursor.fill(0.0);
@@ -662,11 +677,17 @@ impl<'a, S: Sensor, const QMAX: usize> Mi<'a, S, QMAX> {
                     cursor0 += 1;
                     cursor0 - 1
                 } else {
+                    let Some(at) = cursor.get_mut(k - 1) else {
+                        continue;
+                    };
                     // Integers below 2^24 are exact in f32.
-                    cursor[k - 1] += 1.0;
-                    start(k) + cursor[k - 1] as usize - 1
+                    *at += 1.0;
+                    start(k) + *at as usize - 1
                 };
-                order[slot] = i as u16;
+                // slot < m <= N: each particle gets its own.
+                if let Some(o) = order.get_mut(slot) {
+                    *o = i as u16;
+                }
             }
         }
 
@@ -674,19 +695,27 @@ impl<'a, S: Sensor, const QMAX: usize> Mi<'a, S, QMAX> {
         // two linear a-weights into the deposits of its bin and the next (the mass,
         // and the a-variance share as in the 1-D path), and each complete bin's b
         // densities scattered into the pending rows within R (ring of H rows).
-        let (rows, banks) = ring[..needed].split_at_mut(height * q);
+        // The ring holds `needed` = (H + 8) Q floats (checked above): H rows, two
+        // banks of four deposits.
+        let (ring, _) = split_mut(ring, needed);
+        let (rows, banks) = split_mut(ring, height * q);
         rows.fill(0.0);
-        let (bank0, bank1) = banks.split_at_mut(4 * q);
+        let (bank0, bank1) = split_mut(banks, 4 * q);
         let (mut cur, mut next) = (deposit_pair(bank0, q), deposit_pair(bank1, q));
         let (peak, curv) = quad.kernel_taps();
         let (hw, correct) = (quad.bin_width(), quad.end_corrected());
         let mut out = AxisSum::new();
         let mut closed = 0usize;
         let mut close = |qa: usize, rows: &mut [f32]| {
-            let row = &mut rows[(qa % height) * q..][..q];
-            let base = marg_a[qa] + c;
+            // Row qa of the ring and its marginal: there for every qa < Q.
+            // H >= 1 (Q >= MIN_BINS); `max` spares the division-by-zero path.
+            let from = (qa % height.max(1)) * q;
+            let (Some(row), Some(&ma)) = (rows.get_mut(from..from + q), marg_a.get(qa)) else {
+                return;
+            };
+            let base = ma + c;
             let mut cells = AxisSum::new();
-            for (v, &mb) in row.iter_mut().zip(&marg_b[..q]) {
+            for (v, &mb) in row.iter_mut().zip(cut(&marg_b[..], q)) {
                 cells.push(neg_p_ln_p(*v + base + mb));
                 *v = 0.0;
             }
@@ -701,18 +730,23 @@ impl<'a, S: Sensor, const QMAX: usize> Mi<'a, S, QMAX> {
         };
         for s in first..=last {
             let k = if periodic {
-                s.rem_euclid(q as isize) as usize
+                s.rem_euclid((q as isize).max(1)) as usize
             } else {
                 (s + 1) as usize
             };
             // The upper guard bin (key Q + 1) holds no particle of its own.
             let run = if k <= q { start(k)..end(k) } else { 0..0 };
-            for &i in &order[run] {
+            for &i in order.get(run).unwrap_or(&[]) {
                 let i = usize::from(i);
-                let w = weight[i];
-                let fa = Quadrature::<QMAX>::split(coord_a[i]).1;
+                // Sorted particle indices, each below n <= N.
+                let (Some(&w), Some(&xa), Some(&xb)) =
+                    (weight.get(i), coord_a.get(i), coord_b.get(i))
+                else {
+                    continue;
+                };
+                let fa = Quadrature::<QMAX>::split(xa).1;
                 let (w0, w1, ga) = ((1.0 - fa) * w, fa * w, fa * (1.0 - fa));
-                let (j, fb) = Quadrature::<QMAX>::split(coord_b[i]);
+                let (j, fb) = Quadrature::<QMAX>::split(xb);
                 let gb = fb * (1.0 - fb);
                 for (dep, wt) in [
                     (&mut cur.0, w0),
@@ -732,7 +766,14 @@ impl<'a, S: Sensor, const QMAX: usize> Mi<'a, S, QMAX> {
                         let dv = cur.1.density_at(quad, qb);
                         for qa in lo as usize..=hi as usize {
                             let t = (qa as isize - s).unsigned_abs();
-                            rows[(qa % height) * q + qb] += peak[t] * dm - curv[t] * dv;
+                            // qa, qb < Q and t <= R: all there.
+                            if let (Some(r), Some(&p), Some(&cv)) = (
+                                rows.get_mut((qa % height.max(1)) * q + qb),
+                                peak.get(t),
+                                curv.get(t),
+                            ) {
+                                *r += p * dm - cv * dv;
+                            }
                         }
                     }
                 }
@@ -786,16 +827,19 @@ impl<'a, S: Sensor, const QMAX: usize> Mi<'a, S, QMAX> {
             let mut rows = AxisSum::new();
             for qb in 0..q {
                 let mut cells = AxisSum::new();
-                let v = |k: usize| w[k] * self.density_at(qa, p0[k]) * self.density_at(qb, p1[k]);
+                // Particle k's (w, psi_0, psi_1, psi_2), zipped: no index to check.
+                let particles = w.iter().zip(p0).zip(p1).zip(p2);
+                let v =
+                    |wk: f32, a: f32, b: f32| wk * self.density_at(qa, a) * self.density_at(qb, b);
                 match self.method {
                     MiMethod::Fast => {
                         let mut dep = Deposit::new(&mut mass[..q], &mut var[..q]);
                         let mut floor = 0.0f32;
-                        for k in 0..m {
-                            let vk = v(k);
+                        for (((&wk, &a), &b), &pc) in particles {
+                            let vk = v(wk, a, b);
                             if vk > 0.0 {
-                                dep.put(quad, p2[k], vk);
-                                floor += vk * noise.floor(p2[k]);
+                                dep.put(quad, pc, vk);
+                                floor += vk * noise.floor(pc);
                             }
                         }
                         for qc in 0..q {
@@ -804,7 +848,10 @@ impl<'a, S: Sensor, const QMAX: usize> Mi<'a, S, QMAX> {
                     }
                     MiMethod::Direct => {
                         for qc in 0..q {
-                            let p: f32 = (0..m).map(|k| v(k) * self.density_at(qc, p2[k])).sum();
+                            let p: f32 = particles
+                                .clone()
+                                .map(|(((&wk, &a), &b), &pc)| v(wk, a, b) * self.density_at(qc, pc))
+                                .sum();
                             cells.push(neg_p_ln_p(p));
                         }
                     }
@@ -819,10 +866,23 @@ impl<'a, S: Sensor, const QMAX: usize> Mi<'a, S, QMAX> {
 
 /// Two deposits over Q bins each, carved from the first 4 Q floats of `bank`.
 fn deposit_pair(bank: &mut [f32], q: usize) -> (Deposit<'_>, Deposit<'_>) {
-    let (m, rest) = bank.split_at_mut(q);
-    let (v, rest) = rest.split_at_mut(q);
-    let (mv, vv) = rest.split_at_mut(q);
-    (Deposit::new(m, v), Deposit::new(mv, &mut vv[..q]))
+    let (m, rest) = split_mut(bank, q);
+    let (v, rest) = split_mut(rest, q);
+    let (mv, vv) = split_mut(rest, q);
+    (Deposit::new(m, v), Deposit::new(mv, split_mut(vv, q).0))
+}
+
+/// `s.split_at_mut(n)`, or all of `s` and nothing if it is shorter than `n`
+/// (callers size their scratch so it never is): a split without a panic path.
+fn split_mut(s: &mut [f32], n: usize) -> (&mut [f32], &mut [f32]) {
+    let n = n.min(s.len());
+    s.split_at_mut(n)
+}
+
+/// The first `n` floats of `s` (all of `s` if it is shorter; callers size their
+/// scratch so it never is).
+fn cut(s: &[f32], n: usize) -> &[f32] {
+    &s[..n.min(s.len())]
 }
 
 /// Rows before and after a bin that its kernel reaches in the pairwise sweep:
