@@ -200,7 +200,7 @@ pub type MissionBus = Bus<TEAM, BUS_CAP>;
 pub type MissionVehicle<'a> = Vehicle<
     'a,
     SerialBearing<SimBearing<'a, BearingSensor>>,
-    SerialLink<BusPort<'a, TEAM, BUS_CAP>, { link_buffer_len(TEAM) }>,
+    SerialLink<MissionPort<'a>, { link_buffer_len(TEAM) }>,
     SimPlant<'a>,
     CellClock<'a>,
     BearingSensor,
@@ -211,25 +211,26 @@ pub type MissionVehicle<'a> = Vehicle<
     RING,
 >;
 
-/// Mission vehicle number `i` of its team (its place in [`fly`]'s slice, which is
-/// its id): `agent` flown with `runtime` on port `i` of `bus`, a simulated bearing
+/// A vehicle's port on the mission bus.
+pub type MissionPort<'a> = BusPort<'a, TEAM, BUS_CAP>;
+
+/// A mission vehicle: `agent` flown with `runtime` on `port` (port i for the
+/// vehicle in place i of [`fly`]'s slice, which is its id), a simulated bearing
 /// sensor measuring the target at `target` from the true state `truth` (noise
-/// seeded from `seed` and `i`), the simulated plant moving `truth`, and the
+/// seeded from `seed` and the port), the simulated plant moving `truth`, and the
 /// mission clock `clock` (ms). [`fly`] builds every vehicle of its team so.
 pub fn vehicle<'a>(
-    i: usize,
     agent: &'a mut MissionAgent,
-    bus: &'a MissionBus,
+    port: MissionPort<'a>,
     runtime: RuntimeConfig,
     seed: u64,
     target: [f32; 2],
     truth: &'a Cell<Kinematics>,
     clock: &'a Cell<u64>,
 ) -> Result<MissionVehicle<'a>, MissionError> {
-    let port = bus.port(i).ok_or(MissionError::Team)?;
     let noise = seed
         .wrapping_mul(0x2545_F491_4F6C_DD1D)
-        .wrapping_add(i as u64);
+        .wrapping_add(port.id() as u64);
     Vehicle::new(
         agent,
         SerialBearing::new(SimBearing::new(sensor()?, target, truth, noise)),
@@ -283,10 +284,10 @@ pub fn fly(
     }
     let mut vehicles: heapless::Vec<MissionVehicle<'_>, TEAM> = heapless::Vec::new();
     for ((i, a), t) in agents.iter_mut().enumerate().zip(truth.iter()) {
+        let port = bus.port(i).ok_or(MissionError::Team)?;
         let v = vehicle(
-            i,
             a,
-            bus,
+            port,
             RuntimeConfig::simulated(n),
             seed,
             target,
