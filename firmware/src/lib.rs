@@ -8,6 +8,10 @@
 //!   panic handler and no global allocator that runs the particle filter. That it
 //!   links for `thumbv7em-none-eabihf` is the proof that core needs neither `std`
 //!   nor `alloc`.
+//! - `panic-never` (bin): one mission vehicle's control step in the Cortex-M4F
+//!   image, linked (feature `panic-never`) with a panic handler that cannot resolve,
+//!   so it links only if no panic is reachable; `scripts/panic-never.sh` runs the
+//!   check and lists what is left (see the binary's docs).
 //!
 //! ## Drivers and the vehicle runtime
 //!
