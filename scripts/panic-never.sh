@@ -1,0 +1,98 @@
+#!/usr/bin/env bash
+# The panic-never check of the flight image: builds firmware/src/bin/panic-never.rs
+# exactly as firmware/run.sh builds the Cortex-M4F mission image (target
+# thumbv7em-none-eabihf, profile `flash`, feature `defmt`, DEFMT_LOG=info) with the
+# feature `panic-never`, whose panic handler calls a symbol defined nowhere. The
+# image links only if no panic is reachable from one vehicle's control step.
+#
+#   scripts/panic-never.sh      exit 0: proven; 1: a panic survives (each one
+#                               listed as file:line:col); 2: the build failed for
+#                               another reason
+#
+# On failure the binary is built again with an ordinary panic handler, and the
+# panic locations left in its .rodata (the `core::panic::Location` of every
+# surviving panic site) are listed; that needs python3, else only the failure is
+# reported. CARGO_TARGET_DIR is honoured.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+TARGET=thumbv7em-none-eabihf
+if command -v rustup >/dev/null 2>&1; then
+    rustup target list --installed | grep -qx "$TARGET" || rustup target add "$TARGET" >&2
+fi
+
+build() {
+    DEFMT_LOG=info cargo build -q -p cosearch-firmware --profile flash \
+        --target "$TARGET" --bin panic-never "$@"
+}
+
+log="$(mktemp)"
+trap 'rm -f "$log"' EXIT
+if build --features defmt,panic-never 2>"$log"; then
+    echo "panic-never: OK, the flight image links with a panic handler that cannot: no panic is reachable from a vehicle's control step"
+    exit 0
+fi
+if ! grep -q cosearch_panic_never_a_panic_path_survived "$log"; then
+    cat "$log" >&2
+    echo "panic-never: the build failed for another reason than a reachable panic (see above)" >&2
+    exit 2
+fi
+
+cat >&2 <<'EOF'
+panic-never: FAILED: a panic is still reachable from a vehicle's control step (the
+link needs the undefined symbol cosearch_panic_never_a_panic_path_survived, called
+by the panic handler). firmware/src/bin/panic-never.rs documents the known sites;
+remove a new one with a change that keeps the bits (get/get_mut, zips, `min` on
+indices; `cargo test -p cosearch-sim --test golden` must still pass).
+EOF
+
+elf="${CARGO_TARGET_DIR:-target}/$TARGET/flash/panic-never"
+if ! command -v python3 >/dev/null 2>&1; then
+    echo "panic-never: (python3 not found: the panic sites are not listed)" >&2
+    exit 1
+fi
+if ! build --features defmt 2>"$log"; then
+    cat "$log" >&2
+    echo "panic-never: (the listing build failed)" >&2
+    exit 1
+fi
+echo "panic-never: the panic sites left in the image (file:line:col):" >&2
+python3 - "$elf" >&2 <<'EOF'
+# Every `core::panic::Location` in .rodata: (file ptr, file len, line, col), the
+# file a path ending in ".rs". With the ordinary handler the image keeps one for each
+# surviving panic site (and the linker drops the unreferenced ones).
+import re, struct, sys
+data = open(sys.argv[1], "rb").read()
+assert data[:4] == b"\x7fELF" and data[4] == 1 and data[5] == 1, "32-bit little-endian ELF"
+shoff, = struct.unpack_from("<I", data, 0x20)
+shentsize, shnum, shstrndx = struct.unpack_from("<HHH", data, 0x2E)
+secs = [struct.unpack_from("<IIIIIIIIII", data, shoff + i * shentsize) for i in range(shnum)]
+stroff = secs[shstrndx][4]
+def name(s):
+    return data[stroff + s[0]:data.index(b"\0", stroff + s[0])].decode()
+alloc = [(s[3], s[4], s[5]) for s in secs if s[2] & 2 and s[1] != 8]
+def read(addr, n):
+    for va, off, size in alloc:
+        if va <= addr and addr + n <= va + size:
+            return data[off + addr - va:off + addr - va + n]
+    return None
+found = set()
+for s in secs:
+    if name(s) != ".rodata":
+        continue
+    off, size = s[4], s[5]
+    for o in range(0, size - 15, 4):
+        p, n, line, col = struct.unpack_from("<IIII", data, off + o)
+        if 3 < n < 400 and 0 < line < 1_000_000 and col < 10_000:
+            b = read(p, n)
+            if b and b.endswith(b".rs"):
+                try:
+                    found.add((b.decode(), line, col))
+                except UnicodeDecodeError:
+                    pass
+short = lambda f: re.sub(r"^.*/(library|registry/src/[^/]+)/", "", f)
+for f, line, col in sorted(found, key=lambda t: (t[0].startswith("/"), t)):
+    print(f"  {short(f)}:{line}:{col}")
+print(f"  ({len(found)} sites)")
+EOF
+exit 1
