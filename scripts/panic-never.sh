@@ -7,7 +7,13 @@
 #
 #   scripts/panic-never.sh      exit 0: proven; 1: a panic survives (each one
 #                               listed as file:line:col); 2: the build failed for
-#                               another reason
+#                               another reason (or, with --own-code, no python3)
+#   scripts/panic-never.sh --own-code
+#                               the same, but a failure whose every surviving site
+#                               lies outside this workspace (in `core` or a
+#                               dependency: the known ones are documented in the
+#                               binary) exits 0: a guard that the workspace's own
+#                               code adds no panic path, while those remain
 #
 # On failure the binary is built again with an ordinary panic handler, and the
 # panic locations left in its .rodata (the `core::panic::Location` of every
@@ -15,6 +21,16 @@
 # reported. CARGO_TARGET_DIR is honoured.
 set -euo pipefail
 cd "$(dirname "$0")/.."
+
+own_code=0
+case "${1:-}" in
+"") ;;
+--own-code) own_code=1 ;;
+*)
+    echo "usage: scripts/panic-never.sh [--own-code]" >&2
+    exit 2
+    ;;
+esac
 
 TARGET=thumbv7em-none-eabihf
 if command -v rustup >/dev/null 2>&1; then
@@ -39,9 +55,9 @@ if ! grep -q cosearch_panic_never_a_panic_path_survived "$log"; then
 fi
 
 cat >&2 <<'EOF'
-panic-never: FAILED: a panic is still reachable from a vehicle's control step (the
-link needs the undefined symbol cosearch_panic_never_a_panic_path_survived, called
-by the panic handler). firmware/src/bin/panic-never.rs documents the known sites;
+panic-never: the proof does not link: a panic is still reachable from a vehicle's
+control step (the link needs the undefined symbol
+cosearch_panic_never_a_panic_path_survived, called by the panic handler). firmware/src/bin/panic-never.rs documents the known sites;
 remove a new one with a change that keeps the bits (get/get_mut, zips, `min` on
 indices; `cargo test -p cosearch-sim --test golden` must still pass).
 EOF
@@ -49,6 +65,7 @@ EOF
 elf="${CARGO_TARGET_DIR:-target}/$TARGET/flash/panic-never"
 if ! command -v python3 >/dev/null 2>&1; then
     echo "panic-never: (python3 not found: the panic sites are not listed)" >&2
+    [ "$own_code" -eq 0 ] || exit 2
     exit 1
 fi
 if ! build --features defmt 2>"$log"; then
@@ -57,7 +74,8 @@ if ! build --features defmt 2>"$log"; then
     exit 1
 fi
 echo "panic-never: the panic sites left in the image (file:line:col):" >&2
-python3 - "$elf" >&2 <<'EOF'
+status=0
+python3 - "$elf" >&2 <<'EOF' || status=$?
 # Every `core::panic::Location` in .rodata: (file ptr, file len, line, col), the
 # file a path ending in ".rs". With the ordinary handler the image keeps one for each
 # surviving panic site (and the linker drops the unreferenced ones).
@@ -91,8 +109,23 @@ for s in secs:
                 except UnicodeDecodeError:
                     pass
 short = lambda f: re.sub(r"^.*/(library|registry/src/[^/]+)/", "", f)
-for f, line, col in sorted(found, key=lambda t: (t[0].startswith("/"), t)):
+# The workspace's own files are named relative to it; core's and the
+# dependencies' by absolute paths (the toolchain's and cargo's registry).
+own = sorted(t for t in found if not t[0].startswith("/"))
+for f, line, col in own:
+    print(f"  {f}:{line}:{col}   <- this workspace")
+for f, line, col in sorted(t for t in found if t[0].startswith("/")):
     print(f"  {short(f)}:{line}:{col}")
-print(f"  ({len(found)} sites)")
+print(f"  ({len(found)} sites, {len(own)} in this workspace)")
+if not found:
+    print("  (none found in .rodata: see the link error above)")
+sys.exit(3 if own or not found else 0)
 EOF
+if [ "$own_code" -eq 1 ]; then
+    if [ "$status" -eq 0 ]; then
+        echo "panic-never: --own-code: every surviving panic site is in core or a dependency (known, see firmware/src/bin/panic-never.rs); none in this workspace" >&2
+        exit 0
+    fi
+    echo "panic-never: --own-code: FAILED: a panic site in this workspace's code (marked above)" >&2
+fi
 exit 1

@@ -27,8 +27,10 @@
 //! count too.
 //!
 //! Check: `scripts/panic-never.sh` (exit 0 when the image links, 1 with the list of
-//! panic sites when it does not). On the host this is an empty program, so
-//! workspace builds and clippy stay target-independent.
+//! panic sites when it does not); `scripts/panic-never.sh --own-code` passes while
+//! every site left is outside this workspace, a guard against new ones of its own.
+//! On the host this is an empty program, so workspace builds and clippy stay
+//! target-independent.
 //!
 //! # Status: the check fails, on library code only
 //!
