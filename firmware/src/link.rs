@@ -142,39 +142,6 @@ pub fn encode_frame<const V: usize, const BUF: usize>(
     Ok(n + 2)
 }
 
-/// COBS decoding in place up to the first 0x00, exactly as `cobs::decode_in_place`
-/// (0.5) does it: the decoded length, or `None` where that returns an error. Written
-/// out because that function keeps two bounds-checked reads the optimizer cannot
-/// prove in range (they are: a block never runs past the terminator), which the
-/// flight image's panic-never check (`src/bin/panic-never.rs`) refuses; here every
-/// access is checked and none can panic.
-fn cobs_decode_in_place(buf: &mut [u8]) -> Option<usize> {
-    if buf.is_empty() {
-        return None;
-    }
-    let end = buf.iter().position(|&b| b == 0).unwrap_or(buf.len());
-    let (mut src, mut dst) = (0usize, 0usize);
-    while src < end {
-        let code = usize::from(*buf.get(src)?);
-        if src + code > end && code != 1 {
-            return None;
-        }
-        src += 1;
-        for _ in 1..code {
-            // dst < src: the decoded bytes never overtake the encoded ones.
-            let b = *buf.get(src)?;
-            *buf.get_mut(dst)? = b;
-            src += 1;
-            dst += 1;
-        }
-        if code != 0xFF && src < end {
-            *buf.get_mut(dst)? = 0;
-            dst += 1;
-        }
-    }
-    Some(dst)
-}
-
 /// Streaming frame reassembly with resynchronization at each 0x00.
 #[derive(Debug, Clone)]
 pub struct Deframer<const BUF: usize> {
@@ -235,7 +202,7 @@ impl<const BUF: usize> Deframer<BUF> {
 
     /// Decodes COBS in place and checks the CRC; returns the length of `M`.
     fn check(buf: &mut [u8]) -> Result<usize, LinkError> {
-        let n = cobs_decode_in_place(buf).ok_or(LinkError::Cobs)?;
+        let n = cobs::decode_in_place(buf).map_err(|_| LinkError::Cobs)?;
         let decoded = buf.get(..n).ok_or(LinkError::Cobs)?;
         let m = n
             .checked_sub(CRC_LEN)
@@ -345,41 +312,6 @@ mod tests {
     use cosearch_core::msg::{Heartbeat, Measurement};
 
     type L = SerialLink<ScriptIo, { link_buffer_len(4) }>;
-
-    #[test]
-    fn cobs_decoder_matches_the_cobs_crate() {
-        // Random byte strings (many zeros, many 1s and 0xFF codes, all lengths to
-        // 300) and real encodings: the same bytes and length, the same refusals.
-        let mut state = 0x2545_F491_4F6C_DD1Du64;
-        let mut next = || {
-            state ^= state << 13;
-            state ^= state >> 7;
-            state ^= state << 17;
-            state
-        };
-        for case in 0..20_000 {
-            let len = (next() % 300) as usize;
-            let mut raw: Vec<u8> = (0..len)
-                .map(|_| match next() % 8 {
-                    0 => 0,
-                    1 => 1,
-                    2 => 0xFF,
-                    _ => next() as u8,
-                })
-                .collect();
-            if case % 2 == 0 {
-                let mut enc = vec![0u8; cobs::max_encoding_length(raw.len())];
-                let n = cobs::encode(&raw, &mut enc);
-                enc.truncate(n);
-                raw = enc;
-            }
-            let (mut ours, mut theirs) = (raw.clone(), raw.clone());
-            let got = cobs_decode_in_place(&mut ours);
-            let want = cobs::decode_in_place(&mut theirs).ok();
-            assert_eq!(got, want, "{raw:?}");
-            assert_eq!(ours, theirs, "{raw:?}");
-        }
-    }
 
     fn heartbeat(vehicle: u8, step: u32) -> Message<4> {
         Message::Heartbeat(Heartbeat { vehicle, step })
