@@ -54,6 +54,9 @@ done
 step "no_std + no alloc: link the bare-metal probe that runs the filter"
 cargo build -p cosearch-firmware --release --target thumbv7em-none-eabihf --bin nostd-probe
 
+step "panic-never: no panic of this workspace's code on a vehicle's control step (M4F image)"
+bash scripts/panic-never.sh --own-code
+
 step "the mission on x86_64, Cortex-M4F, armv7 and PXA255 under QEMU: same bits, footprint"
 bash scripts/firmware-missions.sh
 

@@ -37,11 +37,13 @@
 //! No panic of this workspace's own code is left on the path (the ones found were
 //! removed with changes that keep every result bit, checked by the golden replay:
 //! indices and lengths bounded where the optimizer can see it, `get`/zips instead
-//! of indexing, `math::clamp` for `f32::clamp`, a panic-free COBS decoder). What
-//! still links the handler is in dependencies and in `core`, each believed
-//! unreachable but not provable by the optimizer (`scripts/panic-never.sh` lists
-//! them with file:line:col):
+//! of indexing, `math::clamp` for `f32::clamp`). What still links the handler is
+//! in dependencies and in `core`, each believed unreachable but not provable by the
+//! optimizer (`scripts/panic-never.sh` lists them with file:line:col):
 //!
+//! - the `cobs` crate's decoder (`cobs::decode_in_place`, two bounds checks): the
+//!   link's deframer, on every received frame. Its index never passes the frame it
+//!   walks; the well-kept crate is kept rather than a decoder of our own.
 //! - `core` float parsing, `<f32 as FromStr>::from_str` (`num/dec2flt/parse.rs`,
 //!   `num/dec2flt/decimal_seq.rs`: 8 bounds checks): `bearing::parse_reply` reads
 //!   the sensor's bearing. Flight code; the checks guard the slow-path decimal
