@@ -9,7 +9,8 @@
 //!    and roughens when Neff < n/2;
 //! 4. **plan**: [`Agent::plan`] starts Algorithm 1 (or solves the centralized
 //!    joint problem for the `Joint` strategy); proposals come back from
-//!    [`Agent::receive`] and [`Agent::poll`] until [`Agent::control`] is agreed;
+//!    [`Agent::receive`] and [`Agent::poll`] until [`Agent::is_planned`] (the plan
+//!    agreed and confirmed); [`Agent::control`] is then what to fly;
 //! 5. **act**: [`Agent::advance`] applies the control to the own state and moves to
 //!    step t + 1.
 //!
@@ -329,8 +330,9 @@ impl<
         Ok(())
     }
 
-    /// Sets a teammate's state at the current step as known before any message
-    /// (e.g. the mission's start positions); later messages from it replace it.
+    /// Sets a teammate's exact state at the current step as known before any
+    /// message (e.g. the mission's start positions: plans are made and flown on it,
+    /// so it must be the true one); later messages from it replace it.
     pub fn set_peer(&mut self, id: usize, k: Kinematics) -> Result<(), AgentError> {
         if id >= self.n || id == self.id {
             return Err(AgentError::UnknownVehicle);
@@ -575,19 +577,21 @@ impl<
     }
 
     /// Whether this step's control is settled: for Algorithm 1, the plan agreed and
-    /// every live teammate heard holding it ([`Planner::is_confirmed`]); until then
-    /// [`Agent::control`] brakes, and a caller out of time flies that.
+    /// either every live teammate heard holding it, or not one this vehicle may fly
+    /// ([`Planner::is_settled`]); until then [`Agent::control`] brakes, and a
+    /// caller out of time flies that.
     pub fn is_planned(&self) -> bool {
         match self.strategy {
             Strategy::Joint => self.joint_control.is_some(),
-            _ => self.planner.is_confirmed(),
+            _ => self.planner.is_settled(),
         }
     }
 
     /// The control to apply: for Algorithm 1, the own entry of a flyable agreed
     /// plan, else braking ([`Planner::flight_control`]: safe whatever the radio
-    /// lost); for the joint strategy, the centralized solution. `None` before
-    /// [`Agent::plan`].
+    /// lost); for the joint strategy, the centralized solution. `None` before the
+    /// first [`Agent::plan`]; between [`Agent::advance`] and the next `plan`, still
+    /// the previous step's.
     pub fn control(&self) -> Option<Vector2<f32>> {
         match self.strategy {
             Strategy::Joint => self.joint_control,

@@ -12,8 +12,8 @@
 //! Varints need not be minimal (postcard's rule), so one message can have several
 //! valid frames: compare messages, never frames as bytes. It checks structure, not
 //! physics: a non-finite measurement decodes, and the
-//! filter rejects it at fusion; a proposal outside the control box decodes, and the
-//! planner ignores it.
+//! filter rejects it at fusion; a proposal with controls beyond u_max decodes, and the
+//! planner ignores it (one within u_max it clamps into its boxes).
 
 use crate::planner::Proposal;
 use crate::vehicle::Kinematics;

@@ -17,7 +17,8 @@
 //! eps) and settled (no control
 //! moved more than `settle` over the last round), or the round cap is reached.
 //! Then it broadcasts the proposal marked `done`, and every vehicle applies its
-//! entry of that agreed solution. If the round cap came first and the plan still
+//! entry of that agreed solution (under losses, once it is confirmed: see
+//! **Losses** below). If the round cap came first and the plan still
 //! violates the constraint by more than eps, that vehicle first repairs it for safety
 //! alone (descent on the collision penalty held near the plan, a grid search, and
 //! last everyone braking), so a cap never trades safety for information.
@@ -161,10 +162,11 @@ pub struct Proposal<const V: usize> {
     pub reference: [Vector2<f32>; V],
     /// The sender's own state this step (exact: peers adopt it).
     pub state: Kinematics,
-    /// Vehicles whose state this step the sender did not hold when it planned
-    /// (bit i: vehicle i), apart from those in `lost`.
+    /// Vehicles whose state this step the proposal's author did not hold when it
+    /// planned (bit i: vehicle i), apart from those in `lost` (a re-broadcast
+    /// agreed plan keeps the masks of the vehicle that agreed it).
     pub stale: u32,
-    /// Vehicles the sender presumed failed: not heard for [`LOST_AFTER`] steps.
+    /// Vehicles the author presumed failed: not heard for [`LOST_AFTER`] steps.
     pub lost: u32,
 }
 
@@ -202,9 +204,10 @@ enum Phase {
     },
 }
 
-/// Steps without a state from a teammate after which the planner presumes it
-/// failed: it stays in the plan at its last known state, but no longer keeps the
-/// team from agreeing (a silent vehicle cannot stall everyone's plan for ever).
+/// Steps without a state from a teammate after which an agent presumes it failed
+/// ([`Staleness::lost`]): it stays in the plan at its last known state, but no
+/// longer keeps the team from agreeing (a silent vehicle cannot stall everyone's
+/// plan for ever).
 pub const LOST_AFTER: u32 = 2;
 
 /// Which teammates' states a plan starts from are not this step's: `stale` (still
@@ -216,6 +219,11 @@ pub struct Staleness {
     pub stale: u32,
     /// States of vehicles presumed failed.
     pub lost: u32,
+}
+
+/// The bits of a team of `n` (all 32 from n = 32 on).
+fn team_mask(n: usize) -> u32 {
+    1u32.checked_shl(n as u32).map_or(u32::MAX, |b| b - 1)
 }
 
 /// Bit of vehicle `i` in a [`Staleness`] mask (0 outside the mask's 32 vehicles).
@@ -338,10 +346,11 @@ impl<const V: usize> Planner<V> {
         for k in team {
             self.dynamics.check(k).map_err(PlanError::State)?;
         }
-        let own = !bit(self.id());
-        let lost = staleness.lost & own;
+        // Only teammates' bits: the own one, and any beyond the team, never clear.
+        let mates = team_mask(self.n()) & !bit(self.id());
+        let lost = staleness.lost & mates;
         self.staleness = Staleness {
-            stale: staleness.stale & own & !lost,
+            stale: staleness.stale & mates & !lost,
             lost,
         };
         self.step = step;
@@ -444,13 +453,26 @@ impl<const V: usize> Planner<V> {
     /// heard holding it: only then can no teammate fly another plan, so only then
     /// is it flown ([`Self::flight_control`]). False before the plan is agreed.
     pub fn is_confirmed(&self) -> bool {
-        let all = if self.n() >= 32 {
-            u32::MAX
-        } else {
-            (1u32 << self.n()) - 1
-        };
+        let all = team_mask(self.n());
         match self.latest {
             Some(p) if self.is_done() => (self.confirmed | p.lost) & all == all,
+            _ => false,
+        }
+    }
+
+    /// Whether the agreed plan may be flown here: flyable by this vehicle
+    /// ([`Proposal::flyable_by`]), and presuming failed no teammate this vehicle
+    /// still hears from (one vehicle's view alone must not drop a live teammate).
+    fn may_fly(&self, p: &Proposal<V>) -> bool {
+        p.flyable_by(self.id()) && p.lost & !self.staleness.lost == 0
+    }
+
+    /// Whether nothing is left to wait for this step: the agreed plan is
+    /// confirmed ([`Self::is_confirmed`]), or it is one this vehicle may not fly
+    /// anyway (it brakes, [`Self::flight_control`]).
+    pub fn is_settled(&self) -> bool {
+        match self.latest {
+            Some(p) if self.is_done() => self.is_confirmed() || !self.may_fly(&p),
             _ => false,
         }
     }
@@ -524,8 +546,9 @@ impl<const V: usize> Planner<V> {
     }
 
     /// The control to fly this step: the own entry of a confirmed agreed plan
-    /// ([`Self::is_confirmed`]) that is flyable ([`Proposal::flyable_by`]), else
-    /// the braking control. Every plan is
+    /// ([`Self::is_confirmed`]) that is flyable ([`Proposal::flyable_by`]) and
+    /// presumes failed no teammate this vehicle still hears from, else the braking
+    /// control. Every plan is
     /// checked against any of its vehicles braking instead, so a team in which
     /// each vehicle flies the agreed plan or brakes keeps its separation, whatever
     /// the radio lost. `None` before [`Self::begin`].
@@ -535,9 +558,7 @@ impl<const V: usize> Planner<V> {
         }
         let bx = &self.boxes[self.id()];
         Some(match self.latest {
-            Some(p) if self.is_confirmed() && p.flyable_by(self.id()) => {
-                bx.clamp(p.controls[self.id()])
-            }
+            Some(p) if self.is_confirmed() && self.may_fly(&p) => bx.clamp(p.controls[self.id()]),
             _ => bx.clamp(self.dynamics.braking_control(&self.team[self.id()])),
         })
     }
@@ -1412,6 +1433,49 @@ mod tests {
             p.on_proposal(&evil, 1, &mut obj).is_some(),
             "its predecessor's proposal: its turn"
         );
+    }
+
+    #[test]
+    fn a_plan_that_drops_a_teammate_this_vehicle_hears_is_not_flown() {
+        let team = &square_team()[..3];
+        let mut obj = Crowd(Vector2::new(8.0, 8.0));
+        let mut receiver = Planner::<4>::new(1, 3, config(Mode::Single), dynamics()).unwrap();
+        // Vehicle 1 holds every state of this step, vehicle 2's included.
+        assert_eq!(receiver.begin(0, team, 0, &mut obj).unwrap(), None);
+        let mut controls = [Vector2::zeros(); 4];
+        controls[1] = Vector2::new(0.5, 0.5);
+        let plan = |lost: u32| Proposal {
+            from: 0,
+            step: 0,
+            round: 1,
+            beta: 0.5,
+            done: true,
+            n: 3,
+            controls,
+            reference: controls,
+            state: team[0],
+            stale: 0,
+            lost,
+        };
+        // Vehicle 0 agreed a plan presuming vehicle 2 failed: confirmed by the two
+        // it names, but vehicle 1 brakes rather than fly around a stale vehicle 2.
+        let mut r = receiver.clone();
+        assert!(r.on_proposal(&plan(1 << 2), 1, &mut obj).is_some());
+        assert!(r.is_confirmed() && r.is_settled());
+        let brake = dynamics().braking_control(&team[1]);
+        assert_eq!(r.flight_control(), Some(brake));
+        // The same plan presuming nobody failed flies once vehicle 2 holds it too.
+        assert!(receiver.on_proposal(&plan(0), 1, &mut obj).is_some());
+        assert!(!receiver.is_confirmed() && !receiver.is_settled());
+        assert_eq!(receiver.flight_control(), Some(brake));
+        let echo = Proposal {
+            from: 2,
+            state: team[2],
+            ..plan(0)
+        };
+        assert_eq!(receiver.on_proposal(&echo, 2, &mut obj), None);
+        assert!(receiver.is_confirmed());
+        assert_eq!(receiver.flight_control(), Some(controls[1]));
     }
 
     #[test]

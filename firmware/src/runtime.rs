@@ -17,7 +17,7 @@
 //! 3. [`Phase::Plan`]: [`Agent::plan`], then proposals in through
 //!    [`Agent::receive`] and clock ticks through [`Agent::poll`] (tick =
 //!    `now_ms / tick_ms`), every proposal out on the link, until
-//!    [`Agent::is_planned`] or `plan_timeout_ms` (then the best known control).
+//!    [`Agent::is_planned`] or `plan_timeout_ms` (then braking, unless the plan is confirmed: `Agent::control`).
 //! 4. [`Phase::Act`]: write the setpoint, [`Agent::advance`], step t + 1. A failed
 //!    write is retried on the next polls, `setpoint_attempts` times in all; then
 //!    the vehicle advances anyway (its model assumes the control was flown) and
@@ -167,7 +167,7 @@ pub struct RuntimeConfig {
     pub sensor_attempts: u8,
     /// Wait for peers' measurements after the own one, ms.
     pub collect_timeout_ms: u64,
-    /// Planning budget from its start, ms; then the best known control is flown.
+    /// Planning budget from its start, ms; then `Agent::control` is flown (braking unless confirmed).
     pub plan_timeout_ms: u64,
     /// Setpoint writes per step before advancing regardless (>= 1).
     pub setpoint_attempts: u8,

@@ -311,10 +311,13 @@ pub struct Failure {
 #[serde(deny_unknown_fields)]
 pub struct SensorFaults {
     /// Probability that a reading is missing (nothing sensed or shared).
+    #[serde(default)]
     pub dropout: f32,
     /// Probability that a reading is NaN.
+    #[serde(default)]
     pub nan: f32,
     /// Probability that a reading is +infinity or -infinity.
+    #[serde(default)]
     pub inf: f32,
     /// Sensors that freeze from a step on.
     #[serde(default)]
@@ -604,6 +607,19 @@ impl Scenario {
         if p.strategy == StrategyName::Joint && n > 3 {
             return Err(bad("planner.strategy", "joint supports teams of up to 3"));
         }
+        // Every vehicle solves the joint problem alone, from its own copy of the
+        // team's states and measurements: they agree only if all arrive.
+        let lossy = self.radio.loss > 0.0
+            || self.radio.delay_steps > 0
+            || self.sensor_faults.dropout > 0.0
+            || !self.failures.is_empty();
+        if p.strategy == StrategyName::Joint && lossy {
+            return Err(bad(
+                "planner.strategy",
+                "joint needs every measurement to reach every vehicle: no radio loss, \
+                 delay, sensor dropout or failures",
+            ));
+        }
         let sweeps_pairs =
             p.strategy == StrategyName::Pairwise || (p.strategy == StrategyName::Joint && n == 2);
         if sweeps_pairs && self.mi.method == MethodName::Fast {
@@ -673,7 +689,9 @@ impl Scenario {
                 return Err(bad(&format!("sensor_faults.{name}"), "must be in [0, 1]"));
             }
         }
-        if !(f.dropout + f.nan + f.inf <= 1.0) {
+        // In f64, so that probabilities summing to exactly 1 are not refused for
+        // the rounding of an f32 sum.
+        if !(f64::from(f.dropout) + f64::from(f.nan) + f64::from(f.inf) <= 1.0 + 1e-6) {
             return Err(bad(
                 "sensor_faults",
                 "dropout + nan + inf must be at most 1",
@@ -705,6 +723,39 @@ pub(crate) fn small_preset(name: &str, particles: usize, steps: u32) -> Scenario
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn sensor_faults_default_per_field_and_joint_refuses_lossy_sharing() {
+        let mut s = Scenario::preset("paper-2-joint").unwrap();
+        let only_stuck = "stuck = [{ vehicle = 1, at_step = 5 }]";
+        s.sensor_faults = toml::from_str(only_stuck).unwrap();
+        assert_eq!(s.sensor_faults.dropout, 0.0);
+        assert_eq!(s.sensor_faults.stuck[0].at_step, 5);
+        s.validate().unwrap();
+        // Probabilities summing to exactly 1 pass, whatever the f32 rounding.
+        s.sensor_faults.nan = 0.27;
+        s.sensor_faults.inf = 0.66;
+        s.sensor_faults.dropout = 0.07;
+        assert!(s.validate().unwrap_err().0.starts_with("planner.strategy"));
+        s.planner.strategy = StrategyName::Pairwise;
+        s.validate().unwrap();
+        for lossy in [
+            |s: &mut Scenario| s.radio.loss = 0.1,
+            |s: &mut Scenario| s.radio.delay_steps = 1,
+            |s: &mut Scenario| s.sensor_faults.dropout = 0.1,
+            |s: &mut Scenario| {
+                s.failures.push(Failure {
+                    vehicle: 1,
+                    at_step: 3,
+                })
+            },
+        ] {
+            let mut j = Scenario::preset("paper-2-joint").unwrap();
+            j.validate().unwrap();
+            lossy(&mut j);
+            assert!(j.validate().unwrap_err().0.starts_with("planner.strategy"));
+        }
+    }
 
     #[test]
     fn presets_are_valid_and_round_trip_through_toml() {
@@ -757,6 +808,20 @@ mod tests {
                 "unknown variant `laser`",
             ),
             (base.replace("loss = 0.0", "loss = nan"), "radio.loss"),
+            (
+                base.replace("dropout = 0.0", "dropout = 1.5"),
+                "sensor_faults.dropout",
+            ),
+            (base.replace("nan = 0.0", "nan = nan"), "sensor_faults.nan"),
+            (
+                base.replace("dropout = 0.0", "dropout = 0.6")
+                    .replace("inf = 0.0", "inf = 0.6"),
+                "sensor_faults",
+            ),
+            (
+                base.replace("stuck = []", "stuck = [{ vehicle = 9, at_step = 1 }]"),
+                "sensor_faults.stuck[0].vehicle",
+            ),
         ];
         for (text, want) in cases {
             let e = Scenario::from_toml(&text).unwrap_err();

@@ -1,13 +1,15 @@
 //! The simulated world: a true target, a team of core [`Agent`]s, and a radio that
-//! carries their encoded messages, with loss, measurement delay and vehicle
-//! failure. Deterministic from the scenario and one seed.
+//! carries their encoded messages, with loss, measurement delay, vehicle failure
+//! and sensor faults. Deterministic from the scenario and one seed.
 //!
 //! One time step t, as in DESIGN.md: every live vehicle senses (truth plus noise
-//! drawn from core's sensor model) and broadcasts its measurement; due frames are
-//! delivered; every live vehicle fuses; then the team plans (Algorithm 1 over the
-//! radio in planner ticks, the centralized joint problem, or a baseline) and moves.
-//! A failed vehicle stops sensing, talking and moving; the others skip it by
-//! timeout and keep flying around its last position.
+//! drawn from core's sensor model, then the injected faults) and broadcasts its
+//! measurement (none after a dropout); due frames are delivered; every live
+//! vehicle fuses; then the team plans (Algorithm 1 over the radio in planner ticks,
+//! the centralized joint problem, or a baseline) and moves. A failed vehicle stops
+//! sensing, talking and moving; the others skip it by timeout, brake while they
+//! still expect it, and plan around its last known state once they presume it
+//! failed (core's `LOST_AFTER`). The separation reported is among live vehicles.
 
 use crate::scenario::SensorFaults;
 use crate::scenario::{
@@ -81,8 +83,8 @@ pub enum SensorFault {
 }
 
 /// The reading vehicle `vehicle` reports at step `step` (1-based) when its true
-/// one is `z`: the faults of `faults`, drawn from `draw` (one draw a call, so the
-/// stream stays aligned whatever happens), and `last`, its last real reading.
+/// one is `z`: the faults of `faults`, drawn from `draw` (one draw per live
+/// vehicle and step, whichever faults fire), and `last`, its last real reading.
 fn faulty_reading(
     faults: &SensorFaults,
     vehicle: usize,

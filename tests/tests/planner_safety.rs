@@ -760,20 +760,6 @@ fn mi_cases(mode: Mode, cases: usize, seed: u64) -> Tally {
             .collect();
         let conflict = conflicting(&dynamics, &team, &mut objs);
         let out = run(config, &team, &mut objs, None, lossless_ticks(n));
-        if std::env::var("DBG").is_ok() {
-            let x = common::next_positions(&dynamics, &team, &out.controls);
-            let v = D_MIN - common::min_separation(&x);
-            if v > EPS {
-                let mut q = Planner::<V>::new(0, n, config, dynamics).unwrap();
-                q.begin(0, &team, 0, &mut objs[0]).unwrap();
-                eprintln!(
-                    "UNSAFE n {n} round {} viol {v} planner-next {} stop {} team {team:?}",
-                    out.round,
-                    q.violation(&out.controls),
-                    q.stopping_violation(&out.controls)
-                );
-            }
-        }
         tally.add(&dynamics, &team, &out, conflict);
     }
     tally
