@@ -18,7 +18,7 @@
 //! rejected call returns an [`AgentError`] and changes nothing it has not reported.
 
 use crate::filter::{Domain, FilterConfig, FilterError, FilterScratch, ParticleFilter, Prior};
-use crate::info::{Mi, MiError, MiMemo, MiMethod, MiScratch, Quadrature, DEFAULT_RING};
+use crate::info::{Mi, MiError, MiMemo, MiMethod, MiScratch, MiSession, Quadrature, DEFAULT_RING};
 use crate::msg::{Measurement, Message, ProposalWire};
 use crate::planner::{
     centralized, Mode, PlanError, Planner, PlannerConfig, Staleness, TeamObjective, LOST_AFTER,
@@ -168,7 +168,9 @@ pub struct Agent<
     joint_control: Option<Vector2<f32>>,
 }
 
-/// The planner's view of the information in this agent's particle set.
+/// The planner's view of the information in this agent's particle set: an MI
+/// session on the filter (which it keeps borrowed, so the particles cannot change
+/// under the memo or the session's reuse) behind the memo.
 struct FilterObjective<
     'a,
     S: Sensor,
@@ -177,9 +179,7 @@ struct FilterObjective<
     const MEMO: usize,
     const RING: usize,
 > {
-    mi: Mi<'a, S, QMAX>,
-    filter: &'a ParticleFilter<N>,
-    scratch: &'a mut MiScratch<N, QMAX, RING>,
+    session: MiSession<'a, 'a, S, N, 2, QMAX, RING>,
     memo: &'a mut MiMemo<MEMO>,
 }
 
@@ -188,9 +188,7 @@ impl<S: Sensor, const N: usize, const QMAX: usize, const MEMO: usize, const RING
 {
     /// The exact joint MI of a team of up to 3 at `x` (NaN on error).
     fn joint(&mut self, x: &[Vector2<f32>]) -> f32 {
-        self.mi
-            .joint(self.filter, x, self.scratch)
-            .map_or(f32::NAN, |r| r.mi)
+        self.session.joint(x).map_or(f32::NAN, |r| r.mi)
     }
 }
 
@@ -198,27 +196,15 @@ impl<S: Sensor, const N: usize, const QMAX: usize, const MEMO: usize, const RING
     TeamObjective for FilterObjective<'_, S, N, QMAX, MEMO, RING>
 {
     fn single(&mut self, at: Vector2<f32>) -> f32 {
-        let Self {
-            mi,
-            filter,
-            scratch,
-            memo,
-        } = self;
+        let Self { session, memo } = self;
         // An error (non-finite position) scores NaN, which the optimizer never picks.
-        memo.single(at.into(), || {
-            mi.single(filter, at, scratch).map_or(f32::NAN, |r| r.mi)
-        })
+        memo.single(at.into(), || session.single(at).map_or(f32::NAN, |r| r.mi))
     }
 
     fn pair(&mut self, a: Vector2<f32>, b: Vector2<f32>) -> f32 {
-        let Self {
-            mi,
-            filter,
-            scratch,
-            memo,
-        } = self;
+        let Self { session, memo } = self;
         memo.pair(a.into(), b.into(), || {
-            mi.pair(filter, a, b, scratch).map_or(f32::NAN, |r| r.mi)
+            session.pair(a, b).map_or(f32::NAN, |r| r.mi)
         })
     }
 }
@@ -568,9 +554,7 @@ impl<
         Ok((
             planner,
             FilterObjective {
-                mi,
-                filter,
-                scratch: mi_scratch,
+                session: mi.session(filter, mi_scratch),
                 memo,
             },
         ))

@@ -42,6 +42,6 @@ pub use filter::{
     Domain, FilterConfig, FilterError, FilterScratch, ParticleFilter, Prior, Resampler, State,
     UpdateReport,
 };
-pub use info::{Mi, MiError, MiMethod, MiResult, MiScratch, Quadrature};
+pub use info::{Mi, MiError, MiMethod, MiResult, MiScratch, MiSession, Quadrature};
 pub use rng::Rng;
 pub use sensor::{BearingSensor, NoiseModel, Sensor, SensorError};

@@ -24,7 +24,7 @@
 //! | path | single | pairwise | needs |
 //! | --- | --- | --- | --- |
 //! | direct | O(N Q) kernel evaluations | O(N Q^2) | 2 N f32 (single), 4 N f32 (pair) |
-//! | fast | O(N + Q R) | O(N + Q^2 R) | 2 Q f32 (single); 3 N f32 + N u16 + 4 Q f32 + Q u16 + (2 R + 9) Q f32 (pair) |
+//! | fast | O(N + Q R) | O(N + Q^2 R) | N + 2 Q f32 (single); 4 N f32 + N u16 + 4 Q f32 + Q u16 + (2 R + 9) Q f32 (pair) |
 //!
 //! with R the kernel half-width in bins ([`Quadrature`]). The fast path deposits
 //! predictions on the grid by linear (cloud-in-cell) weights with a curvature
@@ -38,8 +38,15 @@
 //! are computed once and scattered into the at most 2 R + 1 pending rows within the
 //! kernel's reach (the ring), and a row's entropy is summed as soon as its last bin
 //! is in. Its error budget is the 1-D one on each axis.
+//! The first vehicle's half of that work (its bearings, their sort, its share of
+//! `H(z | theta)`) depends on its position alone, and every path needs the weights
+//! `exp(log w_k)`: an [`MiSession`], which keeps the filter borrowed so the
+//! particles cannot change, computes the weights once and a first-vehicle side once
+//! per position, and gives the same bits as fresh calls (a unit test holds this).
+//! A planner holds its own position while a teammate's moves, so most of its pair
+//! evaluations reuse the side.
 //! [`MiScratch`] holds all of it; at N = 1000, Q = 256 and the default ring it is
-//! 30 800 bytes (asserted by a unit test). The ring's capacity is a const generic
+//! 30 824 bytes (asserted by a unit test). The ring's capacity is a const generic
 //! (`RING` floats); a pair grid that needs more ([`Mi::pair_ring_floats`]) is an
 //! `Err`, never a truncation.
 //!
@@ -165,6 +172,23 @@ pub struct MiScratch<const N: usize, const QMAX: usize, const RING: usize = DEFA
     marg_b: [f32; QMAX],
     /// The fast pairwise sweep's pending rows and per-bin deposits.
     ring: [f32; RING],
+    /// Whose first-vehicle side of the fast pairwise path the arrays above hold
+    /// (only ever set inside an [`MiSession`], whose filter cannot change).
+    side: Option<PairSide>,
+    /// Whether `psi[0]` holds `exp` of the session filter's log-weights, in
+    /// particle order (set and read only inside an [`MiSession`]).
+    weighted: bool,
+}
+
+/// The first vehicle's half of the fast pairwise path, held in [`MiScratch`]: the
+/// position it was computed for (f32 bits), the particles of non-zero weight and
+/// `sum_k w_k c(psi_a,k)`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct PairSide {
+    key: [u32; 2],
+    h_a: f32,
+    /// At most N, which the u16 `order` indices already bound.
+    m: u16,
 }
 
 impl<const N: usize, const QMAX: usize, const RING: usize> MiScratch<N, QMAX, RING> {
@@ -180,6 +204,8 @@ impl<const N: usize, const QMAX: usize, const RING: usize> MiScratch<N, QMAX, RI
             marg_a: [0.0; QMAX],
             marg_b: [0.0; QMAX],
             ring: [0.0; RING],
+            side: None,
+            weighted: false,
         }
     }
 }
@@ -257,6 +283,35 @@ impl AxisSum {
     }
 }
 
+/// Lanes of [`row_integral`]'s sum.
+const LANES: usize = 8;
+
+/// [`AxisSum`]'s integral of one grid row of cell values, summed in [`LANES`]
+/// independent lanes instead of one compensated chain: a row of Q <= 256 cells
+/// loses at most ~Q / LANES roundings per lane, and the lanes run in parallel
+/// (the compensated chain's latency dominated the pairwise sweep). The rows'
+/// integrals are still summed by an [`AxisSum`].
+fn row_integral(values: &[f32], h: f32, correct: bool) -> f32 {
+    let mut lanes = [0.0f32; LANES];
+    let chunks = values.chunks_exact(LANES);
+    let tail: f32 = chunks.remainder().iter().sum();
+    for chunk in chunks {
+        for (l, &v) in lanes.iter_mut().zip(chunk) {
+            *l += v;
+        }
+    }
+    let sum = ((lanes[0] + lanes[4]) + (lanes[1] + lanes[5]))
+        + ((lanes[2] + lanes[6]) + (lanes[3] + lanes[7]))
+        + tail;
+    match (values, correct) {
+        ([f0, f1, f2, .., g2, g1, g0], true) if values.len() >= 6 => {
+            let end = (2.0 * g0 - 3.0 * g1 + g2) + (2.0 * f0 - 3.0 * f1 + f2);
+            (sum + end / 24.0) * h
+        }
+        _ => sum * h,
+    }
+}
+
 /// The MI engine for one sensor model (shared by the team) on one grid.
 #[derive(Debug, Clone, Copy)]
 pub struct Mi<'a, S: Sensor, const QMAX: usize> {
@@ -319,6 +374,16 @@ impl<'a, S: Sensor, const QMAX: usize> Mi<'a, S, QMAX> {
         at: Vector2<f32>,
         scratch: &mut MiScratch<N, QMAX, RING>,
     ) -> Result<MiResult, MiError> {
+        self.session(filter, scratch).single(at)
+    }
+
+    /// [`Self::single`] within a session (see [`Self::pair_in`]).
+    fn single_in<const N: usize, const D: usize, const RING: usize>(
+        &self,
+        filter: &ParticleFilter<N, D>,
+        at: Vector2<f32>,
+        scratch: &mut MiScratch<N, QMAX, RING>,
+    ) -> Result<MiResult, MiError> {
         check_position(&at)?;
         Ok(match self.method {
             MiMethod::Fast => self.single_fast(filter, &at, scratch),
@@ -329,6 +394,19 @@ impl<'a, S: Sensor, const QMAX: usize> Mi<'a, S, QMAX> {
     /// Pairwise MI `I(z_i, z_j; theta)` for vehicles at `a` and `b`; `h_z` is the joint
     /// entropy `H(z_i, z_j)`.
     pub fn pair<const N: usize, const D: usize, const RING: usize>(
+        &self,
+        filter: &ParticleFilter<N, D>,
+        a: Vector2<f32>,
+        b: Vector2<f32>,
+        scratch: &mut MiScratch<N, QMAX, RING>,
+    ) -> Result<MiResult, MiError> {
+        self.session(filter, scratch).pair(a, b)
+    }
+
+    /// [`Self::pair`], reusing the weights and the pairwise side the scratch holds:
+    /// only sound while `filter` is the one they were computed on, which an
+    /// [`MiSession`] guarantees.
+    fn pair_in<const N: usize, const D: usize, const RING: usize>(
         &self,
         filter: &ParticleFilter<N, D>,
         a: Vector2<f32>,
@@ -359,7 +437,8 @@ impl<'a, S: Sensor, const QMAX: usize> Mi<'a, S, QMAX> {
         for x in team {
             check_position(x)?;
         }
-        let single = self.single(filter, own, scratch)?.mi;
+        let mut session = self.session(filter, scratch);
+        let single = session.single(own)?.mi;
         let n = team.len();
         if n == 1 {
             return Ok(single);
@@ -367,10 +446,35 @@ impl<'a, S: Sensor, const QMAX: usize> Mi<'a, S, QMAX> {
         let mut v = -((n - 2) as f32) * single;
         for (j, other) in team.iter().enumerate() {
             if j != i {
-                v += self.pair(filter, own, *other, scratch)?.mi;
+                v += session.pair(own, *other)?.mi;
             }
         }
         Ok(v)
+    }
+
+    /// A session of evaluations on `filter`, which it keeps borrowed: while the
+    /// particles cannot change, the fast pairwise path computes each first-vehicle
+    /// side once and reuses it for every pair with the same first position (the
+    /// planner's pattern: its own position fixed while a teammate's moves).
+    pub fn session<'s, const N: usize, const D: usize, const RING: usize>(
+        &self,
+        filter: &'s ParticleFilter<N, D>,
+        scratch: &'s mut MiScratch<N, QMAX, RING>,
+    ) -> MiSession<'a, 's, S, N, D, QMAX, RING> {
+        // The scratch may hold another filter's weights and side.
+        scratch.side = None;
+        scratch.weighted = false;
+        MiSession {
+            // Field by field: `Mi` is `Copy` only for a `Copy` sensor.
+            mi: Mi {
+                sensor: self.sensor,
+                quad: self.quad,
+                pair_quad: self.pair_quad,
+                method: self.method,
+            },
+            filter,
+            scratch,
+        }
     }
 
     /// The joint MI `I(z_1, ..., z_n; theta)` of a team of 1 to 3 vehicles on the
@@ -382,12 +486,22 @@ impl<'a, S: Sensor, const QMAX: usize> Mi<'a, S, QMAX> {
         team: &[Vector2<f32>],
         scratch: &mut MiScratch<N, QMAX, RING>,
     ) -> Result<MiResult, MiError> {
+        self.session(filter, scratch).joint(team)
+    }
+
+    /// [`Self::joint`] within a session (see [`Self::pair_in`]).
+    fn joint_in<const N: usize, const D: usize, const RING: usize>(
+        &self,
+        filter: &ParticleFilter<N, D>,
+        team: &[Vector2<f32>],
+        scratch: &mut MiScratch<N, QMAX, RING>,
+    ) -> Result<MiResult, MiError> {
         for x in team {
             check_position(x)?;
         }
         match team {
-            [a] => self.single(filter, *a, scratch),
-            [a, b] => self.pair(filter, *a, *b, scratch),
+            [a] => self.single_in(filter, *a, scratch),
+            [a, b] => self.pair_in(filter, *a, *b, scratch),
             [a, b, c] => Ok(self.joint3(filter, [a, b, c], scratch)),
             _ => Err(MiError::TeamSize),
         }
@@ -405,6 +519,10 @@ impl<'a, S: Sensor, const QMAX: usize> Mi<'a, S, QMAX> {
         at: &[&Vector2<f32>],
         scratch: &mut MiScratch<N, QMAX, RING>,
     ) -> usize {
+        // The arrays below hold the pairwise side and the session's weights; they
+        // are about to be overwritten.
+        scratch.side = None;
+        scratch.weighted = false;
         let mut m = 0;
         for (s, &lw) in filter.states().iter().zip(filter.log_weights()) {
             let w = math::exp(lw);
@@ -448,10 +566,10 @@ impl<'a, S: Sensor, const QMAX: usize> Mi<'a, S, QMAX> {
         let quad = self.quad;
         let noise = self.noise();
         let q = quad.bins();
+        session_weights(filter, scratch);
         let mut dep = Deposit::new(&mut scratch.mass[..q], &mut scratch.var[..q]);
         let (mut floor, mut h_cond) = (0.0f32, 0.0f32);
-        for (s, &lw) in filter.states().iter().zip(filter.log_weights()) {
-            let w = math::exp(lw);
+        for (s, &w) in filter.states().iter().zip(&scratch.psi[0]) {
             if w <= 0.0 {
                 continue;
             }
@@ -549,91 +667,60 @@ impl<'a, S: Sensor, const QMAX: usize> Mi<'a, S, QMAX> {
         ((before + after + 1).min(q) + 8) * q
     }
 
-    fn pair_fast<const N: usize, const D: usize, const RING: usize>(
+    /// The first vehicle's side of the fast pairwise path from `a`, kept in `scratch`
+    /// ([`PairSide`]): each particle's weight `w`, a-grid coordinate (NaN for a zero
+    /// weight), `w f_a` and the particles counting-sorted by a-bin. Skipped when the
+    /// scratch already holds the side of these exact position bits (a session keeps
+    /// the filter borrowed, so the particles are the same).
+    fn fill_pair_side<const N: usize, const D: usize, const RING: usize>(
         &self,
         filter: &ParticleFilter<N, D>,
         a: &Vector2<f32>,
-        b: &Vector2<f32>,
         scratch: &mut MiScratch<N, QMAX, RING>,
-    ) -> Result<MiResult, MiError> {
-        let needed = self.pair_ring_floats();
-        if needed > RING {
-            return Err(MiError::RingTooSmall {
-                needed,
-                capacity: RING,
-            });
+    ) -> PairSide {
+        let key = [a[0].to_bits(), a[1].to_bits()];
+        if let Some(side) = scratch.side.filter(|s| s.key == key) {
+            return side;
         }
         let quad = self.pair_quad;
         let noise = self.noise();
-        let (q, r) = (quad.bins(), quad.radius());
+        let q = quad.bins();
         let periodic = quad.domain().periodic;
-        let (before, after) = ring_window(q, r, periodic);
-        let height = (before + after + 1).min(q);
+        session_weights(filter, scratch);
         let MiScratch {
             weight: coord_a,
-            psi: [weight, coord_b, _],
+            psi: [weight, _, w_floor],
             order,
             bin_start,
             mass,
-            var,
-            marg_a,
-            marg_b,
-            ring,
+            ..
         } = scratch;
-        let (states, log_weights) = (filter.states(), filter.log_weights());
-
-        // p(z_a, z_b) = S(a, b) + A(a) + B(b) + C, splitting each density into peak
-        // and floor: S = sum w g g, A = sum w f_b g_a, B = sum w f_a g_b, C = sum w f_a f_b.
-        // Pass 1: the separable terms, H(z | theta), and each particle's weight and
-        // grid coordinates (a-coordinate NaN for a particle of zero weight).
-        let (mut h_cond, mut c) = (0.0f32, 0.0f32);
-        {
-            let (mb, rest) = split_mut(ring, q);
-            let mut dep_a = Deposit::new(&mut mass[..q], &mut var[..q]);
-            let mut dep_b = Deposit::new(mb, split_mut(rest, q).0);
-            let slots = coord_a
-                .iter_mut()
-                .zip(weight.iter_mut().zip(coord_b.iter_mut()));
-            for ((s, &lw), (xa, (wt, xb))) in states.iter().zip(log_weights).zip(slots) {
-                let w = math::exp(lw);
-                // The same test as `prepare` and `single_fast`.
-                if w <= 0.0 {
-                    *xa = f32::NAN;
-                    continue;
-                }
-                let (pa, pb) = (self.sensor.predict(a, s), self.sensor.predict(b, s));
-                let (fa, ca) = noise.floor_and_entropy(pa);
-                let (fb, cb) = noise.floor_and_entropy(pb);
-                h_cond += w * (ca + cb);
-                c += w * fa * fb;
-                dep_a.put(quad, pa, w * fb);
-                dep_b.put(quad, pb, w * fa);
-                *xa = quad.coordinate(pa);
-                *wt = w;
-                *xb = quad.coordinate(pb);
+        let states = filter.states();
+        let mut h_a = 0.0f32;
+        let slots = coord_a
+            .iter_mut()
+            .zip(weight.iter().zip(w_floor.iter_mut()));
+        for (s, (xa, (&w, wf))) in states.iter().zip(slots) {
+            // The same test as `prepare` and `single_fast`.
+            if w <= 0.0 {
+                *xa = f32::NAN;
+                continue;
             }
-            for (i, (ma, mb)) in marg_a[..q].iter_mut().zip(&mut marg_b[..q]).enumerate() {
-                *ma = dep_a.density_at(quad, i);
-                *mb = dep_b.density_at(quad, i);
-            }
+            let pa = self.sensor.predict(a, s);
+            let (fa, ca) = noise.floor_and_entropy(pa);
+            h_a += w * ca;
+            *xa = quad.coordinate(pa);
+            *wf = w * fa;
         }
 
         // Counting sort of the particles by the a-bin of their lower linear weight:
         // key j + 1 (j >= -1) on a bounded Z, j mod Q on a periodic one. `bin_start[i]`
         // is where key i + 1 starts (key 0 starts at 0); `mass` is the fill cursor.
-        let key = |x: f32| {
-            let j = Quadrature::<QMAX>::split(x).0;
-            if periodic {
-                // q >= MIN_BINS; `max` spares the division-by-zero path.
-                j.rem_euclid((q as isize).max(1)) as usize
-            } else {
-                (j + 1) as usize
-            }
-        };
+        let key_of = |x: f32| pair_key::<QMAX>(x, q, periodic);
         bin_start[..q].fill(0);
         let mut key0 = 0u16;
         for &x in coord_a[..states.len()].iter().filter(|x| !x.is_nan()) {
-            match key(x) {
+            match key_of(x) {
                 0 => key0 += 1,
                 // Keys are at most Q (coordinates are clamped below Q).
                 k => {
@@ -649,22 +736,6 @@ impl<'a, S: Sensor, const QMAX: usize> Mi<'a, S, QMAX> {
             *s = acc;
             acc += count;
         }
-        let m = usize::from(acc);
-        // Run bounds of key k (k <= Q, so the entries are there; 0 and m otherwise).
-        let start = |k: usize| {
-            if k == 0 {
-                0
-            } else {
-                bin_start.get(k - 1).map_or(0, |&b| usize::from(b))
-            }
-        };
-        let end = |k: usize| {
-            if k < q {
-                bin_start.get(k).map_or(m, |&b| usize::from(b))
-            } else {
-                m
-            }
-        };
         {
             let (mut cursor0, cursor) = (0usize, &mut mass[..q]);
             cursor.fill(0.0);
@@ -672,7 +743,7 @@ impl<'a, S: Sensor, const QMAX: usize> Mi<'a, S, QMAX> {
                 if x.is_nan() {
                     continue;
                 }
-                let k = key(x);
+                let k = key_of(x);
                 let slot = if k == 0 {
                     cursor0 += 1;
                     cursor0 - 1
@@ -682,7 +753,7 @@ impl<'a, S: Sensor, const QMAX: usize> Mi<'a, S, QMAX> {
                     };
                     // Integers below 2^24 are exact in f32.
                     *at += 1.0;
-                    start(k) + *at as usize - 1
+                    run_start(bin_start, k) + *at as usize - 1
                 };
                 // slot < m <= N: each particle gets its own.
                 if let Some(o) = order.get_mut(slot) {
@@ -690,6 +761,84 @@ impl<'a, S: Sensor, const QMAX: usize> Mi<'a, S, QMAX> {
                 }
             }
         }
+        let side = PairSide { key, h_a, m: acc };
+        scratch.side = Some(side);
+        side
+    }
+
+    fn pair_fast<const N: usize, const D: usize, const RING: usize>(
+        &self,
+        filter: &ParticleFilter<N, D>,
+        a: &Vector2<f32>,
+        b: &Vector2<f32>,
+        scratch: &mut MiScratch<N, QMAX, RING>,
+    ) -> Result<MiResult, MiError> {
+        let needed = self.pair_ring_floats();
+        if needed > RING {
+            return Err(MiError::RingTooSmall {
+                needed,
+                capacity: RING,
+            });
+        }
+        let PairSide { m, h_a, .. } = self.fill_pair_side(filter, a, scratch);
+        let m = usize::from(m);
+        let quad = self.pair_quad;
+        let noise = self.noise();
+        let (q, r) = (quad.bins(), quad.radius());
+        let periodic = quad.domain().periodic;
+        let (before, after) = ring_window(q, r, periodic);
+        let height = (before + after + 1).min(q);
+        let MiScratch {
+            weight: coord_a,
+            psi: [weight, coord_b, w_floor],
+            order,
+            bin_start,
+            mass,
+            var,
+            marg_a,
+            marg_b,
+            ring,
+            ..
+        } = scratch;
+        let states = filter.states();
+
+        // p(z_a, z_b) = S(a, b) + A(a) + B(b) + C, splitting each density into peak
+        // and floor: S = sum w g g, A = sum w f_b g_a, B = sum w f_a g_b, C = sum w f_a f_b.
+        // Pass 1: the separable terms, the b half of H(z | theta) (the side holds the
+        // a half) and each particle's b coordinate.
+        let (mut h_b, mut c) = (0.0f32, 0.0f32);
+        {
+            let (mb, rest) = split_mut(ring, q);
+            let mut dep_a = Deposit::new(&mut mass[..q], &mut var[..q]);
+            let mut dep_b = Deposit::new(mb, split_mut(rest, q).0);
+            let side = coord_a.iter().zip(weight.iter().zip(w_floor.iter()));
+            for ((s, xb), (&xa, (&w, &wfa))) in states.iter().zip(coord_b.iter_mut()).zip(side) {
+                if xa.is_nan() {
+                    continue;
+                }
+                let pb = self.sensor.predict(b, s);
+                let (fb, cb) = noise.floor_and_entropy(pb);
+                h_b += w * cb;
+                c += wfa * fb;
+                dep_a.put_coordinate(quad, xa, w * fb);
+                dep_b.put(quad, pb, wfa);
+                *xb = quad.coordinate(pb);
+            }
+            for (i, (ma, mb)) in marg_a[..q].iter_mut().zip(&mut marg_b[..q]).enumerate() {
+                *ma = dep_a.density_at(quad, i);
+                *mb = dep_b.density_at(quad, i);
+            }
+        }
+        let h_cond = h_a + h_b;
+        // Run bounds of key k (k <= Q, so the entries are there; 0 and m otherwise).
+        let start = |k: usize| run_start(bin_start, k);
+        let end = |k: usize| {
+            if k < q {
+                bin_start.get(k).map_or(m, |&b| usize::from(b))
+            } else {
+                m
+            }
+        };
 
         // Pass 2, bin by bin along a: each particle's b-prediction deposited with its
         // two linear a-weights into the deposits of its bin and the next (the mass,
@@ -714,12 +863,11 @@ impl<'a, S: Sensor, const QMAX: usize> Mi<'a, S, QMAX> {
                 return;
             };
             let base = ma + c;
-            let mut cells = AxisSum::new();
             for (v, &mb) in row.iter_mut().zip(cut(&marg_b[..], q)) {
-                cells.push(neg_p_ln_p(*v + base + mb));
-                *v = 0.0;
+                *v = neg_p_ln_p(*v + base + mb);
             }
-            out.push(cells.integral(hw, correct));
+            out.push(row_integral(row, hw, correct));
+            row.fill(0.0);
         };
         // A periodic Z starts one bin early so the first bin scattered has its
         // neighbour's upper weights; that warm-up bin itself is not scattered.
@@ -879,6 +1027,44 @@ fn split_mut(s: &mut [f32], n: usize) -> (&mut [f32], &mut [f32]) {
     s.split_at_mut(n)
 }
 
+/// The particle weights `exp(log w_k)` of `filter`, in particle order, computed
+/// into `scratch.psi[0]` once per session (every evaluation needs them, and `exp`
+/// was a tenth of a planning step).
+fn session_weights<const N: usize, const D: usize, const QMAX: usize, const RING: usize>(
+    filter: &ParticleFilter<N, D>,
+    scratch: &mut MiScratch<N, QMAX, RING>,
+) {
+    if !scratch.weighted {
+        for (w, &lw) in scratch.psi[0].iter_mut().zip(filter.log_weights()) {
+            *w = math::exp(lw);
+        }
+        scratch.weighted = true;
+    }
+}
+
+/// The counting-sort key of a-coordinate `x` in the fast pairwise path: the bin of
+/// its lower linear weight plus one (j >= -1) on a bounded Z, that bin mod Q on a
+/// periodic one.
+fn pair_key<const QMAX: usize>(x: f32, q: usize, periodic: bool) -> usize {
+    let j = Quadrature::<QMAX>::split(x).0;
+    if periodic {
+        // q >= MIN_BINS; `max` spares the division-by-zero path.
+        j.rem_euclid((q as isize).max(1)) as usize
+    } else {
+        (j + 1) as usize
+    }
+}
+
+/// Where key `k`'s run starts in the sorted order: 0 for key 0, else
+/// `bin_start[k - 1]` (0 if out of range, which no caller asks).
+fn run_start(bin_start: &[u16], k: usize) -> usize {
+    if k == 0 {
+        0
+    } else {
+        bin_start.get(k - 1).map_or(0, |&b| usize::from(b))
+    }
+}
+
 /// The first `n` floats of `s` (all of `s` if it is shorter; callers size their
 /// scratch so it never is).
 fn cut(s: &[f32], n: usize) -> &[f32] {
@@ -901,6 +1087,44 @@ fn check_position(x: &Vector2<f32>) -> Result<(), MiError> {
         Ok(())
     } else {
         Err(MiError::NonFinitePosition)
+    }
+}
+
+/// MI evaluations on one particle set that share work between calls
+/// ([`Mi::session`]); each result is the one the engine's own method gives.
+#[derive(Debug)]
+pub struct MiSession<
+    'a,
+    's,
+    S: Sensor,
+    const N: usize,
+    const D: usize,
+    const QMAX: usize,
+    const RING: usize,
+> {
+    mi: Mi<'a, S, QMAX>,
+    filter: &'s ParticleFilter<N, D>,
+    scratch: &'s mut MiScratch<N, QMAX, RING>,
+}
+
+impl<S: Sensor, const N: usize, const D: usize, const QMAX: usize, const RING: usize>
+    MiSession<'_, '_, S, N, D, QMAX, RING>
+{
+    /// [`Mi::single`] on the session's filter.
+    pub fn single(&mut self, at: Vector2<f32>) -> Result<MiResult, MiError> {
+        self.mi.single_in(self.filter, at, self.scratch)
+    }
+
+    /// [`Mi::pair`] on the session's filter, the first vehicle's side reused from
+    /// the previous pair if `a` is bit-identical (and the weights from any earlier
+    /// call).
+    pub fn pair(&mut self, a: Vector2<f32>, b: Vector2<f32>) -> Result<MiResult, MiError> {
+        self.mi.pair_in(self.filter, a, b, self.scratch)
+    }
+
+    /// [`Mi::joint`] on the session's filter.
+    pub fn joint(&mut self, team: &[Vector2<f32>]) -> Result<MiResult, MiError> {
+        self.mi.joint_in(self.filter, team, self.scratch)
     }
 }
 
@@ -931,6 +1155,7 @@ mod tests {
     use std::boxed::Box;
 
     type Pf = ParticleFilter<2000>;
+    type Scratch256 = MiScratch<2000, 256>;
 
     fn cloud(seed: u64, center: (f32, f32), spread: f32, n: usize) -> Box<Pf> {
         let domain = Domain::new([0.0, 0.0], [40.0, 40.0]).unwrap();
@@ -954,6 +1179,64 @@ mod tests {
     }
 
     #[test]
+    fn a_session_gives_the_bits_of_fresh_evaluations() {
+        let sensors = [
+            BearingSensor::bounded(0.1).unwrap(),
+            BearingSensor::wrapped(0.1, 0.1).unwrap(),
+        ];
+        for sensor in &sensors {
+            let quad = Quadrature::<256>::new(sensor.noise(), 256).unwrap();
+            let pair_quad = Quadrature::<256>::new(sensor.noise(), 64).unwrap();
+            let mi = Mi::with_pair_grid(sensor, &quad, &pair_quad, MiMethod::Fast).unwrap();
+            let mut half = cloud(3, (20.0, 20.0), 6.0, 800);
+            // Half the particles at weight exactly 0 (exp(-200) underflows f32).
+            let mut s = Box::new(crate::filter::FilterScratch::new());
+            half.update(|x| if x[0] < 20.0 { -200.0 } else { 0.0 }, &mut s)
+                .unwrap();
+            for f in [cloud(1, (25.0, 28.0), 4.0, 1000), half] {
+                let (a, b, c) = (
+                    Vector2::new(5.0f32, 5.0),
+                    Vector2::new(9.0f32, 5.0),
+                    Vector2::new(5.0f32, 9.0),
+                );
+                let calls: [(Vector2<f32>, Option<Vector2<f32>>); 7] = [
+                    (a, Some(b)),
+                    (a, Some(c)),
+                    (a, None),
+                    (b, Some(a)),
+                    (a, Some(b)),
+                    (c, None),
+                    (c, Some(b)),
+                ];
+                let mut scratch = Box::new(Scratch256::new());
+                // Another cloud's weights and side left in the scratch must not leak.
+                mi.pair(&cloud(9, (10.0, 10.0), 2.0, 500), a, b, &mut scratch)
+                    .unwrap();
+                let mut session = mi.session(&f, &mut scratch);
+                for (x, y) in calls {
+                    let mut fresh = Box::new(Scratch256::new());
+                    let (got, want) = match y {
+                        Some(y) => (
+                            session.pair(x, y).unwrap(),
+                            mi.pair(&f, x, y, &mut fresh).unwrap(),
+                        ),
+                        None => (
+                            session.single(x).unwrap(),
+                            mi.single(&f, x, &mut fresh).unwrap(),
+                        ),
+                    };
+                    assert_eq!(got.mi.to_bits(), want.mi.to_bits(), "{x:?} {y:?}");
+                    assert_eq!(got.h_z.to_bits(), want.h_z.to_bits());
+                    assert_eq!(
+                        got.h_z_given_theta.to_bits(),
+                        want.h_z_given_theta.to_bits()
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
     fn a_grid_tabulated_for_another_model_is_refused() {
         let clean = BearingSensor::wrapped(0.1, 0.0).unwrap();
         let cluttered = BearingSensor::wrapped(0.1, 0.2).unwrap();
@@ -972,9 +1255,10 @@ mod tests {
     #[test]
     fn scratch_size_is_as_documented() {
         // Weights (N f32), three prediction arrays (3 N f32), order (N u16), bin
-        // starts (Q u16), four row arrays (4 Q f32), the ring (RING f32):
-        // 18 N + 18 Q + 4 RING bytes.
-        assert_eq!(core::mem::size_of::<MiScratch<1000, 256>>(), 30_800);
+        // starts (Q u16), four row arrays (4 Q f32), the ring (RING f32), and the
+        // key of the pairwise side and the weights flag (24 bytes): 18 N + 18 Q +
+        // 4 RING + 24.
+        assert_eq!(core::mem::size_of::<MiScratch<1000, 256>>(), 30_824);
     }
 
     #[test]
