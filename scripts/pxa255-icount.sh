@@ -15,7 +15,7 @@
 # exit), divided by K. The counts are deterministic: every run gets the same empty
 # environment and program path (see count), and two runs give the same number,
 # which the script checks on the cheap workload; they change with the code, the
-# compiler and the QEMU version. About 40 s once the binaries are built.
+# compiler and the QEMU version. 30-40 s once the binaries are built.
 #
 # single_mi_instructions: one fast single MI, N = 1000, Q = 256, on the bench
 #   fixture's cloud (`MiBench::single`, the `single MI fast` row of `cosearch
