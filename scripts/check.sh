@@ -60,6 +60,9 @@ bash scripts/panic-never.sh --own-code
 step "the mission on x86_64, Cortex-M4F, armv7 and PXA255 under QEMU: same bits, footprint"
 bash scripts/firmware-missions.sh
 
+step "instruction counts of the PXA255 (soft-float) and armv7 builds under qemu-arm, against firmware/footprint-pxa255.txt"
+bash scripts/pxa255-icount.sh
+
 step "fuzz the message decoder and the link framing (20 s each, from the seed corpora)"
 bash scripts/fuzz.sh
 

@@ -91,6 +91,16 @@ pub fn markdown(report: &Report, command: &str, commit: &str, plot: Option<&str>
             verdict(p.seconds <= 0.010)
         );
     }
+    if let Some(p) = report.entries.iter().find(|e| {
+        e.op == "planning step, per vehicle" && e.variant == "pairwise" && e.vehicles == 4
+    }) {
+        let _ = writeln!(
+            s,
+            "| the same, per vehicle: the slowest vehicle's share of each tick, summed (each vehicle on its own computer) | {} | <= 10 ms | {} |",
+            human(p.seconds),
+            verdict(p.seconds <= 0.010)
+        );
+    }
     let a = &report.agreement;
     let _ = writeln!(
         s,

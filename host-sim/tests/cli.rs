@@ -435,6 +435,7 @@ fn bench_reports_every_op_and_the_paths_agree() {
         ("filter update + resample", ""),
         ("planning step", "single"),
         ("planning step", "pairwise"),
+        ("planning step, per vehicle", "pairwise"),
         ("team step", "pairwise"),
     ] {
         let e = entries

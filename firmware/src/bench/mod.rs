@@ -208,19 +208,49 @@ fn sense_share_fuse(
     Ok(())
 }
 
+/// Where [`plan_team_metered`] reports the exchange's structure, so a caller with a
+/// clock can tell each vehicle's share of a planning step apart from the team's.
+pub trait Meter {
+    /// Runs `work`: a call of agent `agent` in the current tick.
+    fn agent<R>(&mut self, agent: usize, work: impl FnOnce() -> R) -> R;
+    /// The current tick's calls are all made; the exchange moves on.
+    fn tick(&mut self);
+}
+
+/// No meter.
+impl Meter for () {
+    fn agent<R>(&mut self, _: usize, work: impl FnOnce() -> R) -> R {
+        work()
+    }
+
+    fn tick(&mut self) {}
+}
+
 /// Algorithm 1 for one step over a lossless exchange (each proposal reaches every
 /// other agent at the next tick); returns the largest round count.
 pub fn plan_team(agents: &mut [MissionAgent], tick: &mut u64) -> Result<u8, BenchError> {
+    plan_team_metered(agents, tick, &mut ())
+}
+
+/// [`plan_team`], each agent's calls run through `meter`, tick by tick: within a
+/// tick the agents' calls depend only on the previous tick's messages, so vehicles
+/// flying their own computers would make them at the same time.
+pub fn plan_team_metered(
+    agents: &mut [MissionAgent],
+    tick: &mut u64,
+    meter: &mut impl Meter,
+) -> Result<u8, BenchError> {
     let mut air: heapless::Deque<(usize, Message<TEAM>), { 4 * TEAM }> = heapless::Deque::new();
     let send = |air: &mut heapless::Deque<_, _>, from: usize, m: Option<Message<TEAM>>| {
         m.map_or(Ok(()), |m| {
             air.push_back((from, m)).map_err(|_| BenchError::Capacity)
         })
     };
-    for i in 0..agents.len() {
-        let out = agents[i].plan(*tick)?;
+    for (i, a) in agents.iter_mut().enumerate() {
+        let out = meter.agent(i, || a.plan(*tick))?;
         send(&mut air, i, out)?;
     }
+    meter.tick();
     // A bound far above any round cap: a hang is an error, not a long benchmark.
     for _ in 0..10_000 {
         if agents.iter().all(|a| a.is_planned()) {
@@ -232,15 +262,16 @@ pub fn plan_team(agents: &mut [MissionAgent], tick: &mut u64) -> Result<u8, Benc
             let Some((from, msg)) = air.pop_front() else {
                 break;
             };
-            for to in (0..agents.len()).filter(|&j| j != from) {
-                let out = agents[to].receive(&msg, *tick)?;
+            for (to, a) in agents.iter_mut().enumerate().filter(|&(j, _)| j != from) {
+                let out = meter.agent(to, || a.receive(&msg, *tick))?;
                 send(&mut air, to, out)?;
             }
         }
-        for i in 0..agents.len() {
-            let out = agents[i].poll(*tick)?;
+        for (i, a) in agents.iter_mut().enumerate() {
+            let out = meter.agent(i, || a.poll(*tick))?;
             send(&mut air, i, out)?;
         }
+        meter.tick();
     }
     Err(BenchError::Mission(MissionError::Hung))
 }

@@ -5,8 +5,8 @@
 //! and reported as the mean per call. The team workloads restore their agents from
 //! a template before every call; that copy is timed on its own and subtracted.
 
-use super::{first_step, plan_team, team_step, BenchError, MiBench};
-use crate::mission::{self, MissionAgent};
+use super::{first_step, plan_team, plan_team_metered, team_step, BenchError, Meter, MiBench};
+use crate::mission::{self, MissionAgent, TEAM};
 use cosearch_core::agent::Strategy;
 use cosearch_core::{MiMethod, Rng};
 use serde::Serialize;
@@ -168,6 +168,30 @@ impl Recorder {
     }
 }
 
+/// A [`Meter`] summing, over the ticks of a planning step, the slowest agent's
+/// time in each tick.
+#[derive(Default)]
+struct CriticalPath {
+    total: Duration,
+    tick: [Duration; TEAM],
+}
+
+impl Meter for CriticalPath {
+    fn agent<R>(&mut self, agent: usize, work: impl FnOnce() -> R) -> R {
+        let start = Instant::now();
+        let r = work();
+        if let Some(t) = self.tick.get_mut(agent) {
+            *t += start.elapsed();
+        }
+        r
+    }
+
+    fn tick(&mut self) {
+        self.total += self.tick.iter().copied().max().unwrap_or_default();
+        self.tick = [Duration::ZERO; TEAM];
+    }
+}
+
 /// The MI fixture for `n` particles, boxed (it is about 0.25 MB).
 pub fn fixture(n: usize) -> Result<Box<Fixture>, BenchError> {
     Ok(Box::new(Fixture::new(n)?))
@@ -252,6 +276,26 @@ pub fn run(options: &Options) -> Result<Report, BenchError> {
         }
     }
     let template = team(4, Strategy::Pairwise)?;
+    let mut tick = 1u64;
+    // The same step, the vehicles on their own computers: per tick, the slowest
+    // vehicle's calls (the step's critical path), averaged over the calls.
+    let (mut path, mut calls) = (Duration::ZERO, 0u32);
+    rec.run_team(
+        "planning step, per vehicle",
+        "pairwise",
+        (paper_n, 256, 4),
+        &template,
+        |work| {
+            let mut meter = CriticalPath::default();
+            let rounds = plan_team_metered(work, &mut tick, &mut meter)?;
+            path += meter.total;
+            calls += 1;
+            Ok(f32::from(rounds))
+        },
+    )?;
+    if let (Some(e), true) = (rec.entries.last_mut(), calls > 0) {
+        e.seconds = (path / calls).as_secs_f64();
+    }
     let (mut world, mut tick) = (Rng::new(7), 1u64);
     rec.run_team(
         "team step",
