@@ -216,11 +216,19 @@ impl<const N: usize, const QMAX: usize, const RING: usize> Default for MiScratch
     }
 }
 
-/// `-p ln p` for the entropy sums; 0 for p <= 0 (the corrected fast kernel can dip a
-/// hair below 0 in far tails, where the true density is ~0 too).
+/// Densities below this add nothing an f32 entropy can hold: a cell of density p
+/// contributes `-p ln p <= 2.8e-11` per unit area, at most 1.1e-9 nats over the
+/// whole (2 pi)^2 pair domain, far below the 3.6e-7 nats an f32 `H(z)` of ~6 nats
+/// resolves. Skipping their `ln` saves most of the pairwise grid's (where the
+/// bounded model's floor leaves most cells at ~1e-20).
+const NEGLIGIBLE_DENSITY: f32 = 1e-12;
+
+/// `-p ln p` for the entropy sums; 0 for p below [`NEGLIGIBLE_DENSITY`] (including
+/// p <= 0: the corrected fast kernel can dip a hair below 0 in far tails, where the
+/// true density is ~0 too).
 #[inline]
 fn neg_p_ln_p(p: f32) -> f32 {
-    if p > 0.0 {
+    if p > NEGLIGIBLE_DENSITY {
         -p * math::ln(p)
     } else {
         0.0
