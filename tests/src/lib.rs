@@ -12,6 +12,7 @@ pub const fn full_ring(qmax: usize) -> usize {
 pub mod mi_ref;
 
 use cosearch_core::msg::Message;
+use cosearch_core::planner::Proposal;
 
 /// Every field of a message as bits (floats by their bit pattern, so NaN compares
 /// equal to itself; independent of the team capacity V), for exact comparison.
@@ -30,21 +31,33 @@ pub fn message_bits<const V: usize>(m: &Message<V>) -> Vec<u32> {
         Message::Heartbeat(h) => vec![1, u32::from(h.vehicle), h.step],
         Message::Proposal(w) => {
             let p = w.to_proposal().expect("a decoded proposal is well formed");
-            let mut v = vec![
-                2,
-                u32::from(p.from),
-                p.step,
-                u32::from(p.round),
-                p.beta.to_bits(),
-                u32::from(p.done),
-                u32::from(p.n),
-            ];
-            for i in 0..usize::from(p.n) {
-                for x in [p.controls[i], p.reference[i]] {
-                    v.extend([x[0].to_bits(), x[1].to_bits()]);
-                }
-            }
+            let mut v = vec![2];
+            v.extend(proposal_bits(&p, usize::from(p.n)));
             v
         }
     }
+}
+
+/// Every field of a proposal as bits, the per-vehicle arrays' first `entries`
+/// entries (the team's `n` to compare what the wire carries, V for a whole state).
+pub fn proposal_bits<const V: usize>(p: &Proposal<V>, entries: usize) -> Vec<u32> {
+    let (x, v) = (p.state.position, p.state.velocity);
+    let mut bits = vec![
+        u32::from(p.from),
+        p.step,
+        u32::from(p.round),
+        p.beta.to_bits(),
+        u32::from(p.done),
+        u32::from(p.n),
+        x[0].to_bits(),
+        x[1].to_bits(),
+        v[0].to_bits(),
+        v[1].to_bits(),
+        p.stale,
+        p.lost,
+    ];
+    for (c, r) in p.controls.iter().zip(&p.reference).take(entries) {
+        bits.extend([c[0], c[1], r[0], r[1]].map(f32::to_bits));
+    }
+    bits
 }

@@ -54,6 +54,7 @@ use cosearch_core::{
     ParticleFilter, Prior, Quadrature, Rng, Sensor, SensorError, State,
 };
 use cosearch_tests::filter_ref::FilterSnapshot;
+use cosearch_tests::proposal_bits;
 use nalgebra::Vector2;
 use proptest::prelude::*;
 use proptest::test_runner::Config as ProptestConfig;
@@ -896,29 +897,9 @@ fn paper_dynamics() -> Dynamics {
 
 /// The planner's observable state, floats as bits.
 fn planner_state(p: &Planner<PV>) -> (bool, u8, Option<Vec<u32>>, Option<Vec<u32>>) {
-    let latest = p.latest().map(proposal_bits);
+    let latest = p.latest().map(|p| proposal_bits(p, PV));
     let control = p.control().map(|u| bits([u[0], u[1]]));
     (p.is_done(), p.rounds(), latest, control)
-}
-
-fn proposal_bits(p: &Proposal<PV>) -> Vec<u32> {
-    let mut v = vec![
-        u32::from(p.from),
-        p.step,
-        u32::from(p.round),
-        p.beta.to_bits(),
-        u32::from(p.done),
-        u32::from(p.n),
-    ];
-    for i in 0..PV {
-        v.extend(bits([
-            p.controls[i][0],
-            p.controls[i][1],
-            p.reference[i][0],
-            p.reference[i][1],
-        ]));
-    }
-    v
 }
 
 /// A proposal's controls are finite and inside their vehicles' boxes.
@@ -1180,7 +1161,7 @@ proptest! {
         prop_assert_eq!(a.receive(&hb(0, 1), 0), Err(AgentError::WrongStep));
         // A proposal with nasty floats is ignored by the planner.
         a.plan(0).unwrap();
-        let planned = a.planner().latest().map(proposal_bits);
+        let planned = a.planner().latest().map(|p| proposal_bits(p, PV));
         let mut controls = [Vector2::zeros(); PV];
         controls[0] = Vector2::from(c);
         let team = ordinary_team();
@@ -1195,7 +1176,7 @@ proptest! {
                 let out = w.to_proposal().unwrap();
                 prop_assert!(ok && proposal_ok(&out, &paper_dynamics(), &team), "{out:?}");
             }
-            Ok(_) => if !ok { prop_assert_eq!(a.planner().latest().map(proposal_bits), planned); },
+            Ok(_) => if !ok { prop_assert_eq!(a.planner().latest().map(|p| proposal_bits(p, PV)), planned); },
             Err(e) => prop_assert!(step_off > 0 && e == AgentError::WrongStep, "{e:?}"),
         }
         for tick in 2..30 {
