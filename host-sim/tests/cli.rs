@@ -11,6 +11,17 @@ fn cosearch(args: &[&str]) -> Output {
         .expect("binary runs")
 }
 
+/// [`cosearch`], which must succeed (its stderr is the failure message).
+fn cosearch_ok(args: &[&str]) -> Output {
+    let out = cosearch(args);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    out
+}
+
 fn temp_dir(name: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("cosearch-cli-{name}-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
@@ -19,18 +30,13 @@ fn temp_dir(name: &str) -> PathBuf {
 
 fn particles(dir: &std::path::Path) -> String {
     let path = dir.join("p.csv");
-    let out = cosearch(&[
+    cosearch_ok(&[
         "filter",
         "--steps",
         "3",
         "--particles-out",
         path.to_str().unwrap(),
     ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
     path.to_str().unwrap().to_owned()
 }
 
@@ -54,7 +60,7 @@ fn assert_usage_error(out: &Output, needle: &str) {
 fn mi_json_has_the_documented_shape() {
     let dir = temp_dir("json");
     let p = particles(&dir);
-    let out = cosearch(&[
+    let out = cosearch_ok(&[
         "mi",
         "--particles",
         &p,
@@ -66,11 +72,6 @@ fn mi_json_has_the_documented_shape() {
         "5,5:35,20",
         "--json",
     ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     let single = v["single"].as_array().unwrap();
     assert_eq!(single.len(), 2);
@@ -179,7 +180,7 @@ fn mi_map_writes_png_and_svg() {
     let p = particles(&dir);
     for ext in ["png", "svg"] {
         let out_path = dir.join(format!("map.{ext}"));
-        let out = cosearch(&[
+        cosearch_ok(&[
             "mi-map",
             "--particles",
             &p,
@@ -188,11 +189,6 @@ fn mi_map_writes_png_and_svg() {
             "--out",
             out_path.to_str().unwrap(),
         ]);
-        assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
-        );
         let bytes = std::fs::read(&out_path).unwrap();
         assert!(bytes.len() > 1000);
         if ext == "png" {
@@ -220,8 +216,7 @@ fn presets_run_batch_merge_and_compare() {
         );
     }
     // A custom scenario from a preset, made small so the test is quick.
-    let show = cosearch(&["presets", "--show", "paper-2-single"]);
-    assert!(show.status.success());
+    let show = cosearch_ok(&["presets", "--show", "paper-2-single"]);
     let toml = String::from_utf8_lossy(&show.stdout)
         .replace("particles = 1000", "particles = 200")
         .replace("bins = 256", "bins = 64")
@@ -231,7 +226,7 @@ fn presets_run_batch_merge_and_compare() {
     let scen = scen.to_str().unwrap();
 
     let out = dir.join("run");
-    let r = cosearch(&[
+    cosearch_ok(&[
         "run",
         "--scenario",
         scen,
@@ -240,7 +235,6 @@ fn presets_run_batch_merge_and_compare() {
         "--out",
         out.to_str().unwrap(),
     ]);
-    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
     let summary: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
     for key in [
@@ -271,7 +265,7 @@ fn presets_run_batch_merge_and_compare() {
     for i in 0..2 {
         let d = dir.join(format!("shard{i}"));
         let shard = format!("{i}/2");
-        let b = cosearch(&[
+        cosearch_ok(&[
             "batch",
             "--scenario",
             scen,
@@ -284,11 +278,10 @@ fn presets_run_batch_merge_and_compare() {
             "--out",
             d.to_str().unwrap(),
         ]);
-        assert!(b.status.success(), "{}", String::from_utf8_lossy(&b.stderr));
         shards.push(d);
     }
     let whole = dir.join("whole");
-    let b = cosearch(&[
+    cosearch_ok(&[
         "batch",
         "--scenario",
         scen,
@@ -297,13 +290,11 @@ fn presets_run_batch_merge_and_compare() {
         "--out",
         whole.to_str().unwrap(),
     ]);
-    assert!(b.status.success());
-    let merged = cosearch(&[
+    let merged = cosearch_ok(&[
         "merge",
         shards[0].to_str().unwrap(),
         shards[1].to_str().unwrap(),
     ]);
-    assert!(merged.status.success());
     let whole_summary = std::fs::read_to_string(whole.join("summary.json")).unwrap();
     assert_eq!(
         String::from_utf8_lossy(&merged.stdout),
@@ -326,7 +317,7 @@ fn presets_run_batch_merge_and_compare() {
     assert!(s["final_error_m"]["mean"].is_number() && s["final_error_m"]["ci95"].is_number());
 
     let cmp = dir.join("cmp");
-    let c = cosearch(&[
+    cosearch_ok(&[
         "compare",
         "--presets",
         "paper-2-stay,paper-2-to-estimate",
@@ -335,13 +326,12 @@ fn presets_run_batch_merge_and_compare() {
         "--out",
         cmp.to_str().unwrap(),
     ]);
-    assert!(c.status.success(), "{}", String::from_utf8_lossy(&c.stderr));
     let table = std::fs::read_to_string(cmp.join("compare.md")).unwrap();
     assert!(table.contains("| paper-2-stay |") && table.contains("| paper-2-to-estimate |"));
     assert!(cmp.join("compare.json").exists() && cmp.join("compare.png").exists());
 
     let faults = dir.join("faults");
-    let f = cosearch(&[
+    cosearch_ok(&[
         "faults",
         "--runs",
         "1",
@@ -350,7 +340,6 @@ fn presets_run_batch_merge_and_compare() {
         "--out",
         faults.to_str().unwrap(),
     ]);
-    assert!(f.status.success(), "{}", String::from_utf8_lossy(&f.stderr));
     let table = std::fs::read_to_string(faults.join("faults.md")).unwrap();
     assert!(
         table.contains("| 1 | 50% | 20% / 10% / 10% | 1 |"),
@@ -411,7 +400,7 @@ fn bad_scenarios_are_usage_errors_and_write_nothing() {
 fn bench_reports_every_op_and_the_paths_agree() {
     let dir = temp_dir("bench");
     let md = dir.join("BENCHMARKS.md");
-    let out = cosearch(&[
+    let out = cosearch_ok(&[
         "bench",
         "--budget-ms",
         "0",
@@ -419,11 +408,6 @@ fn bench_reports_every_op_and_the_paths_agree() {
         "--markdown",
         md.to_str().unwrap(),
     ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
     let r: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON report");
     let entries = r["entries"].as_array().expect("entries");
     for (op, variant) in [
@@ -1073,7 +1057,7 @@ fn far_but_finite_input_is_accepted() {
     let dir = temp_dir("far");
     let far = dir.join("far.csv");
     std::fs::write(&far, "x,y,weight\n1e30,1e30,1\n").unwrap();
-    let out = cosearch(&[
+    let out = cosearch_ok(&[
         "mi",
         "--particles",
         far.to_str().unwrap(),
@@ -1082,11 +1066,6 @@ fn far_but_finite_input_is_accepted() {
         "--at=3e38,-3e38",
         "--json",
     ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     for s in v["single"].as_array().unwrap() {
         assert!(s["mi_nats"].as_f64().unwrap().is_finite(), "{s}");
