@@ -79,27 +79,26 @@ pub fn markdown(report: &Report, command: &str, commit: &str, plot: Option<&str>
         r.pair_direct_over_fast,
         verdict(r.pair_direct_over_fast >= 20.0)
     );
-    if let Some(p) = report
-        .entries
-        .iter()
-        .find(|e| e.op == "planning step" && e.variant == "pairwise" && e.vehicles == 4)
-    {
-        let _ = writeln!(
-            s,
-            "| 4-vehicle pairwise planning step, all rounds | {} | <= 10 ms | {} |",
-            human(p.seconds),
-            verdict(p.seconds <= 0.010)
-        );
-    }
-    if let Some(p) = report.entries.iter().find(|e| {
-        e.op == "planning step, per vehicle" && e.variant == "pairwise" && e.vehicles == 4
-    }) {
-        let _ = writeln!(
-            s,
-            "| the same, per vehicle: the slowest vehicle's share of each tick, summed (each vehicle on its own computer) | {} | <= 10 ms | {} |",
-            human(p.seconds),
-            verdict(p.seconds <= 0.010)
-        );
+    let planning = [
+        (
+            "planning step",
+            "4-vehicle pairwise planning step, all rounds",
+        ),
+        (
+            "planning step, per vehicle",
+            "the same, per vehicle: the slowest vehicle's share of each tick, summed \
+             (each vehicle on its own computer)",
+        ),
+    ];
+    for (op, label) in planning {
+        let found = report
+            .entries
+            .iter()
+            .find(|e| e.op == op && e.variant == "pairwise" && e.vehicles == 4);
+        if let Some(p) = found {
+            let (t, ok) = (human(p.seconds), verdict(p.seconds <= 0.010));
+            let _ = writeln!(s, "| {label} | {t} | <= 10 ms | {ok} |");
+        }
     }
     let a = &report.agreement;
     let _ = writeln!(

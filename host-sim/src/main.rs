@@ -156,21 +156,11 @@ enum Command {
     /// NaN and infinite readings), plus the faults-4-pairwise preset: faults.md,
     /// faults.json and a plot of the localization rate against the level.
     Faults {
-        /// Runs per level.
-        #[arg(long)]
-        runs: u64,
         /// Comma-separated fault levels in [0, 1].
         #[arg(long, value_delimiter = ',', default_value = "0,0.25,0.5,0.75,1")]
         levels: Vec<f32>,
-        /// Base seed.
-        #[arg(long, default_value_t = 1)]
-        seed: u64,
-        /// Worker threads (default: all cores).
-        #[arg(long)]
-        jobs: Option<usize>,
-        /// Output directory (created).
-        #[arg(long)]
-        out: PathBuf,
+        #[command(flatten)]
+        series: Series,
     },
     /// Combine batch (shard) directories into one summary.
     Merge {
@@ -186,18 +176,8 @@ enum Command {
         /// Comma-separated preset names.
         #[arg(long, value_delimiter = ',', required = true)]
         presets: Vec<String>,
-        /// Runs per preset.
-        #[arg(long)]
-        runs: u64,
-        /// Base seed.
-        #[arg(long, default_value_t = 1)]
-        seed: u64,
-        /// Worker threads (default: all cores).
-        #[arg(long)]
-        jobs: Option<usize>,
-        /// Output directory (created).
-        #[arg(long)]
-        out: PathBuf,
+        #[command(flatten)]
+        series: Series,
     },
     /// Time core's operations on this machine (N = 1000, Q = 256): per-op cost, the
     /// fast/direct ratios and the MI difference between the paths.
@@ -260,6 +240,51 @@ impl ScenarioArgs {
             }
             (None, None) => Err(InputError("give --preset NAME or --scenario FILE".into())),
         }
+    }
+}
+
+/// What `faults` and `compare` share: one batch per row of a table, every row on
+/// the same seeds and targets.
+#[derive(clap::Args)]
+struct Series {
+    /// Runs per row (per fault level or preset).
+    #[arg(long)]
+    runs: u64,
+    /// Base seed.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    jobs: Option<usize>,
+    /// Output directory (created).
+    #[arg(long)]
+    out: PathBuf,
+}
+
+impl Series {
+    /// One row's batch of `s`, summarized under `name`.
+    fn summary(&self, s: &Scenario, name: &str) -> Result<batch::BatchSummary, InputError> {
+        let jobs = self.jobs.unwrap_or_else(cores);
+        let file = batch::run_batch(s, self.seed, self.runs, None, jobs)?;
+        Ok(batch::BatchSummary::of(name, self.seed, &file.runs))
+    }
+
+    /// Writes `<stem>.md` (the table, which it returns), `<stem>.json` (the rows)
+    /// and the figure into the output directory.
+    fn write(
+        &self,
+        stem: &str,
+        table: String,
+        rows: &impl serde::Serialize,
+        figure: impl FnOnce(&std::path::Path) -> Result<Vec<PathBuf>, String>,
+    ) -> Result<String, InputError> {
+        let out = &self.out;
+        let io = |e: std::io::Error| InputError(format!("{}: {e}", out.display()));
+        std::fs::create_dir_all(out).map_err(io)?;
+        std::fs::write(out.join(format!("{stem}.md")), &table).map_err(io)?;
+        write_json(&out.join(format!("{stem}.json")), rows)?;
+        figure(out).map_err(|e| InputError(format!("figures: {e}")))?;
+        Ok(table)
     }
 }
 
@@ -398,14 +423,8 @@ fn run(cli: Cli) -> Result<String, InputError> {
             let summary = batch::write_batch(&file, &out)?;
             Ok(serde_json::to_string_pretty(&summary).expect("serializes") + "\n")
         }
-        Command::Faults {
-            runs,
-            levels,
-            seed,
-            jobs,
-            out,
-        } => {
-            batch::check_runs(runs)?;
+        Command::Faults { levels, series } => {
+            batch::check_runs(series.runs)?;
             let mut scenarios = levels
                 .iter()
                 .map(|&l| Scenario::at_fault_level(l).map(|s| (Some(l), s)))
@@ -413,22 +432,17 @@ fn run(cli: Cli) -> Result<String, InputError> {
             scenarios.push((None, Scenario::preset(scenario::FAULTS_PRESET)?));
             let mut rows = Vec::new();
             for (level, s) in &scenarios {
-                let file = batch::run_batch(s, seed, runs, None, jobs.unwrap_or_else(cores))?;
                 rows.push(batch::FaultRow {
                     level: *level,
                     radio_loss: s.radio.loss,
                     faults: s.sensor_faults.clone(),
-                    summary: batch::BatchSummary::of(&s.name, seed, &file.runs),
+                    summary: series.summary(s, &s.name)?,
                 });
             }
-            std::fs::create_dir_all(&out)
-                .map_err(|e| InputError(format!("{}: {e}", out.display())))?;
             let table = batch::faults_markdown(&rows);
-            std::fs::write(out.join("faults.md"), &table)
-                .map_err(|e| InputError(format!("{}: {e}", out.display())))?;
-            write_json(&out.join("faults.json"), &rows)?;
-            figures::write_faults(&rows, &out).map_err(|e| InputError(format!("figures: {e}")))?;
-            Ok(table)
+            series.write("faults", table, &rows, |dir| {
+                figures::write_faults(&rows, dir)
+            })
         }
         Command::Merge { dirs, out } => {
             let refs: Vec<&std::path::Path> = dirs.iter().map(|d| d.as_path()).collect();
@@ -439,34 +453,23 @@ fn run(cli: Cli) -> Result<String, InputError> {
             };
             Ok(serde_json::to_string_pretty(&summary).expect("serializes") + "\n")
         }
-        Command::Compare {
-            presets,
-            runs,
-            seed,
-            jobs,
-            out,
-        } => {
-            batch::check_runs(runs)?;
+        Command::Compare { presets, series } => {
+            batch::check_runs(series.runs)?;
             let scenarios = presets
                 .iter()
                 .map(|p| Scenario::preset(p))
                 .collect::<Result<Vec<_>, _>>()?;
             let mut rows = Vec::new();
             for (name, s) in presets.iter().zip(&scenarios) {
-                let file = batch::run_batch(s, seed, runs, None, jobs.unwrap_or_else(cores))?;
                 rows.push(CompareRow {
                     preset: name.clone(),
-                    summary: batch::BatchSummary::of(name, seed, &file.runs),
+                    summary: series.summary(s, name)?,
                 });
             }
-            std::fs::create_dir_all(&out)
-                .map_err(|e| InputError(format!("{}: {e}", out.display())))?;
             let table = batch::compare_markdown(&rows);
-            std::fs::write(out.join("compare.md"), &table)
-                .map_err(|e| InputError(format!("{}: {e}", out.display())))?;
-            write_json(&out.join("compare.json"), &rows)?;
-            figures::write_compare(&rows, &out).map_err(|e| InputError(format!("figures: {e}")))?;
-            Ok(table)
+            series.write("compare", table, &rows, |dir| {
+                figures::write_compare(&rows, dir)
+            })
         }
         Command::Bench {
             json,
