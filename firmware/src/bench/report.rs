@@ -8,6 +8,7 @@
 use super::{first_step, plan_team, plan_team_metered, team_step, BenchError, Meter, MiBench};
 use crate::mission::{self, MissionAgent, TEAM};
 use cosearch_core::agent::Strategy;
+use cosearch_core::optimize::OptimizerConfig;
 use cosearch_core::{MiMethod, Rng};
 use serde::Serialize;
 use std::boxed::Box;
@@ -199,9 +200,23 @@ pub fn fixture(n: usize) -> Result<Box<Fixture>, BenchError> {
 
 /// Builds a team of `n` mission agents with `strategy` at their first step.
 pub fn team(n: usize, strategy: Strategy) -> Result<Vec<MissionAgent>, BenchError> {
+    team_with(n, strategy, None)
+}
+
+/// [`team`], its optimizer budget replaced by `optimizer` if given (to measure what
+/// a budget costs; the preset's otherwise).
+pub fn team_with(
+    n: usize,
+    strategy: Strategy,
+    optimizer: Option<OptimizerConfig>,
+) -> Result<Vec<MissionAgent>, BenchError> {
     let mut agents = Vec::with_capacity(n);
     for id in 0..n {
-        agents.push(mission::build(id, n, strategy, 1)?);
+        let mut config = mission::agent_config(id, n, strategy, 1)?;
+        if let Some(o) = optimizer {
+            config.planner.optimizer = o;
+        }
+        agents.push(MissionAgent::new(&config, mission::sensor()?)?);
     }
     first_step(&mut agents, &mut Rng::new(1))?;
     Ok(agents)

@@ -11,12 +11,16 @@
 //! N = 1000, Q = 256. `team-step`: one full step (plan by Algorithm 1, act, sense,
 //! share, fuse) of the report's 4-vehicle pairwise team at its first planning step,
 //! N = 1000; every call after the first restores the team from its template first
-//! (a copy of the four agents, counted with the call).
+//! (a copy of the four agents, counted with the call). `plan-step`: Algorithm 1
+//! alone, all rounds, for that team, restored the same way. `--optimizer C,E,S`
+//! replaces the preset's optimizer budget (coarse grid, evaluations per block,
+//! sweeps) for `team-step` and `plan-step`.
 
 use cosearch_core::agent::Strategy;
+use cosearch_core::optimize::OptimizerConfig;
 use cosearch_core::{MiMethod, Rng};
 use cosearch_firmware::bench::report::{self, Options};
-use cosearch_firmware::bench::{team_step, BenchError};
+use cosearch_firmware::bench::{plan_team, team_step, BenchError};
 use std::hint::black_box;
 use std::process::ExitCode;
 use std::time::Duration;
@@ -26,12 +30,13 @@ use std::time::Duration;
 enum Workload {
     SingleMi,
     TeamStep,
+    PlanStep,
 }
 
 fn main() -> ExitCode {
     let mut options = Options::default();
     let mut json = false;
-    let (mut count, mut repeat) = (None, 1u32);
+    let (mut count, mut repeat, mut optimizer) = (None, 1u32, None);
     let mut args = std::env::args().skip(1);
     while let Some(a) = args.next() {
         match a.as_str() {
@@ -44,7 +49,12 @@ fn main() -> ExitCode {
             "--count" => match args.next().as_deref() {
                 Some("single-mi") => count = Some(Workload::SingleMi),
                 Some("team-step") => count = Some(Workload::TeamStep),
-                _ => return usage("--count needs single-mi or team-step"),
+                Some("plan-step") => count = Some(Workload::PlanStep),
+                _ => return usage("--count needs single-mi, team-step or plan-step"),
+            },
+            "--optimizer" => match args.next().as_deref().and_then(parse_budget) {
+                Some(o) => optimizer = Some(o),
+                None => return usage("--optimizer needs COARSE,EVALS,SWEEPS (whole numbers)"),
             },
             "--repeat" => match args.next().and_then(|v| v.parse::<u32>().ok()) {
                 Some(k) => repeat = k,
@@ -54,7 +64,7 @@ fn main() -> ExitCode {
         }
     }
     if let Some(workload) = count {
-        return match run_count(workload, repeat) {
+        return match run_count(workload, repeat, optimizer) {
             Ok(()) => ExitCode::SUCCESS,
             Err(e) => {
                 eprintln!("bench: {e}");
@@ -84,9 +94,29 @@ fn main() -> ExitCode {
     }
 }
 
+/// `C,E,S` as an optimizer budget (the default refinement step).
+fn parse_budget(v: &str) -> Option<OptimizerConfig> {
+    let mut parts = v.split(',').map(|p| p.trim().parse::<usize>().ok());
+    let (Some(Some(coarse)), Some(Some(max_evals)), Some(Some(sweeps)), None) =
+        (parts.next(), parts.next(), parts.next(), parts.next())
+    else {
+        return None;
+    };
+    Some(OptimizerConfig {
+        coarse,
+        max_evals,
+        sweeps,
+        ..OptimizerConfig::default()
+    })
+}
+
 /// Sets `workload` up, then runs it `repeat` times; prints the same line whatever
 /// the result, so runs of every `repeat` do the same output work.
-fn run_count(workload: Workload, repeat: u32) -> Result<(), BenchError> {
+fn run_count(
+    workload: Workload,
+    repeat: u32,
+    optimizer: Option<OptimizerConfig>,
+) -> Result<(), BenchError> {
     match workload {
         Workload::SingleMi => {
             let mut mi = report::fixture(1000)?;
@@ -95,15 +125,19 @@ fn run_count(workload: Workload, repeat: u32) -> Result<(), BenchError> {
                 black_box(mi.single(black_box(&q256), MiMethod::Fast)?);
             }
         }
-        Workload::TeamStep => {
-            let template = report::team(4, Strategy::Pairwise)?;
+        Workload::TeamStep | Workload::PlanStep => {
+            let template = report::team_with(4, Strategy::Pairwise, optimizer)?;
             let mut work = template.clone();
             let (mut world, mut tick) = (Rng::new(7), 1u64);
             for k in 0..repeat {
                 if k > 0 {
                     work.clone_from_slice(&template);
                 }
-                team_step(black_box(&mut work), &mut world, &mut tick)?;
+                if matches!(workload, Workload::PlanStep) {
+                    plan_team(black_box(&mut work), &mut tick)?;
+                } else {
+                    team_step(black_box(&mut work), &mut world, &mut tick)?;
+                }
             }
             black_box(&work);
         }
@@ -114,7 +148,7 @@ fn run_count(workload: Workload, repeat: u32) -> Result<(), BenchError> {
 
 fn usage(why: &str) -> ExitCode {
     eprintln!(
-        "bench: {why}\nusage: bench [--json] [--sweep] [--budget-ms MS]\n       bench --count single-mi|team-step [--repeat K]"
+        "bench: {why}\nusage: bench [--json] [--sweep] [--budget-ms MS]\n       bench --count single-mi|team-step|plan-step [--repeat K] [--optimizer C,E,S]"
     );
     ExitCode::from(2)
 }
