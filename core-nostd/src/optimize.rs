@@ -31,6 +31,9 @@ pub struct OptimizerConfig {
     pub sweeps: usize,
 }
 
+/// A thorough budget (7, 1e-3, 160, 2), which the tests hold the optimizer to; the
+/// paper presets fly 4, 48, 2, measured as good at a quarter of the planning cost
+/// (README, "Optimizer budget").
 impl Default for OptimizerConfig {
     fn default() -> Self {
         Self {
