@@ -312,7 +312,8 @@ fn row_integral(values: &[f32], h: f32, correct: bool) -> f32 {
         + ((lanes[2] + lanes[6]) + (lanes[3] + lanes[7]))
         + tail;
     match (values, correct) {
-        ([f0, f1, f2, .., g2, g1, g0], true) if values.len() >= 6 => {
+        // The pattern needs six cells, as AxisSum's correction does.
+        ([f0, f1, f2, .., g2, g1, g0], true) => {
             let end = (2.0 * g0 - 3.0 * g1 + g2) + (2.0 * f0 - 3.0 * f1 + f2);
             (sum + end / 24.0) * h
         }
