@@ -12,7 +12,8 @@
 //!
 //! Example: `$BRQ,1*5C\r\n` is answered by `$BRG,1,0.5*4D\r\n`. The bearing must
 //! be finite and in [-pi, pi], give or take [`RANGE_SLACK`] for the rounding of the
-//! printed digits (six decimals print pi as `3.141593`, above pi); +pi (and the
+//! printed digits (a sensor printing six decimals prints pi as `3.141593`, above
+//! pi); +pi (and the
 //! slack beyond either end) is reported as -pi, the same direction, so a reading
 //! lies in core's measurement domain [-pi, pi). A reply whose `seq` is not the
 //! outstanding request's is stale and never taken as a reading.
@@ -163,13 +164,15 @@ pub fn parse_request(line: &[u8]) -> Result<u32, BearingError> {
     seq.parse().map_err(|_| BearingError::Malformed)
 }
 
-/// Writes the reply sentence for `seq` and `bearing` (six decimals) into `out`.
+/// Writes the reply sentence for `seq` and `bearing` into `out`: the shortest
+/// decimal that parses back to the same f32, so a simulated sensor loses nothing
+/// on the wire (at most 48 characters: every reply fits [`LINE_MAX`]).
 pub fn format_reply<const C: usize>(
     out: &mut heapless::String<C>,
     seq: u32,
     bearing: f32,
 ) -> Result<(), fmt::Error> {
-    line::sentence(out, format_args!("{REPLY},{seq},{bearing:.6}"))
+    line::sentence(out, format_args!("{REPLY},{seq},{bearing}"))
 }
 
 /// Writes the request sentence for `seq` into `out`.
@@ -349,13 +352,28 @@ mod tests {
     }
 
     #[test]
+    fn every_bearing_crosses_the_wire_bit_for_bit() {
+        // Every 4099th f32 of [0, pi] and its negation, and the extremes (the
+        // smallest subnormal prints the longest reply).
+        let pi_bits = PI.to_bits();
+        let sweep = (0..pi_bits).step_by(4099).chain([1, pi_bits - 1]);
+        let mut out = heapless::String::<LINE_MAX>::new();
+        for z in sweep.map(f32::from_bits).flat_map(|z| [z, -z]) {
+            format_reply(&mut out, u32::MAX, z).unwrap();
+            let line = out.as_bytes().strip_suffix(b"\r\n").unwrap();
+            let got = parse_reply(line).unwrap().bearing;
+            assert_eq!(got.to_bits(), z.to_bits(), "{z:e} as {out}");
+        }
+    }
+
+    #[test]
     fn pi_is_reported_as_minus_pi_and_formats_round_trip() {
         let mut out = heapless::String::<LINE_MAX>::new();
         format_reply(&mut out, 9, PI).unwrap();
         let line = out.as_bytes().strip_suffix(b"\r\n").unwrap();
         assert_eq!(parse_reply(line).unwrap().bearing, -PI);
         format_reply(&mut out, 3, -1.25).unwrap();
-        assert_eq!(out.as_str(), "$BRG,3,-1.250000*51\r\n");
+        assert_eq!(out.as_str(), "$BRG,3,-1.25*51\r\n");
         format_request(&mut out, 42).unwrap();
         let line = out.as_bytes().strip_suffix(b"\r\n").unwrap();
         assert_eq!(parse_request(line), Ok(42));

@@ -52,7 +52,7 @@
 //! - `core` float formatting, `<f32 as Display>::fmt` (`num/flt2dec/*`: Grisu and
 //!   Dragon, `num/bignum.rs`, `num/diy_float.rs`: about 25 asserts and bounds
 //!   checks): `bearing::format_reply` writes the simulated sensor's reply
-//!   (`{:.6}`), so it is the simulation's, not the flight path's; a real vehicle's
+//!   (`{}`, shortest round trip), so it is the simulation's, not the flight path's; a real vehicle's
 //!   sensor formats its own replies.
 //! - `core` unstable sort (`slice/sort/shared/smallsort.rs:860`,
 //!   `panic_on_ord_violation`): `Planner::feasible_search` orders repair candidates
