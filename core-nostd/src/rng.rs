@@ -6,6 +6,10 @@
 //! and [`crate::math`] operations only, so a seed gives bit-identical draws on
 //! x86_64, ARMv7, ARMv5TE (soft-float) and Cortex-M.
 //!
+//! One run seed feeds many independent streams ([`stream_seed`]); [`stream`] names
+//! the ones the host simulator and the flight missions share (each vehicle's agent
+//! and its sensor's noise), so one seed flies the same mission on both.
+//!
 //! Invariants: [`Rng::uniform`] is in [0, 1), [`Rng::uniform_open`] in (0, 1],
 //! [`Rng::normal`] is finite. No draw panics.
 
@@ -97,6 +101,31 @@ impl Rng {
     }
 }
 
+/// The seed of stream `stream` of a run seeded `seed`: the SplitMix64 finalizer of
+/// their mix, so neighbouring seeds and streams give unrelated generators.
+pub const fn stream_seed(seed: u64, stream: u64) -> u64 {
+    let mut z = seed ^ 0x9E37_79B9_7F4A_7C15u64.wrapping_mul(stream.wrapping_add(1));
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+/// The streams every driver of core draws the same way (see [`stream_seed`]).
+pub mod stream {
+    /// First sensor stream; vehicle ids stay far below it.
+    const SENSORS: u64 = 0x5345_4E53_0000_0000;
+
+    /// Vehicle `id`'s agent: its filter's prior draws and resampling.
+    pub const fn agent(id: u8) -> u64 {
+        id as u64
+    }
+
+    /// The noise of vehicle `id`'s (simulated) bearing sensor.
+    pub const fn sensor(id: u8) -> u64 {
+        SENSORS + id as u64
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -109,6 +138,20 @@ mod tests {
         let zs: [u32; 8] = core::array::from_fn(|_| c.next_u32());
         assert_eq!(xs, ys);
         assert_ne!(xs, zs);
+    }
+
+    #[test]
+    fn streams_of_one_seed_differ() {
+        let seeds = [
+            stream_seed(1, stream::agent(0)),
+            stream_seed(1, stream::agent(1)),
+            stream_seed(1, stream::sensor(0)),
+            stream_seed(1, stream::sensor(1)),
+            stream_seed(2, stream::agent(0)),
+        ];
+        for (i, a) in seeds.iter().enumerate() {
+            assert!(seeds[i + 1..].iter().all(|b| a != b));
+        }
     }
 
     #[test]

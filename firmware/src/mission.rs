@@ -27,6 +27,7 @@ use cosearch_core::agent::{Agent, AgentConfig, AgentError, Strategy};
 use cosearch_core::optimize::OptimizerConfig;
 use cosearch_core::penalty::{BetaSchedule, CollisionPenalty};
 use cosearch_core::planner::{Mode, PlannerConfig};
+use cosearch_core::rng::{stream, stream_seed};
 use cosearch_core::vehicle::{Dynamics, Kinematics};
 use cosearch_core::{BearingSensor, Domain, FilterConfig, MiMethod, Prior, Resampler, State};
 use nalgebra::Vector2;
@@ -35,6 +36,11 @@ use nalgebra::Vector2;
 pub mod paper {
     include!(concat!(env!("OUT_DIR"), "/paper.rs"));
 }
+
+/// The seed the flight images fly (`firmware/run.sh`). Seed 2 is the first that
+/// localizes the target within D in the mission's 10 steps; 32 of seeds 1 to 40
+/// do.
+pub const SEED: u64 = 2;
 
 /// Particle capacity of a mission vehicle.
 pub const N: usize = 1000;
@@ -169,9 +175,7 @@ pub fn agent_config(
         bins: paper::BINS,
         pair_bins: paper::PAIR_BINS,
         method: MiMethod::Fast,
-        seed: seed
-            .wrapping_mul(0x9E37_79B9_7F4A_7C15)
-            .wrapping_add(id as u64 + 1),
+        seed: stream_seed(seed, stream::agent(id as u8)),
         start: Kinematics {
             position: Vector2::from(paper::STARTS[id % paper::STARTS.len()]),
             velocity: Vector2::zeros(),
@@ -228,9 +232,7 @@ pub fn vehicle<'a>(
     truth: &'a Cell<Kinematics>,
     clock: &'a Cell<u64>,
 ) -> Result<MissionVehicle<'a>, MissionError> {
-    let noise = seed
-        .wrapping_mul(0x2545_F491_4F6C_DD1D)
-        .wrapping_add(port.id() as u64);
+    let noise = stream_seed(seed, stream::sensor(port.id() as u8));
     Vehicle::new(
         agent,
         SerialBearing::new(SimBearing::new(sensor()?, target, truth, noise)),

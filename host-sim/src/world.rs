@@ -23,6 +23,7 @@ use cosearch_core::msg::{max_frame_len, Message};
 use cosearch_core::optimize::OptimizerConfig;
 use cosearch_core::penalty::{BetaSchedule, CollisionPenalty};
 use cosearch_core::planner::{Mode, PlannerConfig};
+use cosearch_core::rng::{stream, stream_seed};
 use cosearch_core::vehicle::{Dynamics, Kinematics};
 use cosearch_core::{BearingSensor, Rng, Sensor};
 use nalgebra::Vector2;
@@ -197,12 +198,10 @@ const RADIO_STREAM: usize = 0x5241_4449;
 /// Stream index of the sensor-fault draws.
 const FAULT_STREAM: usize = 0x4641_554C;
 
-/// Per-vehicle seed from the world seed (SplitMix-style mixing, so neighbours differ).
+/// Seed of stream `i` of the world seed (the agents' and sensors' streams are core's
+/// [`stream`], the ones the flight missions draw).
 fn vehicle_seed(seed: u64, i: usize) -> u64 {
-    let mut z = seed ^ (0x9E37_79B9_7F4A_7C15u64.wrapping_mul(i as u64 + 1));
-    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-    z ^ (z >> 31)
+    stream_seed(seed, i as u64)
 }
 
 /// The core configuration objects a scenario describes.
@@ -302,11 +301,14 @@ pub fn run_mission(s: &Scenario, seed: u64, target: [f32; 2]) -> Result<Trace, W
             },
             // The joint strategy solves the centralized problem on every vehicle: the
             // same particle set (one seed, lossless sharing) gives the same plan.
-            seed: if strategy == StrategyName::Joint {
-                vehicle_seed(seed, 0)
-            } else {
-                vehicle_seed(seed, i)
-            },
+            seed: stream_seed(
+                seed,
+                stream::agent(if strategy == StrategyName::Joint {
+                    0
+                } else {
+                    i as u8
+                }),
+            ),
             start: Kinematics {
                 position: Vector2::from(*start),
                 velocity: Vector2::zeros(),
@@ -328,6 +330,11 @@ pub fn run_mission(s: &Scenario, seed: u64, target: [f32; 2]) -> Result<Trace, W
     }
     let target_state = State::<2>::from(target);
     let mut world = Rng::new(seed);
+    // Each sensor has its own noise stream, as on the flight missions: a vehicle's
+    // readings do not depend on its teammates.
+    let mut sensors: Vec<Rng> = (0..n)
+        .map(|i| Rng::new(stream_seed(seed, stream::sensor(i as u8))))
+        .collect();
     // Losses draw from their own stream, so that the radio's chatter (how many
     // frames a plan took) never shifts the sensor noise.
     let mut radio = Rng::new(vehicle_seed(seed, RADIO_STREAM));
@@ -360,7 +367,7 @@ pub fn run_mission(s: &Scenario, seed: u64, target: [f32; 2]) -> Result<Trace, W
         for i in (0..n).filter(|&i| alive[i]) {
             let truth = su
                 .sensor
-                .sample(&kin[i].position, &target_state, &mut world);
+                .sample(&kin[i].position, &target_state, &mut sensors[i]);
             let draw = fault_draws.uniform();
             let (z, fault) =
                 faulty_reading(&s.sensor_faults, i, t + 1, truth, last_reading[i], draw);

@@ -34,7 +34,6 @@ mod bare {
     use cosearch_firmware::mission::{self, paper, MissionAgent, MissionError, N, QMAX, RING};
     use defmt_semihosting as _;
 
-    const SEED: u64 = 1;
     const TEAM: usize = 4;
 
     /// SysTick reload: the full 24-bit range.
@@ -141,7 +140,7 @@ mod bare {
     }
 
     fn run() -> Result<bool, MissionError> {
-        let build = |id| mission::build(id, TEAM, Strategy::Pairwise, SEED);
+        let build = |id| mission::build(id, TEAM, Strategy::Pairwise, mission::SEED);
         // About 55 KB each, on the 4 MiB stack of the board.
         let mut agents: [MissionAgent; TEAM] = [build(0)?, build(1)?, build(2)?, build(3)?];
         defmt::println!(
@@ -150,7 +149,7 @@ mod bare {
         );
         let bus = mission::MissionBus::new();
         let (mut last, mut dearest) = (ticks(), 0u32);
-        let outcome = mission::fly(&mut agents, &bus, SEED, paper::TARGET, |r| {
+        let outcome = mission::fly(&mut agents, &bus, mission::SEED, paper::TARGET, |r| {
             let now = ticks();
             dearest = dearest.max(instructions(last, now));
             last = now;

@@ -5,7 +5,7 @@
 //! localized within D.
 //!
 //! Usage: `mission [--team N] [--strategy single|pairwise] [--seed S]` (defaults:
-//! 4 vehicles, pairwise, seed 1); `mission --sizes` prints the RAM one vehicle
+//! 4 vehicles, pairwise, `mission::SEED`); `mission --sizes` prints the RAM one vehicle
 //! needs and exits.
 
 use cosearch_core::agent::Strategy;
@@ -24,7 +24,7 @@ fn main() -> ExitCode {
 }
 
 fn run() -> Result<bool, String> {
-    let (mut team, mut strategy, mut seed) = (4usize, Strategy::Pairwise, 1u64);
+    let (mut team, mut strategy, mut seed) = (4usize, Strategy::Pairwise, mission::SEED);
     let mut args = std::env::args().skip(1);
     while let Some(a) = args.next() {
         let mut value = |name: &str| args.next().ok_or(format!("{name} needs a value"));
