@@ -17,7 +17,7 @@
 //! Invariants: the same configuration, seed and inputs give the same bits; a
 //! rejected call returns an [`AgentError`] and changes nothing it has not reported.
 
-use crate::filter::{Domain, FilterConfig, FilterError, FilterScratch, ParticleFilter, Prior};
+use crate::filter::{Domain, FilterConfig, FilterError, ParticleFilter, Prior};
 use crate::info::{Mi, MiError, MiMemo, MiMethod, MiScratch, MiSession, Quadrature, DEFAULT_RING};
 use crate::msg::{Measurement, Message, ProposalWire};
 use crate::planner::{
@@ -152,7 +152,6 @@ pub struct Agent<
     pair_quad: Quadrature<QMAX>,
     method: MiMethod,
     filter: ParticleFilter<N>,
-    filter_scratch: FilterScratch<N>,
     mi_scratch: MiScratch<N, QMAX, RING>,
     /// MI values on the current particle set; cleared whenever the filter changes.
     memo: MiMemo<MEMO>,
@@ -278,7 +277,6 @@ impl<
             pair_quad,
             method: config.method,
             filter,
-            filter_scratch: FilterScratch::new(),
             mi_scratch: MiScratch::new(),
             memo: MiMemo::new(),
             planner,
@@ -481,7 +479,7 @@ impl<
                     .filter
                     .update(
                         |s| sensor.log_likelihood(m.z, &at, s),
-                        &mut self.filter_scratch,
+                        self.mi_scratch.filter_scratch(),
                     )
                     .is_ok();
             if ok {
@@ -492,7 +490,7 @@ impl<
         }
         report.resampled = self
             .filter
-            .resample_if_needed(&mut self.rng, &mut self.filter_scratch);
+            .resample_if_needed(&mut self.rng, self.mi_scratch.filter_scratch());
         self.memo.clear();
         report
     }

@@ -104,8 +104,10 @@ impl FilterConfig {
 /// [`ParticleFilter::entropy`]: `6 N` bytes. Its contents between calls mean nothing.
 #[derive(Debug, Clone)]
 pub struct FilterScratch<const N: usize> {
-    values: [f32; N],
-    counts: [u16; N],
+    /// Also an MI path's weights or coordinates ([`crate::MiScratch::filter_scratch`]).
+    pub(crate) values: [f32; N],
+    /// Also an MI path's particle order.
+    pub(crate) counts: [u16; N],
 }
 
 impl<const N: usize> FilterScratch<N> {

@@ -64,7 +64,7 @@ pub use quadrature::Quadrature;
 /// needs 1 344 ([`Mi::pair_ring_floats`]).
 pub const DEFAULT_RING: usize = 2048;
 
-use crate::filter::ParticleFilter;
+use crate::filter::{FilterScratch, ParticleFilter};
 use crate::math;
 use crate::sensor::{NoiseModel, Sensor};
 use core::fmt;
@@ -162,9 +162,10 @@ impl MiResult {
 /// Working memory for MI evaluations over up to N particles and QMAX bins.
 #[derive(Debug, Clone)]
 pub struct MiScratch<const N: usize, const QMAX: usize, const RING: usize = DEFAULT_RING> {
-    weight: [f32; N],
+    /// The paths' per-particle weight (or a-coordinate) and sort order, in the
+    /// arrays the filter works in between evaluations ([`MiScratch::filter_scratch`]).
+    shared: FilterScratch<N>,
     psi: [[f32; N]; 3],
-    order: [u16; N],
     bin_start: [u16; QMAX],
     mass: [f32; QMAX],
     var: [f32; QMAX],
@@ -195,9 +196,8 @@ impl<const N: usize, const QMAX: usize, const RING: usize> MiScratch<N, QMAX, RI
     /// Zeroed scratch.
     pub const fn new() -> Self {
         Self {
-            weight: [0.0; N],
+            shared: FilterScratch::new(),
             psi: [[0.0; N]; 3],
-            order: [0; N],
             bin_start: [0; QMAX],
             mass: [0.0; QMAX],
             var: [0.0; QMAX],
@@ -207,6 +207,17 @@ impl<const N: usize, const QMAX: usize, const RING: usize> MiScratch<N, QMAX, RI
             side: None,
             weighted: false,
         }
+    }
+}
+
+impl<const N: usize, const QMAX: usize, const RING: usize> MiScratch<N, QMAX, RING> {
+    /// The filter's scratch, carved from this one: an agent fuses and plans at
+    /// different times, so one set of arrays serves both (saving `6 N` bytes).
+    /// Whatever an MI session had kept here is forgotten.
+    pub fn filter_scratch(&mut self) -> &mut FilterScratch<N> {
+        self.side = None;
+        self.weighted = false;
+        &mut self.shared
     }
 }
 
@@ -539,7 +550,7 @@ impl<'a, S: Sensor, const QMAX: usize> Mi<'a, S, QMAX> {
                 continue;
             }
             // At most one slot per particle, so m < n <= N here.
-            let Some(slot) = scratch.weight.get_mut(m) else {
+            let Some(slot) = scratch.shared.values.get_mut(m) else {
                 break;
             };
             *slot = w;
@@ -611,7 +622,7 @@ impl<'a, S: Sensor, const QMAX: usize> Mi<'a, S, QMAX> {
     ) -> MiResult {
         let m = self.prepare(filter, &[at], scratch);
         let noise = self.noise();
-        let (w, psi) = (&scratch.weight[..m], &scratch.psi[0][..m]);
+        let (w, psi) = (&scratch.shared.values[..m], &scratch.psi[0][..m]);
         let floor: f32 = w.iter().zip(psi).map(|(w, &p)| w * noise.floor(p)).sum();
         let h_cond: f32 = w
             .iter()
@@ -642,7 +653,7 @@ impl<'a, S: Sensor, const QMAX: usize> Mi<'a, S, QMAX> {
         let noise = self.noise();
         let q = self.quad.bins();
         let [psi_a, psi_b, row] = &mut scratch.psi;
-        let w = &scratch.weight[..m];
+        let w = &scratch.shared.values[..m];
         let h_cond: f32 = (0..m)
             .map(|k| {
                 w[k] * (noise.conditional_entropy(psi_a[k]) + noise.conditional_entropy(psi_b[k]))
@@ -697,9 +708,12 @@ impl<'a, S: Sensor, const QMAX: usize> Mi<'a, S, QMAX> {
         let periodic = quad.domain().periodic;
         session_weights(filter, scratch);
         let MiScratch {
-            weight: coord_a,
+            shared:
+                FilterScratch {
+                    values: coord_a,
+                    counts: order,
+                },
             psi: [weight, _, w_floor],
-            order,
             bin_start,
             mass,
             ..
@@ -798,9 +812,12 @@ impl<'a, S: Sensor, const QMAX: usize> Mi<'a, S, QMAX> {
         let (before, after) = ring_window(q, r, periodic);
         let height = (before + after + 1).min(q);
         let MiScratch {
-            weight: coord_a,
+            shared:
+                FilterScratch {
+                    values: coord_a,
+                    counts: order,
+                },
             psi: [weight, coord_b, w_floor],
-            order,
             bin_start,
             mass,
             var,
@@ -904,33 +921,41 @@ impl<'a, S: Sensor, const QMAX: usize> Mi<'a, S, QMAX> {
                 let fa = Quadrature::<QMAX>::split(xa).1;
                 let (w0, w1, ga) = ((1.0 - fa) * w, fa * w, fa * (1.0 - fa));
                 let (j, fb) = Quadrature::<QMAX>::split(xb);
-                let gb = fb * (1.0 - fb);
-                for (dep, wt) in [
-                    (&mut cur.0, w0),
-                    (&mut cur.1, w0 * ga),
-                    (&mut next.0, w1),
-                    (&mut next.1, w1 * ga),
-                ] {
-                    dep.put_split(q, periodic, j, (1.0 - fb) * wt, fb * wt, gb);
-                }
+                Deposit::put_split_each(
+                    [&mut cur.0, &mut cur.1, &mut next.0, &mut next.1],
+                    q,
+                    periodic,
+                    (j, fb, fb * (1.0 - fb)),
+                    [w0, w0 * ga, w1, w1 * ga],
+                );
             }
             let lo = (s - after as isize).max(0);
             let hi = (s + before as isize).min(q as isize - 1);
             if !(periodic && s == first) && lo <= hi {
-                if let Some((b0, b1)) = cur.0.support(quad) {
-                    for qb in b0..=b1 {
-                        let dm = cur.0.density_at(quad, qb);
-                        let dv = cur.1.density_at(quad, qb);
-                        for qa in lo as usize..=hi as usize {
-                            let t = (qa as isize - s).unsigned_abs();
-                            // qa, qb < Q and t <= R: all there.
-                            if let (Some(r), Some(&p), Some(&cv)) = (
-                                rows.get_mut((qa % height.max(1)) * q + qb),
-                                peak.get(t),
-                                curv.get(t),
-                            ) {
-                                *r += p * dm - cv * dv;
-                            }
+                // The bin's b densities once (the pass-1 deposits are done with
+                // `mass` and `var`), then each pending row takes its kernel share of
+                // them as one contiguous run.
+                let support = cur.0.support(quad);
+                let densities = support
+                    .and_then(|(b0, b1)| Some((b0, mass.get_mut(b0..=b1)?, var.get_mut(b0..=b1)?)));
+                if let Some((b0, dm, dv)) = densities {
+                    for (qb, (m, v)) in (b0..).zip(dm.iter_mut().zip(dv.iter_mut())) {
+                        *m = cur.0.density_at(quad, qb);
+                        *v = cur.1.density_at(quad, qb);
+                    }
+                    for qa in lo as usize..=hi as usize {
+                        let t = (qa as isize - s).unsigned_abs();
+                        let from = (qa % height.max(1)) * q + b0;
+                        // qa, qb < Q and t <= R: all there.
+                        let (Some(row), Some(&p), Some(&cv)) = (
+                            rows.get_mut(from..from + dm.len()),
+                            peak.get(t),
+                            curv.get(t),
+                        ) else {
+                            continue;
+                        };
+                        for (r, (&m, &v)) in row.iter_mut().zip(dm.iter().zip(dv.iter())) {
+                            *r += p * m - cv * v;
                         }
                     }
                 }
@@ -962,7 +987,7 @@ impl<'a, S: Sensor, const QMAX: usize> Mi<'a, S, QMAX> {
         let noise = self.noise();
         let q = quad.bins();
         let MiScratch {
-            weight,
+            shared: FilterScratch { values: weight, .. },
             psi,
             mass,
             var,
@@ -1038,14 +1063,22 @@ fn split_mut(s: &mut [f32], n: usize) -> (&mut [f32], &mut [f32]) {
 
 /// The particle weights `exp(log w_k)` of `filter`, in particle order, computed
 /// into `scratch.psi[0]` once per session (every evaluation needs them, and `exp`
-/// was a tenth of a planning step).
+/// was a tenth of a planning step), with one `exp` for a resampled cloud.
 fn session_weights<const N: usize, const D: usize, const QMAX: usize, const RING: usize>(
     filter: &ParticleFilter<N, D>,
     scratch: &mut MiScratch<N, QMAX, RING>,
 ) {
     if !scratch.weighted {
-        for (w, &lw) in scratch.psi[0].iter_mut().zip(filter.log_weights()) {
-            *w = math::exp(lw);
+        let lws = filter.log_weights();
+        let first = lws.first().map_or(0, |l| l.to_bits());
+        let weights = scratch.psi[0].iter_mut().zip(lws);
+        if lws.iter().all(|l| l.to_bits() == first) {
+            // Equal log-weights (every resampling leaves them so): one `exp`, the
+            // same bits as N of them.
+            let w = math::exp(f32::from_bits(first));
+            weights.for_each(|(slot, _)| *slot = w);
+        } else {
+            weights.for_each(|(slot, &lw)| *slot = math::exp(lw));
         }
         scratch.weighted = true;
     }

@@ -294,7 +294,7 @@ impl<'a> Deposit<'a> {
     /// `f w`), with `g = f (1 - f)` the share of each mass that is variance
     /// correction: what [`Self::put_coordinate`] deposits, for callers that deposit
     /// one prediction many times with different weights.
-    #[inline]
+    #[inline(always)]
     pub fn put_split(&mut self, q: usize, periodic: bool, j: isize, m0: f32, m1: f32, g: f32) {
         let i = j as usize;
         if j >= 0 && i + 1 < q {
@@ -311,6 +311,43 @@ impl<'a> Deposit<'a> {
         let q = q as isize;
         self.add(q, periodic, j, m0, m0 * g);
         self.add(q, periodic, j + 1, m1, m1 * g);
+    }
+
+    /// [`Self::put_split`] of one split prediction into each of `deps` with its
+    /// weight in `weights` (masses `(1 - f) w` and `f w`), the bounds checked once
+    /// for the interior bins every prediction but the edge ones falls in. The fast
+    /// pairwise sweep puts every particle into four deposits so.
+    #[inline(always)]
+    pub fn put_split_each<const K: usize>(
+        deps: [&mut Self; K],
+        q: usize,
+        periodic: bool,
+        (j, f, g): (isize, f32, f32),
+        weights: [f32; K],
+    ) {
+        let i = j as usize;
+        if j >= 0
+            && i + 1 < q
+            && deps
+                .iter()
+                .all(|d| d.mass.len() > i + 1 && d.var.len() > i + 1)
+        {
+            for (d, w) in deps.into_iter().zip(weights) {
+                let (m0, m1) = ((1.0 - f) * w, f * w);
+                if let (Some(m), Some(v)) = (d.mass.get_mut(i..i + 2), d.var.get_mut(i..i + 2)) {
+                    m[0] += m0;
+                    m[1] += m1;
+                    v[0] += m0 * g;
+                    v[1] += m1 * g;
+                }
+                d.lo = d.lo.min(j);
+                d.hi = d.hi.max(j + 1);
+            }
+            return;
+        }
+        for (d, w) in deps.into_iter().zip(weights) {
+            d.put_split(q, periodic, j, (1.0 - f) * w, f * w, g);
+        }
     }
 
     /// The deposit convolved with the corrected kernel at output bin `b`:
