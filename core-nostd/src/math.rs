@@ -50,6 +50,18 @@ pub fn catmull_rom(t: f32) -> [f32; 4] {
     ]
 }
 
+/// `x.max(0.0)`, bit for bit (NaN and -0 give +0), as one compare: `f32::max` is a
+/// call to `fmaxf` where the FPU has no max instruction (Cortex-M4F), 3% of the
+/// M4F mission in the noise tables' lookups alone.
+#[inline]
+pub fn max0(x: f32) -> f32 {
+    if x > 0.0 {
+        x
+    } else {
+        0.0
+    }
+}
+
 /// Natural logarithm.
 #[inline]
 pub fn ln(x: f32) -> f32 {
@@ -191,6 +203,25 @@ impl LogSumExp {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn max0_is_max_with_zero() {
+        for x in [
+            1.0,
+            -1.0,
+            1e-38,
+            -1e-45,
+            f32::MAX,
+            f32::INFINITY,
+            f32::NEG_INFINITY,
+        ] {
+            assert_eq!(max0(x).to_bits(), x.max(0.0).to_bits(), "{x}");
+        }
+        // The cases `f32::max` leaves open; what libm's `fmaxf` gives.
+        for x in [f32::NAN, -f32::NAN, 0.0, -0.0] {
+            assert_eq!(max0(x).to_bits(), 0.0f32.to_bits(), "{x}");
+        }
+    }
 
     #[test]
     fn wrap_angle_lands_in_half_open_interval() {

@@ -253,7 +253,7 @@ impl BoundedGaussian {
     /// or `None` beyond the tabulated span, where the model no longer changes.
     #[inline]
     fn interpolation(&self, psi: f32) -> Option<(usize, [f32; 4])> {
-        let d = (PI - psi.abs()).max(0.0);
+        let d = math::max0(PI - psi.abs());
         let x = d / self.step;
         if !(x < (TABLE_POINTS - 1) as f32) {
             // Beyond 8 sigma from both ends the model no longer changes with psi.
@@ -313,7 +313,7 @@ impl NoiseModel for BoundedGaussian {
     }
 
     fn floor(&self, psi: f32) -> f32 {
-        Self::apply(&self.floor, self.interpolation(psi)).max(0.0)
+        math::max0(Self::apply(&self.floor, self.interpolation(psi)))
     }
 
     fn conditional_entropy(&self, psi: f32) -> f32 {
@@ -323,7 +323,7 @@ impl NoiseModel for BoundedGaussian {
     fn floor_and_entropy(&self, psi: f32) -> (f32, f32) {
         let at = self.interpolation(psi);
         (
-            Self::apply(&self.floor, at).max(0.0),
+            math::max0(Self::apply(&self.floor, at)),
             Self::apply(&self.entropy, at),
         )
     }
