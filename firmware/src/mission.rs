@@ -233,9 +233,12 @@ pub fn vehicle<'a>(
     clock: &'a Cell<u64>,
 ) -> Result<MissionVehicle<'a>, MissionError> {
     let noise = stream_seed(seed, stream::sensor(port.id() as u8));
+    // The agent's model, cloned: building one fills its tables (a few million
+    // instructions on a flight computer).
+    let model = agent.sensor().clone();
     Vehicle::new(
         agent,
-        SerialBearing::new(SimBearing::new(sensor()?, target, truth, noise)),
+        SerialBearing::new(SimBearing::new(model, target, truth, noise)),
         SerialLink::new(port),
         SimPlant::new(truth, dynamics()?),
         CellClock::new(clock),
