@@ -110,6 +110,12 @@ fn paper_constants() -> String {
     };
     c("STEPS", "u32", int("steps").to_string(), "Time steps T.");
     c(
+        "SEED",
+        "u64",
+        int("seed").to_string(),
+        "World seed of a single run (`cosearch run`).",
+    );
+    c(
         "DT",
         "f32",
         format!("{:?}", float("dt") as f32),

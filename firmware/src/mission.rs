@@ -37,10 +37,10 @@ pub mod paper {
     include!(concat!(env!("OUT_DIR"), "/paper.rs"));
 }
 
-/// The seed the flight images fly (`firmware/run.sh`). Seed 2 is the first that
-/// localizes the target within D in the mission's 10 steps; 32 of seeds 1 to 40
-/// do.
-pub const SEED: u64 = 2;
+/// The seed the flight images fly (`firmware/run.sh`): the preset's single-run
+/// seed, so `cosearch run --preset paper-4-pairwise` flies the same mission
+/// (`host-sim/tests/flight_identity.rs`).
+pub const SEED: u64 = paper::SEED;
 
 /// Particle capacity of a mission vehicle.
 pub const N: usize = 1000;

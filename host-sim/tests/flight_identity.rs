@@ -5,6 +5,9 @@
 //! (in the test command) shows the native mission gives the same bits as the
 //! Cortex-M4F image, the armv7 and the PXA255 builds under QEMU, so all five agree.
 //!
+//! `cosearch run --preset paper-4-pairwise` flies the flight images' seed, steps
+//! and target, so it is the mission they fly.
+//!
 //! Both sides draw each agent's and each sensor's stream from core's
 //! `rng::stream`, the bearing crosses the flight sensor's serial line bit for bit,
 //! and fusion and Algorithm 1 do not depend on when a frame arrives.
@@ -39,6 +42,14 @@ fn host(team: usize, strategy: StrategyName, seed: u64) -> Vec<[u32; 2]> {
         .iter()
         .map(|st| st.estimate.map(f32::to_bits))
         .collect()
+}
+
+#[test]
+fn cosearch_run_flies_the_flight_images_seed() {
+    let s = Scenario::preset("paper-4-pairwise").expect("preset");
+    assert_eq!(s.seed, mission::SEED);
+    assert_eq!(s.steps, paper::STEPS);
+    assert_eq!(s.target.position, paper::TARGET);
 }
 
 #[test]
