@@ -1,9 +1,12 @@
 //! The timed run of every workload in [`super`] on this machine (wall clock), as a
 //! text table or JSON: what `cosearch bench` and the `bench` binary print.
 //!
-//! Each op is repeated until it has run for the time budget (at least three calls)
-//! and reported as the mean per call. The team workloads restore their agents from
-//! a template before every call; that copy is timed on its own and subtracted.
+//! Each op runs for its time budget in [`SLICES`] equal slices (at least one call
+//! each) and is reported as the mean per call of its fastest slice, so a slow spell
+//! of a shared machine does not count. The two ops of the fast-over-floor ratio run
+//! their slices in turn, so a change of the machine's speed hits both alike. The
+//! team workloads restore their agents from a template before every call; that copy
+//! is timed on its own and subtracted.
 
 use super::{first_step, plan_team, plan_team_metered, team_step, BenchError, Meter, MiBench};
 use crate::mission::{self, MissionAgent, TEAM};
@@ -59,9 +62,9 @@ pub struct Entry {
     pub q: usize,
     /// Vehicles (0 where none).
     pub vehicles: usize,
-    /// Calls timed.
+    /// Calls timed, over all slices.
     pub calls: u64,
-    /// Mean seconds per call.
+    /// Mean seconds per call of the fastest slice.
     pub seconds: f64,
 }
 
@@ -104,17 +107,61 @@ pub struct Report {
     pub agreement: Agreement,
 }
 
-fn time(
+/// Slices of an op's time budget (see the module docs).
+pub const SLICES: usize = 5;
+
+/// What [`time`] measured of one op.
+#[derive(Debug, Clone, Copy)]
+struct Timing {
+    calls: u64,
+    /// Mean seconds per call of the fastest slice.
+    seconds: f64,
+    /// The op's last value.
+    value: f32,
+    /// Whether the op measured its own time.
+    own: bool,
+}
+
+/// A timed op: its value and, if it measures its own time, that time (else the
+/// call's wall clock counts).
+type Op<'a> = dyn FnMut() -> Result<(f32, Option<Duration>), BenchError> + 'a;
+
+/// Runs the `ops` for `budget` each, in [`SLICES`] slices taken in turn.
+fn time<const K: usize>(
     budget: Duration,
-    mut op: impl FnMut() -> Result<f32, BenchError>,
-) -> Result<(u64, f64, f32), BenchError> {
-    let start = Instant::now();
-    let (mut calls, mut last) = (0u64, 0.0);
-    while calls < 3 || start.elapsed() < budget {
-        last = black_box(op()?);
-        calls += 1;
+    ops: [&mut Op<'_>; K],
+) -> Result<[Timing; K], BenchError> {
+    let slice = budget / SLICES as u32;
+    let mut out = [Timing {
+        calls: 0,
+        seconds: f64::INFINITY,
+        value: 0.0,
+        own: false,
+    }; K];
+    let mut ops = ops;
+    for _ in 0..SLICES {
+        for (op, t) in ops.iter_mut().zip(out.iter_mut()) {
+            let (start, mut spent, mut calls) = (Instant::now(), Duration::ZERO, 0u32);
+            while calls == 0 || start.elapsed() < slice {
+                let call = Instant::now();
+                let (value, own) = op()?;
+                t.own |= own.is_some();
+                spent += own.unwrap_or_else(|| call.elapsed());
+                t.value = black_box(value);
+                calls += 1;
+            }
+            t.calls += u64::from(calls);
+            t.seconds = t.seconds.min(spent.as_secs_f64() / f64::from(calls));
+        }
     }
-    Ok((calls, start.elapsed().as_secs_f64() / calls as f64, last))
+    Ok(out)
+}
+
+/// An op that the wall clock times.
+fn wall(
+    mut f: impl FnMut() -> Result<f32, BenchError>,
+) -> impl FnMut() -> Result<(f32, Option<Duration>), BenchError> {
+    move || f().map(|v| (v, None))
 }
 
 struct Recorder {
@@ -123,48 +170,65 @@ struct Recorder {
 }
 
 impl Recorder {
-    fn run(
+    fn push(
         &mut self,
         op: &str,
         variant: &str,
         (n, q, vehicles): (usize, usize, usize),
-        f: impl FnMut() -> Result<f32, BenchError>,
-    ) -> Result<(f64, f32), BenchError> {
-        let (calls, seconds, value) = time(self.budget, f)?;
+        t: &Timing,
+    ) {
         self.entries.push(Entry {
             op: op.to_string(),
             variant: variant.to_string(),
             n,
             q,
             vehicles,
-            calls,
-            seconds,
+            calls: t.calls,
+            seconds: t.seconds,
         });
-        Ok((seconds, value))
+    }
+
+    fn run(
+        &mut self,
+        op: &str,
+        variant: &str,
+        dims: (usize, usize, usize),
+        f: impl FnMut() -> Result<f32, BenchError>,
+    ) -> Result<(f64, f32), BenchError> {
+        let [t] = time(self.budget, [&mut wall(f)])?;
+        self.push(op, variant, dims, &t);
+        Ok((t.seconds, t.value))
     }
 
     /// Times `op` on a fresh copy of `template` per call; the copy is timed on its
-    /// own and subtracted.
+    /// own and subtracted, unless `op` measures its own time (see [`Op`]).
     fn run_team(
         &mut self,
         op: &str,
         variant: &str,
         dims: (usize, usize, usize),
         template: &[MissionAgent],
-        mut f: impl FnMut(&mut [MissionAgent]) -> Result<f32, BenchError>,
+        mut f: impl FnMut(&mut [MissionAgent]) -> Result<(f32, Option<Duration>), BenchError>,
     ) -> Result<(), BenchError> {
         let mut work = template.to_vec();
-        let (_, copy, _) = time(self.budget, || {
-            work.clone_from_slice(template);
-            Ok(0.0)
-        })?;
-        self.run(op, variant, dims, || {
-            work.clone_from_slice(template);
-            f(&mut work)
-        })?;
-        if let Some(e) = self.entries.last_mut() {
-            e.seconds = (e.seconds - copy).max(0.0);
+        let [copy] = time(
+            self.budget,
+            [&mut wall(|| {
+                work.clone_from_slice(template);
+                Ok(0.0)
+            })],
+        )?;
+        let [mut t] = time(
+            self.budget,
+            [&mut || {
+                work.clone_from_slice(template);
+                f(&mut work)
+            }],
+        )?;
+        if !t.own {
+            t.seconds = (t.seconds - copy.seconds).max(0.0);
         }
+        self.push(op, variant, dims, &t);
         Ok(())
     }
 }
@@ -232,13 +296,21 @@ pub fn run(options: &Options) -> Result<Report, BenchError> {
     let mut mi = fixture(paper_n)?;
     let (q256, q64) = (mi.grid(256)?, mi.grid(64)?);
 
-    let (fast, single_fast) = rec.run("single MI", "fast", (paper_n, 256, 1), || {
-        mi.single(&q256, MiMethod::Fast)
-    })?;
+    // The ratio's two ops in turn (see the module docs); `mi` is shared.
+    let mi_cell = core::cell::RefCell::new(&mut mi);
+    let [fast_t, floor_t] = time(
+        options.budget,
+        [
+            &mut wall(|| mi_cell.borrow_mut().single(&q256, MiMethod::Fast)),
+            &mut wall(|| Ok(mi_cell.borrow_mut().bearings())),
+        ],
+    )?;
+    rec.push("single MI", "fast", (paper_n, 256, 1), &fast_t);
+    let (fast, single_fast, floor) = (fast_t.seconds, fast_t.value, floor_t.seconds);
     let (direct, single_direct) = rec.run("single MI", "direct", (paper_n, 256, 1), || {
         mi.single(&q256, MiMethod::Direct)
     })?;
-    let (floor, _) = rec.run("bearings only", "", (paper_n, 0, 1), || Ok(mi.bearings()))?;
+    rec.push("bearings only", "", (paper_n, 0, 1), &floor_t);
     let (pfast, pair_fast) = rec.run("pair MI", "fast", (paper_n, 64, 2), || {
         mi.pair(&q256, &q64, MiMethod::Fast)
     })?;
@@ -286,15 +358,14 @@ pub fn run(options: &Options) -> Result<Report, BenchError> {
                 strategy_name(strategy),
                 dims,
                 &template,
-                |work| plan_team(work, &mut tick).map(f32::from),
+                |work| plan_team(work, &mut tick).map(|r| (f32::from(r), None)),
             )?;
         }
     }
     let template = team(4, Strategy::Pairwise)?;
     let mut tick = 1u64;
     // The same step, the vehicles on their own computers: per tick, the slowest
-    // vehicle's calls (the step's critical path), averaged over the calls.
-    let (mut path, mut calls) = (Duration::ZERO, 0u32);
+    // vehicle's calls (the step's critical path), the time each call counts.
     rec.run_team(
         "planning step, per vehicle",
         "pairwise",
@@ -303,21 +374,16 @@ pub fn run(options: &Options) -> Result<Report, BenchError> {
         |work| {
             let mut meter = CriticalPath::default();
             let rounds = plan_team_metered(work, &mut tick, &mut meter)?;
-            path += meter.total;
-            calls += 1;
-            Ok(f32::from(rounds))
+            Ok((f32::from(rounds), Some(meter.total)))
         },
     )?;
-    if let (Some(e), true) = (rec.entries.last_mut(), calls > 0) {
-        e.seconds = (path / calls).as_secs_f64();
-    }
     let (mut world, mut tick) = (Rng::new(7), 1u64);
     rec.run_team(
         "team step",
         "pairwise",
         (paper_n, 256, 4),
         &template,
-        |work| team_step(work, &mut world, &mut tick).map(|()| 0.0),
+        |work| team_step(work, &mut world, &mut tick).map(|()| (0.0, None)),
     )?;
 
     Ok(Report {
@@ -425,5 +491,38 @@ impl core::fmt::Display for Report {
             a.pair_direct,
             a.pair_fast - a.pair_direct
         )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use core::cell::RefCell;
+
+    #[test]
+    fn an_op_counts_its_fastest_slice_and_ops_take_turns() {
+        // An op that reports its own time: 1 ms on its first call, 1 us after, so
+        // only the first slice is slow. The other op is timed by the wall clock.
+        let (calls, mut first) = (RefCell::new(Vec::new()), true);
+        let mut own = || {
+            calls.borrow_mut().push('a');
+            let us = if core::mem::take(&mut first) { 1000 } else { 1 };
+            Ok((1.0, Some(Duration::from_micros(us))))
+        };
+        let mut walled = wall(|| {
+            calls.borrow_mut().push('b');
+            Ok(2.0)
+        });
+        let [a, b] = time(Duration::from_millis(5), [&mut own, &mut walled]).unwrap();
+        assert!((a.seconds - 1e-6).abs() < 1e-12, "{}", a.seconds);
+        assert!(a.own && !b.own);
+        assert!(a.calls >= SLICES as u64 && b.calls >= SLICES as u64);
+        assert!(b.seconds > 0.0 && b.seconds.is_finite());
+        assert_eq!((a.value, b.value), (1.0, 2.0));
+        // a's slice, b's, a's, ...: 2 SLICES runs of calls.
+        drop((own, walled));
+        let calls = calls.into_inner();
+        let runs = 1 + calls.windows(2).filter(|w| w[0] != w[1]).count();
+        assert_eq!((runs, calls.first()), (2 * SLICES, Some(&'a')));
     }
 }
