@@ -50,12 +50,13 @@ pub fn catmull_rom(t: f32) -> [f32; 4] {
     ]
 }
 
-/// `x.max(0.0)`, bit for bit (NaN and -0 give +0), as one compare: `f32::max` is a
-/// call to `fmaxf` where the FPU has no max instruction (Cortex-M4F), 3% of the
-/// M4F mission in the noise tables' lookups alone.
+/// `x.max(0.0)` as libm's `fmaxf(x, 0.0)` gives it, bit for bit (NaN gives +0,
+/// -0 stays -0), as one compare: `f32::max` is a call to `fmaxf` where the FPU has
+/// no max instruction (Cortex-M4F), and those calls were 3% of the M4F mission's
+/// instructions, most of them in the noise tables' lookups.
 #[inline]
 pub fn max0(x: f32) -> f32 {
-    if x > 0.0 {
+    if x >= 0.0 {
         x
     } else {
         0.0
@@ -205,7 +206,7 @@ mod tests {
     use super::*;
 
     #[test]
-    fn max0_is_max_with_zero() {
+    fn max0_is_libms_fmaxf_with_zero() {
         for x in [
             1.0,
             -1.0,
@@ -214,12 +215,12 @@ mod tests {
             f32::MAX,
             f32::INFINITY,
             f32::NEG_INFINITY,
+            f32::NAN,
+            -f32::NAN,
+            0.0,
+            -0.0,
         ] {
-            assert_eq!(max0(x).to_bits(), x.max(0.0).to_bits(), "{x}");
-        }
-        // The cases `f32::max` leaves open; what libm's `fmaxf` gives.
-        for x in [f32::NAN, -f32::NAN, 0.0, -0.0] {
-            assert_eq!(max0(x).to_bits(), 0.0f32.to_bits(), "{x}");
+            assert_eq!(max0(x).to_bits(), libm::fmaxf(x, 0.0).to_bits(), "{x}");
         }
     }
 

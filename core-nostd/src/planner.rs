@@ -875,7 +875,10 @@ impl<const V: usize> Planner<V> {
             Some(controls[i]),
             &self.config.optimizer,
         );
-        controls[i] = opt.x;
+        // i < V (`id`); the check survived opt-level 3's inlining in the flight image.
+        if let Some(c) = controls.get_mut(i) {
+            *c = opt.x;
+        }
     }
 
     fn optimize_pairwise(

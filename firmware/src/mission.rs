@@ -233,8 +233,8 @@ pub fn vehicle<'a>(
     clock: &'a Cell<u64>,
 ) -> Result<MissionVehicle<'a>, MissionError> {
     let noise = stream_seed(seed, stream::sensor(port.id() as u8));
-    // The agent's model, cloned: building one fills its tables (a few million
-    // instructions on a flight computer).
+    // The agent's model, cloned: building one fills its tables (about 32 M
+    // instructions on the M4F).
     let model = agent.sensor().clone();
     Vehicle::new(
         agent,

@@ -188,7 +188,7 @@ enum Command {
         /// Also sweep N in {256, 1000, 4096} and Q in {64, 256, 1024}.
         #[arg(long)]
         sweep: bool,
-        /// Minimum run time per op, milliseconds.
+        /// Run time per op, milliseconds (its figure is the fastest of five slices).
         #[arg(long, default_value_t = 200)]
         budget_ms: u64,
         /// Write the report as Markdown (BENCHMARKS.md) here.

@@ -36,7 +36,7 @@ pub type Fixture = MiBench<MAX_N, MAX_Q, RING>;
 pub struct Options {
     /// Also sweep N in {256, 1000, 4096} and Q in {64, 256, 1024}.
     pub sweep: bool,
-    /// Minimum run time per op.
+    /// Run time per op, in [`SLICES`] slices.
     pub budget: Duration,
 }
 
@@ -141,7 +141,7 @@ fn time<const K: usize>(
     let mut ops = ops;
     for _ in 0..SLICES {
         for (op, t) in ops.iter_mut().zip(out.iter_mut()) {
-            let (start, mut spent, mut calls) = (Instant::now(), Duration::ZERO, 0u32);
+            let (start, mut spent, mut calls) = (Instant::now(), Duration::ZERO, 0u64);
             while calls == 0 || start.elapsed() < slice {
                 let call = Instant::now();
                 let (value, own) = op()?;
@@ -150,8 +150,8 @@ fn time<const K: usize>(
                 t.value = black_box(value);
                 calls += 1;
             }
-            t.calls += u64::from(calls);
-            t.seconds = t.seconds.min(spent.as_secs_f64() / f64::from(calls));
+            t.calls += calls;
+            t.seconds = t.seconds.min(spent.as_secs_f64() / calls as f64);
         }
     }
     Ok(out)
@@ -211,13 +211,6 @@ impl Recorder {
         mut f: impl FnMut(&mut [MissionAgent]) -> Result<(f32, Option<Duration>), BenchError>,
     ) -> Result<(), BenchError> {
         let mut work = template.to_vec();
-        let [copy] = time(
-            self.budget,
-            [&mut wall(|| {
-                work.clone_from_slice(template);
-                Ok(0.0)
-            })],
-        )?;
         let [mut t] = time(
             self.budget,
             [&mut || {
@@ -226,6 +219,13 @@ impl Recorder {
             }],
         )?;
         if !t.own {
+            let [copy] = time(
+                self.budget,
+                [&mut wall(|| {
+                    work.clone_from_slice(template);
+                    Ok(0.0)
+                })],
+            )?;
             t.seconds = (t.seconds - copy.seconds).max(0.0);
         }
         self.push(op, variant, dims, &t);

@@ -141,7 +141,7 @@ mod bare {
 
     fn run() -> Result<bool, MissionError> {
         let build = |id| mission::build(id, TEAM, Strategy::Pairwise, mission::SEED);
-        // About 55 KB each, on the 4 MiB stack of the board.
+        // About 53 KB each, on the 4 MiB stack of the board.
         let mut agents: [MissionAgent; TEAM] = [build(0)?, build(1)?, build(2)?, build(3)?];
         defmt::println!(
             "ICOUNT single_mi_instructions {=u32}",
