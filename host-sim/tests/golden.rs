@@ -1,5 +1,5 @@
 //! Golden replay: the seeded 4-vehicle pairwise mission (`cosearch run --preset
-//! paper-4-pairwise`, seed 1) flies exactly as committed in
+//! paper-4-pairwise --seed 1`) flies exactly as committed in
 //! `tests/golden/paper-4-pairwise-seed1.jsonl`, every step bit for bit.
 //!
 //! One JSON line per step (positions, velocities, controls, measurements, estimate,
