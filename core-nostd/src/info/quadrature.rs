@@ -296,21 +296,30 @@ impl<'a> Deposit<'a> {
     /// one prediction many times with different weights.
     #[inline(always)]
     pub fn put_split(&mut self, q: usize, periodic: bool, j: isize, m0: f32, m1: f32, g: f32) {
-        let i = j as usize;
-        if j >= 0 && i + 1 < q {
-            if let (Some(m), Some(v)) = (self.mass.get_mut(i..i + 2), self.var.get_mut(i..i + 2)) {
-                m[0] += m0;
-                m[1] += m1;
-                v[0] += m0 * g;
-                v[1] += m1 * g;
-                self.lo = self.lo.min(j);
-                self.hi = self.hi.max(j + 1);
-                return;
-            }
+        if j >= 0 && (j as usize) + 1 < q && self.put_interior(j, m0, m1, g) {
+            return;
         }
         let q = q as isize;
         self.add(q, periodic, j, m0, m0 * g);
         self.add(q, periodic, j + 1, m1, m1 * g);
+    }
+
+    /// The interior case of [`Self::put_split`]: bins `j >= 0` and `j + 1` both within
+    /// the arrays (callers have checked `j + 1 < q`). Returns whether they were (and
+    /// the masses went in).
+    #[inline(always)]
+    fn put_interior(&mut self, j: isize, m0: f32, m1: f32, g: f32) -> bool {
+        let i = j as usize;
+        let (Some(m), Some(v)) = (self.mass.get_mut(i..i + 2), self.var.get_mut(i..i + 2)) else {
+            return false;
+        };
+        m[0] += m0;
+        m[1] += m1;
+        v[0] += m0 * g;
+        v[1] += m1 * g;
+        self.lo = self.lo.min(j);
+        self.hi = self.hi.max(j + 1);
+        true
     }
 
     /// [`Self::put_split`] of one split prediction into each of `deps` with its
@@ -333,15 +342,8 @@ impl<'a> Deposit<'a> {
                 .all(|d| d.mass.len() > i + 1 && d.var.len() > i + 1)
         {
             for (d, w) in deps.into_iter().zip(weights) {
-                let (m0, m1) = ((1.0 - f) * w, f * w);
-                if let (Some(m), Some(v)) = (d.mass.get_mut(i..i + 2), d.var.get_mut(i..i + 2)) {
-                    m[0] += m0;
-                    m[1] += m1;
-                    v[0] += m0 * g;
-                    v[1] += m1 * g;
-                }
-                d.lo = d.lo.min(j);
-                d.hi = d.hi.max(j + 1);
+                // Every deposit is long enough (checked above): this always lands.
+                d.put_interior(j, (1.0 - f) * w, f * w, g);
             }
             return;
         }
