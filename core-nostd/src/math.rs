@@ -93,6 +93,74 @@ pub fn atan2(y: f32, x: f32) -> f32 {
     libm::atan2f(y, x)
 }
 
+/// Minimax coefficients `a_0..=a_8` of `p(s) = (atan(t) / t - 1) / s`, `s = t^2`,
+/// on `t` in [0, 1]: degree 8, 8.5e-9 rad from `atan` before rounding.
+const ATAN_POLY: [f32; 9] = [
+    -0.333_333_3,
+    0.199_997_4,
+    -0.142_785_69,
+    0.110_337_64,
+    -0.086_568_8,
+    0.062_501_69,
+    -0.035_871_54,
+    0.013_507_771,
+    -0.002_386_997_3,
+];
+
+/// `pi / 2` and `pi` as their nearest f32 plus the remainder.
+const FRAC_PI_2_HI: f32 = core::f32::consts::FRAC_PI_2;
+const FRAC_PI_2_LO: f32 = -4.371_139e-8;
+const PI_LO: f32 = 2.0 * FRAC_PI_2_LO;
+
+/// [`atan2`] by one division and a degree-17 odd polynomial instead of libm's
+/// range reduction: within 2.5e-7 rad of the exact arctangent (about an f32 ulp
+/// of pi, 2.4e-7; a unit test sweeps the circle), and bit-equal to [`atan2`] on
+/// the axes, at the origin and for every non-finite input (those go to [`atan2`]).
+///
+/// The MI engine places predictions on its grid with it; the filter's likelihood
+/// keeps [`atan2`].
+#[inline]
+pub fn atan2_fast(y: f32, x: f32) -> f32 {
+    let a = atan2_fast_or_nan(y, x);
+    if a.is_nan() {
+        atan2(y, x)
+    } else {
+        a
+    }
+}
+
+/// [`atan2_fast`] without its special cases: NaN where it defers to [`atan2`] (an
+/// input zero on both axes, infinite or NaN), and free of branches, so that a
+/// loop of it vectorizes.
+#[inline(always)]
+pub fn atan2_fast_or_nan(y: f32, x: f32) -> f32 {
+    let (ax, ay) = (x.abs(), y.abs());
+    let steep = ay > ax;
+    let (lo, hi) = if steep { (ax, ay) } else { (ay, ax) };
+    // 0 / 0, inf / inf and NaN give NaN; an infinite hi is made NaN too.
+    let t = if hi <= f32::MAX { lo / hi } else { f32::NAN };
+    let s = t * t;
+    // Estrin's scheme: a shallower dependency chain than Horner's.
+    let [a0, a1, a2, a3, a4, a5, a6, a7, a8] = ATAN_POLY;
+    let s2 = s * s;
+    let s4 = s2 * s2;
+    let low = (a0 + a1 * s) + (a2 + a3 * s) * s2;
+    let high = (a4 + a5 * s) + (a6 + a7 * s) * s2;
+    let p = (low + high * s4) + a8 * (s4 * s4);
+    // Leading term exact, so the rounding is that of the correction (<= 0.215 t).
+    let a = t + t * s * p;
+    // The octant's offset minus or plus `a`, its remainder folded into `a` first
+    // (where it is not lost) so the sum rounds once.
+    let a = match (steep, x.is_sign_negative()) {
+        (false, false) => a,
+        (true, false) => FRAC_PI_2_HI - (a - FRAC_PI_2_LO),
+        (true, true) => FRAC_PI_2_HI + (a + FRAC_PI_2_LO),
+        (false, true) => PI - (a - PI_LO),
+    };
+    // a >= 0: y's sign bit gives the lower half plane.
+    f32::from_bits(a.to_bits() | (y.to_bits() & 0x8000_0000))
+}
+
 /// x raised to the power y.
 #[inline]
 pub fn powf(x: f32, y: f32) -> f32 {
@@ -221,6 +289,72 @@ mod tests {
             -0.0,
         ] {
             assert_eq!(max0(x).to_bits(), libm::fmaxf(x, 0.0).to_bits(), "{x}");
+        }
+    }
+
+    /// Largest `|atan2_fast(y, x) - atan2(y, x)|` (exact, in f64) over `points`.
+    fn atan2_fast_error(points: impl Iterator<Item = (f32, f32)>) -> f64 {
+        points
+            .map(|(y, x)| {
+                let e = (f64::from(atan2_fast(y, x)) - libm::atan2(y.into(), x.into())).abs();
+                // +pi and -pi are the same direction.
+                e.min((e - core::f64::consts::TAU).abs())
+            })
+            .fold(0.0, f64::max)
+    }
+
+    #[test]
+    fn atan2_fast_is_within_two_ulps_of_pi_around_the_circle() {
+        let n = 400_000;
+        let mut worst = 0.0f64;
+        for r in [1e-30f32, 1e-3, 1.0, 37.5, 1e4, 1e30] {
+            worst = worst.max(atan2_fast_error((0..n).map(|i| {
+                let a =
+                    -core::f64::consts::PI + core::f64::consts::TAU * (i as f64 + 0.5) / n as f64;
+                (
+                    (f64::from(r) * libm::sin(a)) as f32,
+                    (f64::from(r) * libm::cos(a)) as f32,
+                )
+            })));
+        }
+        // Integer offsets, as particles a few metres from a vehicle give.
+        let mut lcg = 12_345u32;
+        let mut next = || {
+            lcg = lcg.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+            (lcg >> 8) as f32 / 65_536.0 - 128.0
+        };
+        worst = worst.max(atan2_fast_error((0..n).map(|_| (next(), next()))));
+        assert!(worst <= 2.5e-7, "worst error {worst:e} rad");
+        assert!(worst > 0.0);
+    }
+
+    #[test]
+    fn atan2_fast_is_atan2_on_the_axes_and_special_inputs() {
+        let (inf, nan) = (f32::INFINITY, f32::NAN);
+        let values = [
+            0.0,
+            -0.0,
+            1e-45,
+            -1e-45,
+            1.0,
+            -3.5,
+            f32::MAX,
+            -f32::MAX,
+            inf,
+            -inf,
+            nan,
+        ];
+        for &y in &values {
+            for &x in &values {
+                if y != 0.0 && x != 0.0 && y.is_finite() && x.is_finite() {
+                    continue;
+                }
+                let (fast, exact) = (atan2_fast(y, x), atan2(y, x));
+                assert!(
+                    fast.to_bits() == exact.to_bits() || (fast.is_nan() && exact.is_nan()),
+                    "atan2({y}, {x}): {fast} against {exact}"
+                );
+            }
         }
     }
 

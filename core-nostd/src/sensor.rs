@@ -496,6 +496,28 @@ pub trait Sensor {
     /// axes 0 and 1) from a vehicle at `vehicle`, inside the measurement domain.
     fn predict<const D: usize>(&self, vehicle: &Vector2<f32>, target: &State<D>) -> f32;
 
+    /// [`Sensor::predict`] as the MI engine places it on its grid: the same value to
+    /// within a tolerance far below a bin, computed more cheaply where the exact
+    /// function is dear (the bearing sensor's arctangent is [`math::atan2_fast`]).
+    /// The filter's likelihood and the simulated readings keep `predict`.
+    fn predict_for_mi<const D: usize>(&self, vehicle: &Vector2<f32>, target: &State<D>) -> f32 {
+        self.predict(vehicle, target)
+    }
+
+    /// [`Sensor::predict_for_mi`] of each of `targets` into `out` (up to the shorter
+    /// of the two): one call for a whole cloud, which an implementation may
+    /// vectorize, giving the same bits as the calls one by one.
+    fn predict_all_for_mi<const D: usize>(
+        &self,
+        vehicle: &Vector2<f32>,
+        targets: &[State<D>],
+        out: &mut [f32],
+    ) {
+        for (o, t) in out.iter_mut().zip(targets) {
+            *o = self.predict_for_mi(vehicle, t);
+        }
+    }
+
     /// The measurement domain.
     fn domain(&self) -> MeasurementDomain {
         self.noise().domain()
@@ -547,8 +569,19 @@ impl BearingSensor {
 
 /// Bearing from `from` to `to`, in [-pi, pi) (a target on the vehicle gives 0).
 pub fn bearing(from: &Vector2<f32>, to_x: f32, to_y: f32) -> f32 {
-    let b = math::atan2(to_y - from[1], to_x - from[0]);
-    // atan2 returns +pi for targets due -x; the convention is [-pi, pi).
+    half_open(math::atan2(to_y - from[1], to_x - from[0]))
+}
+
+/// [`bearing`] by [`math::atan2_fast`]: within 2.5e-7 rad of it, and equal to it
+/// where the target is on an axis through the vehicle or on the vehicle.
+pub fn bearing_fast(from: &Vector2<f32>, to_x: f32, to_y: f32) -> f32 {
+    half_open(math::atan2_fast(to_y - from[1], to_x - from[0]))
+}
+
+/// An arctangent in [-pi, pi] moved to the convention's [-pi, pi): atan2 returns
+/// +pi for targets due -x.
+#[inline]
+fn half_open(b: f32) -> f32 {
     if b >= PI {
         -PI
     } else {
@@ -565,6 +598,31 @@ impl Sensor for BearingSensor {
 
     fn predict<const D: usize>(&self, vehicle: &Vector2<f32>, target: &State<D>) -> f32 {
         bearing(vehicle, target[0], target[1])
+    }
+
+    fn predict_for_mi<const D: usize>(&self, vehicle: &Vector2<f32>, target: &State<D>) -> f32 {
+        bearing_fast(vehicle, target[0], target[1])
+    }
+
+    fn predict_all_for_mi<const D: usize>(
+        &self,
+        vehicle: &Vector2<f32>,
+        targets: &[State<D>],
+        out: &mut [f32],
+    ) {
+        // Free of branches, so it vectorizes; the special cases (a particle on the
+        // vehicle) come out NaN and are redone exactly below, as `bearing_fast` does.
+        for (o, t) in out.iter_mut().zip(targets) {
+            *o = half_open(math::atan2_fast_or_nan(
+                t[1] - vehicle[1],
+                t[0] - vehicle[0],
+            ));
+        }
+        for (o, t) in out.iter_mut().zip(targets) {
+            if o.is_nan() {
+                *o = bearing(vehicle, t[0], t[1]);
+            }
+        }
     }
 }
 
@@ -663,6 +721,35 @@ mod tests {
         assert!((bearing(&o, 0.0, 1.0) - PI / 2.0).abs() < 1e-6);
         assert_eq!(bearing(&o, -1.0, 0.0), -PI);
         assert_eq!(bearing(&o, -1.0, -0.0), -PI);
+    }
+
+    #[test]
+    fn the_mis_bearings_of_a_cloud_are_its_bearings_one_by_one() {
+        let sensor = BearingSensor::bounded(0.1).unwrap();
+        let at = Vector2::new(3.0f32, -2.0);
+        // A lattice around the vehicle: on it, on its axes, due -x (+pi), diagonals.
+        let mut cloud = [State::<2>::new(0.0, 0.0); 81];
+        for (k, s) in cloud.iter_mut().enumerate() {
+            let (i, j) = ((k % 9) as f32 - 4.0, (k / 9) as f32 - 4.0);
+            *s = State::<2>::new(at[0] + i * 1.5, at[1] + j * 0.75);
+        }
+        let mut all = [f32::NAN; 81];
+        sensor.predict_all_for_mi(&at, &cloud, &mut all);
+        for (s, &b) in cloud.iter().zip(&all) {
+            let one = sensor.predict_for_mi(&at, s);
+            assert_eq!(b.to_bits(), one.to_bits(), "{:?}", (s[0], s[1]));
+            let exact = sensor.predict(&at, s);
+            assert!((-PI..PI).contains(&b), "{b}");
+            let d = (b - exact).abs();
+            assert!(d.min(TAU - d) <= 2.5e-7, "{b} against {exact}");
+            if s[0] == at[0] || s[1] == at[1] {
+                assert_eq!(
+                    b.to_bits(),
+                    exact.to_bits(),
+                    "on an axis: {b} against {exact}"
+                );
+            }
+        }
     }
 
     #[test]

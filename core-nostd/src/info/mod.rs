@@ -28,7 +28,13 @@
 //!
 //! with R the kernel half-width in bins ([`Quadrature`]). The fast path deposits
 //! predictions on the grid by linear (cloud-in-cell) weights with a curvature
-//! correction and convolves with the tabulated kernel (see [`quadrature`]). The fast
+//! correction and convolves with the tabulated kernel (see [`quadrature`]). Every
+//! path predicts with [`Sensor::predict_for_mi`], the fast ones for the whole cloud
+//! in one pass ([`Sensor::predict_all_for_mi`]; the bearing sensor's is a
+//! branch-free polynomial arctangent within 2.5e-7 rad of `atan2`, which
+//! vectorizes), and the convolution runs offset by
+//! offset over all output bins, which vectorizes too while each bin sums in one
+//! fixed order on every target. The fast
 //! pairwise path is the same on both axes, a 2-D cloud-in-cell deposit convolved
 //! with the product kernel, but it never holds the Q x Q grid: the particles are
 //! counting-sorted by their first bearing bin, each bin's second bearings are
@@ -556,7 +562,7 @@ impl<'a, S: Sensor, const QMAX: usize> Mi<'a, S, QMAX> {
             *slot = w;
             for (psi, x) in scratch.psi.iter_mut().zip(at) {
                 if let Some(p) = psi.get_mut(m) {
-                    *p = self.sensor.predict(x, s);
+                    *p = self.sensor.predict_for_mi(x, s);
                 }
             }
             m += 1;
@@ -587,13 +593,17 @@ impl<'a, S: Sensor, const QMAX: usize> Mi<'a, S, QMAX> {
         let noise = self.noise();
         let q = quad.bins();
         session_weights(filter, scratch);
+        let [weight, predicted, _] = &mut scratch.psi;
+        self.sensor
+            .predict_all_for_mi(at, filter.states(), predicted);
         let mut dep = Deposit::new(&mut scratch.mass[..q], &mut scratch.var[..q]);
+        let density = &mut scratch.marg_a;
         let (mut floor, mut h_cond) = (0.0f32, 0.0f32);
-        for (s, &w) in filter.states().iter().zip(&scratch.psi[0]) {
+        let n = filter.states().len();
+        for (&w, &psi) in weight[..n].iter().zip(&predicted[..n]) {
             if w <= 0.0 {
                 continue;
             }
-            let psi = self.sensor.predict(at, s);
             dep.put(quad, psi, w);
             let (f, c) = noise.floor_and_entropy(psi);
             floor += w * f;
@@ -601,13 +611,14 @@ impl<'a, S: Sensor, const QMAX: usize> Mi<'a, S, QMAX> {
         }
         // Outside the deposit's reach the density is the floor alone.
         let (lo, hi) = dep.support(quad).unwrap_or((1, 0));
+        let density = density.get_mut(lo..=hi).unwrap_or(&mut []);
+        dep.convolve_into(quad, lo, density);
         let floor_only = neg_p_ln_p(floor);
         let mut sum = AxisSum::new();
         for b in 0..q {
-            sum.push(if (lo..=hi).contains(&b) {
-                neg_p_ln_p(floor + dep.density_at(quad, b))
-            } else {
-                floor_only
+            sum.push(match b.checked_sub(lo).and_then(|i| density.get(i)) {
+                Some(&d) => neg_p_ln_p(floor + d),
+                None => floor_only,
             });
         }
         let correct = quad.end_corrected();
@@ -713,23 +724,23 @@ impl<'a, S: Sensor, const QMAX: usize> Mi<'a, S, QMAX> {
                     values: coord_a,
                     counts: order,
                 },
-            psi: [weight, _, w_floor],
+            psi: [weight, predicted, w_floor],
             bin_start,
             mass,
             ..
         } = scratch;
         let states = filter.states();
+        self.sensor.predict_all_for_mi(a, states, predicted);
         let mut h_a = 0.0f32;
         let slots = coord_a
             .iter_mut()
             .zip(weight.iter().zip(w_floor.iter_mut()));
-        for (s, (xa, (&w, wf))) in states.iter().zip(slots) {
+        for (&pa, (xa, (&w, wf))) in predicted[..states.len()].iter().zip(slots) {
             // The same test as `prepare` and `single_fast`.
             if w <= 0.0 {
                 *xa = f32::NAN;
                 continue;
             }
-            let pa = self.sensor.predict(a, s);
             let (fa, ca) = noise.floor_and_entropy(pa);
             h_a += w * ca;
             *xa = quad.coordinate(pa);
@@ -837,12 +848,14 @@ impl<'a, S: Sensor, const QMAX: usize> Mi<'a, S, QMAX> {
             let (mb, rest) = split_mut(ring, q);
             let mut dep_a = Deposit::new(&mut mass[..q], &mut var[..q]);
             let mut dep_b = Deposit::new(mb, split_mut(rest, q).0);
+            // b's predictions first, each replaced by its grid coordinate below.
+            self.sensor.predict_all_for_mi(b, states, coord_b);
             let side = coord_a.iter().zip(weight.iter().zip(w_floor.iter()));
-            for ((s, xb), (&xa, (&w, &wfa))) in states.iter().zip(coord_b.iter_mut()).zip(side) {
+            for (xb, (&xa, (&w, &wfa))) in coord_b[..states.len()].iter_mut().zip(side) {
                 if xa.is_nan() {
                     continue;
                 }
-                let pb = self.sensor.predict(b, s);
+                let pb = *xb;
                 let (fb, cb) = noise.floor_and_entropy(pb);
                 h_b += w * cb;
                 c += wfa * fb;
@@ -850,10 +863,8 @@ impl<'a, S: Sensor, const QMAX: usize> Mi<'a, S, QMAX> {
                 dep_b.put(quad, pb, wfa);
                 *xb = quad.coordinate(pb);
             }
-            for (i, (ma, mb)) in marg_a[..q].iter_mut().zip(&mut marg_b[..q]).enumerate() {
-                *ma = dep_a.density_at(quad, i);
-                *mb = dep_b.density_at(quad, i);
-            }
+            dep_a.convolve_into(quad, 0, &mut marg_a[..q]);
+            dep_b.convolve_into(quad, 0, &mut marg_b[..q]);
         }
         let h_cond = h_a + h_b;
         // Run bounds of key k (k <= Q, so the entries are there; 0 and m otherwise).
@@ -877,7 +888,7 @@ impl<'a, S: Sensor, const QMAX: usize> Mi<'a, S, QMAX> {
         rows.fill(0.0);
         let (bank0, bank1) = split_mut(banks, 4 * q);
         let (mut cur, mut next) = (deposit_pair(bank0, q), deposit_pair(bank1, q));
-        let (peak, curv) = quad.kernel_taps();
+        let taps = quad.kernel_taps();
         let (hw, correct) = (quad.bin_width(), quad.end_corrected());
         let mut out = AxisSum::new();
         let mut closed = 0usize;
@@ -939,19 +950,15 @@ impl<'a, S: Sensor, const QMAX: usize> Mi<'a, S, QMAX> {
                 let densities = support
                     .and_then(|(b0, b1)| Some((b0, mass.get_mut(b0..=b1)?, var.get_mut(b0..=b1)?)));
                 if let Some((b0, dm, dv)) = densities {
-                    for (qb, (m, v)) in (b0..).zip(dm.iter_mut().zip(dv.iter_mut())) {
-                        *m = cur.0.density_at(quad, qb);
-                        *v = cur.1.density_at(quad, qb);
-                    }
+                    cur.0.convolve_into(quad, b0, dm);
+                    cur.1.convolve_into(quad, b0, dv);
                     for qa in lo as usize..=hi as usize {
                         let t = (qa as isize - s).unsigned_abs();
                         let from = (qa % height.max(1)) * q + b0;
                         // qa, qb < Q and t <= R: all there.
-                        let (Some(row), Some(&p), Some(&cv)) = (
-                            rows.get_mut(from..from + dm.len()),
-                            peak.get(t),
-                            curv.get(t),
-                        ) else {
+                        let (Some(row), Some(&[p, cv])) =
+                            (rows.get_mut(from..from + dm.len()), taps.get(t))
+                        else {
                             continue;
                         };
                         for (r, (&m, &v)) in row.iter_mut().zip(dm.iter().zip(dv.iter())) {
@@ -991,6 +998,7 @@ impl<'a, S: Sensor, const QMAX: usize> Mi<'a, S, QMAX> {
             psi,
             mass,
             var,
+            marg_a: density,
             ..
         } = scratch;
         let w = &weight[..m];
@@ -1024,8 +1032,10 @@ impl<'a, S: Sensor, const QMAX: usize> Mi<'a, S, QMAX> {
                                 floor += vk * noise.floor(pc);
                             }
                         }
-                        for qc in 0..q {
-                            cells.push(neg_p_ln_p(floor + dep.density_at(quad, qc)));
+                        let density = &mut density[..q];
+                        dep.convolve_into(quad, 0, density);
+                        for &d in density.iter() {
+                            cells.push(neg_p_ln_p(floor + d));
                         }
                     }
                     MiMethod::Direct => {

@@ -21,6 +21,10 @@
 //! `min(Q, QMAX - 1)` otherwise (a kernel wider than the grid is truncated at its
 //! span; this only happens for sigma comparable to |Z|).
 //!
+//! The convolution (`Deposit::convolve_into`) pairs the two bins at each offset
+//! (one multiply per tap for both) and sums each output bin's offsets in
+//! increasing order, so its bits do not depend on how the cells are fetched.
+//!
 //! Invariants: `4 <= Q <= QMAX`; all table entries finite.
 
 use super::MiError;
@@ -49,8 +53,9 @@ pub struct Quadrature<const QMAX: usize> {
     /// `peak(0)` and `floor(0)` of the model tabulated, to recognize it.
     signature: (f32, f32),
     radius: usize,
-    peak: [f32; QMAX],
-    curvature: [f32; QMAX],
+    /// `[g(t h), h^2 / 2 g''(t h)]` for `t = 0..=R`, side by side as the
+    /// convolution reads them.
+    taps: [[f32; 2]; QMAX],
 }
 
 impl<const QMAX: usize> Quadrature<QMAX> {
@@ -77,19 +82,12 @@ impl<const QMAX: usize> Quadrature<QMAX> {
         let want = math::ceil_to_usize(REACH_SIGMAS * sigma / h);
         // cap <= QMAX - 1 already (q / 2 < QMAX); the second `min` shows it.
         let radius = want.min(cap).min(QMAX - 1);
-        let mut peak = [0.0; QMAX];
-        let mut curvature = [0.0; QMAX];
-        for (t, (p, c)) in peak
-            .iter_mut()
-            .zip(&mut curvature)
-            .enumerate()
-            .take(radius + 1)
-        {
+        let mut taps = [[0.0; 2]; QMAX];
+        for (t, tap) in taps.iter_mut().enumerate().take(radius + 1) {
             let d = t as f32 * h;
-            *p = noise.peak(d);
-            *c = 0.5 * h * h * noise.peak_curvature(d);
+            *tap = [noise.peak(d), 0.5 * h * h * noise.peak_curvature(d)];
         }
-        if peak.iter().chain(&curvature).any(|v| !v.is_finite()) {
+        if taps.iter().flatten().any(|v| !v.is_finite()) {
             return Err(MiError::InvalidBins {
                 requested: q,
                 capacity: QMAX,
@@ -103,16 +101,14 @@ impl<const QMAX: usize> Quadrature<QMAX> {
             sigma,
             signature: (noise.peak(0.0), noise.floor(0.0)),
             radius,
-            peak,
-            curvature,
+            taps,
         })
     }
 
-    /// The kernel taps `g(t h)` and `h^2 / 2 g''(t h)`, `t = 0..=R`.
-    pub(super) fn kernel_taps(&self) -> (&[f32], &[f32]) {
+    /// The kernel taps `[g(t h), h^2 / 2 g''(t h)]`, `t = 0..=R`.
+    pub(super) fn kernel_taps(&self) -> &[[f32; 2]] {
         // `new` keeps radius <= QMAX - 1; the `min` shows it.
-        let r = self.radius.min(QMAX - 1);
-        (&self.peak[..=r], &self.curvature[..=r])
+        &self.taps[..=self.radius.min(QMAX - 1)]
     }
 
     /// Number of bins Q.
@@ -176,24 +172,6 @@ impl<const QMAX: usize> Quadrature<QMAX> {
         let j = (x + 1.0) as isize - 1;
         (j, x - j as f32)
     }
-
-    /// Kernel offset in bins between deposit bin `j` and output bin `q`, or `None`
-    /// beyond the kernel's reach.
-    #[inline]
-    fn offset(&self, j: isize, q: isize) -> Option<usize> {
-        let mut t = (q - j).unsigned_abs();
-        if self.domain.periodic {
-            t %= self.q;
-            t = t.min(self.q - t);
-        }
-        (t <= self.radius).then_some(t)
-    }
-}
-
-/// `v[from..=to]`, or nothing if that is not inside `v` (callers stay inside).
-#[inline]
-fn span(v: &[f32], from: usize, to: usize) -> &[f32] {
-    v.get(from..=to).unwrap_or(&[])
 }
 
 /// A deposit of linear (cloud-in-cell) masses and their variance correction on Q
@@ -245,7 +223,7 @@ impl<'a> Deposit<'a> {
         self.hi = isize::MIN;
     }
 
-    #[inline]
+    #[inline(always)]
     fn add(&mut self, q: isize, periodic: bool, j: isize, m: f32, v: f32) {
         let j = if periodic && (j < 0 || j >= q) {
             j.rem_euclid(q.max(1))
@@ -270,13 +248,13 @@ impl<'a> Deposit<'a> {
     }
 
     /// Deposits weight `w` at prediction `psi`.
-    #[inline]
+    #[inline(always)]
     pub fn put<const QMAX: usize>(&mut self, quad: &Quadrature<QMAX>, psi: f32, w: f32) {
         self.put_coordinate(quad, quad.coordinate(psi), w);
     }
 
     /// Deposits weight `w` at grid coordinate `x` (from [`Quadrature::coordinate`]).
-    #[inline]
+    #[inline(always)]
     pub fn put_coordinate<const QMAX: usize>(&mut self, quad: &Quadrature<QMAX>, x: f32, w: f32) {
         let (j, f) = Quadrature::<QMAX>::split(x);
         self.put_split(
@@ -352,67 +330,107 @@ impl<'a> Deposit<'a> {
         }
     }
 
-    /// The deposit convolved with the corrected kernel at output bin `b`:
-    /// `sum_j mass_j g(z_b - c_j) - var_j h^2/2 g''(z_b - c_j)`.
-    #[inline]
-    pub fn density_at<const QMAX: usize>(&self, quad: &Quadrature<QMAX>, b: usize) -> f32 {
-        if self.lo > self.hi {
-            return 0.0;
-        }
-        let bi = b as isize;
-        let n = quad.q as isize;
-        let r = quad.radius as isize;
-        let (peak, curv) = quad.kernel_taps();
-        // Offsets are at most R, within the taps; a tap beyond would weigh nothing.
-        let tap = |t: usize| match (peak.get(t), curv.get(t)) {
-            (Some(&p), Some(&c)) => (p, c),
-            _ => (0.0, 0.0),
+    /// The deposit convolved with the corrected kernel at output bins
+    /// `from..from + out.len()`, written to `out`: for each bin `b`,
+    /// `sum_j mass_j g(z_b - c_j) - var_j h^2/2 g''(z_b - c_j)` summed by offset
+    /// `t = |b - j|` with the two bins at each offset taken together,
+    /// `p_0 m_b - c_0 v_b + sum_{t = 1..=R} [p_t (m_{b-t} + m_{b+t}) - c_t (v_{b-t} + v_{b+t})]`
+    /// (one multiply per tap for two bins), bins beyond the grid counting as 0.
+    ///
+    /// Offset by offset over all the bins, so each bin's sum runs in the order above
+    /// whichever way its cells are fetched (as slices where both bins of the offset
+    /// are in the arrays, which vectorizes; cell by cell at the ends: guards,
+    /// periodic wrap, zeros), and the same bits on every target.
+    pub fn convolve_into<const QMAX: usize>(
+        &self,
+        quad: &Quadrature<QMAX>,
+        from: usize,
+        out: &mut [f32],
+    ) {
+        let n = quad.q.min(self.mass.len()).min(self.var.len());
+        let end = from + out.len();
+        let taps = quad.kernel_taps();
+        let (Some(&[p0, c0]), Some(m0), Some(v0)) = (
+            taps.first(),
+            self.mass.get(from..end),
+            self.var.get(from..end),
+        ) else {
+            out.fill(0.0);
+            return;
         };
-        if quad.domain.periodic && (bi < r || bi + r >= n || 2 * r + 1 >= n) {
-            // Windows that wrap around the circle: index modulo Q.
-            let mut s = 0.0;
-            for j in 0..n {
-                if let (Some(t), Some(m), Some(v)) = (
-                    quad.offset(j, bi),
-                    self.mass.get(j as usize),
-                    self.var.get(j as usize),
-                ) {
-                    let (p, c) = tap(t);
-                    s += m * p - v * c;
+        for (o, (&m, &v)) in out.iter_mut().zip(m0.iter().zip(v0)) {
+            *o = p0 * m - c0 * v;
+        }
+        if self.lo > self.hi {
+            return;
+        }
+        // Offsets beyond the touched span [lo, hi] reach no deposit from any output
+        // bin (on a periodic domain too: an offset that wraps is at least as far).
+        let far = (end as isize - 1 - self.lo).max(self.hi - from as isize);
+        let reach = (far.max(0) as usize).min(taps.len() - 1);
+        for (t, &[p, c]) in taps.iter().enumerate().take(reach + 1).skip(1) {
+            // Bins whose both cells at offset t are in the arrays: b in [t, n - 1 - t].
+            let (i0, i1) = (from.max(t), end.min(n.saturating_sub(t)));
+            if i0 < i1 {
+                let (Some(o), Some(ml), Some(mr), Some(vl), Some(vr)) = (
+                    out.get_mut(i0 - from..i1 - from),
+                    self.mass.get(i0 - t..i1 - t),
+                    self.mass.get(i0 + t..i1 + t),
+                    self.var.get(i0 - t..i1 - t),
+                    self.var.get(i0 + t..i1 + t),
+                ) else {
+                    continue;
+                };
+                for (o, ((&ml, &mr), (&vl, &vr))) in
+                    o.iter_mut().zip(ml.iter().zip(mr).zip(vl.iter().zip(vr)))
+                {
+                    *o += p * (ml + mr) - c * (vl + vr);
                 }
             }
-            return s;
-        }
-        // Bins left of b (offsets b - j) and right of b (offsets j - b), as slices
-        // so the loops run without bounds checks (`span`: within the grid always).
-        let a0 = (bi - r).max(self.lo).max(0);
-        let a1 = (bi + r).min(self.hi).min(n - 1);
-        let mut s = 0.0;
-        if a0 <= bi && a0 <= a1 {
-            let (from, to) = (a0 as usize, bi.min(a1) as usize);
-            let (ms, vs) = (span(self.mass, from, to), span(self.var, from, to));
-            for (k, (m, v)) in ms.iter().zip(vs).enumerate() {
-                let (p, c) = tap(b - from - k);
-                s += m * p - v * c;
+            let (e0, e1) = (i0.max(from).min(end), i1.max(i0).min(end));
+            for b in (from..e0).chain(e1..end) {
+                if let Some(o) = out.get_mut(b - from) {
+                    *o += self.edge_term(quad, b as isize, t as isize, p, c);
+                }
             }
         }
-        if a1 > bi && (bi + 1).max(a0) <= a1 {
-            let (from, to) = ((bi + 1).max(a0) as usize, a1 as usize);
-            let (ms, vs) = (span(self.mass, from, to), span(self.var, from, to));
-            for (k, (m, v)) in ms.iter().zip(vs).enumerate() {
-                let (p, c) = tap(from + k - b);
-                s += m * p - v * c;
+    }
+
+    /// The offset-`t` term of [`Self::convolve_into`] at bin `b` where a cell is
+    /// beyond the arrays: a guard, a wrapped bin of a periodic domain or nothing.
+    fn edge_term<const QMAX: usize>(
+        &self,
+        quad: &Quadrature<QMAX>,
+        b: isize,
+        t: isize,
+        p: f32,
+        c: f32,
+    ) -> f32 {
+        let n = quad.q as isize;
+        let periodic = quad.domain.periodic;
+        let cell = |i: isize| -> (f32, f32) {
+            let i = if periodic { i.rem_euclid(n.max(1)) } else { i };
+            if i == -1 {
+                self.guard_lo
+            } else if i == n {
+                self.guard_hi
+            } else {
+                let i = i as usize;
+                match (self.mass.get(i), self.var.get(i)) {
+                    (Some(&m), Some(&v)) => (m, v),
+                    _ => (0.0, 0.0),
+                }
             }
-        }
-        if self.lo < 0 && bi < r {
-            let (p, c) = tap((bi + 1) as usize);
-            s += self.guard_lo.0 * p - self.guard_lo.1 * c;
-        }
-        if self.hi >= n && n - bi <= r {
-            let (p, c) = tap((n - bi) as usize);
-            s += self.guard_hi.0 * p - self.guard_hi.1 * c;
-        }
-        s
+        };
+        let ((ml, vl), (mr, vr)) = (cell(b - t), cell(b + t));
+        // Half the circle away both sides are one bin: its tap halved (exactly), it
+        // counts once.
+        let (p, c) = if periodic && 2 * t == n {
+            (0.5 * p, 0.5 * c)
+        } else {
+            (p, c)
+        };
+        p * (ml + mr) - c * (vl + vr)
     }
 
     /// Output bins that can be non-zero: the touched span widened by R, clipped to
@@ -428,5 +446,115 @@ impl<'a> Deposit<'a> {
             return Some((0, quad.q - 1));
         }
         Some(((lo - r).max(0) as usize, (hi + r).min(n - 1) as usize))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sensor::{BoundedGaussian, WrappedGaussian};
+
+    /// [`Deposit::convolve_into`]'s formula bin by bin, every cell fetched with
+    /// wrap, guards and zeros, in the documented order.
+    fn reference<const QMAX: usize>(dep: &Deposit<'_>, quad: &Quadrature<QMAX>, b: usize) -> f32 {
+        let n = quad.bins() as isize;
+        let periodic = quad.domain().periodic;
+        let cell = |i: isize| {
+            let i = if periodic { i.rem_euclid(n) } else { i };
+            match i {
+                -1 => dep.guard_lo,
+                i if i == n => dep.guard_hi,
+                i if (0..n).contains(&i) => (dep.mass[i as usize], dep.var[i as usize]),
+                _ => (0.0, 0.0),
+            }
+        };
+        let taps = quad.kernel_taps();
+        let b = b as isize;
+        let (m0, v0) = cell(b);
+        let mut s = taps[0][0] * m0 - taps[0][1] * v0;
+        for (t, &[p, c]) in taps.iter().enumerate().skip(1) {
+            let t = t as isize;
+            let ((ml, vl), (mr, vr)) = (cell(b - t), cell(b + t));
+            // Half the circle away both sides are the same bin: count it once.
+            let (p, c) = if periodic && 2 * t == n {
+                (p / 2.0, c / 2.0)
+            } else {
+                (p, c)
+            };
+            s += p * (ml + mr) - c * (vl + vr);
+        }
+        s
+    }
+
+    /// Deposits `k` predictions spread over `[lo, hi]` with varied weights.
+    fn fill<const QMAX: usize>(dep: &mut Deposit<'_>, quad: &Quadrature<QMAX>, lo: f32, hi: f32) {
+        let k = 37;
+        for i in 0..k {
+            let u = i as f32 / (k - 1) as f32;
+            dep.put(quad, lo + (hi - lo) * u, 0.5 + (i % 5) as f32 * 0.25);
+        }
+    }
+
+    fn check<const QMAX: usize>(quad: &Quadrature<QMAX>, spans: &[(f32, f32)]) {
+        let q = quad.bins();
+        for &(lo, hi) in spans {
+            let (mut mass, mut var) = ([0.0f32; QMAX], [0.0f32; QMAX]);
+            let mut dep = Deposit::new(&mut mass[..q], &mut var[..q]);
+            fill(&mut dep, quad, lo, hi);
+            let mut all = [0.0f32; QMAX];
+            dep.convolve_into(quad, 0, &mut all[..q]);
+            for b in 0..q {
+                let want = reference(&dep, quad, b);
+                assert_eq!(
+                    all[b].to_bits(),
+                    want.to_bits(),
+                    "bin {b} of {q}, span {lo}..{hi}"
+                );
+            }
+            // Any window of output bins gives the bins' same bits.
+            for (from, len) in [(0, 1), (3, 10), (q / 2, q / 4), (q - 5, 5)] {
+                let mut part = [0.0f32; QMAX];
+                dep.convolve_into(quad, from, &mut part[..len]);
+                for i in 0..len {
+                    assert_eq!(
+                        part[i].to_bits(),
+                        all[from + i].to_bits(),
+                        "bin {}",
+                        from + i
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn convolution_is_its_formula_on_a_bounded_grid_edges_and_guards_included() {
+        let pi = core::f32::consts::PI;
+        for (sigma, q) in [(0.1, 256), (0.1, 64), (0.5, 64), (3.0, 16)] {
+            let noise = BoundedGaussian::new(sigma).unwrap();
+            let quad = Quadrature::<256>::new(&noise, q).unwrap();
+            // Middle, both ends (guards), a single point, the whole domain.
+            check(
+                &quad,
+                &[(-0.3, 0.4), (-pi, -2.9), (2.9, pi), (1.0, 1.0), (-pi, pi)],
+            );
+        }
+    }
+
+    #[test]
+    fn convolution_is_its_formula_on_a_periodic_grid_half_circle_tap_included() {
+        let pi = core::f32::consts::PI;
+        // sigma 2 on 16 bins: R = Q/2, the tap that reaches the same bin both ways.
+        for (sigma, q) in [(0.1, 256), (0.2, 64), (2.0, 16)] {
+            let noise = WrappedGaussian::new(sigma, 0.05).unwrap();
+            let quad = Quadrature::<256>::new(&noise, q).unwrap();
+            if sigma == 2.0 {
+                assert_eq!(2 * quad.radius(), q);
+            }
+            check(
+                &quad,
+                &[(-0.3, 0.4), (-pi, -2.9), (2.9, 3.1), (3.0, 3.0), (-pi, 3.1)],
+            );
+        }
     }
 }
