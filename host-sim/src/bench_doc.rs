@@ -41,7 +41,8 @@ pub fn markdown(report: &Report, command: &str, commit: &str, plot: Option<&str>
          {} build, one thread. Each op ran for its time budget in {} equal slices \
          (at least one call each); the table gives the mean per call of its fastest \
          slice, so a slow spell of this shared machine does not count, and the fast \
-         single MI and the bearings-only loop ran their slices in turn. The planning and team \
+         single MI and the two bearings-only loops (the sensor's exact bearings, the \
+         floor; and the MI's own) ran their slices in turn. The planning and team \
          steps restore their agents from a template before every call, and that copy \
          is timed separately and subtracted (the per-vehicle row counts only the \
          vehicles' own calls). The workloads are documented in \
@@ -76,6 +77,13 @@ pub fn markdown(report: &Report, command: &str, commit: &str, plot: Option<&str>
         "| single MI, fast / N bearings only | {:.2}x | <= 2x | {} |",
         r.single_fast_over_bearings,
         verdict(r.single_fast_over_bearings <= 2.0)
+    );
+    let _ = writeln!(
+        s,
+        "| single MI, fast / N bearings as the MI computes them (polynomial arctangent, \
+         vectorized) | {:.2}x | none | the floor above is N exact `atan2f` bearings, \
+         the sensor's h |",
+        r.single_fast_over_mi_bearings,
     );
     let _ = writeln!(
         s,

@@ -87,6 +87,8 @@ pub struct MiBench<const N: usize, const QMAX: usize, const RING: usize> {
     filter: ParticleFilter<N>,
     scratch: MiScratch<N, QMAX, RING>,
     filter_scratch: FilterScratch<N>,
+    /// The MI's bearings of the cloud ([`MiBench::bearings_for_mi`]).
+    predicted: [f32; N],
     rng: Rng,
     updates: u32,
 }
@@ -112,6 +114,7 @@ impl<const N: usize, const QMAX: usize, const RING: usize> MiBench<N, QMAX, RING
             filter,
             scratch: MiScratch::new(),
             filter_scratch: FilterScratch::new(),
+            predicted: [0.0; N],
             rng,
             updates: 0,
         })
@@ -148,7 +151,8 @@ impl<const N: usize, const QMAX: usize, const RING: usize> MiBench<N, QMAX, RING
         Ok(mi.pair(&self.filter, a, b, &mut self.scratch)?.mi)
     }
 
-    /// The floor of any MI from the particle set: the N bearing predictions alone.
+    /// The floor of any MI from the particle set: the N bearing predictions alone,
+    /// each the sensor's `h` (libm's `atan2f`).
     pub fn bearings(&self) -> f32 {
         let at: Vector2<f32> = FROM[0].into();
         self.filter
@@ -156,6 +160,16 @@ impl<const N: usize, const QMAX: usize, const RING: usize> MiBench<N, QMAX, RING
             .iter()
             .map(|s| self.sensor.predict(&at, s))
             .sum()
+    }
+
+    /// The N bearings as the fast MI computes them: one pass of the sensor's
+    /// polynomial arctangent over the cloud (`Sensor::predict_all_for_mi`).
+    pub fn bearings_for_mi(&mut self) -> f32 {
+        let at: Vector2<f32> = FROM[0].into();
+        let states = self.filter.states();
+        let out = &mut self.predicted[..states.len()];
+        self.sensor.predict_all_for_mi(&at, states, out);
+        out.iter().sum()
     }
 
     /// One bearing update from alternating vehicle positions, then a residual

@@ -3,8 +3,9 @@
 //!
 //! Each op runs for its time budget in [`SLICES`] equal slices (at least one call
 //! each) and is reported as the mean per call of its fastest slice, so a slow spell
-//! of a shared machine does not count. The two ops of the fast-over-floor ratio run
-//! their slices in turn, so a change of the machine's speed hits both alike. The
+//! of a shared machine does not count. The fast single MI and its two floors (the N
+//! exact bearings, and the N bearings as the MI computes them) run their slices in
+//! turn, so a change of the machine's speed hits them alike. The
 //! team workloads restore their agents from a template before every call; that copy
 //! is timed on its own and subtracted.
 
@@ -75,6 +76,9 @@ pub struct Ratios {
     pub single_direct_over_fast: f64,
     /// Fast single MI over the bearings-only loop (target <= 2).
     pub single_fast_over_bearings: f64,
+    /// Fast single MI over the N bearings computed as it computes them (no target:
+    /// the floor above is the sensor's exact bearings).
+    pub single_fast_over_mi_bearings: f64,
     /// Direct over fast pairwise MI, both on the 64-bin grid (target >= 20).
     pub pair_direct_over_fast: f64,
 }
@@ -296,13 +300,14 @@ pub fn run(options: &Options) -> Result<Report, BenchError> {
     let mut mi = fixture(paper_n)?;
     let (q256, q64) = (mi.grid(256)?, mi.grid(64)?);
 
-    // The ratio's two ops in turn (see the module docs); `mi` is shared.
+    // The ratios' three ops in turn (see the module docs); `mi` is shared.
     let mi_cell = core::cell::RefCell::new(&mut mi);
-    let [fast_t, floor_t] = time(
+    let [fast_t, floor_t, mi_floor_t] = time(
         options.budget,
         [
             &mut wall(|| mi_cell.borrow_mut().single(&q256, MiMethod::Fast)),
             &mut wall(|| Ok(mi_cell.borrow_mut().bearings())),
+            &mut wall(|| Ok(mi_cell.borrow_mut().bearings_for_mi())),
         ],
     )?;
     rec.push("single MI", "fast", (paper_n, 256, 1), &fast_t);
@@ -311,6 +316,7 @@ pub fn run(options: &Options) -> Result<Report, BenchError> {
         mi.single(&q256, MiMethod::Direct)
     })?;
     rec.push("bearings only", "", (paper_n, 0, 1), &floor_t);
+    rec.push("bearings only", "MI's", (paper_n, 0, 1), &mi_floor_t);
     let (pfast, pair_fast) = rec.run("pair MI", "fast", (paper_n, 64, 2), || {
         mi.pair(&q256, &q64, MiMethod::Fast)
     })?;
@@ -393,6 +399,7 @@ pub fn run(options: &Options) -> Result<Report, BenchError> {
         ratios: Ratios {
             single_direct_over_fast: direct / fast,
             single_fast_over_bearings: fast / floor,
+            single_fast_over_mi_bearings: fast / mi_floor_t.seconds,
             pair_direct_over_fast: pdirect / pfast,
         },
         agreement: Agreement {
@@ -472,8 +479,8 @@ impl core::fmt::Display for Report {
         )?;
         writeln!(
             f,
-            "single MI, fast / bearings only: {:.2}x (target <= 2x)",
-            r.single_fast_over_bearings
+            "single MI, fast / bearings only: {:.2}x (target <= 2x); over the MI's own bearings {:.2}x",
+            r.single_fast_over_bearings, r.single_fast_over_mi_bearings
         )?;
         writeln!(
             f,
