@@ -368,30 +368,62 @@ impl<'a> Deposit<'a> {
         // bin (on a periodic domain too: an offset that wraps is at least as far).
         let far = (end as isize - 1 - self.lo).max(self.hi - from as isize);
         let reach = (far.max(0) as usize).min(taps.len() - 1);
+        let (lo, hi) = (self.lo, self.hi);
         for (t, &[p, c]) in taps.iter().enumerate().take(reach + 1).skip(1) {
-            // Bins whose both cells at offset t are in the arrays: b in [t, n - 1 - t].
-            let (i0, i1) = (from.max(t), end.min(n.saturating_sub(t)));
-            if i0 < i1 {
-                let (Some(o), Some(ml), Some(mr), Some(vl), Some(vr)) = (
-                    out.get_mut(i0 - from..i1 - from),
-                    self.mass.get(i0 - t..i1 - t),
-                    self.mass.get(i0 + t..i1 + t),
-                    self.var.get(i0 - t..i1 - t),
-                    self.var.get(i0 + t..i1 + t),
-                ) else {
-                    continue;
-                };
+            let ti = t as isize;
+            // The bins with a touched cell at offset t: [lo + t, hi + t] (left cell)
+            // and [lo - t, hi - t] (right one); the others add a zero term, skipped.
+            // On a periodic domain the cells wrap, so every bin is visited.
+            let ranges = if quad.domain.periodic {
+                [(0, n as isize - 1), (1, 0)]
+            } else if lo + ti <= hi - ti + 1 {
+                [(lo - ti, hi + ti), (1, 0)]
+            } else {
+                [(lo - ti, hi - ti), (lo + ti, hi + ti)]
+            };
+            for (r0, r1) in ranges {
+                let r0 = r0.max(from as isize);
+                let r1 = r1.min(end as isize - 1);
+                if r0 <= r1 {
+                    self.add_offset(quad, (t, p, c), (r0 as usize, r1 as usize + 1), from, out);
+                }
+            }
+        }
+    }
+
+    /// Adds the offset-`t` terms (taps `p`, `c`) of [`Self::convolve_into`] to the
+    /// output bins `b0..b1` (within `from..from + out.len()`).
+    #[inline]
+    fn add_offset<const QMAX: usize>(
+        &self,
+        quad: &Quadrature<QMAX>,
+        (t, p, c): (usize, f32, f32),
+        (b0, b1): (usize, usize),
+        from: usize,
+        out: &mut [f32],
+    ) {
+        let n = quad.q.min(self.mass.len()).min(self.var.len());
+        // Bins whose both cells at offset t are in the arrays: b in [t, n - 1 - t].
+        let (i0, i1) = (b0.max(t), b1.min(n.saturating_sub(t)));
+        if i0 < i1 {
+            if let (Some(o), Some(ml), Some(mr), Some(vl), Some(vr)) = (
+                out.get_mut(i0 - from..i1 - from),
+                self.mass.get(i0 - t..i1 - t),
+                self.mass.get(i0 + t..i1 + t),
+                self.var.get(i0 - t..i1 - t),
+                self.var.get(i0 + t..i1 + t),
+            ) {
                 for (o, ((&ml, &mr), (&vl, &vr))) in
                     o.iter_mut().zip(ml.iter().zip(mr).zip(vl.iter().zip(vr)))
                 {
                     *o += p * (ml + mr) - c * (vl + vr);
                 }
             }
-            let (e0, e1) = (i0.max(from).min(end), i1.max(i0).min(end));
-            for b in (from..e0).chain(e1..end) {
-                if let Some(o) = out.get_mut(b - from) {
-                    *o += self.edge_term(quad, b as isize, t as isize, p, c);
-                }
+        }
+        let (e0, e1) = (i0.min(b1), i1.max(i0).min(b1));
+        for b in (b0..e0).chain(e1..b1) {
+            if let Some(o) = out.get_mut(b - from) {
+                *o += self.edge_term(quad, b as isize, t as isize, p, c);
             }
         }
     }
