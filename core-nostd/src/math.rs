@@ -93,8 +93,9 @@ pub fn atan2(y: f32, x: f32) -> f32 {
     libm::atan2f(y, x)
 }
 
-/// Minimax coefficients `a_0..=a_8` of `p(s) = (atan(t) / t - 1) / s`, `s = t^2`,
-/// on `t` in [0, 1]: degree 8, 8.5e-9 rad from `atan` before rounding.
+/// Near-minimax (Chebyshev) coefficients `a_0..=a_8` of
+/// `p(s) = (atan(t) / t - 1) / s`, `s = t^2`, on `t` in [0, 1]: `t + t s p(s)` is
+/// within 1.3e-8 rad of `atan(t)` in exact arithmetic with these f32 coefficients.
 const ATAN_POLY: [f32; 9] = [
     -0.333_333_3,
     0.199_997_4,
@@ -107,12 +108,14 @@ const ATAN_POLY: [f32; 9] = [
     -0.002_386_997_3,
 ];
 
-/// `pi / 2` and `pi` as their nearest f32 plus the remainder.
+/// `pi / 2` as the nearest f32 ...
 const FRAC_PI_2_HI: f32 = core::f32::consts::FRAC_PI_2;
+/// ... plus this remainder.
 const FRAC_PI_2_LO: f32 = -4.371_139e-8;
+/// `pi` minus the f32 nearest it.
 const PI_LO: f32 = 2.0 * FRAC_PI_2_LO;
 
-/// [`atan2`] by one division and a degree-17 odd polynomial instead of libm's
+/// [`atan2`] by one division and a degree-19 odd polynomial instead of libm's
 /// range reduction: within 2.5e-7 rad of the exact arctangent (about an f32 ulp
 /// of pi, 2.4e-7; a unit test sweeps the circle), and bit-equal to [`atan2`] on
 /// the axes, at the origin and for every non-finite input (those go to [`atan2`]).
@@ -292,10 +295,17 @@ mod tests {
         }
     }
 
-    /// Largest `|atan2_fast(y, x) - atan2(y, x)|` (exact, in f64) over `points`.
+    /// Largest `|atan2_fast(y, x) - atan2(y, x)|` (exact, in f64) over `points`, all
+    /// finite; off the origin `atan2_fast_or_nan` must not defer.
     fn atan2_fast_error(points: impl Iterator<Item = (f32, f32)>) -> f64 {
         points
             .map(|(y, x)| {
+                if y != 0.0 || x != 0.0 {
+                    assert!(
+                        !atan2_fast_or_nan(y, x).is_nan(),
+                        "atan2({y}, {x}) deferred"
+                    );
+                }
                 let e = (f64::from(atan2_fast(y, x)) - libm::atan2(y.into(), x.into())).abs();
                 // +pi and -pi are the same direction.
                 e.min((e - core::f64::consts::TAU).abs())
@@ -304,10 +314,11 @@ mod tests {
     }
 
     #[test]
-    fn atan2_fast_is_within_two_ulps_of_pi_around_the_circle() {
+    fn atan2_fast_is_within_2_5e_minus_7_rad_around_the_circle() {
         let n = 400_000;
         let mut worst = 0.0f64;
-        for r in [1e-30f32, 1e-3, 1.0, 37.5, 1e4, 1e30] {
+        // Subnormal, small, field-sized and huge radii.
+        for r in [1e-40f32, 1e-30, 1e-3, 1.0, 37.5, 1e4, 1e30] {
             worst = worst.max(atan2_fast_error((0..n).map(|i| {
                 let a =
                     -core::f64::consts::PI + core::f64::consts::TAU * (i as f64 + 0.5) / n as f64;
@@ -324,6 +335,18 @@ mod tests {
             (lcg >> 8) as f32 / 65_536.0 - 128.0
         };
         worst = worst.max(atan2_fast_error((0..n).map(|_| (next(), next()))));
+        // Ratios that underflow or overflow, in all four quadrants.
+        let extreme = [
+            (1e30f32, 1e-30f32),
+            (1e-30, 1e30),
+            (f32::MAX, 1e-45),
+            (1e-45, f32::MAX),
+        ];
+        for (y, x) in extreme {
+            for (sy, sx) in [(1.0f32, 1.0f32), (-1.0, 1.0), (1.0, -1.0), (-1.0, -1.0)] {
+                worst = worst.max(atan2_fast_error(core::iter::once((sy * y, sx * x))));
+            }
+        }
         assert!(worst <= 2.5e-7, "worst error {worst:e} rad");
         assert!(worst > 0.0);
     }

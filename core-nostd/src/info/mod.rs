@@ -600,7 +600,7 @@ impl<'a, S: Sensor, const QMAX: usize> Mi<'a, S, QMAX> {
         let density = &mut scratch.marg_a;
         let (mut floor, mut h_cond) = (0.0f32, 0.0f32);
         let n = filter.states().len();
-        for (&w, &psi) in weight[..n].iter().zip(&predicted[..n]) {
+        for (&w, &psi) in weight.iter().zip(predicted.iter()).take(n) {
             if w <= 0.0 {
                 continue;
             }
@@ -735,7 +735,7 @@ impl<'a, S: Sensor, const QMAX: usize> Mi<'a, S, QMAX> {
         let slots = coord_a
             .iter_mut()
             .zip(weight.iter().zip(w_floor.iter_mut()));
-        for (&pa, (xa, (&w, wf))) in predicted[..states.len()].iter().zip(slots) {
+        for (&pa, (xa, (&w, wf))) in predicted.iter().zip(slots).take(states.len()) {
             // The same test as `prepare` and `single_fast`.
             if w <= 0.0 {
                 *xa = f32::NAN;
@@ -851,7 +851,7 @@ impl<'a, S: Sensor, const QMAX: usize> Mi<'a, S, QMAX> {
             // b's predictions first, each replaced by its grid coordinate below.
             self.sensor.predict_all_for_mi(b, states, coord_b);
             let side = coord_a.iter().zip(weight.iter().zip(w_floor.iter()));
-            for (xb, (&xa, (&w, &wfa))) in coord_b[..states.len()].iter_mut().zip(side) {
+            for (xb, (&xa, (&w, &wfa))) in coord_b.iter_mut().zip(side).take(states.len()) {
                 if xa.is_nan() {
                     continue;
                 }

@@ -335,7 +335,11 @@ impl<'a> Deposit<'a> {
     /// `sum_j mass_j g(z_b - c_j) - var_j h^2/2 g''(z_b - c_j)` summed by offset
     /// `t = |b - j|` with the two bins at each offset taken together,
     /// `p_0 m_b - c_0 v_b + sum_{t = 1..=R} [p_t (m_{b-t} + m_{b+t}) - c_t (v_{b-t} + v_{b+t})]`
-    /// (one multiply per tap for two bins), bins beyond the grid counting as 0.
+    /// (one multiply per tap for two bins). The cells are the grid's bins, the guard
+    /// bins -1 and Q of a bounded domain (what fell beyond its ends), and 0 beyond
+    /// those; on a periodic domain bins wrap, and the offset of exactly half the
+    /// circle, whose two bins are one, has its tap halved so the bin counts once.
+    /// Callers keep `from + out.len() <= Q`; a window beyond the arrays is written 0.
     ///
     /// Offset by offset over all the bins, so each bin's sum runs in the order above
     /// whichever way its cells are fetched (as slices where both bins of the offset
