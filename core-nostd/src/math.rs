@@ -4,7 +4,8 @@
 //! backend (pure-Rust `libm`, bit-identical on every target because it never uses
 //! the platform's C library or fused multiply-add) can be changed in one place.
 //! Also holds the numerically careful reductions used by the filter and the MI
-//! engine: log-sum-exp and angle wrapping.
+//! engine: log-sum-exp and angle wrapping; and [`atan2_fast`], the polynomial
+//! arctangent the MI places its predictions with (within 2.5e-7 rad of [`atan2`]).
 //!
 //! Invariants: functions are total (no panics); they return NaN only where the
 //! mathematical function does (e.g. `ln` of a negative number).

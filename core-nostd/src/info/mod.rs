@@ -24,7 +24,7 @@
 //! | path | single | pairwise | needs |
 //! | --- | --- | --- | --- |
 //! | direct | O(N Q) kernel evaluations | O(N Q^2) | 2 N f32 (single), 4 N f32 (pair) |
-//! | fast | O(N + Q R) | O(N + Q^2 R) | N + 2 Q f32 (single); 4 N f32 + N u16 + 4 Q f32 + Q u16 + (2 R + 9) Q f32 (pair) |
+//! | fast | O(N + Q R) | O(N + Q^2 R) | 2 N + 3 Q f32 (single); 4 N f32 + N u16 + 4 Q f32 + Q u16 + (2 R + 9) Q f32 (pair) |
 //!
 //! with R the kernel half-width in bins ([`Quadrature`]). The fast path deposits
 //! predictions on the grid by linear (cloud-in-cell) weights with a curvature
@@ -32,11 +32,10 @@
 //! path predicts with [`Sensor::predict_for_mi`], the fast ones for the whole cloud
 //! in one pass ([`Sensor::predict_all_for_mi`]; the bearing sensor's is a
 //! branch-free polynomial arctangent within 2.5e-7 rad of `atan2`, which
-//! vectorizes), and the convolution runs offset by
-//! offset over all output bins, which vectorizes too while each bin sums in one
-//! fixed order on every target. The fast
-//! pairwise path is the same on both axes, a 2-D cloud-in-cell deposit convolved
-//! with the product kernel, but it never holds the Q x Q grid: the particles are
+//! vectorizes), and the convolution runs offset by offset over all output bins,
+//! which vectorizes too while each bin sums in one fixed order on every target.
+//! The fast pairwise path is the same on both axes, a 2-D cloud-in-cell deposit
+//! convolved with the product kernel, but it never holds the Q x Q grid: the particles are
 //! counting-sorted by their first bearing bin, each bin's second bearings are
 //! deposited once (with the particle's two linear first-axis weights, into that
 //! bin's deposit and the next one's; on a periodic domain the bins within reach of
