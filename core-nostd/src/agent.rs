@@ -18,7 +18,7 @@
 //! rejected call returns an [`AgentError`] and changes nothing it has not reported.
 
 use crate::filter::{Domain, FilterConfig, FilterError, ParticleFilter, Prior};
-use crate::info::{Mi, MiError, MiMemo, MiMethod, MiScratch, MiSession, Quadrature, DEFAULT_RING};
+use crate::info::{Mi, MiError, MiMemo, MiMethod, MiScratch, MiSession, Quadrature, DEFAULT_WORK};
 use crate::msg::{Measurement, Message, ProposalWire};
 use crate::planner::{
     centralized, Mode, PlanError, Planner, PlannerConfig, Staleness, TeamObjective, LOST_AFTER,
@@ -127,13 +127,14 @@ pub struct FuseReport {
     pub resampled: bool,
 }
 
-/// Default capacity of an agent's MI memo (see [`MiMemo`]): 24 bytes a slot.
+/// Default capacity of an agent's MI memo (see [`MiMemo`]): 20 bytes a slot.
 pub const DEFAULT_MEMO: usize = 512;
 
-/// One vehicle with capacity N particles, team of up to V, QMAX bins, an MI memo of
-/// MEMO entries (a power of two), and a pairwise-sweep ring of RING floats (a
-/// pairwise agent whose pair grid needs more, [`Mi::pair_ring_floats`], is refused
-/// by [`Agent::new`]).
+/// One vehicle with capacity N particles, team of up to V, QMAX bins (kernel tables
+/// of TAPS taps, [`Quadrature`]), an MI memo of
+/// MEMO entries (a power of two), and WORK floats of MI scratch work (an agent
+/// whose MI terms need more, [`Mi::single_work_floats`], [`Mi::pair_work_floats`]
+/// and [`Mi::joint_work_floats`], is refused by [`Agent::new`]).
 #[derive(Debug, Clone)]
 pub struct Agent<
     S: Sensor,
@@ -141,18 +142,19 @@ pub struct Agent<
     const V: usize,
     const QMAX: usize,
     const MEMO: usize = DEFAULT_MEMO,
-    const RING: usize = DEFAULT_RING,
+    const WORK: usize = DEFAULT_WORK,
+    const TAPS: usize = QMAX,
 > {
     id: usize,
     n: usize,
     strategy: Strategy,
     dynamics: Dynamics,
     sensor: S,
-    quad: Quadrature<QMAX>,
-    pair_quad: Quadrature<QMAX>,
+    quad: Quadrature<QMAX, TAPS>,
+    pair_quad: Quadrature<QMAX, TAPS>,
     method: MiMethod,
     filter: ParticleFilter<N>,
-    mi_scratch: MiScratch<N, QMAX, RING>,
+    mi_scratch: MiScratch<N, WORK>,
     /// MI values on the current particle set; cleared whenever the filter changes.
     memo: MiMemo<MEMO>,
     planner: Planner<V>,
@@ -175,15 +177,22 @@ struct FilterObjective<
     S: Sensor,
     const N: usize,
     const QMAX: usize,
+    const TAPS: usize,
     const MEMO: usize,
-    const RING: usize,
+    const WORK: usize,
 > {
-    session: MiSession<'a, 'a, S, N, 2, QMAX, RING>,
+    session: MiSession<'a, 'a, S, N, 2, QMAX, TAPS, WORK>,
     memo: &'a mut MiMemo<MEMO>,
 }
 
-impl<S: Sensor, const N: usize, const QMAX: usize, const MEMO: usize, const RING: usize>
-    FilterObjective<'_, S, N, QMAX, MEMO, RING>
+impl<
+        S: Sensor,
+        const N: usize,
+        const QMAX: usize,
+        const TAPS: usize,
+        const MEMO: usize,
+        const WORK: usize,
+    > FilterObjective<'_, S, N, QMAX, TAPS, MEMO, WORK>
 {
     /// The exact joint MI of a team of up to 3 at `x` (NaN on error).
     fn joint(&mut self, x: &[Vector2<f32>]) -> f32 {
@@ -191,8 +200,14 @@ impl<S: Sensor, const N: usize, const QMAX: usize, const MEMO: usize, const RING
     }
 }
 
-impl<S: Sensor, const N: usize, const QMAX: usize, const MEMO: usize, const RING: usize>
-    TeamObjective for FilterObjective<'_, S, N, QMAX, MEMO, RING>
+impl<
+        S: Sensor,
+        const N: usize,
+        const QMAX: usize,
+        const TAPS: usize,
+        const MEMO: usize,
+        const WORK: usize,
+    > TeamObjective for FilterObjective<'_, S, N, QMAX, TAPS, MEMO, WORK>
 {
     fn single(&mut self, at: Vector2<f32>) -> f32 {
         let Self { session, memo } = self;
@@ -214,8 +229,9 @@ impl<
         const V: usize,
         const QMAX: usize,
         const MEMO: usize,
-        const RING: usize,
-    > Agent<S, N, V, QMAX, MEMO, RING>
+        const WORK: usize,
+        const TAPS: usize,
+    > Agent<S, N, V, QMAX, MEMO, WORK, TAPS>
 {
     /// Builds the agent (filter drawn from the prior with the seed).
     pub fn new(config: &AgentConfig, sensor: S) -> Result<Self, AgentError> {
@@ -240,19 +256,19 @@ impl<
         let quad = Quadrature::new(sensor.noise(), config.bins).map_err(AgentError::Mi)?;
         let pair_quad =
             Quadrature::new(sensor.noise(), config.pair_bins).map_err(AgentError::Mi)?;
-        // The pairwise strategy and a joint team of two both sweep the pair grid.
-        let sweeps_pairs =
-            config.strategy == Strategy::Pairwise || (config.strategy == Strategy::Joint && n == 2);
-        if sweeps_pairs && config.method == MiMethod::Fast {
-            let needed = Mi::with_pair_grid(&sensor, &quad, &pair_quad, config.method)
-                .map_err(AgentError::Mi)?
-                .pair_ring_floats();
-            if needed > RING {
-                return Err(AgentError::Mi(MiError::RingTooSmall {
-                    needed,
-                    capacity: RING,
-                }));
-            }
+        // Every MI term the strategy evaluates must fit the scratch's work.
+        let mi = Mi::with_pair_grid(&sensor, &quad, &pair_quad, config.method)
+            .map_err(AgentError::Mi)?;
+        let needed = match config.strategy {
+            Strategy::Single => mi.single_work_floats(),
+            Strategy::Pairwise => mi.single_work_floats().max(mi.pair_work_floats()),
+            Strategy::Joint => mi.joint_work_floats(n, config.particles),
+        };
+        if needed > WORK {
+            return Err(AgentError::Mi(MiError::ScratchTooSmall {
+                needed,
+                capacity: WORK,
+            }));
         }
         let planner_config = PlannerConfig {
             mode: match config.strategy {
@@ -535,7 +551,13 @@ impl<
     /// The planner and, borrowed beside it, the MI objective on this agent's filter.
     fn planner_and_objective(
         &mut self,
-    ) -> Result<(&mut Planner<V>, FilterObjective<'_, S, N, QMAX, MEMO, RING>), AgentError> {
+    ) -> Result<
+        (
+            &mut Planner<V>,
+            FilterObjective<'_, S, N, QMAX, TAPS, MEMO, WORK>,
+        ),
+        AgentError,
+    > {
         let Self {
             planner,
             sensor,
@@ -709,10 +731,10 @@ mod tests {
 
     fn same_bits(a: &ParticleFilter<300>, b: &ParticleFilter<300>) -> bool {
         a.states() == b.states()
-            && a.log_weights()
+            && a.weights()
                 .iter()
                 .map(|x| x.to_bits())
-                .eq(b.log_weights().iter().map(|x| x.to_bits()))
+                .eq(b.weights().iter().map(|x| x.to_bits()))
     }
 
     #[test]
@@ -744,7 +766,7 @@ mod tests {
     }
 
     #[test]
-    fn a_ring_too_small_for_the_pair_grid_is_refused_up_front() {
+    fn a_scratch_too_small_for_the_mi_terms_is_refused_up_front() {
         let sensor = || BearingSensor::bounded(0.1).unwrap();
         // 64 pair bins at sigma = 0.1 need 1 344 floats.
         type Small = Agent<BearingSensor, 300, 4, 64, 64, 1343>;
@@ -756,7 +778,7 @@ mod tests {
             let e = Small::new(&c, sensor()).map(|_| ()).unwrap_err();
             assert_eq!(
                 e,
-                AgentError::Mi(MiError::RingTooSmall {
+                AgentError::Mi(MiError::ScratchTooSmall {
                     needed: 1344,
                     capacity: 1343
                 }),

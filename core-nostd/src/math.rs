@@ -244,8 +244,13 @@ pub enum LogSumExp {
 /// Terms equal to -inf contribute zero. The sum is taken in f32 after the shift,
 /// so each term is in (0, 1] and the relative error is about `n * f32::EPSILON`.
 pub fn log_sum_exp(xs: &[f32]) -> LogSumExp {
+    log_sum_exp_of(xs.iter().copied())
+}
+
+/// [`log_sum_exp`] of the terms an iterator yields (it runs twice, so it is `Clone`).
+pub fn log_sum_exp_of(xs: impl Iterator<Item = f32> + Clone) -> LogSumExp {
     let mut max = f32::NEG_INFINITY;
-    for (k, &x) in xs.iter().enumerate() {
+    for (k, x) in xs.clone().enumerate() {
         if x.is_nan() || x == f32::INFINITY {
             return LogSumExp::NonFinite(k);
         }
@@ -256,7 +261,7 @@ pub fn log_sum_exp(xs: &[f32]) -> LogSumExp {
     if max == f32::NEG_INFINITY {
         return LogSumExp::AllNegInfinite;
     }
-    let sum: f32 = xs.iter().map(|&x| exp(x - max)).sum();
+    let sum: f32 = xs.map(|x| exp(x - max)).sum();
     LogSumExp::Finite {
         max,
         ln_sum: ln(sum),

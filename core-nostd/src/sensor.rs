@@ -215,8 +215,10 @@ const TABLE_POINTS: usize = 129;
 #[derive(Debug, Clone, PartialEq)]
 pub struct BoundedGaussian {
     gauss: Gaussian,
-    /// Table spacing in distance-to-nearest-end d.
+    /// Table spacing in distance-to-nearest-end d, and its inverse (the MI takes a
+    /// table value per particle and vehicle: a multiply, not a division).
     step: f32,
+    inv_step: f32,
     entropy: Table,
     floor: Table,
 }
@@ -244,6 +246,7 @@ impl BoundedGaussian {
         Ok(Self {
             gauss,
             step,
+            inv_step: 1.0 / step,
             entropy: with_ghosts(&entropy),
             floor: with_ghosts(&floor),
         })
@@ -254,7 +257,7 @@ impl BoundedGaussian {
     #[inline]
     fn interpolation(&self, psi: f32) -> Option<(usize, [f32; 4])> {
         let d = math::max0(PI - psi.abs());
-        let x = d / self.step;
+        let x = d * self.inv_step;
         if !(x < (TABLE_POINTS - 1) as f32) {
             // Beyond 8 sigma from both ends the model no longer changes with psi.
             return None;

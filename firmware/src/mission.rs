@@ -48,18 +48,21 @@ pub const N: usize = 1000;
 pub const TEAM: usize = 4;
 /// Bin capacity of the MI grids.
 pub const QMAX: usize = 256;
-/// MI memo entries per vehicle (24 bytes each).
+/// MI memo entries per vehicle (20 bytes each).
 pub const MEMO: usize = 256;
-/// Floats of the fast pairwise ring: what the paper's 64-bin pair grid at sigma =
-/// 0.1 needs, `(2 * 6 + 1 + 8) * 64` (`Mi::pair_ring_floats`; `build` fails if the
-/// preset ever needs more).
-pub const RING: usize = 1344;
+/// Floats of MI scratch work: what the paper's 64-bin pair grid at sigma = 0.1
+/// needs, `(2 * 6 + 1 + 8) * 64` (`Mi::pair_work_floats`; the single MI on 256
+/// bins needs 832; `build` fails if the preset ever needs more).
+pub const WORK: usize = 1344;
+/// Taps of the MI kernel tables: the paper's sigma = 0.1 needs 23 on the 256-bin
+/// grid and 7 on the 64-bin pair grid (`build` fails if the preset ever needs more).
+pub const TAPS: usize = 32;
 
 const FITS: () =
     assert!(paper::PARTICLES <= N && paper::BINS <= QMAX && paper::PAIR_BINS <= QMAX && TEAM <= 4);
 
 /// One mission vehicle.
-pub type MissionAgent = Agent<BearingSensor, N, TEAM, QMAX, MEMO, RING>;
+pub type MissionAgent = Agent<BearingSensor, N, TEAM, QMAX, MEMO, WORK, TAPS>;
 
 /// Why a mission stopped.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -212,7 +215,8 @@ pub type MissionVehicle<'a> = Vehicle<
     TEAM,
     QMAX,
     MEMO,
-    RING,
+    WORK,
+    TAPS,
 >;
 
 /// A vehicle's port on the mission bus.

@@ -138,7 +138,7 @@ use crate::setpoint::{SetpointError, SetpointSink};
 use crate::time::TimeBase;
 use core::fmt;
 use cosearch_core::agent::{Agent, AgentError, FuseReport, DEFAULT_MEMO};
-use cosearch_core::info::DEFAULT_RING;
+use cosearch_core::info::DEFAULT_WORK;
 use cosearch_core::msg::{Heartbeat, Message};
 use cosearch_core::Sensor;
 
@@ -380,7 +380,7 @@ impl State {
 /// One vehicle: an agent and its drivers (see the module docs).
 ///
 /// `B` bearing source, `L` link, `C` setpoint sink, `T` time base; `S`, `N`, `V`,
-/// `QMAX`, `MEMO`, `RING` are the agent's parameters.
+/// `QMAX`, `MEMO`, `WORK`, `TAPS` are the agent's parameters.
 pub struct Vehicle<
     'a,
     B,
@@ -392,9 +392,10 @@ pub struct Vehicle<
     const V: usize,
     const QMAX: usize,
     const MEMO: usize = DEFAULT_MEMO,
-    const RING: usize = DEFAULT_RING,
+    const WORK: usize = DEFAULT_WORK,
+    const TAPS: usize = QMAX,
 > {
-    agent: &'a mut Agent<S, N, V, QMAX, MEMO, RING>,
+    agent: &'a mut Agent<S, N, V, QMAX, MEMO, WORK, TAPS>,
     bearing: B,
     link: L,
     setpoint: C,
@@ -430,8 +431,9 @@ impl<
         const V: usize,
         const QMAX: usize,
         const MEMO: usize,
-        const RING: usize,
-    > Vehicle<'a, B, L, C, T, S, N, V, QMAX, MEMO, RING>
+        const WORK: usize,
+        const TAPS: usize,
+    > Vehicle<'a, B, L, C, T, S, N, V, QMAX, MEMO, WORK, TAPS>
 where
     B: BearingSource,
     L: Link,
@@ -443,7 +445,7 @@ where
     /// `Err(Config)` if `config` does not fit (team outside `1..=V`, the agent's id
     /// outside the team, zero `tick_ms` or attempts).
     pub fn new(
-        agent: &'a mut Agent<S, N, V, QMAX, MEMO, RING>,
+        agent: &'a mut Agent<S, N, V, QMAX, MEMO, WORK, TAPS>,
         bearing: B,
         link: L,
         setpoint: C,
@@ -522,13 +524,13 @@ where
     }
 
     /// The agent.
-    pub fn agent(&self) -> &Agent<S, N, V, QMAX, MEMO, RING> {
+    pub fn agent(&self) -> &Agent<S, N, V, QMAX, MEMO, WORK, TAPS> {
         &*self.agent
     }
 
     /// The agent, e.g. to feed it a navigation solution
     /// ([`Agent::set_kinematics`]) between steps.
-    pub fn agent_mut(&mut self) -> &mut Agent<S, N, V, QMAX, MEMO, RING> {
+    pub fn agent_mut(&mut self) -> &mut Agent<S, N, V, QMAX, MEMO, WORK, TAPS> {
         &mut *self.agent
     }
 
@@ -896,8 +898,9 @@ impl<
         const V: usize,
         const QMAX: usize,
         const MEMO: usize,
-        const RING: usize,
-    > fmt::Debug for Vehicle<'_, B, L, C, T, S, N, V, QMAX, MEMO, RING>
+        const WORK: usize,
+        const TAPS: usize,
+    > fmt::Debug for Vehicle<'_, B, L, C, T, S, N, V, QMAX, MEMO, WORK, TAPS>
 {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         f.debug_struct("Vehicle")

@@ -6,13 +6,13 @@ use nalgebra::Vector2;
 use serde::Serialize;
 use std::path::Path;
 
-/// Ring of the fast pairwise sweep: enough for 1024 bins at sigma <= 0.1 (the ring
-/// grows with sigma Q^2, `Mi::pair_ring_floats`); a pairwise evaluation that needs
+/// MI scratch work: enough for the fast pairwise sweep on 1024 bins at sigma <= 0.1
+/// (it grows with sigma Q^2, `Mi::pair_work_floats`); an evaluation that needs
 /// more is refused with a message naming both sizes (exit code 2).
-pub const CLI_RING: usize = 180_224;
+pub const CLI_WORK: usize = 180_224;
 
 /// MI scratch for any particle file and grid the CLI accepts.
-pub type CliScratch = MiScratch<MAX_PARTICLES, MAX_BINS, CLI_RING>;
+pub type CliScratch = MiScratch<MAX_PARTICLES, CLI_WORK>;
 
 /// Sensor and grid options shared by `mi` and `mi-map`.
 #[derive(Debug, Clone, Copy)]

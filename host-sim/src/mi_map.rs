@@ -133,7 +133,8 @@ where
     let wmax = ev
         .filter
         .weights()
-        .fold(0.0f32, f32::max)
+        .iter()
+        .fold(0.0f32, |m, &w| m.max(w))
         .max(f32::MIN_POSITIVE);
     chart
         .draw_series(

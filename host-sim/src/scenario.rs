@@ -19,10 +19,11 @@ pub const MAX_TEAM: usize = 8;
 pub const MAX_PARTICLES: usize = 4096;
 /// Largest bin count the simulator runs.
 pub const MAX_BINS: usize = 512;
-/// Ring of the agents' fast pairwise sweep: enough for a 256-bin pair grid at
-/// sigma = 0.1 (13 056 floats, `Mi::pair_ring_floats`); [`Scenario::validate`]
+/// MI scratch work of the agents: enough for a 256-bin pair grid at sigma = 0.1
+/// (13 056 floats, `Mi::pair_work_floats`) and for the joint MI of three over
+/// every particle the simulator runs (3 * 4096 + 3 * 512); [`Scenario::validate`]
 /// refuses a pair grid that needs more.
-pub const SIM_RING: usize = 16_384;
+pub const SIM_WORK: usize = 16_384;
 
 /// Name of the preset with radio loss, a vehicle failure and sensor faults on.
 pub const FAULTS_PRESET: &str = "faults-4-pairwise";
@@ -502,8 +503,8 @@ impl Scenario {
         Ok(())
     }
 
-    /// Floats of pair ring the scenario's sensor and pair grid need.
-    fn pair_ring_floats(&self) -> Result<usize, InputError> {
+    /// Floats of MI scratch work the scenario's sensor and pair grid need.
+    fn pair_work_floats(&self) -> Result<usize, InputError> {
         let sensor = self.bearing_sensor()?;
         let quad = cosearch_core::Quadrature::<MAX_BINS>::new(
             cosearch_core::Sensor::noise(&sensor),
@@ -511,7 +512,7 @@ impl Scenario {
         )
         .map_err(|e| bad("mi.pair_bins", e.to_string()))?;
         cosearch_core::Mi::new(&sensor, &quad, cosearch_core::MiMethod::Fast)
-            .map(|mi| mi.pair_ring_floats())
+            .map(|mi| mi.pair_work_floats())
             .map_err(|e| bad("mi.pair_bins", e.to_string()))
     }
 
@@ -623,13 +624,13 @@ impl Scenario {
         let sweeps_pairs =
             p.strategy == StrategyName::Pairwise || (p.strategy == StrategyName::Joint && n == 2);
         if sweeps_pairs && self.mi.method == MethodName::Fast {
-            let needed = self.pair_ring_floats()?;
-            if needed > SIM_RING {
+            let needed = self.pair_work_floats()?;
+            if needed > SIM_WORK {
                 return Err(bad(
                     "mi.pair_bins",
                     format!(
-                        "{} bins at sensor.sigma = {} need a pair ring of {needed} floats, \
-                         the simulator has {SIM_RING}: use fewer bins",
+                        "{} bins at sensor.sigma = {} need {needed} floats of MI scratch work, \
+                         the simulator has {SIM_WORK}: use fewer bins",
                         self.mi.pair_bins, self.sensor.sigma
                     ),
                 ));
@@ -773,13 +774,19 @@ mod tests {
     }
 
     #[test]
-    fn a_pair_grid_too_fine_for_the_ring_is_refused_by_name() {
+    fn a_pair_grid_too_fine_for_the_scratch_is_refused_by_name() {
         let mut s = Scenario::preset("paper-4-pairwise").unwrap();
         s.mi.pair_bins = 256;
-        assert!(s.validate().is_ok(), "256 bins at sigma 0.1 fit the ring");
+        assert!(
+            s.validate().is_ok(),
+            "256 bins at sigma 0.1 fit the MI scratch"
+        );
         s.mi.pair_bins = 512;
         let e = s.validate().unwrap_err().to_string();
-        assert!(e.contains("mi.pair_bins") && e.contains("ring"), "{e}");
+        assert!(
+            e.contains("mi.pair_bins") && e.contains("scratch work"),
+            "{e}"
+        );
         // The single strategy never sweeps the pair grid; a joint team of two does.
         s.planner.strategy = StrategyName::Single;
         assert!(s.validate().is_ok());

@@ -14,7 +14,7 @@
 use crate::scenario::SensorFaults;
 use crate::scenario::{
     MethodName, PriorSpec, ResamplerName, Scenario, SensorModel, StrategyName, MAX_BINS,
-    MAX_PARTICLES, MAX_TEAM, SIM_RING,
+    MAX_PARTICLES, MAX_TEAM, SIM_WORK,
 };
 use cosearch_core::agent::{Agent, AgentConfig, Strategy};
 use cosearch_core::filter::{Domain, FilterConfig, Prior, Resampler, State};
@@ -36,7 +36,7 @@ pub type SimAgent = Agent<
     MAX_TEAM,
     MAX_BINS,
     { cosearch_core::agent::DEFAULT_MEMO },
-    SIM_RING,
+    SIM_WORK,
 >;
 
 /// What went wrong building or running a mission.
@@ -426,7 +426,7 @@ pub fn run_mission(s: &Scenario, seed: u64, target: [f32; 2]) -> Result<Trace, W
             trace.snapshots.push(Snapshot {
                 step: t + 1,
                 particles: filter.states().iter().map(|p| [p[0], p[1]]).collect(),
-                weights: filter.weights().collect(),
+                weights: filter.weights().to_vec(),
             });
         }
         // 4. plan.

@@ -442,7 +442,7 @@ pub fn widen_states<const D: usize>(states: &[State<D>]) -> Vec<[f64; D]> {
 
 /// The filter's normalized linear weights, as the filter reports them, widened to f64.
 pub fn filter_weights<const N: usize, const D: usize>(f: &ParticleFilter<N, D>) -> Vec<f64> {
-    f.weights().map(f64::from).collect()
+    f.weights().iter().map(|&w| f64::from(w)).collect()
 }
 
 /// A bit-exact copy of everything observable about a filter: two snapshots are
@@ -453,8 +453,8 @@ pub struct FilterSnapshot {
     pub len: usize,
     /// Bits of every component of every active state.
     pub state_bits: Vec<Vec<u32>>,
-    /// Bits of every active log-weight.
-    pub log_weight_bits: Vec<u32>,
+    /// Bits of every active weight.
+    pub weight_bits: Vec<u32>,
     /// Bits of the domain's lower and upper corners.
     pub domain_bits: Vec<u32>,
     /// Bits of the configuration's floats and its resampler, as text.
@@ -473,7 +473,7 @@ impl FilterSnapshot {
                 .iter()
                 .map(|s| s.iter().map(|x| x.to_bits()).collect())
                 .collect(),
-            log_weight_bits: f.log_weights().iter().map(|x| x.to_bits()).collect(),
+            weight_bits: f.weights().iter().map(|x| x.to_bits()).collect(),
             domain_bits: d.lo().iter().chain(&d.hi()).map(|x| x.to_bits()).collect(),
             config: (
                 c.neff_fraction.to_bits(),

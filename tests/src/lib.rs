@@ -3,11 +3,18 @@
 
 pub mod filter_ref;
 
-/// A fast-pairwise ring no pair grid of up to `qmax` bins can outgrow, whatever
-/// the noise width: at most Q pending rows plus 8 deposits of Q floats
-/// (`Mi::pair_ring_floats`).
-pub const fn full_ring(qmax: usize) -> usize {
-    (qmax + 8) * qmax
+/// MI scratch work no call on up to `particles` particles and grids of up to
+/// `qmax` bins can outgrow, whatever the noise width: the fast pairwise sweep's at
+/// most Q pending rows plus 8 rows of Q floats (`Mi::pair_work_floats`), or the
+/// joint MI of three's predictions and one deposit (`Mi::joint_work_floats`).
+pub const fn full_work(particles: usize, qmax: usize) -> usize {
+    let pair = (qmax + 8) * qmax;
+    let joint = 3 * particles + 3 * qmax;
+    if pair > joint {
+        pair
+    } else {
+        joint
+    }
 }
 pub mod mi_ref;
 

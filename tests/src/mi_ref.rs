@@ -294,18 +294,14 @@ impl RefCloud {
     }
 
     /// The particles of a core filter: positions (axes 0 and 1) widened to f64,
-    /// weights `exp(log_weight)` in f64, renormalized in f64.
+    /// weights widened to f64, renormalized in f64.
     pub fn from_filter<const N: usize, const D: usize>(f: &ParticleFilter<N, D>) -> Self {
         let positions: Vec<[f64; 2]> = f
             .states()
             .iter()
             .map(|s| [f64::from(s[0]), f64::from(s[1])])
             .collect();
-        let weights: Vec<f64> = f
-            .log_weights()
-            .iter()
-            .map(|&lw| f64::from(lw).exp())
-            .collect();
+        let weights: Vec<f64> = f.weights().iter().map(|&w| f64::from(w)).collect();
         Self::new(&positions, &weights)
     }
 

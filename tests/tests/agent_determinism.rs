@@ -42,7 +42,7 @@ type TestAgent<const MEMO: usize> = Agent<BearingSensor, N, V, Q, MEMO>;
 #[derive(Debug, Clone, PartialEq, Eq)]
 struct Bits {
     states: Vec<[u32; 2]>,
-    log_weights: Vec<u32>,
+    weights: Vec<u32>,
 }
 
 impl Bits {
@@ -53,7 +53,7 @@ impl Bits {
                 .iter()
                 .map(|s| [s[0].to_bits(), s[1].to_bits()])
                 .collect(),
-            log_weights: f.log_weights().iter().map(|w| w.to_bits()).collect(),
+            weights: f.weights().iter().map(|w| w.to_bits()).collect(),
         }
     }
 }

@@ -225,13 +225,10 @@ fn check_filter(f: &Pf) -> Result<(), TestCaseError> {
     for s in f.states() {
         prop_assert!(f.domain().contains(s), "state {s:?} outside the domain");
     }
-    let lw = f.log_weights();
-    prop_assert!(
-        lw.iter().all(|w| !w.is_nan() && *w != f32::INFINITY),
-        "{lw:?}"
-    );
-    prop_assert!(lw.iter().any(|w| w.is_finite()));
-    let sum: f64 = f.weights().map(f64::from).sum();
+    let w = f.weights();
+    prop_assert!(w.iter().all(|w| w.is_finite() && *w >= 0.0), "{w:?}");
+    prop_assert!(w.iter().any(|&w| w > 0.0));
+    let sum: f64 = w.iter().map(|&w| f64::from(w)).sum();
     prop_assert!((sum - 1.0).abs() < 1e-4, "weights sum to {sum}");
     prop_assert!(f.estimate().iter().all(|x| x.is_finite()));
     prop_assert!(f.covariance().iter().all(|x| x.is_finite()));
@@ -343,9 +340,15 @@ proptest! {
             Ok(()) => {
                 check_filter(&f)?;
                 prop_assert!(built.is_ok());
-                // Subnormal and huge weights keep their ratios: zero stays zero.
-                for (w, lw) in weights.iter().zip(f.log_weights()) {
-                    prop_assert_eq!(*w == 0.0, *lw == f32::NEG_INFINITY);
+                // Zero stays zero; a positive weight stays positive unless it is
+                // below the smallest f32 relative to the total (filter module docs).
+                let total: f64 = weights.iter().map(|&w| f64::from(w)).sum();
+                for (&w, &got) in weights.iter().zip(f.weights()) {
+                    if w == 0.0 {
+                        prop_assert_eq!(got, 0.0);
+                    } else if f64::from(w) / total > 1e-40 {
+                        prop_assert!(got > 0.0, "{w} of {total} became 0");
+                    }
                 }
             }
             Err(e) => {
@@ -549,7 +552,7 @@ proptest! {
         let quad = Quadrature::<MQ>::new(sensor.noise(), MQ).unwrap();
         let method = if direct { MiMethod::Direct } else { MiMethod::Fast };
         let mi = Mi::new(sensor, &quad, method).unwrap();
-        let mut scratch: Box<MiScratch<CAP, MQ>> = Box::new(MiScratch::new());
+        let mut scratch: Box<MiScratch<CAP, { cosearch_tests::full_work(CAP, MQ) }>> = Box::new(MiScratch::new());
         let (a, b) = (Vector2::new(ax, ay), Vector2::new(bx, by));
         let fin = |v: &Vector2<f32>| v.iter().all(|c| c.is_finite());
         let ok = |r: &cosearch_core::MiResult| r.mi.is_finite() && r.mi >= 0.0 && r.h_z.is_finite() && r.h_z_given_theta.is_finite();
@@ -597,13 +600,13 @@ proptest! {
                 let good = Quadrature::<MQ>::new(other.noise(), 8).unwrap();
                 prop_assert_eq!(Mi::with_pair_grid(&other, &good, &quad, MiMethod::Fast).unwrap_err(), MiError::QuadratureMismatch);
                 let mi = Mi::new(&sensor, &quad, MiMethod::Fast).unwrap();
-                let need = mi.pair_ring_floats();
-                // A ring too small is an Err naming both sizes, never a truncation.
+                let need = mi.pair_work_floats();
+                // Work too small is an Err naming both sizes, never a truncation.
                 let f = ordinary_filter(8, 1);
-                let mut tiny: Box<MiScratch<CAP, MQ, 16>> = Box::new(MiScratch::new());
+                let mut tiny: Box<MiScratch<CAP, 16>> = Box::new(MiScratch::new());
                 let r = mi.pair(&f, Vector2::new(1.0, 1.0), Vector2::new(39.0, 1.0), &mut tiny);
                 if need > 16 {
-                    prop_assert_eq!(r.unwrap_err(), MiError::RingTooSmall { needed: need, capacity: 16 });
+                    prop_assert_eq!(r.unwrap_err(), MiError::ScratchTooSmall { needed: need, capacity: 16 });
                 } else {
                     prop_assert!(r.is_ok());
                 }
@@ -1077,10 +1080,7 @@ fn agent_ok(a: &TestAgent) -> Result<(), TestCaseError> {
     for s in f.states() {
         prop_assert!(f.domain().contains(s));
     }
-    prop_assert!(f
-        .log_weights()
-        .iter()
-        .all(|w| !w.is_nan() && *w != f32::INFINITY));
+    prop_assert!(f.weights().iter().all(|w| w.is_finite() && *w >= 0.0));
     Ok(())
 }
 

@@ -103,7 +103,7 @@ fn update_with(
 }
 
 fn weight_sum(f: &Pf) -> f64 {
-    f.weights().map(f64::from).sum()
+    f.weights().iter().map(|&w| f64::from(w)).sum()
 }
 
 /// Filter after up to four updates by the given likelihood vectors; updates that
@@ -132,7 +132,7 @@ fn ll_vecs(strategy: impl Strategy<Value = f32>) -> impl Strategy<Value = Vec<Ve
 /// so they sum to 1 within `SUM_TOL`: the precondition of the resampling functions).
 fn weights_strategy() -> impl Strategy<Value = Vec<f32>> {
     (1usize..=CAP, any::<u64>(), ll_vecs(moderate_ll()))
-        .prop_map(|(n, seed, lls)| updated(n, seed, &lls).weights().collect())
+        .prop_map(|(n, seed, lls)| updated(n, seed, &lls).weights().to_vec())
 }
 
 /// Rounding allowance on the expected copy count: the core's cumulative sums (or
@@ -162,7 +162,7 @@ proptest! {
                 }
                 Err(e) => {
                     // Only zero likelihood on every weighted particle can be rejected.
-                    prop_assert!(f.log_weights().iter().zip(&l[..n]).all(|(&w, &x)| w == f32::NEG_INFINITY || x == f32::NEG_INFINITY));
+                    prop_assert!(f.weights().iter().zip(&l[..n]).all(|(&w, &x)| w == 0.0 || x == f32::NEG_INFINITY));
                     prop_assert_eq!(e, FilterError::ZeroLikelihood);
                     prop_assert_eq!(FilterSnapshot::of(&f), before);
                 }
@@ -358,7 +358,7 @@ proptest! {
             let before = FilterSnapshot::of(&f);
             f.roughen(&mut rng);
             let after = FilterSnapshot::of(&f);
-            prop_assert_eq!(&after.log_weight_bits, &before.log_weight_bits, "weights untouched");
+            prop_assert_eq!(&after.weight_bits, &before.weight_bits, "weights untouched");
             if k == 0.0 {
                 prop_assert_eq!(&after, &before, "K = 0 turns roughening off");
             }
@@ -391,7 +391,7 @@ proptest! {
                 Err(e) => {
                     // Only zero likelihood on every weighted particle can be rejected.
                     prop_assert_eq!(e, FilterError::ZeroLikelihood);
-                    prop_assert!(f.log_weights().iter().zip(l).all(|(&w, &x)| w == f32::NEG_INFINITY || x == f32::NEG_INFINITY));
+                    prop_assert!(f.weights().iter().zip(l).all(|(&w, &x)| w == 0.0 || x == f32::NEG_INFINITY));
                     prop_assert_eq!(FilterSnapshot::of(&f), before);
                 }
             }
@@ -426,21 +426,18 @@ proptest! {
     }
 }
 
-/// No NaN or infinity in any output (log-weights may be -inf: zero weight).
+/// No NaN or infinity in any output (weights may be 0).
 fn check_all_finite(f: &Pf, s: &mut Scratch) -> Result<(), TestCaseError> {
     let d = *f.domain();
     prop_assert!(
-        f.log_weights()
-            .iter()
-            .all(|w| !w.is_nan() && *w != f32::INFINITY),
-        "log-weights {:?}",
-        f.log_weights()
+        f.weights().iter().all(|w| w.is_finite() && *w >= 0.0),
+        "weights {:?}",
+        f.weights()
     );
     prop_assert!(
-        f.log_weights().iter().any(|w| w.is_finite()),
+        f.weights().iter().any(|&w| w > 0.0),
         "some weight is positive"
     );
-    prop_assert!(f.weights().all(|w| w.is_finite() && w >= 0.0));
     prop_assert!(f.states().iter().all(|x| d.contains(x)));
     let neff = f.neff();
     prop_assert!(neff.is_finite() && (1.0..=f.len() as f32).contains(&neff));
@@ -521,7 +518,7 @@ proptest! {
         prop_assert_eq!(update_with(&mut f, &mut s, &vec![f32::NEG_INFINITY; n]), Err(FilterError::ZeroLikelihood));
         prop_assert_eq!(FilterSnapshot::of(&f), before.clone());
         // Finite likelihood only on the zero-weight particles is still zero everywhere.
-        let l: Vec<f32> = f.log_weights().iter().zip(&lls).map(|(&w, &x)| if w == f32::NEG_INFINITY { x } else { f32::NEG_INFINITY }).collect();
+        let l: Vec<f32> = f.weights().iter().zip(&lls).map(|(&w, &x)| if w == 0.0 { x } else { f32::NEG_INFINITY }).collect();
         prop_assert_eq!(update_with(&mut f, &mut s, &l), Err(FilterError::ZeroLikelihood));
         prop_assert_eq!(FilterSnapshot::of(&f), before);
     }
@@ -576,7 +573,7 @@ proptest! {
         let donor = rich_filter(m, seed.wrapping_add(1));
         let before = FilterSnapshot::of(&f);
         let states = donor.states().to_vec();
-        let weights: Vec<f32> = donor.weights().collect();
+        let weights: Vec<f32> = donor.weights().to_vec();
         let i = at.index(m);
 
         let mut s_bad = states.clone();

@@ -24,12 +24,26 @@ type Pf = ParticleFilter<CAP, 2>;
 /// Margin over the first-order rounding bounds (covers products of small errors).
 const MARGIN: f64 = 2.0;
 
-/// Log-weight error bound factor: one rounding each for `lw + ll`, the log-sum-exp's
-/// final add and the final subtraction (each relative to its magnitude), plus the
-/// log-sum-exp's sequential sum of n positive terms in f32 (relative error <= n u,
-/// plus 2 u per term for `exp` and the shift), which moves every log-weight alike.
+/// Log-weight error bound factor: the prior log-weight `ln w` (libm `lnf`, within 1
+/// ulp = 2 u of its magnitude), one rounding each for `ln w + ll`, the
+/// log-sum-exp's final add and the final subtraction (each relative to its
+/// magnitude), plus the log-sum-exp's sequential sum of n positive terms in f32
+/// (relative error <= n u, plus 2 u per term for `exp` and the shift), which moves
+/// every log-weight alike.
 fn log_weight_tol(n: usize, staged_max_abs: f64, lse: f64, lw: f64) -> f64 {
-    MARGIN * U * (2.0 * n as f64 + 4.0 + 3.0 * staged_max_abs + 2.0 * lse.abs() + lw.abs())
+    MARGIN * U * (2.0 * n as f64 + 4.0 + 5.0 * staged_max_abs + 2.0 * lse.abs() + lw.abs())
+}
+
+/// The filter's log-weights as the f64 reference takes them: `ln` of each weight
+/// (`-inf` for a zero one).
+fn log_weights_of(f: &Pf) -> Vec<f64> {
+    f.weights().iter().map(|&w| f64::from(w).ln()).collect()
+}
+
+/// The smallest positive f32 weight's log: below it a weight is 0 (module docs of
+/// the filter), at it a subnormal carries few bits.
+fn ln_min_normal() -> f64 {
+    f64::from(f32::MIN_POSITIVE).ln()
 }
 
 /// Weight-level relative bound: a log-weight error `e` is a relative weight error
@@ -94,7 +108,7 @@ fn new_filter(seed: u64) -> (Box<Pf>, Box<FilterScratch<CAP>>, Rng) {
 /// checking log-weights, weights, log-evidence and Neff against the reference.
 /// Returns the largest log-weight tolerance used (for the multi-step check).
 fn checked_update(f: &mut Pf, scratch: &mut FilterScratch<CAP>, step: usize) -> f64 {
-    let prior = r::widen(f.log_weights());
+    let prior = log_weights_of(f);
     let mut lls = Vec::with_capacity(f.len());
     let rep = f
         .update(
@@ -115,35 +129,29 @@ fn checked_update(f: &mut Pf, scratch: &mut FilterScratch<CAP>, step: usize) -> 
         .fold(0.0f64, |m, x| m.max(x.abs()));
     let lse = reference.log_evidence;
     let mut worst = 0.0f64;
-    for (k, (&lw32, &lw64)) in f
-        .log_weights()
-        .iter()
-        .zip(&reference.log_weights)
-        .enumerate()
-    {
+    for (k, (&w32, &lw64)) in f.weights().iter().zip(&reference.log_weights).enumerate() {
         if lw64 == f64::NEG_INFINITY {
-            assert_eq!(
-                lw32,
-                f32::NEG_INFINITY,
-                "step {step} particle {k}: zero weight"
-            );
+            assert_eq!(w32, 0.0, "step {step} particle {k}: zero weight");
             continue;
         }
         let tol = log_weight_tol(n, staged_max, lse, lw64);
         worst = worst.max(tol);
-        let err = (f64::from(lw32) - lw64).abs();
-        assert!(
-            err <= tol,
-            "step {step} particle {k}: log-weight {lw32} vs {lw64}, err {err:e} > {tol:e}"
-        );
-        let w32 = f64::from(lw32.exp());
         let w64 = lw64.exp();
+        // The weight is exp of the f32 log-weight, one more rounding (2 u); below
+        // the normal range it keeps an absolute error of a subnormal step.
         let wtol = weight_rel_tol(tol) * w64 + f64::from(f32::MIN_POSITIVE);
-        let w_api = f.weights().nth(k).map(f64::from).unwrap();
         assert!(
-            (w_api - w64).abs() <= wtol && (w32 - w64).abs() <= wtol,
-            "step {step} particle {k}: weight {w_api} vs {w64}"
+            (f64::from(w32) - w64).abs() <= wtol,
+            "step {step} particle {k}: weight {w32} vs {w64}"
         );
+        if w32 >= f32::MIN_POSITIVE {
+            let err = (f64::from(w32).ln() - lw64).abs();
+            assert!(
+                err <= tol + 2.0 * U,
+                "step {step} particle {k}: log-weight {} vs {lw64}, err {err:e} > {tol:e}",
+                f64::from(w32).ln()
+            );
+        }
     }
     // The log-evidence carries the log-sum-exp's error: every term but the final `lw`.
     let lse_tol = log_weight_tol(n, staged_max, lse, 0.0);
@@ -186,7 +194,7 @@ fn repeated_updates_do_not_amplify_rounding() {
     // likelihood values (the states do not move); after K updates the error must stay
     // within the sum of the K one-step bounds: rounding errors add, never multiply.
     let (mut f, mut scratch, _) = new_filter(11);
-    let mut ref_lw = r::widen(f.log_weights());
+    let mut ref_lw = log_weights_of(&f);
     let mut budget = 0.0;
     for step in 0..10 {
         let mut lls = Vec::new();
@@ -210,18 +218,25 @@ fn repeated_updates_do_not_amplify_rounding() {
             .iter()
             .filter(|x| x.is_finite())
             .fold(0.0f64, |m, x| m.max(x.abs()));
-        budget += log_weight_tol(NP, staged_max, up.log_evidence, lw_max);
+        // Each step also stores the weight linear and takes its `ln` again: one
+        // `exp` and one `ln` rounding more (2 u each, relative to 1 and |lw|).
+        budget +=
+            log_weight_tol(NP, staged_max, up.log_evidence, lw_max) + 2.0 * U * (2.0 + lw_max);
         ref_lw = up.log_weights;
     }
-    for (k, (&a, &b)) in f.log_weights().iter().zip(&ref_lw).enumerate() {
+    for (k, (&w, &b)) in f.weights().iter().zip(&ref_lw).enumerate() {
         if b == f64::NEG_INFINITY {
-            assert_eq!(a, f32::NEG_INFINITY);
-        } else {
-            let err = (f64::from(a) - b).abs();
+            assert_eq!(w, 0.0);
+        } else if w >= f32::MIN_POSITIVE {
+            let a = f64::from(w).ln();
+            let err = (a - b).abs();
             assert!(
                 err <= budget,
                 "particle {k}: {a} vs {b}, err {err:e} > {budget:e}"
             );
+        } else {
+            // Subnormal or flushed to 0: the reference is as small.
+            assert!(b <= ln_min_normal() + budget, "particle {k}: {w} vs {b}");
         }
     }
 }
@@ -569,7 +584,7 @@ fn systematic_counts_match_reference() {
     let mut boundaries = 0;
     for step in 0..5 {
         checked_update(&mut f, &mut scratch, step);
-        let w32: Vec<f32> = f.weights().collect();
+        let w32: Vec<f32> = f.weights().to_vec();
         assert!(systematic_window(NP, w32.iter().map(|&w| f64::from(w)).sum()) < 0.5 / NP as f64);
         for _ in 0..20 {
             let u0 = rng.uniform();
@@ -648,7 +663,7 @@ fn filter_systematic_resample_applies_the_reference_counts() {
         checked_update(&mut f, &mut scratch, step);
     }
     let before = f.states().to_vec();
-    let w32: Vec<f32> = f.weights().collect();
+    let w32: Vec<f32> = f.weights().to_vec();
     let mut rng = Rng::new(7);
     let u0 = rng.clone().uniform();
     check_systematic(&w32, u0, "filter-level");
@@ -661,9 +676,9 @@ fn filter_systematic_resample_applies_the_reference_counts() {
         &c32.iter().map(|&c| usize::from(c)).collect::<Vec<_>>(),
     );
     assert_eq!(got, want);
-    let lw = -(NP as f32).ln();
+    let w = (-(NP as f32).ln()).exp();
     assert!(
-        f.log_weights().iter().all(|&l| l == lw),
+        f.weights().iter().all(|&x| x == w),
         "equal weights after resampling"
     );
 }
@@ -752,7 +767,7 @@ fn residual_counts_match_reference_with_the_same_uniforms() {
     let (mut f, mut scratch, _) = new_filter(51);
     for step in 0..5 {
         checked_update(&mut f, &mut scratch, step);
-        let w32: Vec<f32> = f.weights().collect();
+        let w32: Vec<f32> = f.weights().to_vec();
         for seed in 0..10 {
             check_residual(&w32, seed, &format!("step {step} seed {seed}"));
         }
@@ -766,7 +781,7 @@ fn filter_residual_resample_applies_the_core_counts() {
         checked_update(&mut f, &mut scratch, step);
     }
     let before = f.states().to_vec();
-    let mut values: Vec<f32> = f.weights().collect();
+    let mut values: Vec<f32> = f.weights().to_vec();
     check_residual(&values, 8, "filter-level");
     let mut rng = Rng::new(8);
     let mut c32 = vec![0u16; NP];
@@ -792,12 +807,12 @@ fn roughening_jitter_has_the_reference_sigma() {
     };
     let mut f = Box::new(Pf::new(d, FilterConfig::default(), NP, &prior, &mut rng).unwrap());
     let before = f.states().to_vec();
-    let lw_before = r::FilterSnapshot::of(&f).log_weight_bits;
+    let lw_before = r::FilterSnapshot::of(&f).weight_bits;
     let sigma64 = r::roughening_sigma(&r::widen_states(&before), f64::from(f.config().roughening));
     let sigma = f.roughening_sigma();
     f.roughen(&mut rng);
     assert_eq!(
-        r::FilterSnapshot::of(&f).log_weight_bits,
+        r::FilterSnapshot::of(&f).weight_bits,
         lw_before,
         "weights untouched"
     );

@@ -73,8 +73,7 @@ use std::f64::consts::PI;
 const CAP: usize = 4096;
 const QMAX: usize = 512;
 /// Ring for the finest pair grid swept here (256 bins at sigma = 0.1 need 13 056).
-const RING: usize = 16_384;
-type Scratch = MiScratch<CAP, QMAX, RING>;
+type Scratch = MiScratch<CAP, { cosearch_tests::full_work(CAP, QMAX) }>;
 
 /// The issue's tolerance for the fast path at sigma = 0.1, Q = 256 (nats).
 const ISSUE_FAST: f64 = 2e-3;

@@ -108,7 +108,7 @@ struct Errors {
 fn core_errors(
     mi: &Mi<'_, BearingSensor, QMAX>,
     cfg: &Config,
-    scratch: &mut MiScratch<CAP, QMAX>,
+    scratch: &mut MiScratch<CAP, { cosearch_tests::full_work(CAP, QMAX) }>,
     tol: f64,
 ) -> Errors {
     let f = &*cfg.filter;
@@ -175,7 +175,7 @@ fn measure(sigma: f32, q: usize, configs: usize, seed: u64) -> (f64, f64, Option
     let sensor = BearingSensor::wrapped(sigma, 0.0).unwrap();
     let quad = Quadrature::<QMAX>::new(sensor.noise(), q).unwrap();
     let mi = Mi::new(&sensor, &quad, MiMethod::Fast).unwrap();
-    let mut scratch = Box::new(MiScratch::<CAP, QMAX>::new());
+    let mut scratch = Box::new(MiScratch::<CAP, { cosearch_tests::full_work(CAP, QMAX) }>::new());
     let mut rng = Rng::new(seed);
     // Sum of the budgets of the four terms in V_p - V (fast residual per axis).
     let tol = 6.0 * r::fast_residual(f64::from(sigma), q) + 4.0 * r::F32_FLOOR;
@@ -234,7 +234,7 @@ fn pairwise_varies_less_mostly_sigma_0_2() {
     let sensor = BearingSensor::wrapped(0.2, 0.0).unwrap();
     let quad = Quadrature::<QMAX>::new(sensor.noise(), 48).unwrap();
     let mi = Mi::new(&sensor, &quad, MiMethod::Fast).unwrap();
-    let mut scratch = Box::new(MiScratch::<CAP, QMAX>::new());
+    let mut scratch = Box::new(MiScratch::<CAP, { cosearch_tests::full_work(CAP, QMAX) }>::new());
     let cfg = worst.unwrap_or_else(|| Config::draw(&mut Rng::new(3)));
     let core = core_errors(&mi, &cfg, &mut scratch, 1.0);
     let reference = reference_errors(&noise, &cfg);

@@ -28,7 +28,7 @@ use std::f64::consts::{E, PI, TAU};
 
 const CAP: usize = 512;
 const QMAX: usize = 256;
-type Scratch = MiScratch<CAP, QMAX, { cosearch_tests::full_ring(QMAX) }>;
+type Scratch = MiScratch<CAP, { cosearch_tests::full_work(CAP, QMAX) }>;
 
 fn cases(n: u32) -> ProptestConfig {
     ProptestConfig {

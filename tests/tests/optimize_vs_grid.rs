@@ -80,7 +80,10 @@ fn grid_axis(bx: &ControlBox, a: usize) -> Vec<f32> {
 fn run_case(
     case: u64,
     mi: &Mi<'_, cosearch_core::BearingSensor, Q>,
-    scratch: &mut MiScratch<{ common::CLOUD_CAP }, Q>,
+    scratch: &mut MiScratch<
+        { common::CLOUD_CAP },
+        { cosearch_tests::full_work(common::CLOUD_CAP, Q) },
+    >,
 ) -> Outcome {
     let dynamics = common::paper_dynamics();
     let mut rng = Rng::new(0x5eed_0000 + case);
@@ -139,7 +142,10 @@ fn optimizer_reaches_the_grid_optimum_on_random_mi_landscapes() {
         let handles: Vec<_> = (0..workers)
             .map(|w| {
                 s.spawn(move || {
-                    let mut scratch = Box::new(MiScratch::<{ common::CLOUD_CAP }, Q>::new());
+                    let mut scratch = Box::new(MiScratch::<
+                        { common::CLOUD_CAP },
+                        { cosearch_tests::full_work(common::CLOUD_CAP, Q) },
+                    >::new());
                     (w..CASES)
                         .step_by(workers as usize)
                         .map(|case| run_case(case, mi, &mut scratch))

@@ -49,7 +49,8 @@ const VALUE_TOL: f32 = 0.01;
 /// Controls within this, per axis, count as equal.
 const CONTROL_TOL: f32 = 0.05;
 
-type Scratch = MiScratch<{ common::CLOUD_CAP }, Q>;
+type Scratch =
+    MiScratch<{ common::CLOUD_CAP }, { cosearch_tests::full_work(common::CLOUD_CAP, Q) }>;
 
 struct MiObjective<'a> {
     mi: &'a Mi<'a, BearingSensor, Q>,

@@ -101,7 +101,9 @@ impl TeamObjective for Attraction {
 struct MiObjective<'a> {
     mi: &'a Mi<'a, BearingSensor, MI_Q>,
     cloud: &'a Cloud,
-    scratch: Box<MiScratch<{ common::CLOUD_CAP }, MI_Q>>,
+    scratch: Box<
+        MiScratch<{ common::CLOUD_CAP }, { cosearch_tests::full_work(common::CLOUD_CAP, MI_Q) }>,
+    >,
 }
 
 const MI_Q: usize = 64;

@@ -6,19 +6,23 @@
 //! as a beacon's orientation adds a component without changing the filter). The
 //! active count `n <= N` is chosen at run time.
 //!
-//! Weights are kept as natural logarithms, normalized after every update so that
-//! `log_sum_exp(log_weights) = 0`. The Bayes update (Eq. 12) adds a per-particle
-//! log-likelihood and renormalizes with log-sum-exp; zero likelihood is `-inf`, a
-//! legitimate value that gives the particle zero weight.
+//! Weights are kept linear and normalized, `w_k = exp((l_k - max) - ln_sum)` with
+//! `l_k` the particle's log-weight and `(max, ln_sum)` their log-sum-exp: the Bayes
+//! update (Eq. 12) works in logs, `l_k = ln w_k + ln p(z | theta_k)`, so no common
+//! factor can underflow, and stores the result linear, which is what every reader
+//! (the MI, the estimate, Neff, resampling) needs, without an `exp` per read and
+//! without a second array. Zero likelihood (`-inf`) gives the particle weight 0. A
+//! weight below the smallest f32 (about `e^-104` of the total) is 0, as its `exp`
+//! would be to any reader.
 //!
 //! Invariants, held after every call, `Ok` or `Err`:
 //! - every active state is finite and inside the [`Domain`];
-//! - every log-weight is finite or `-inf`, at least one is finite, and the weights
-//!   sum to 1 (to f32 rounding, about `n * 2^-24`);
+//! - every weight is finite and >= 0, at least one is positive, and they sum to 1
+//!   (to f32 rounding, about `n * 2^-24`);
 //! - an `Err` leaves the filter bit-identical to before the call.
 //!
 //! Memory: `size_of::<ParticleFilter<1000>>()` is 12 040 bytes (8 000 of states,
-//! 4 000 of log-weights, 40 of bookkeeping), asserted by a unit test; the update and
+//! 4 000 of weights, 40 of bookkeeping), asserted by a unit test; the update and
 //! resampling use a caller-provided [`FilterScratch<N>`] of `6 N` bytes (6 000 bytes
 //! at N = 1000), which a caller can share with other per-step work.
 
@@ -104,9 +108,11 @@ impl FilterConfig {
 /// [`ParticleFilter::entropy`]: `6 N` bytes. Its contents between calls mean nothing.
 #[derive(Debug, Clone)]
 pub struct FilterScratch<const N: usize> {
-    /// Also an MI path's weights or coordinates ([`crate::MiScratch::filter_scratch`]).
-    pub(crate) values: [f32; N],
-    /// Also an MI path's particle order.
+    /// A 32-bit word per particle: the update's staged log-likelihoods (f32 bits),
+    /// an MI path's packed grid coordinates ([`crate::MiScratch::filter_scratch`]).
+    pub(crate) words: [u32; N],
+    /// Resampling's copy counts, [`ParticleFilter::entropy`]'s order; also an MI
+    /// path's particle order.
     pub(crate) counts: [u16; N],
 }
 
@@ -114,7 +120,7 @@ impl<const N: usize> FilterScratch<N> {
     /// Zeroed scratch.
     pub const fn new() -> Self {
         Self {
-            values: [0.0; N],
+            words: [0; N],
             counts: [0; N],
         }
     }
@@ -140,7 +146,8 @@ pub struct UpdateReport {
 #[derive(Debug, Clone)]
 pub struct ParticleFilter<const N: usize, const D: usize = 2> {
     states: [State<D>; N],
-    log_weights: [f32; N],
+    /// Normalized linear weights (see the module docs).
+    weights: [f32; N],
     len: usize,
     domain: Domain<D>,
     config: FilterConfig,
@@ -166,7 +173,7 @@ impl<const N: usize, const D: usize> ParticleFilter<N, D> {
         config.validate()?;
         let mut f = Self {
             states: [State::<D>::zeros(); N],
-            log_weights: [f32::NEG_INFINITY; N],
+            weights: [0.0; N],
             len: 0,
             domain,
             config,
@@ -187,7 +194,7 @@ impl<const N: usize, const D: usize> ParticleFilter<N, D> {
         config.validate()?;
         let mut f = Self {
             states: [State::<D>::zeros(); N],
-            log_weights: [f32::NEG_INFINITY; N],
+            weights: [0.0; N],
             len: 0,
             domain,
             config,
@@ -245,21 +252,17 @@ impl<const N: usize, const D: usize> ParticleFilter<N, D> {
         if let Some(index) = weights.iter().position(|w| !(w.is_finite() && *w >= 0.0)) {
             return Err(FilterError::InvalidWeight { index });
         }
-        // Work in logs from the start so tiny (subnormal) weights keep their ratios.
-        let logs = |k: usize| math::ln(weights[k]);
-        let mut max = f32::NEG_INFINITY;
-        for k in 0..n {
-            max = max.max(logs(k));
-        }
-        if max == f32::NEG_INFINITY {
+        // Normalized in logs, so tiny (subnormal) weights keep their ratios.
+        let logs = weights.iter().map(|&w| math::ln(w));
+        let LogSumExp::Finite { max, ln_sum } = math::log_sum_exp_of(logs.clone()) else {
+            // Every weight zero (the checks above leave no NaN or +inf).
             return Err(FilterError::InvalidWeight { index: usize::MAX });
-        }
+        };
         self.states[..n].copy_from_slice(states);
-        for k in 0..n {
-            self.log_weights[k] = logs(k);
+        for (w, l) in self.weights.iter_mut().zip(logs) {
+            *w = math::exp((l - max) - ln_sum);
         }
         self.len = n;
-        self.normalize_in_place();
         Ok(())
     }
 
@@ -279,34 +282,36 @@ impl<const N: usize, const D: usize> ParticleFilter<N, D> {
         F: FnMut(&State<D>) -> f32,
     {
         let n = self.n();
-        let staged = &mut scratch.values[..n];
+        // The staged values are f32s kept as bits in the scratch's words.
+        let staged = &mut scratch.words[..n];
         // First the likelihoods alone, to find their maximum: shifting them by it keeps
         // a huge common offset (which cancels in Eq. 12) from swamping the prior
         // log-weights in f32.
         let mut ll_max = f32::NEG_INFINITY;
-        for k in 0..n {
-            let ll = log_likelihood(&self.states[k]);
+        for (k, (slot, s)) in staged.iter_mut().zip(&self.states).enumerate() {
+            let ll = log_likelihood(s);
             if ll.is_nan() || ll == f32::INFINITY {
                 return Err(FilterError::NonFiniteLikelihood { index: k });
             }
-            staged[k] = ll;
+            *slot = ll.to_bits();
             ll_max = ll_max.max(ll);
         }
         if ll_max == f32::NEG_INFINITY {
             return Err(FilterError::ZeroLikelihood);
         }
-        for k in 0..n {
-            staged[k] = self.log_weights[k] + (staged[k] - ll_max);
+        for (slot, &w) in staged.iter_mut().zip(&self.weights) {
+            *slot = (math::ln(w) + (f32::from_bits(*slot) - ll_max)).to_bits();
         }
-        let (max, ln_sum) = match math::log_sum_exp(staged) {
+        let logs = staged.iter().map(|&b| f32::from_bits(b));
+        let (max, ln_sum) = match math::log_sum_exp_of(logs.clone()) {
             LogSumExp::Finite { max, ln_sum } => (max, ln_sum),
             // Finite likelihoods only on zero-weight particles.
             LogSumExp::AllNegInfinite => return Err(FilterError::ZeroLikelihood),
-            // Unreachable: weights <= 0 plus a shifted likelihood <= 0 cannot be NaN/+inf.
+            // Unreachable: ln w <= 0 plus a shifted likelihood <= 0 cannot be NaN/+inf.
             LogSumExp::NonFinite(index) => return Err(FilterError::NonFiniteLikelihood { index }),
         };
-        for k in 0..n {
-            self.log_weights[k] = (staged[k] - max) - ln_sum;
+        for (w, l) in self.weights.iter_mut().zip(logs) {
+            *w = math::exp((l - max) - ln_sum);
         }
         Ok(UpdateReport {
             log_evidence: ll_max + (max + ln_sum),
@@ -316,7 +321,7 @@ impl<const N: usize, const D: usize> ParticleFilter<N, D> {
 
     /// Effective sample size `1 / sum w_k^2` (Eq. 13), in [1, n].
     pub fn neff(&self) -> f32 {
-        let s: f32 = self.weights().map(|w| w * w).sum();
+        let s: f32 = self.weights().iter().map(|w| w * w).sum();
         if s > 0.0 {
             math::clamp(1.0 / s, 1.0, self.len as f32)
         } else {
@@ -338,17 +343,16 @@ impl<const N: usize, const D: usize> ParticleFilter<N, D> {
     /// Resamples now with `scheme`, leaving n equally weighted particles. Does not roughen.
     pub fn resample(&mut self, scheme: Resampler, rng: &mut Rng, scratch: &mut FilterScratch<N>) {
         let n = self.n();
-        let FilterScratch { values, counts } = scratch;
-        // Linear weights: values[k] = w_k.
-        for (v, &lw) in values[..n].iter_mut().zip(&self.log_weights[..n]) {
-            *v = math::exp(lw);
-        }
+        let counts = &mut scratch.counts[..n];
+        // The weights are reset below, so residual resampling may use their array
+        // for its cumulative residuals.
+        let weights = &mut self.weights[..n];
         match scheme {
             Resampler::Systematic => {
-                resample::systematic_counts(&values[..n], rng.uniform(), &mut counts[..n]);
+                resample::systematic_counts(weights, rng.uniform(), counts);
             }
             Resampler::Residual => {
-                resample::residual_counts(&mut values[..n], rng, &mut counts[..n]);
+                resample::residual_counts(weights, rng, counts);
             }
         }
         resample::apply_counts(&mut self.states[..n], &counts[..n]);
@@ -376,14 +380,9 @@ impl<const N: usize, const D: usize> ParticleFilter<N, D> {
         &self.states[..self.n()]
     }
 
-    /// The active normalized log-weights.
-    pub fn log_weights(&self) -> &[f32] {
-        &self.log_weights[..self.n()]
-    }
-
-    /// The active normalized linear weights.
-    pub fn weights(&self) -> impl Iterator<Item = f32> + '_ {
-        self.log_weights().iter().map(|&lw| math::exp(lw))
+    /// The active normalized weights.
+    pub fn weights(&self) -> &[f32] {
+        &self.weights[..self.n()]
     }
 
     /// The search domain.
@@ -426,19 +425,10 @@ impl<const N: usize, const D: usize> ParticleFilter<N, D> {
     }
 
     fn set_uniform_weights(&mut self) {
-        let lw = -math::ln(self.len as f32);
+        // exp(-ln n), the weight the update would give: the same bits either way.
+        let w = math::exp(-math::ln(self.len as f32));
         let n = self.n();
-        self.log_weights[..n].fill(lw);
-    }
-
-    /// Renormalizes log-weights known to contain a finite maximum.
-    fn normalize_in_place(&mut self) {
-        let n = self.n();
-        if let LogSumExp::Finite { max, ln_sum } = math::log_sum_exp(&self.log_weights[..n]) {
-            for lw in &mut self.log_weights[..n] {
-                *lw = (*lw - max) - ln_sum;
-            }
-        }
+        self.weights[..n].fill(w);
     }
 }
 
@@ -507,10 +497,10 @@ mod tests {
         let before = f.clone();
         let same = |a: &ParticleFilter<64>, b: &ParticleFilter<64>| {
             a.states() == b.states()
-                && a.log_weights()
+                && a.weights()
                     .iter()
                     .map(|x| x.to_bits())
-                    .eq(b.log_weights().iter().map(|x| x.to_bits()))
+                    .eq(b.weights().iter().map(|x| x.to_bits()))
         };
         let mut calls = 0;
         let e = f

@@ -31,7 +31,7 @@ impl<const N: usize, const D: usize> ParticleFilter<N, D> {
     /// MMSE estimate: the weighted mean of the particles.
     pub fn estimate(&self) -> State<D> {
         let mut m = State::<D>::zeros();
-        for (s, w) in self.states().iter().zip(self.weights()) {
+        for (s, w) in self.states().iter().zip(self.weights().iter().copied()) {
             m += s * w;
         }
         // The mean of points in a box is in the box; rounding must not push it out.
@@ -50,7 +50,7 @@ impl<const N: usize, const D: usize> ParticleFilter<N, D> {
     pub fn covariance(&self) -> SMatrix<f32, D, D> {
         let m = self.estimate();
         let mut c = SMatrix::<f32, D, D>::zeros();
-        for (s, w) in self.states().iter().zip(self.weights()) {
+        for (s, w) in self.states().iter().zip(self.weights().iter().copied()) {
             let d = s - m;
             for i in 0..D {
                 for j in i..D {
@@ -76,7 +76,7 @@ impl<const N: usize, const D: usize> ParticleFilter<N, D> {
         let p: f32 = self
             .states()
             .iter()
-            .zip(self.weights())
+            .zip(self.weights().iter().copied())
             .filter(|(s, _)| (s[0] - center[0]).abs() <= h && (s[1] - center[1]).abs() <= h)
             .map(|(_, w)| w)
             .sum();
@@ -131,7 +131,7 @@ impl<const N: usize, const D: usize> ParticleFilter<N, D> {
                 run_cell = Some(c);
                 run_mass = 0.0;
             }
-            run_mass += math::exp(self.log_weights[k]);
+            run_mass += self.weights[k];
         }
         flush(run_mass);
         Ok(h + 2.0 * math::ln(cell))

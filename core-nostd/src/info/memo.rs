@@ -12,12 +12,26 @@
 //! of the same kind (single or pair) since the last [`MiMemo::clear`]; the memo is a
 //! cache, so when its probe window is full a new entry replaces the one in its home slot
 //! (never a wrong answer, only a recomputation). `M` is a power of two (checked at
-//! compile time). Clearing is O(1) (a generation counter).
+//! compile time). A slot is 20 bytes (key and value, no generation counter):
+//! clearing wipes the keys, O(M), 4 KiB at M = 256, far less work than one MI.
+//! NaN coordinates are keyed as the canonical NaN, so no key is [`EMPTY`].
 
 /// Positions of one memoized term: `[a_x, a_y, b_x, b_y]` as f32 bits; a single
-/// term's `b` is the all-ones NaN pattern, which a pair's `b` never has (its NaNs
-/// are keyed as the canonical NaN).
+/// term's `b` is the all-ones NaN pattern, which no coordinate has (NaNs are keyed
+/// as the canonical NaN).
 type Key = [u32; 4];
+
+/// The key of an empty slot: the all-ones pattern everywhere, which no term's `a` has.
+const EMPTY: Key = [u32::MAX; 4];
+
+/// A coordinate's key bits: NaN as the canonical NaN.
+fn bits(x: f32) -> u32 {
+    if x.is_nan() {
+        f32::NAN.to_bits()
+    } else {
+        x.to_bits()
+    }
+}
 
 /// Slots probed from a key's home slot before one is replaced.
 const PROBES: usize = 8;
@@ -25,11 +39,9 @@ const PROBES: usize = 8;
 /// Exact-match memo of up to `M` MI values (see the module docs).
 #[derive(Debug, Clone)]
 pub struct MiMemo<const M: usize> {
+    /// [`EMPTY`] for a free slot.
     keys: [Key; M],
     values: [f32; M],
-    /// Generation each slot was written in; a slot of an older one is empty.
-    written: [u32; M],
-    generation: u32,
     hits: u32,
     misses: u32,
 }
@@ -47,10 +59,8 @@ impl<const M: usize> MiMemo<M> {
     pub const fn new() -> Self {
         let () = Self::CAPACITY_OK;
         Self {
-            keys: [[0; 4]; M],
+            keys: [EMPTY; M],
             values: [0.0; M],
-            written: [0; M],
-            generation: 1,
             hits: 0,
             misses: 0,
         }
@@ -58,12 +68,7 @@ impl<const M: usize> MiMemo<M> {
 
     /// Forgets every entry (the particle set changed).
     pub fn clear(&mut self) {
-        self.generation = self.generation.wrapping_add(1);
-        if self.generation == 0 {
-            // After 2^32 clears, stale slots could look current: wipe them once.
-            self.written = [0; M];
-            self.generation = 1;
-        }
+        self.keys.fill(EMPTY);
         self.hits = 0;
         self.misses = 0;
     }
@@ -75,24 +80,14 @@ impl<const M: usize> MiMemo<M> {
 
     /// The value for the single term at `a`, computing it with `f` on a miss.
     pub fn single(&mut self, a: [f32; 2], f: impl FnOnce() -> f32) -> f32 {
-        self.get_or([a[0].to_bits(), a[1].to_bits(), u32::MAX, u32::MAX], f)
+        self.get_or([bits(a[0]), bits(a[1]), u32::MAX, u32::MAX], f)
     }
 
     /// The value for the pair term at `(a, b)`, computing it with `f` on a miss.
     pub fn pair(&mut self, a: [f32; 2], b: [f32; 2], f: impl FnOnce() -> f32) -> f32 {
-        // Every NaN `b` is keyed as the canonical NaN, so no pair key is a single's
+        // Every NaN is keyed as the canonical NaN, so no pair key is a single's
         // (whose `b` is the all-ones NaN pattern).
-        let b_bits = |x: f32| {
-            if x.is_nan() {
-                f32::NAN.to_bits()
-            } else {
-                x.to_bits()
-            }
-        };
-        self.get_or(
-            [a[0].to_bits(), a[1].to_bits(), b_bits(b[0]), b_bits(b[1])],
-            f,
-        )
+        self.get_or([bits(a[0]), bits(a[1]), bits(b[0]), bits(b[1])], f)
     }
 
     fn get_or(&mut self, key: Key, f: impl FnOnce() -> f32) -> f32 {
@@ -100,7 +95,7 @@ impl<const M: usize> MiMemo<M> {
         let mut victim = home;
         for p in 0..PROBES {
             let slot = (home + p) & (M - 1);
-            if self.written[slot] != self.generation {
+            if self.keys[slot] == EMPTY {
                 victim = slot;
                 break;
             }
@@ -113,7 +108,6 @@ impl<const M: usize> MiMemo<M> {
         let v = f();
         self.keys[victim] = key;
         self.values[victim] = v;
-        self.written[victim] = self.generation;
         v
     }
 }
@@ -155,6 +149,12 @@ mod tests {
         assert_eq!(m.single([1.0, 2.0], || 1.0), 1.0);
         assert_eq!(m.pair([1.0, 2.0], [0.0, 0.0], || 2.0), 2.0);
         assert_eq!(m.single([1.0, 2.0], || 9.0), 1.0);
+        // The all-ones NaN pattern, in `a` or `b`, is keyed like any NaN: never empty.
+        let ones = f32::from_bits(u32::MAX);
+        assert_eq!(m.single([ones, ones], || 3.0), 3.0);
+        assert_eq!(m.single([f32::NAN, f32::NAN], || 4.0), 3.0);
+        assert_eq!(m.pair([ones, ones], [ones, ones], || 5.0), 5.0);
+        assert_eq!(m.pair([f32::NAN; 2], [f32::NAN; 2], || 6.0), 5.0);
         // Far more keys than slots: every answer is still the one for its key.
         for round in 0..3 {
             for k in 0..100 {

@@ -21,39 +21,45 @@
 //!
 //! Two paths, selected by [`MiMethod`], both allocation-free:
 //!
-//! | path | single | pairwise | needs |
+//! | path | single | pairwise | work floats (single; pair) |
 //! | --- | --- | --- | --- |
-//! | direct | O(N Q) kernel evaluations | O(N Q^2) | 2 N f32 (single), 4 N f32 (pair) |
-//! | fast | O(N + Q R) | O(N + Q^2 R) | 2 N + 3 Q f32 (single); 4 N f32 + N u16 + 4 Q f32 + Q u16 + (2 R + 9) Q f32 (pair) |
+//! | direct | O(N Q) kernel evaluations | O(N Q^2) | Q + 64; Q + 128 |
+//! | fast | O(N + Q R) | O(N + Q^2 R) | 3 Q + 64; (min(2 R + 1, Q) + 8) Q |
 //!
-//! with R the kernel half-width in bins ([`Quadrature`]). The fast path deposits
+//! with R the kernel half-width in bins ([`Quadrature`]); the joint MI of three
+//! needs 3 N + 3 Q. The fast path deposits
 //! predictions on the grid by linear (cloud-in-cell) weights with a curvature
 //! correction and convolves with the tabulated kernel (see [`quadrature`]). Every
-//! path predicts with [`Sensor::predict_for_mi`], the fast ones for the whole cloud
-//! in one pass ([`Sensor::predict_all_for_mi`]; the bearing sensor's is a
+//! path predicts with [`Sensor::predict_for_mi`], in batches of 64 as it goes
+//! ([`Sensor::predict_all_for_mi`]; the bearing sensor's is a
 //! branch-free polynomial arctangent within 2.5e-7 rad of `atan2`, which
-//! vectorizes), and the convolution runs offset by offset over all output bins,
+//! vectorizes), so no path but the joint MI of three holds a prediction per
+//! particle, and the convolution runs offset by offset over all output bins,
 //! which vectorizes too while each bin sums in one fixed order on every target.
+//! The weights are the filter's own (it keeps them linear).
 //! The fast pairwise path is the same on both axes, a 2-D cloud-in-cell deposit
-//! convolved with the product kernel, but it never holds the Q x Q grid: the particles are
-//! counting-sorted by their first bearing bin, each bin's second bearings are
-//! deposited once (with the particle's two linear first-axis weights, into that
-//! bin's deposit and the next one's; on a periodic domain the bins within reach of
+//! convolved with the product kernel, but it never holds the Q x Q grid: each
+//! particle's two grid coordinates are packed in 16 bits each
+//! ([`Quadrature::pack`], within 1e-3 sigma of the prediction at the paper's
+//! sigma, 1.5e-7 nats of entropy), the particles are
+//! counting-sorted by their first bearing bin, each bin's deposit along the second
+//! axis takes the upper linear first-axis weight of the bin below's particles and
+//! the lower one of its own (on a periodic domain the bins within reach of
 //! the seam are visited twice, once on each side), the bin's densities along the second axis
 //! are computed once and scattered into the at most 2 R + 1 pending rows within the
 //! kernel's reach (the ring), and a row's entropy is summed as soon as its last bin
 //! is in. Its error budget is the 1-D one on each axis.
 //! The first vehicle's half of that work (its bearings, their sort, its share of
-//! `H(z | theta)`) depends on its position alone, and every path needs the weights
-//! `exp(log w_k)`: an [`MiSession`], which keeps the filter borrowed so the
-//! particles cannot change, computes the weights once and a first-vehicle side once
-//! per position, and gives the same bits as fresh calls (a unit test holds this).
-//! A planner holds its own position while a teammate's moves, so most of its pair
-//! evaluations reuse the side.
-//! [`MiScratch`] holds all of it; at N = 1000, Q = 256 and the default ring it is
-//! 30 824 bytes (asserted by a unit test). The ring's capacity is a const generic
-//! (`RING` floats); a pair grid that needs more ([`Mi::pair_ring_floats`]) is an
-//! `Err`, never a truncation.
+//! `H(z | theta)`) depends on its position alone: an [`MiSession`], which keeps the
+//! filter borrowed so the particles cannot change, computes a first-vehicle side
+//! once per position, and gives the same bits as fresh calls (a unit test holds
+//! this). A planner holds its own position while a teammate's moves, so most of its
+//! pair evaluations reuse the side.
+//! [`MiScratch`] holds all of it: 6 bytes a particle (the side) plus `W` floats of
+//! work, 11 396 bytes for the flight mission (N = 1000, the 64-bin pair grid's
+//! 1 344 floats; asserted by a unit test). A call that needs more work than `W`
+//! ([`Mi::single_work_floats`], [`Mi::pair_work_floats`],
+//! [`Mi::joint_work_floats`]) is an `Err`, never a truncation.
 //!
 //! Invariants: results are finite for finite inputs; `mi >= 0`; an `Err` is
 //! returned for a non-finite vehicle position, a bad team size or index, or a
@@ -65,9 +71,15 @@ pub mod quadrature;
 pub use memo::MiMemo;
 pub use quadrature::Quadrature;
 
-/// Default ring capacity of [`MiScratch`] (floats): a 64-bin pair grid at sigma = 0.1
-/// needs 1 344 ([`Mi::pair_ring_floats`]).
-pub const DEFAULT_RING: usize = 2048;
+/// Default work capacity of [`MiScratch`] (floats, 8 KiB): the fast single MI on up
+/// to 661 bins, the fast pairwise term on a 64-bin pair grid at sigma = 0.1 (1 344,
+/// [`Mi::pair_work_floats`]), the joint MI of three vehicles on 256 bins over up to
+/// 426 particles.
+pub const DEFAULT_WORK: usize = 2048;
+
+/// Predictions a path computes per batch ([`Sensor::predict_all_for_mi`]): enough
+/// for the batch to vectorize, and no per-particle array.
+const CHUNK: usize = 64;
 
 use crate::filter::{FilterScratch, ParticleFilter};
 use crate::math;
@@ -95,11 +107,20 @@ pub enum MiError {
     TeamSize,
     /// Vehicle index not in the team, or a pair of one vehicle with itself.
     VehicleIndex,
-    /// The [`MiScratch`] ring is too small for the pair grid ([`Mi::pair_ring_floats`]).
-    RingTooSmall {
-        /// Floats the pair grid needs.
+    /// The noise kernel spans more bins than a [`Quadrature`] tabulates
+    /// (its `TAPS`): a larger table, a coarser grid or a narrower noise is needed.
+    KernelTooWide {
+        /// Taps the kernel needs, `R + 1`.
+        taps: usize,
+        /// The table's capacity.
+        capacity: usize,
+    },
+    /// The [`MiScratch`] work is too small for the call ([`Mi::single_work_floats`],
+    /// [`Mi::pair_work_floats`], [`Mi::joint_work_floats`]).
+    ScratchTooSmall {
+        /// Floats the call needs.
         needed: usize,
-        /// The compile-time ring capacity.
+        /// The compile-time work capacity.
         capacity: usize,
     },
 }
@@ -121,9 +142,13 @@ impl fmt::Display for MiError {
             Self::NonFinitePosition => f.write_str("vehicle position is not finite"),
             Self::TeamSize => f.write_str("team size not supported by this MI call"),
             Self::VehicleIndex => f.write_str("vehicle index out of range or paired with itself"),
-            Self::RingTooSmall { needed, capacity } => write!(
+            Self::KernelTooWide { taps, capacity } => write!(
                 f,
-                "the pair grid needs a scratch ring of {needed} floats, capacity is {capacity}"
+                "the noise kernel needs {taps} taps on this grid, capacity is {capacity}"
+            ),
+            Self::ScratchTooSmall { needed, capacity } => write!(
+                f,
+                "the MI call needs {needed} floats of scratch work, capacity is {capacity}"
             ),
         }
     }
@@ -164,26 +189,28 @@ impl MiResult {
     }
 }
 
-/// Working memory for MI evaluations over up to N particles and QMAX bins.
+/// Working memory for MI evaluations over up to N particles: `6 N + 4 W + 20`
+/// bytes.
+///
+/// Per particle it holds only what the fast pairwise path keeps between calls (the
+/// first vehicle's packed grid coordinates and sort order, 6 bytes, in the arrays
+/// the filter works in between evaluations); the weights are the filter's own, and
+/// every prediction is computed in batches of [`CHUNK`] as it is used. The `W`
+/// work floats are carved per call: what each path needs is
+/// [`Mi::single_work_floats`], [`Mi::pair_work_floats`] and
+/// [`Mi::joint_work_floats`], and a call that needs more is an `Err`
+/// ([`MiError::ScratchTooSmall`]), never a truncation.
 #[derive(Debug, Clone)]
-pub struct MiScratch<const N: usize, const QMAX: usize, const RING: usize = DEFAULT_RING> {
-    /// The paths' per-particle weight (or a-coordinate) and sort order, in the
-    /// arrays the filter works in between evaluations ([`MiScratch::filter_scratch`]).
+pub struct MiScratch<const N: usize, const W: usize = DEFAULT_WORK> {
+    /// The fast pairwise side: `words` hold each particle's packed a-coordinate in
+    /// the low half and b-coordinate in the high half, `counts` the particles of
+    /// non-zero weight sorted by a-bin.
     shared: FilterScratch<N>,
-    psi: [[f32; N]; 3],
-    bin_start: [u16; QMAX],
-    mass: [f32; QMAX],
-    var: [f32; QMAX],
-    marg_a: [f32; QMAX],
-    marg_b: [f32; QMAX],
-    /// The fast pairwise sweep's pending rows and per-bin deposits.
-    ring: [f32; RING],
-    /// Whose first-vehicle side of the fast pairwise path the arrays above hold
-    /// (only ever set inside an [`MiSession`], whose filter cannot change).
+    /// Per-bin arrays, prediction batches and the joint MI's predictions.
+    work: [f32; W],
+    /// Whose first-vehicle side of the fast pairwise path `shared` holds (only ever
+    /// set inside an [`MiSession`], whose filter cannot change).
     side: Option<PairSide>,
-    /// Whether `psi[0]` holds `exp` of the session filter's log-weights, in
-    /// particle order (set and read only inside an [`MiSession`]).
-    weighted: bool,
 }
 
 /// The first vehicle's half of the fast pairwise path, held in [`MiScratch`]: the
@@ -197,36 +224,26 @@ struct PairSide {
     m: u16,
 }
 
-impl<const N: usize, const QMAX: usize, const RING: usize> MiScratch<N, QMAX, RING> {
+impl<const N: usize, const W: usize> MiScratch<N, W> {
     /// Zeroed scratch.
     pub const fn new() -> Self {
         Self {
             shared: FilterScratch::new(),
-            psi: [[0.0; N]; 3],
-            bin_start: [0; QMAX],
-            mass: [0.0; QMAX],
-            var: [0.0; QMAX],
-            marg_a: [0.0; QMAX],
-            marg_b: [0.0; QMAX],
-            ring: [0.0; RING],
+            work: [0.0; W],
             side: None,
-            weighted: false,
         }
     }
-}
 
-impl<const N: usize, const QMAX: usize, const RING: usize> MiScratch<N, QMAX, RING> {
     /// The filter's scratch, carved from this one: an agent fuses and plans at
     /// different times, so one set of arrays serves both (saving `6 N` bytes).
     /// Whatever an MI session had kept here is forgotten.
     pub fn filter_scratch(&mut self) -> &mut FilterScratch<N> {
         self.side = None;
-        self.weighted = false;
         &mut self.shared
     }
 }
 
-impl<const N: usize, const QMAX: usize, const RING: usize> Default for MiScratch<N, QMAX, RING> {
+impl<const N: usize, const W: usize> Default for MiScratch<N, W> {
     fn default() -> Self {
         Self::new()
     }
@@ -339,18 +356,18 @@ fn row_integral(values: &[f32], h: f32, correct: bool) -> f32 {
 
 /// The MI engine for one sensor model (shared by the team) on one grid.
 #[derive(Debug, Clone, Copy)]
-pub struct Mi<'a, S: Sensor, const QMAX: usize> {
+pub struct Mi<'a, S: Sensor, const QMAX: usize, const TAPS: usize = QMAX> {
     sensor: &'a S,
-    quad: &'a Quadrature<QMAX>,
-    pair_quad: &'a Quadrature<QMAX>,
+    quad: &'a Quadrature<QMAX, TAPS>,
+    pair_quad: &'a Quadrature<QMAX, TAPS>,
     method: MiMethod,
 }
 
-impl<'a, S: Sensor, const QMAX: usize> Mi<'a, S, QMAX> {
+impl<'a, S: Sensor, const QMAX: usize, const TAPS: usize> Mi<'a, S, QMAX, TAPS> {
     /// An engine; `Err(QuadratureMismatch)` if `quad` was built for another noise model.
     pub fn new(
         sensor: &'a S,
-        quad: &'a Quadrature<QMAX>,
+        quad: &'a Quadrature<QMAX, TAPS>,
         method: MiMethod,
     ) -> Result<Self, MiError> {
         Self::with_pair_grid(sensor, quad, quad, method)
@@ -372,8 +389,8 @@ impl<'a, S: Sensor, const QMAX: usize> Mi<'a, S, QMAX> {
     /// `quad`; the joint MI of two is the pairwise term, on `pair_quad`.
     pub fn with_pair_grid(
         sensor: &'a S,
-        quad: &'a Quadrature<QMAX>,
-        pair_quad: &'a Quadrature<QMAX>,
+        quad: &'a Quadrature<QMAX, TAPS>,
+        pair_quad: &'a Quadrature<QMAX, TAPS>,
         method: MiMethod,
     ) -> Result<Self, MiError> {
         if !quad.matches(sensor.noise()) || !pair_quad.matches(sensor.noise()) {
@@ -392,24 +409,66 @@ impl<'a, S: Sensor, const QMAX: usize> Mi<'a, S, QMAX> {
         self.method
     }
 
+    /// Floats of [`MiScratch`] work [`Self::single`] needs: `3 Q + 64` on the fast
+    /// path (deposit, variance, densities and a prediction batch), `Q + 64` on the
+    /// direct one.
+    pub fn single_work_floats(&self) -> usize {
+        let q = self.quad.bins();
+        match self.method {
+            MiMethod::Fast => 3 * q + CHUNK,
+            MiMethod::Direct => q + CHUNK,
+        }
+    }
+
+    /// Floats of [`MiScratch`] work [`Self::pair`] needs. Fast: `(H + 8) Q` for the
+    /// Q bins of the pair grid, with H = min(2 R + 1, Q) pending rows (R the kernel
+    /// half-width), the two marginals, a bin's two densities and its two deposits
+    /// (the prediction batches reuse the deposits' floats). Direct: `Q + 128` on
+    /// the single grid (a row of cells and two prediction batches).
+    pub fn pair_work_floats(&self) -> usize {
+        match self.method {
+            MiMethod::Fast => {
+                let quad = self.pair_quad;
+                let (q, r) = (quad.bins(), quad.radius());
+                let (before, after) = ring_window(q, r, quad.domain().periodic);
+                ((before + after + 1).min(q) + 8) * q
+            }
+            MiMethod::Direct => self.quad.bins() + 2 * CHUNK,
+        }
+    }
+
+    /// Floats of [`MiScratch`] work [`Self::joint`] of `team` vehicles over
+    /// `particles` particles needs: the single MI's for one, the pair's for two,
+    /// `3 n + 3 Q` for three (their predictions and one cell's deposit); 0 for a
+    /// team size the call rejects anyway.
+    pub fn joint_work_floats(&self, team: usize, particles: usize) -> usize {
+        match team {
+            1 => self.single_work_floats(),
+            2 => self.pair_work_floats(),
+            3 => 3 * particles + 3 * self.quad.bins(),
+            _ => 0,
+        }
+    }
+
     /// Single-vehicle MI `I(z; theta)` for a vehicle measuring from `at` (Eq. 19).
-    pub fn single<const N: usize, const D: usize, const RING: usize>(
+    pub fn single<const N: usize, const D: usize, const W: usize>(
         &self,
         filter: &ParticleFilter<N, D>,
         at: Vector2<f32>,
-        scratch: &mut MiScratch<N, QMAX, RING>,
+        scratch: &mut MiScratch<N, W>,
     ) -> Result<MiResult, MiError> {
         self.session(filter, scratch).single(at)
     }
 
     /// [`Self::single`] within a session (see [`Self::pair_in`]).
-    fn single_in<const N: usize, const D: usize, const RING: usize>(
+    fn single_in<const N: usize, const D: usize, const W: usize>(
         &self,
         filter: &ParticleFilter<N, D>,
         at: Vector2<f32>,
-        scratch: &mut MiScratch<N, QMAX, RING>,
+        scratch: &mut MiScratch<N, W>,
     ) -> Result<MiResult, MiError> {
         check_position(&at)?;
+        check_work::<W>(self.single_work_floats())?;
         Ok(match self.method {
             MiMethod::Fast => self.single_fast(filter, &at, scratch),
             MiMethod::Direct => self.single_direct(filter, &at, scratch),
@@ -418,42 +477,43 @@ impl<'a, S: Sensor, const QMAX: usize> Mi<'a, S, QMAX> {
 
     /// Pairwise MI `I(z_i, z_j; theta)` for vehicles at `a` and `b`; `h_z` is the joint
     /// entropy `H(z_i, z_j)`.
-    pub fn pair<const N: usize, const D: usize, const RING: usize>(
+    pub fn pair<const N: usize, const D: usize, const W: usize>(
         &self,
         filter: &ParticleFilter<N, D>,
         a: Vector2<f32>,
         b: Vector2<f32>,
-        scratch: &mut MiScratch<N, QMAX, RING>,
+        scratch: &mut MiScratch<N, W>,
     ) -> Result<MiResult, MiError> {
         self.session(filter, scratch).pair(a, b)
     }
 
-    /// [`Self::pair`], reusing the weights and the pairwise side the scratch holds:
-    /// only sound while `filter` is the one they were computed on, which an
-    /// [`MiSession`] guarantees.
-    fn pair_in<const N: usize, const D: usize, const RING: usize>(
+    /// [`Self::pair`], reusing the pairwise side the scratch holds: only sound
+    /// while `filter` is the one it was computed on, which an [`MiSession`]
+    /// guarantees.
+    fn pair_in<const N: usize, const D: usize, const W: usize>(
         &self,
         filter: &ParticleFilter<N, D>,
         a: Vector2<f32>,
         b: Vector2<f32>,
-        scratch: &mut MiScratch<N, QMAX, RING>,
+        scratch: &mut MiScratch<N, W>,
     ) -> Result<MiResult, MiError> {
         check_position(&a)?;
         check_position(&b)?;
+        check_work::<W>(self.pair_work_floats())?;
         Ok(match self.method {
-            MiMethod::Fast => self.pair_fast(filter, &a, &b, scratch)?,
+            MiMethod::Fast => self.pair_fast(filter, &a, &b, scratch),
             MiMethod::Direct => self.pair_direct(filter, &a, &b, scratch),
         })
     }
 
     /// The pairwise objective `V_p` of vehicle `i` in a team at `team` (Eq. 21). For a
     /// team of one it is the single MI.
-    pub fn pairwise_objective<const N: usize, const D: usize, const RING: usize>(
+    pub fn pairwise_objective<const N: usize, const D: usize, const W: usize>(
         &self,
         filter: &ParticleFilter<N, D>,
         team: &[Vector2<f32>],
         i: usize,
-        scratch: &mut MiScratch<N, QMAX, RING>,
+        scratch: &mut MiScratch<N, W>,
     ) -> Result<f32, MiError> {
         if team.is_empty() {
             return Err(MiError::TeamSize);
@@ -481,14 +541,13 @@ impl<'a, S: Sensor, const QMAX: usize> Mi<'a, S, QMAX> {
     /// particles cannot change, the fast pairwise path computes each first-vehicle
     /// side once and reuses it for every pair with the same first position (the
     /// planner's pattern: its own position fixed while a teammate's moves).
-    pub fn session<'s, const N: usize, const D: usize, const RING: usize>(
+    pub fn session<'s, const N: usize, const D: usize, const W: usize>(
         &self,
         filter: &'s ParticleFilter<N, D>,
-        scratch: &'s mut MiScratch<N, QMAX, RING>,
-    ) -> MiSession<'a, 's, S, N, D, QMAX, RING> {
-        // The scratch may hold another filter's weights and side.
+        scratch: &'s mut MiScratch<N, W>,
+    ) -> MiSession<'a, 's, S, N, D, QMAX, TAPS, W> {
+        // The scratch may hold another filter's side.
         scratch.side = None;
-        scratch.weighted = false;
         MiSession {
             // Field by field: `Mi` is `Copy` only for a `Copy` sensor.
             mi: Mi {
@@ -505,21 +564,21 @@ impl<'a, S: Sensor, const QMAX: usize> Mi<'a, S, QMAX> {
     /// The joint MI `I(z_1, ..., z_n; theta)` of a team of 1 to 3 vehicles on the
     /// Q^n grid (Eq. 11 with Eqs. 15-18). For n = 3 the fast path is exact in the
     /// first two measurements and binned in the third: O(Q^2 (N + Q R)).
-    pub fn joint<const N: usize, const D: usize, const RING: usize>(
+    pub fn joint<const N: usize, const D: usize, const W: usize>(
         &self,
         filter: &ParticleFilter<N, D>,
         team: &[Vector2<f32>],
-        scratch: &mut MiScratch<N, QMAX, RING>,
+        scratch: &mut MiScratch<N, W>,
     ) -> Result<MiResult, MiError> {
         self.session(filter, scratch).joint(team)
     }
 
     /// [`Self::joint`] within a session (see [`Self::pair_in`]).
-    fn joint_in<const N: usize, const D: usize, const RING: usize>(
+    fn joint_in<const N: usize, const D: usize, const W: usize>(
         &self,
         filter: &ParticleFilter<N, D>,
         team: &[Vector2<f32>],
-        scratch: &mut MiScratch<N, QMAX, RING>,
+        scratch: &mut MiScratch<N, W>,
     ) -> Result<MiResult, MiError> {
         for x in team {
             check_position(x)?;
@@ -527,46 +586,16 @@ impl<'a, S: Sensor, const QMAX: usize> Mi<'a, S, QMAX> {
         match team {
             [a] => self.single_in(filter, *a, scratch),
             [a, b] => self.pair_in(filter, *a, *b, scratch),
-            [a, b, c] => Ok(self.joint3(filter, [a, b, c], scratch)),
+            [a, b, c] => {
+                check_work::<W>(self.joint_work_floats(3, filter.len()))?;
+                Ok(self.joint3(filter, [a, b, c], scratch))
+            }
             _ => Err(MiError::TeamSize),
         }
     }
 
     fn noise(&self) -> &S::Noise {
         self.sensor.noise()
-    }
-
-    /// Fills `weight[..m]` and `psi[v][..m]` for each vehicle `v` in `at`, keeping only
-    /// particles of non-zero weight; returns m.
-    fn prepare<const N: usize, const D: usize, const RING: usize>(
-        &self,
-        filter: &ParticleFilter<N, D>,
-        at: &[&Vector2<f32>],
-        scratch: &mut MiScratch<N, QMAX, RING>,
-    ) -> usize {
-        // The arrays below hold the pairwise side and the session's weights; they
-        // are about to be overwritten.
-        scratch.side = None;
-        scratch.weighted = false;
-        let mut m = 0;
-        for (s, &lw) in filter.states().iter().zip(filter.log_weights()) {
-            let w = math::exp(lw);
-            if w <= 0.0 {
-                continue;
-            }
-            // At most one slot per particle, so m < n <= N here.
-            let Some(slot) = scratch.shared.values.get_mut(m) else {
-                break;
-            };
-            *slot = w;
-            for (psi, x) in scratch.psi.iter_mut().zip(at) {
-                if let Some(p) = psi.get_mut(m) {
-                    *p = self.sensor.predict_for_mi(x, s);
-                }
-            }
-            m += 1;
-        }
-        m.min(N)
     }
 
     /// `p(z | psi)` split as in the noise model: the peak at bin centre `q`.
@@ -582,32 +611,27 @@ impl<'a, S: Sensor, const QMAX: usize> Mi<'a, S, QMAX> {
         self.peak_at(q, psi) + self.noise().floor(psi)
     }
 
-    fn single_fast<const N: usize, const D: usize, const RING: usize>(
+    fn single_fast<const N: usize, const D: usize, const W: usize>(
         &self,
         filter: &ParticleFilter<N, D>,
         at: &Vector2<f32>,
-        scratch: &mut MiScratch<N, QMAX, RING>,
+        scratch: &mut MiScratch<N, W>,
     ) -> MiResult {
         let quad = self.quad;
         let noise = self.noise();
         let q = quad.bins();
-        session_weights(filter, scratch);
-        let [weight, predicted, _] = &mut scratch.psi;
-        self.sensor
-            .predict_all_for_mi(at, filter.states(), predicted);
-        let mut dep = Deposit::new(&mut scratch.mass[..q], &mut scratch.var[..q]);
-        let density = &mut scratch.marg_a;
+        let (mass, rest) = split_mut(&mut scratch.work, q);
+        let (var, rest) = split_mut(rest, q);
+        let (density, rest) = split_mut(rest, q);
+        let batch = split_mut(rest, CHUNK).0;
+        let mut dep = Deposit::new(mass, var);
         let (mut floor, mut h_cond) = (0.0f32, 0.0f32);
-        let n = filter.states().len();
-        for (&w, &psi) in weight.iter().zip(predicted.iter()).take(n) {
-            if w <= 0.0 {
-                continue;
-            }
+        for_each_prediction(self.sensor, at, filter, batch, |w, psi| {
             dep.put(quad, psi, w);
             let (f, c) = noise.floor_and_entropy(psi);
             floor += w * f;
             h_cond += w * c;
-        }
+        });
         // Outside the deposit's reach the density is the floor alone.
         let (lo, hi) = dep.support(quad).unwrap_or((1, 0));
         let density = density.get_mut(lo..=hi).unwrap_or(&mut []);
@@ -624,89 +648,95 @@ impl<'a, S: Sensor, const QMAX: usize> Mi<'a, S, QMAX> {
         MiResult::new(sum.integral(quad.bin_width(), correct), h_cond)
     }
 
-    fn single_direct<const N: usize, const D: usize, const RING: usize>(
+    fn single_direct<const N: usize, const D: usize, const W: usize>(
         &self,
         filter: &ParticleFilter<N, D>,
         at: &Vector2<f32>,
-        scratch: &mut MiScratch<N, QMAX, RING>,
+        scratch: &mut MiScratch<N, W>,
     ) -> MiResult {
-        let m = self.prepare(filter, &[at], scratch);
         let noise = self.noise();
-        let (w, psi) = (&scratch.shared.values[..m], &scratch.psi[0][..m]);
-        let floor: f32 = w.iter().zip(psi).map(|(w, &p)| w * noise.floor(p)).sum();
-        let h_cond: f32 = w
-            .iter()
-            .zip(psi)
-            .map(|(w, &p)| w * noise.conditional_entropy(p))
-            .sum();
+        let q = self.quad.bins();
+        let (density, rest) = split_mut(&mut scratch.work, q);
+        let batch = split_mut(rest, CHUNK).0;
+        density.fill(0.0);
+        let (mut floor, mut h_cond) = (0.0f32, 0.0f32);
+        for_each_prediction(self.sensor, at, filter, batch, |w, psi| {
+            floor += w * noise.floor(psi);
+            h_cond += w * noise.conditional_entropy(psi);
+            for (b, d) in density.iter_mut().enumerate() {
+                *d += w * self.peak_at(b, psi);
+            }
+        });
         let mut sum = AxisSum::new();
-        for b in 0..self.quad.bins() {
-            let p: f32 = w
-                .iter()
-                .zip(psi)
-                .map(|(w, &p)| w * self.peak_at(b, p))
-                .sum();
+        for &p in density.iter() {
             sum.push(neg_p_ln_p(floor + p));
         }
         let correct = self.quad.end_corrected();
         MiResult::new(sum.integral(self.quad.bin_width(), correct), h_cond)
     }
 
-    fn pair_direct<const N: usize, const D: usize, const RING: usize>(
+    fn pair_direct<const N: usize, const D: usize, const W: usize>(
         &self,
         filter: &ParticleFilter<N, D>,
         a: &Vector2<f32>,
         b: &Vector2<f32>,
-        scratch: &mut MiScratch<N, QMAX, RING>,
+        scratch: &mut MiScratch<N, W>,
     ) -> MiResult {
-        let m = self.prepare(filter, &[a, b], scratch);
         let noise = self.noise();
         let q = self.quad.bins();
-        let [psi_a, psi_b, row] = &mut scratch.psi;
-        let w = &scratch.shared.values[..m];
-        let h_cond: f32 = (0..m)
-            .map(|k| {
-                w[k] * (noise.conditional_entropy(psi_a[k]) + noise.conditional_entropy(psi_b[k]))
-            })
-            .sum();
+        let (cells, rest) = split_mut(&mut scratch.work, q);
+        let (batch_a, rest) = split_mut(rest, CHUNK);
+        let batch_b = split_mut(rest, CHUNK).0;
+        // The predictions are made again for each row: O(N Q) of them against the
+        // O(N Q^2) kernel evaluations, and no per-particle array.
+        let mut h_cond = 0.0f32;
+        for_each_pair_prediction(
+            self.sensor,
+            [a, b],
+            filter,
+            [batch_a, batch_b],
+            |w, pa, pb| {
+                h_cond += w * (noise.conditional_entropy(pa) + noise.conditional_entropy(pb));
+            },
+        );
         let (hw, correct) = (self.quad.bin_width(), self.quad.end_corrected());
         let mut rows = AxisSum::new();
         for qa in 0..q {
+            cells.fill(0.0);
             let mut row_floor = 0.0f32;
-            for k in 0..m {
-                row[k] = w[k] * self.density_at(qa, psi_a[k]);
-                row_floor += row[k] * noise.floor(psi_b[k]);
+            for_each_pair_prediction(
+                self.sensor,
+                [a, b],
+                filter,
+                [batch_a, batch_b],
+                |w, pa, pb| {
+                    let r = w * self.density_at(qa, pa);
+                    row_floor += r * noise.floor(pb);
+                    for (qb, cell) in cells.iter_mut().enumerate() {
+                        *cell += r * self.peak_at(qb, pb);
+                    }
+                },
+            );
+            let mut row = AxisSum::new();
+            for &p in cells.iter() {
+                row.push(neg_p_ln_p(row_floor + p));
             }
-            let mut cells = AxisSum::new();
-            for qb in 0..q {
-                let p: f32 = (0..m).map(|k| row[k] * self.peak_at(qb, psi_b[k])).sum();
-                cells.push(neg_p_ln_p(row_floor + p));
-            }
-            rows.push(cells.integral(hw, correct));
+            rows.push(row.integral(hw, correct));
         }
         MiResult::new(rows.integral(hw, correct), h_cond)
     }
 
-    /// Floats of [`MiScratch`] ring the fast pairwise path needs on this engine's
-    /// pair grid: `(H + 8) Q` for Q bins, with H = min(2 R + 1, Q) pending rows
-    /// (R the kernel half-width) and four deposits for each of two bins.
-    pub fn pair_ring_floats(&self) -> usize {
-        let quad = self.pair_quad;
-        let (q, r) = (quad.bins(), quad.radius());
-        let (before, after) = ring_window(q, r, quad.domain().periodic);
-        ((before + after + 1).min(q) + 8) * q
-    }
-
     /// The first vehicle's side of the fast pairwise path from `a`, kept in `scratch`
-    /// ([`PairSide`]): each particle's weight `w`, a-grid coordinate (NaN for a zero
-    /// weight), `w f_a` and the particles counting-sorted by a-bin. Skipped when the
-    /// scratch already holds the side of these exact position bits (a session keeps
-    /// the filter borrowed, so the particles are the same).
-    fn fill_pair_side<const N: usize, const D: usize, const RING: usize>(
+    /// ([`PairSide`]): each particle's packed a-coordinate (in the low half of its
+    /// word) and the particles of non-zero weight counting-sorted by a-bin (stable,
+    /// so each bin keeps particle order). Skipped when the scratch already holds the
+    /// side of these exact position bits (a session keeps the filter borrowed, so
+    /// the particles are the same).
+    fn fill_pair_side<const N: usize, const D: usize, const W: usize>(
         &self,
         filter: &ParticleFilter<N, D>,
         a: &Vector2<f32>,
-        scratch: &mut MiScratch<N, QMAX, RING>,
+        scratch: &mut MiScratch<N, W>,
     ) -> PairSide {
         let key = [a[0].to_bits(), a[1].to_bits()];
         if let Some(side) = scratch.side.filter(|s| s.key == key) {
@@ -714,107 +744,84 @@ impl<'a, S: Sensor, const QMAX: usize> Mi<'a, S, QMAX> {
         }
         let quad = self.pair_quad;
         let noise = self.noise();
-        let q = quad.bins();
-        let periodic = quad.domain().periodic;
-        session_weights(filter, scratch);
         let MiScratch {
             shared:
                 FilterScratch {
-                    values: coord_a,
+                    words,
                     counts: order,
                 },
-            psi: [weight, predicted, w_floor],
-            bin_start,
-            mass,
+            work,
             ..
         } = scratch;
-        let states = filter.states();
-        self.sensor.predict_all_for_mi(a, states, predicted);
+        let (states, weights) = (filter.states(), filter.weights());
         let mut h_a = 0.0f32;
-        let slots = coord_a
-            .iter_mut()
-            .zip(weight.iter().zip(w_floor.iter_mut()));
-        for (&pa, (xa, (&w, wf))) in predicted.iter().zip(slots).take(states.len()) {
-            // The same test as `prepare` and `single_fast`.
-            if w <= 0.0 {
-                *xa = f32::NAN;
-                continue;
+        {
+            let batch = split_mut(work, CHUNK).0;
+            let size = batch.len().max(1);
+            let particles = states.chunks(size).zip(weights.chunks(size));
+            for ((states, weights), words) in particles.zip(words.chunks_mut(size)) {
+                self.sensor.predict_all_for_mi(a, states, batch);
+                for ((&w, word), &pa) in weights.iter().zip(words.iter_mut()).zip(batch.iter()) {
+                    // The same test as every path's.
+                    if w <= 0.0 {
+                        continue;
+                    }
+                    h_a += w * noise.conditional_entropy(pa);
+                    *word = u32::from(quad.pack(quad.coordinate(pa)));
+                }
             }
-            let (fa, ca) = noise.floor_and_entropy(pa);
-            h_a += w * ca;
-            *xa = quad.coordinate(pa);
-            *wf = w * fa;
         }
 
-        // Counting sort of the particles by the a-bin of their lower linear weight:
-        // key j + 1 (j >= -1) on a bounded Z, j mod Q on a periodic one. `bin_start[i]`
-        // is where key i + 1 starts (key 0 starts at 0); `mass` is the fill cursor.
-        let key_of = |x: f32| pair_key::<QMAX>(x, q, periodic);
-        bin_start[..q].fill(0);
-        let mut key0 = 0u16;
-        for &x in coord_a[..states.len()].iter().filter(|x| !x.is_nan()) {
-            match key_of(x) {
-                0 => key0 += 1,
-                // Keys are at most Q (coordinates are clamped below Q).
-                k => {
-                    if let Some(b) = bin_start.get_mut(k - 1) {
-                        *b += 1;
-                    }
-                }
+        // Counting sort by key (`Quadrature::packed_key`): `slots[k]` counts key k,
+        // then is where its run starts, then its fill cursor (integers below 2^24
+        // are exact in f32).
+        let slots = split_mut(work, quad.bins() + 1).0;
+        slots.fill(0.0);
+        let live = || {
+            weights
+                .iter()
+                .zip(words.iter())
+                .enumerate()
+                .filter(|(_, (&w, _))| w > 0.0)
+                .map(|(i, (_, &word))| (i, quad.packed_key(word as u16)))
+        };
+        for (_, k) in live() {
+            if let Some(s) = slots.get_mut(k) {
+                *s += 1.0;
             }
         }
-        let mut acc = key0;
-        for s in &mut bin_start[..q] {
+        let mut m = 0.0f32;
+        for s in slots.iter_mut() {
             let count = *s;
-            *s = acc;
-            acc += count;
+            *s = m;
+            m += count;
         }
-        {
-            let (mut cursor0, cursor) = (0usize, &mut mass[..q]);
-            cursor.fill(0.0);
-            for (i, &x) in coord_a[..states.len()].iter().enumerate() {
-                if x.is_nan() {
-                    continue;
-                }
-                let k = key_of(x);
-                let slot = if k == 0 {
-                    cursor0 += 1;
-                    cursor0 - 1
-                } else {
-                    let Some(at) = cursor.get_mut(k - 1) else {
-                        continue;
-                    };
-                    // Integers below 2^24 are exact in f32.
-                    *at += 1.0;
-                    run_start(bin_start, k) + *at as usize - 1
-                };
-                // slot < m <= N: each particle gets its own.
-                if let Some(o) = order.get_mut(slot) {
+        for (i, k) in live() {
+            // Keys are at most Q and each particle gets its own slot below m <= n.
+            if let Some(s) = slots.get_mut(k) {
+                if let Some(o) = order.get_mut(*s as usize) {
                     *o = i as u16;
                 }
+                *s += 1.0;
             }
         }
-        let side = PairSide { key, h_a, m: acc };
+        let side = PairSide {
+            key,
+            h_a,
+            m: m as u16,
+        };
         scratch.side = Some(side);
         side
     }
 
-    fn pair_fast<const N: usize, const D: usize, const RING: usize>(
+    fn pair_fast<const N: usize, const D: usize, const W: usize>(
         &self,
         filter: &ParticleFilter<N, D>,
         a: &Vector2<f32>,
         b: &Vector2<f32>,
-        scratch: &mut MiScratch<N, QMAX, RING>,
-    ) -> Result<MiResult, MiError> {
-        let needed = self.pair_ring_floats();
-        if needed > RING {
-            return Err(MiError::RingTooSmall {
-                needed,
-                capacity: RING,
-            });
-        }
+        scratch: &mut MiScratch<N, W>,
+    ) -> MiResult {
         let PairSide { m, h_a, .. } = self.fill_pair_side(filter, a, scratch);
-        let m = usize::from(m);
         let quad = self.pair_quad;
         let noise = self.noise();
         let (q, r) = (quad.bins(), quad.radius());
@@ -824,69 +831,83 @@ impl<'a, S: Sensor, const QMAX: usize> Mi<'a, S, QMAX> {
         let MiScratch {
             shared:
                 FilterScratch {
-                    values: coord_a,
+                    words,
                     counts: order,
                 },
-            psi: [weight, coord_b, w_floor],
-            bin_start,
-            mass,
-            var,
-            marg_a,
-            marg_b,
-            ring,
+            work,
             ..
         } = scratch;
-        let states = filter.states();
+        let (states, weights) = (filter.states(), filter.weights());
+        // The work holds `pair_work_floats` = (H + 8) Q floats (checked by the caller).
+        let (marg_a, rest) = split_mut(work, q);
+        let (marg_b, rest) = split_mut(rest, q);
+        let (dm, rest) = split_mut(rest, q);
+        let (dv, rest) = split_mut(rest, q);
+        let (rows, rest) = split_mut(rest, height * q);
+        let bank = split_mut(rest, 4 * q).0;
 
         // p(z_a, z_b) = S(a, b) + A(a) + B(b) + C, splitting each density into peak
         // and floor: S = sum w g g, A = sum w f_b g_a, B = sum w f_a g_b, C = sum w f_a f_b.
         // Pass 1: the separable terms, the b half of H(z | theta) (the side holds the
-        // a half) and each particle's b coordinate.
+        // a half) and each particle's packed b coordinate, into its word's high half.
+        // f_a is the floor at the packed a-coordinate, as every term here sees it.
         let (mut h_b, mut c) = (0.0f32, 0.0f32);
         {
-            let (mb, rest) = split_mut(ring, q);
-            let mut dep_a = Deposit::new(&mut mass[..q], &mut var[..q]);
-            let mut dep_b = Deposit::new(mb, split_mut(rest, q).0);
-            // b's predictions first, each replaced by its grid coordinate below.
-            self.sensor.predict_all_for_mi(b, states, coord_b);
-            let side = coord_a.iter().zip(weight.iter().zip(w_floor.iter()));
-            for (xb, (&xa, (&w, &wfa))) in coord_b.iter_mut().zip(side).take(states.len()) {
-                if xa.is_nan() {
-                    continue;
+            let mut dep_a = Deposit::new(&mut *dm, &mut *dv);
+            let (mb, rest) = split_mut(bank, q);
+            let (vb, batch) = split_mut(rest, q);
+            let mut dep_b = Deposit::new(mb, vb);
+            let size = batch.len().max(1);
+            let particles = states.chunks(size).zip(weights.chunks(size));
+            for ((states, weights), words) in particles.zip(words.chunks_mut(size)) {
+                self.sensor.predict_all_for_mi(b, states, batch);
+                for ((&w, word), &pb) in weights.iter().zip(words.iter_mut()).zip(batch.iter()) {
+                    if w <= 0.0 {
+                        continue;
+                    }
+                    let xa = *word as u16;
+                    let (fb, cb) = noise.floor_and_entropy(pb);
+                    let wfa = w * noise.floor(quad.packed_measurement(xa));
+                    h_b += w * cb;
+                    c += wfa * fb;
+                    dep_a.put_packed(quad, xa, w * fb);
+                    let xb = quad.pack(quad.coordinate(pb));
+                    dep_b.put_packed(quad, xb, wfa);
+                    *word = u32::from(xa) | u32::from(xb) << 16;
                 }
-                let pb = *xb;
-                let (fb, cb) = noise.floor_and_entropy(pb);
-                h_b += w * cb;
-                c += wfa * fb;
-                dep_a.put_coordinate(quad, xa, w * fb);
-                dep_b.put(quad, pb, wfa);
-                *xb = quad.coordinate(pb);
             }
-            dep_a.convolve_into(quad, 0, &mut marg_a[..q]);
-            dep_b.convolve_into(quad, 0, &mut marg_b[..q]);
+            dep_a.convolve_into(quad, 0, marg_a);
+            dep_b.convolve_into(quad, 0, marg_b);
         }
         let h_cond = h_a + h_b;
-        // Run bounds of key k (k <= Q, so the entries are there; 0 and m otherwise).
-        let start = |k: usize| run_start(bin_start, k);
-        let end = |k: usize| {
-            if k < q {
-                bin_start.get(k).map_or(m, |&b| usize::from(b))
+        let words: &[u32] = words;
+        // The sorted particles, and the run of those whose a-key is k.
+        let sorted = order.get(..usize::from(m)).unwrap_or(&[]);
+        let key_of = |i: u16| {
+            words
+                .get(usize::from(i))
+                .map_or(0, |&word| quad.packed_key(word as u16))
+        };
+        let mut runs = Runs::new(sorted);
+        // The key of a-bin s: j + 1 on a bounded Z (bins -1 to Q - 1 hold
+        // particles), s mod Q on a periodic one.
+        let key_of_bin = |s: isize| {
+            if periodic {
+                Some(s.rem_euclid((q as isize).max(1)) as usize)
+            } else if (-1..q as isize).contains(&s) {
+                Some((s + 1) as usize)
             } else {
-                m
+                None
             }
         };
 
-        // Pass 2, bin by bin along a: each particle's b-prediction deposited with its
-        // two linear a-weights into the deposits of its bin and the next (the mass,
-        // and the a-variance share as in the 1-D path), and each complete bin's b
-        // densities scattered into the pending rows within R (ring of H rows).
-        // The ring holds `needed` = (H + 8) Q floats (checked above): H rows, two
-        // banks of four deposits.
-        let (ring, _) = split_mut(ring, needed);
-        let (rows, banks) = split_mut(ring, height * q);
+        // Pass 2, bin by bin along a: bin s's deposit along b takes the upper linear
+        // a-weight of each particle of bin s - 1, then the lower one of each of bin
+        // s (with the a-variance share as in the 1-D path, in a second deposit); its b
+        // densities are computed once and scattered into the pending rows within R
+        // (a ring of H rows), and a row's entropy is summed once its last bin is in.
         rows.fill(0.0);
-        let (bank0, bank1) = split_mut(banks, 4 * q);
-        let (mut cur, mut next) = (deposit_pair(bank0, q), deposit_pair(bank1, q));
+        let (mut dep, mut dep_var) = deposit_pair(bank, q);
         let taps = quad.kernel_taps();
         let (hw, correct) = (quad.bin_width(), quad.end_corrected());
         let mut out = AxisSum::new();
@@ -905,52 +926,48 @@ impl<'a, S: Sensor, const QMAX: usize> Mi<'a, S, QMAX> {
             out.push(row_integral(row, hw, correct));
             row.fill(0.0);
         };
-        // A periodic Z starts one bin early so the first bin scattered has its
-        // neighbour's upper weights; that warm-up bin itself is not scattered.
+        // A periodic Z starts R bins early, so the rows of the first bins have every
+        // bin within reach before they close.
         let (first, last) = if periodic {
-            (-(before as isize) - 1, (q - 1 + after) as isize)
+            (-(before as isize), (q - 1 + after) as isize)
         } else {
             (-1, q as isize)
         };
         for s in first..=last {
-            let k = if periodic {
-                s.rem_euclid((q as isize).max(1)) as usize
-            } else {
-                (s + 1) as usize
-            };
-            // The upper guard bin (key Q + 1) holds no particle of its own.
-            let run = if k <= q { start(k)..end(k) } else { 0..0 };
-            for &i in order.get(run).unwrap_or(&[]) {
-                let i = usize::from(i);
-                // Sorted particle indices, each below n <= N.
-                let (Some(&w), Some(&xa), Some(&xb)) =
-                    (weight.get(i), coord_a.get(i), coord_b.get(i))
-                else {
+            for (bin, upper) in [(s - 1, true), (s, false)] {
+                let Some(k) = key_of_bin(bin) else {
                     continue;
                 };
-                let fa = Quadrature::<QMAX>::split(xa).1;
-                let (w0, w1, ga) = ((1.0 - fa) * w, fa * w, fa * (1.0 - fa));
-                let (j, fb) = Quadrature::<QMAX>::split(xb);
-                Deposit::put_split_each(
-                    [&mut cur.0, &mut cur.1, &mut next.0, &mut next.1],
-                    q,
-                    periodic,
-                    (j, fb, fb * (1.0 - fb)),
-                    [w0, w0 * ga, w1, w1 * ga],
-                );
+                for &i in runs.get(k, key_of) {
+                    let i = usize::from(i);
+                    // Sorted particle indices, each below n <= N.
+                    let (Some(&w), Some(&word)) = (weights.get(i), words.get(i)) else {
+                        continue;
+                    };
+                    let fa = quad.unpack_split(word as u16).1;
+                    let ga = fa * (1.0 - fa);
+                    let wa = if upper { fa * w } else { (1.0 - fa) * w };
+                    let (j, fb) = quad.unpack_split((word >> 16) as u16);
+                    Deposit::put_split_each(
+                        [&mut dep, &mut dep_var],
+                        q,
+                        periodic,
+                        (j, fb, fb * (1.0 - fb)),
+                        [wa, wa * ga],
+                    );
+                }
             }
             let lo = (s - after as isize).max(0);
             let hi = (s + before as isize).min(q as isize - 1);
-            if !(periodic && s == first) && lo <= hi {
-                // The bin's b densities once (the pass-1 deposits are done with
-                // `mass` and `var`), then each pending row takes its kernel share of
-                // them as one contiguous run.
-                let support = cur.0.support(quad);
+            if lo <= hi {
+                // The bin's b densities once, then each pending row takes its kernel
+                // share of them as one contiguous run.
+                let support = dep.support(quad);
                 let densities = support
-                    .and_then(|(b0, b1)| Some((b0, mass.get_mut(b0..=b1)?, var.get_mut(b0..=b1)?)));
+                    .and_then(|(b0, b1)| Some((b0, dm.get_mut(b0..=b1)?, dv.get_mut(b0..=b1)?)));
                 if let Some((b0, dm, dv)) = densities {
-                    cur.0.convolve_into(quad, b0, dm);
-                    cur.1.convolve_into(quad, b0, dv);
+                    dep.convolve_into(quad, b0, dm);
+                    dep_var.convolve_into(quad, b0, dv);
                     for qa in lo as usize..=hi as usize {
                         let t = (qa as isize - s).unsigned_abs();
                         let from = (qa % height.max(1)) * q + b0;
@@ -971,43 +988,46 @@ impl<'a, S: Sensor, const QMAX: usize> Mi<'a, S, QMAX> {
                 close(closed, rows);
                 closed += 1;
             }
-            core::mem::swap(&mut cur, &mut next);
-            next.0.clear();
-            next.1.clear();
+            dep.clear();
+            dep_var.clear();
         }
         while closed < q {
             close(closed, rows);
             closed += 1;
         }
-        Ok(MiResult::new(out.integral(hw, correct), h_cond))
+        MiResult::new(out.integral(hw, correct), h_cond)
     }
 
-    fn joint3<const N: usize, const D: usize, const RING: usize>(
+    fn joint3<const N: usize, const D: usize, const W: usize>(
         &self,
         filter: &ParticleFilter<N, D>,
         at: [&Vector2<f32>; 3],
-        scratch: &mut MiScratch<N, QMAX, RING>,
+        scratch: &mut MiScratch<N, W>,
     ) -> MiResult {
-        let m = self.prepare(filter, &at, scratch);
         let quad = self.quad;
         let noise = self.noise();
         let q = quad.bins();
-        let MiScratch {
-            shared: FilterScratch { values: weight, .. },
-            psi,
-            mass,
-            var,
-            marg_a: density,
-            ..
-        } = scratch;
-        let w = &weight[..m];
-        let [p0, p1, p2] = psi;
-        let (p0, p1, p2) = (&p0[..m], &p1[..m], &p2[..m]);
-        let h_cond: f32 = (0..m)
-            .map(|k| {
-                w[k] * (noise.conditional_entropy(p0[k])
-                    + noise.conditional_entropy(p1[k])
-                    + noise.conditional_entropy(p2[k]))
+        let (states, w) = (filter.states(), filter.weights());
+        let n = states.len();
+        // The work holds `joint_work_floats(3, n)` = 3 n + 3 Q floats (checked by the caller).
+        let (p0, rest) = split_mut(&mut scratch.work, n);
+        let (p1, rest) = split_mut(rest, n);
+        let (p2, rest) = split_mut(rest, n);
+        let (mass, rest) = split_mut(rest, q);
+        let (var, rest) = split_mut(rest, q);
+        let density = split_mut(rest, q).0;
+        for (p, x) in [&mut *p0, &mut *p1, &mut *p2].into_iter().zip(at) {
+            self.sensor.predict_all_for_mi(x, states, p);
+        }
+        let (p0, p1, p2) = (&*p0, &*p1, &*p2);
+        let h_cond: f32 = w
+            .iter()
+            .zip(p0.iter().zip(p1.iter().zip(p2.iter())))
+            .filter(|(&wk, _)| wk > 0.0)
+            .map(|(&wk, (&a, (&b, &c)))| {
+                wk * (noise.conditional_entropy(a)
+                    + noise.conditional_entropy(b)
+                    + noise.conditional_entropy(c))
             })
             .sum();
         let (hw, correct) = (quad.bin_width(), quad.end_corrected());
@@ -1016,13 +1036,19 @@ impl<'a, S: Sensor, const QMAX: usize> Mi<'a, S, QMAX> {
             let mut rows = AxisSum::new();
             for qb in 0..q {
                 let mut cells = AxisSum::new();
-                // Particle k's (w, psi_0, psi_1, psi_2), zipped: no index to check.
-                let particles = w.iter().zip(p0).zip(p1).zip(p2);
+                // Particle k's (w, psi_0, psi_1, psi_2), zipped: no index to check;
+                // particles of zero weight add nothing.
+                let particles = w
+                    .iter()
+                    .zip(p0.iter())
+                    .zip(p1.iter())
+                    .zip(p2.iter())
+                    .filter(|(((&wk, _), _), _)| wk > 0.0);
                 let v =
                     |wk: f32, a: f32, b: f32| wk * self.density_at(qa, a) * self.density_at(qb, b);
                 match self.method {
                     MiMethod::Fast => {
-                        let mut dep = Deposit::new(&mut mass[..q], &mut var[..q]);
+                        let mut dep = Deposit::new(&mut *mass, &mut *var);
                         let mut floor = 0.0f32;
                         for (((&wk, &a), &b), &pc) in particles {
                             let vk = v(wk, a, b);
@@ -1031,7 +1057,6 @@ impl<'a, S: Sensor, const QMAX: usize> Mi<'a, S, QMAX> {
                                 floor += vk * noise.floor(pc);
                             }
                         }
-                        let density = &mut density[..q];
                         dep.convolve_into(quad, 0, density);
                         for &d in density.iter() {
                             cells.push(neg_p_ln_p(floor + d));
@@ -1055,6 +1080,117 @@ impl<'a, S: Sensor, const QMAX: usize> Mi<'a, S, QMAX> {
     }
 }
 
+/// The runs of one key in the pairwise sweep's sorted particles. The sweep asks for
+/// keys in increasing order, each twice in a row (as bin s - 1's and as bin s's),
+/// but where a periodic domain wraps: a run then starts where the one before it
+/// ended and is scanned to its end, and any other key is found by bisection.
+struct Runs<'a> {
+    sorted: &'a [u16],
+    /// The last key asked for and its run.
+    last: Option<(usize, usize, usize)>,
+}
+
+impl<'a> Runs<'a> {
+    fn new(sorted: &'a [u16]) -> Self {
+        Self { sorted, last: None }
+    }
+
+    /// The particles of key `k` (`key_of` gives a particle's).
+    fn get(&mut self, k: usize, key_of: impl Fn(u16) -> usize) -> &'a [u16] {
+        let sorted = self.sorted;
+        let (lo, hi) = match self.last {
+            Some((last, lo, hi)) if last == k => (lo, hi),
+            Some((last, _, end)) if last + 1 == k => {
+                let len = sorted
+                    .get(end..)
+                    .unwrap_or(&[])
+                    .iter()
+                    .take_while(|&&i| key_of(i) == k)
+                    .count();
+                (end, end + len)
+            }
+            _ => (
+                sorted.partition_point(|&i| key_of(i) < k),
+                sorted.partition_point(|&i| key_of(i) <= k),
+            ),
+        };
+        self.last = Some((k, lo, hi));
+        sorted.get(lo..hi).unwrap_or(&[])
+    }
+}
+
+/// Calls `f(w, psi)` for each particle of `filter` of non-zero weight, in order,
+/// with its prediction from `at`, made in batches of `batch.len()`
+/// ([`Sensor::predict_all_for_mi`], the same bits as one by one).
+fn for_each_prediction<S: Sensor, const N: usize, const D: usize>(
+    sensor: &S,
+    at: &Vector2<f32>,
+    filter: &ParticleFilter<N, D>,
+    batch: &mut [f32],
+    mut f: impl FnMut(f32, f32),
+) {
+    let (states, weights) = (filter.states(), filter.weights());
+    if batch.is_empty() {
+        // No room for a batch (callers size the work so there is): one by one.
+        for (s, &w) in states.iter().zip(weights) {
+            if w > 0.0 {
+                f(w, sensor.predict_for_mi(at, s));
+            }
+        }
+        return;
+    }
+    let size = batch.len();
+    for (states, weights) in states.chunks(size).zip(weights.chunks(size)) {
+        sensor.predict_all_for_mi(at, states, batch);
+        for (&w, &psi) in weights.iter().zip(batch.iter()) {
+            if w > 0.0 {
+                f(w, psi);
+            }
+        }
+    }
+}
+
+/// [`for_each_prediction`] for two vehicles at once: `f(w, psi_a, psi_b)`.
+fn for_each_pair_prediction<S: Sensor, const N: usize, const D: usize>(
+    sensor: &S,
+    [a, b]: [&Vector2<f32>; 2],
+    filter: &ParticleFilter<N, D>,
+    [batch_a, batch_b]: [&mut [f32]; 2],
+    mut f: impl FnMut(f32, f32, f32),
+) {
+    let (states, weights) = (filter.states(), filter.weights());
+    let size = batch_a.len().min(batch_b.len());
+    if size == 0 {
+        for (s, &w) in states.iter().zip(weights) {
+            if w > 0.0 {
+                f(w, sensor.predict_for_mi(a, s), sensor.predict_for_mi(b, s));
+            }
+        }
+        return;
+    }
+    for (states, weights) in states.chunks(size).zip(weights.chunks(size)) {
+        sensor.predict_all_for_mi(a, states, batch_a);
+        sensor.predict_all_for_mi(b, states, batch_b);
+        for (&w, (&pa, &pb)) in weights.iter().zip(batch_a.iter().zip(batch_b.iter())) {
+            if w > 0.0 {
+                f(w, pa, pb);
+            }
+        }
+    }
+}
+
+/// `Err(ScratchTooSmall)` when a call needs more than the `W` work floats.
+fn check_work<const W: usize>(needed: usize) -> Result<(), MiError> {
+    if needed > W {
+        Err(MiError::ScratchTooSmall {
+            needed,
+            capacity: W,
+        })
+    } else {
+        Ok(())
+    }
+}
+
 /// Two deposits over Q bins each, carved from the first 4 Q floats of `bank`.
 fn deposit_pair(bank: &mut [f32], q: usize) -> (Deposit<'_>, Deposit<'_>) {
     let (m, rest) = split_mut(bank, q);
@@ -1068,52 +1204,6 @@ fn deposit_pair(bank: &mut [f32], q: usize) -> (Deposit<'_>, Deposit<'_>) {
 fn split_mut(s: &mut [f32], n: usize) -> (&mut [f32], &mut [f32]) {
     let n = n.min(s.len());
     s.split_at_mut(n)
-}
-
-/// The particle weights `exp(log w_k)` of `filter`, in particle order, computed
-/// into `scratch.psi[0]` once per session (every evaluation needs them, and `exp`
-/// was a tenth of a planning step), with one `exp` for a resampled cloud.
-fn session_weights<const N: usize, const D: usize, const QMAX: usize, const RING: usize>(
-    filter: &ParticleFilter<N, D>,
-    scratch: &mut MiScratch<N, QMAX, RING>,
-) {
-    if !scratch.weighted {
-        let lws = filter.log_weights();
-        let first = lws.first().map_or(0, |l| l.to_bits());
-        let weights = scratch.psi[0].iter_mut().zip(lws);
-        if lws.iter().all(|l| l.to_bits() == first) {
-            // Equal log-weights (every resampling leaves them so): one `exp`, the
-            // same bits as N of them.
-            let w = math::exp(f32::from_bits(first));
-            weights.for_each(|(slot, _)| *slot = w);
-        } else {
-            weights.for_each(|(slot, &lw)| *slot = math::exp(lw));
-        }
-        scratch.weighted = true;
-    }
-}
-
-/// The counting-sort key of a-coordinate `x` in the fast pairwise path: the bin of
-/// its lower linear weight plus one (j >= -1) on a bounded Z, that bin mod Q on a
-/// periodic one.
-fn pair_key<const QMAX: usize>(x: f32, q: usize, periodic: bool) -> usize {
-    let j = Quadrature::<QMAX>::split(x).0;
-    if periodic {
-        // q >= MIN_BINS; `max` spares the division-by-zero path.
-        j.rem_euclid((q as isize).max(1)) as usize
-    } else {
-        (j + 1) as usize
-    }
-}
-
-/// Where key `k`'s run starts in the sorted order: 0 for key 0, else
-/// `bin_start[k - 1]` (0 if out of range, which no caller asks).
-fn run_start(bin_start: &[u16], k: usize) -> usize {
-    if k == 0 {
-        0
-    } else {
-        bin_start.get(k - 1).map_or(0, |&b| usize::from(b))
-    }
 }
 
 /// The first `n` floats of `s` (all of `s` if it is shorter; callers size their
@@ -1151,15 +1241,22 @@ pub struct MiSession<
     const N: usize,
     const D: usize,
     const QMAX: usize,
-    const RING: usize,
+    const TAPS: usize,
+    const W: usize,
 > {
-    mi: Mi<'a, S, QMAX>,
+    mi: Mi<'a, S, QMAX, TAPS>,
     filter: &'s ParticleFilter<N, D>,
-    scratch: &'s mut MiScratch<N, QMAX, RING>,
+    scratch: &'s mut MiScratch<N, W>,
 }
 
-impl<S: Sensor, const N: usize, const D: usize, const QMAX: usize, const RING: usize>
-    MiSession<'_, '_, S, N, D, QMAX, RING>
+impl<
+        S: Sensor,
+        const N: usize,
+        const D: usize,
+        const QMAX: usize,
+        const TAPS: usize,
+        const W: usize,
+    > MiSession<'_, '_, S, N, D, QMAX, TAPS, W>
 {
     /// [`Mi::single`] on the session's filter.
     pub fn single(&mut self, at: Vector2<f32>) -> Result<MiResult, MiError> {
@@ -1167,8 +1264,7 @@ impl<S: Sensor, const N: usize, const D: usize, const QMAX: usize, const RING: u
     }
 
     /// [`Mi::pair`] on the session's filter, the first vehicle's side reused from
-    /// the previous pair if `a` is bit-identical (and the weights from any earlier
-    /// call).
+    /// the previous pair if `a` is bit-identical.
     pub fn pair(&mut self, a: Vector2<f32>, b: Vector2<f32>) -> Result<MiResult, MiError> {
         self.mi.pair_in(self.filter, a, b, self.scratch)
     }
@@ -1183,16 +1279,9 @@ impl<S: Sensor, const N: usize, const D: usize, const QMAX: usize, const RING: u
 /// quadrature error) on any MI the set can carry, since theta takes N values.
 pub fn weight_entropy<const N: usize, const D: usize>(filter: &ParticleFilter<N, D>) -> f32 {
     filter
-        .log_weights()
+        .weights()
         .iter()
-        .map(|&lw| {
-            let w = math::exp(lw);
-            if w > 0.0 {
-                -w * lw
-            } else {
-                0.0
-            }
-        })
+        .map(|&w| if w > 0.0 { -w * math::ln(w) } else { 0.0 })
         .sum()
 }
 
@@ -1206,7 +1295,9 @@ mod tests {
     use std::boxed::Box;
 
     type Pf = ParticleFilter<2000>;
-    type Scratch256 = MiScratch<2000, 256>;
+    /// Work of a 256-bin pair grid at sigma = 0.1: (2 * 21 + 1 + 8) * 256 floats.
+    const WORK_256: usize = 13_056;
+    type Scratch256 = MiScratch<2000, WORK_256>;
 
     fn cloud(seed: u64, center: (f32, f32), spread: f32, n: usize) -> Box<Pf> {
         let domain = Domain::new([0.0, 0.0], [40.0, 40.0]).unwrap();
@@ -1300,43 +1391,108 @@ mod tests {
         assert!(Mi::new(&clean, &quad, MiMethod::Fast).is_ok());
     }
 
-    /// Ring of a 256-bin pair grid at sigma = 0.1: (2 * 21 + 1 + 8) * 256 floats.
-    const RING_256: usize = 13_056;
-
     #[test]
     fn scratch_size_is_as_documented() {
-        // Weights (N f32), three prediction arrays (3 N f32), order (N u16), bin
-        // starts (Q u16), four row arrays (4 Q f32), the ring (RING f32), and the
-        // key of the pairwise side and the weights flag (24 bytes): 18 N + 18 Q +
-        // 4 RING + 24.
-        assert_eq!(core::mem::size_of::<MiScratch<1000, 256>>(), 30_824);
+        // Per particle a word and a u16 (6 N), the work (4 W) and the pairwise
+        // side's key (20 bytes with its Option): the mission's, N = 1000 with the
+        // 64-bin pair grid's 1 344 floats, is 11 396 bytes.
+        assert_eq!(core::mem::size_of::<MiScratch<1000, 1344>>(), 11_396);
+        assert_eq!(
+            core::mem::size_of::<MiScratch<1000, 1344>>(),
+            6 * 1000 + 4 * 1344 + 20
+        );
     }
 
     #[test]
-    fn a_ring_too_small_for_the_pair_grid_is_an_error() {
+    fn work_too_small_for_a_call_is_an_error() {
         let sensor = BearingSensor::bounded(0.1).unwrap();
         let quad = Quadrature::<256>::new(sensor.noise(), 256).unwrap();
         let mi = Mi::new(&sensor, &quad, MiMethod::Fast).unwrap();
-        assert_eq!(mi.pair_ring_floats(), RING_256);
+        assert_eq!(mi.pair_work_floats(), WORK_256);
+        assert_eq!(mi.single_work_floats(), 3 * 256 + CHUNK);
         let f = cloud(1, (20.0, 20.0), 4.0, 100);
-        let (a, b) = (Vector2::new(5.0, 5.0), Vector2::new(35.0, 10.0));
-        let mut small = Box::new(MiScratch::<2000, 256, { RING_256 - 1 }>::new());
+        let (a, b, c) = (
+            Vector2::new(5.0, 5.0),
+            Vector2::new(35.0, 10.0),
+            Vector2::new(5.0, 35.0),
+        );
+        let mut small = Box::new(MiScratch::<2000, { WORK_256 - 1 }>::new());
         assert_eq!(
             mi.pair(&f, a, b, &mut small),
-            Err(MiError::RingTooSmall {
-                needed: RING_256,
-                capacity: RING_256 - 1
+            Err(MiError::ScratchTooSmall {
+                needed: WORK_256,
+                capacity: WORK_256 - 1
             })
         );
-        let mut exact = Box::new(MiScratch::<2000, 256, RING_256>::new());
+        let mut exact = Box::new(MiScratch::<2000, WORK_256>::new());
         assert!(mi.pair(&f, a, b, &mut exact).is_ok());
-        // The single MI needs no ring.
         assert!(mi.single(&f, a, &mut small).is_ok());
+        let mut tiny = Box::new(MiScratch::<2000, { 3 * 256 + CHUNK - 1 }>::new());
+        assert_eq!(
+            mi.single(&f, a, &mut tiny),
+            Err(MiError::ScratchTooSmall {
+                needed: 3 * 256 + CHUNK,
+                capacity: 3 * 256 + CHUNK - 1
+            })
+        );
+        // The joint MI of three holds the cloud's predictions: 3 n + 3 Q.
+        assert_eq!(mi.joint_work_floats(3, 100), 3 * 100 + 3 * 256);
+        let mut joint = Box::new(MiScratch::<2000, { 3 * 100 + 3 * 256 }>::new());
+        assert!(mi.joint(&f, &[a, b, c], &mut joint).is_ok());
+        let mut short = Box::new(MiScratch::<2000, { 3 * 100 + 3 * 256 - 1 }>::new());
+        assert!(matches!(
+            mi.joint(&f, &[a, b, c], &mut short),
+            Err(MiError::ScratchTooSmall { .. })
+        ));
+    }
+
+    #[test]
+    fn a_packed_coordinate_is_within_half_a_step_and_keeps_its_bin_range() {
+        for (q, periodic_model) in [
+            (4, false),
+            (64, false),
+            (255, false),
+            (256, true),
+            (4096, true),
+        ] {
+            let sensor = if periodic_model {
+                BearingSensor::wrapped(0.1, 0.0).unwrap()
+            } else {
+                BearingSensor::bounded(0.1).unwrap()
+            };
+            let Ok(quad) = Quadrature::<4096>::new(sensor.noise(), q) else {
+                continue;
+            };
+            // 2^-F bins, F = 16 - bits(Q).
+            let step = quad.bin_width() * (q + 1).next_power_of_two() as f32 / 65_536.0;
+            let mut worst = 0.0f32;
+            for i in 0..=20_000 {
+                let psi = -core::f32::consts::PI + i as f32 * (core::f32::consts::TAU / 20_000.0);
+                let psi = psi.min(core::f32::consts::PI - 1e-6);
+                let x = quad.coordinate(psi);
+                let v = quad.pack(x);
+                let (j, f) = quad.unpack_split(v);
+                assert!(
+                    (-1..q as isize).contains(&j) && (0.0..1.0).contains(&f),
+                    "{q} {psi}"
+                );
+                let err = ((j as f32 + f) - x).abs() * quad.bin_width();
+                worst = worst.max(err);
+                assert!(quad.packed_key(v) <= q, "{q}");
+                let back = quad.packed_measurement(v);
+                assert!((back - psi).abs() <= 0.5 * step + 1e-5, "{q} {psi} {back}");
+            }
+            assert!(worst <= 0.5 * step * 1.001 + 1e-6, "{q}: {worst} vs {step}");
+            assert!(
+                step <= core::f32::consts::TAU / 32_768.0 * 1.0001,
+                "{q}: {step}"
+            );
+        }
     }
 
     #[test]
     fn fast_and_direct_agree_on_varied_clouds() {
-        let mut scratch = Box::new(MiScratch::<2000, 256, RING_256>::new());
+        let mut scratch = Box::new(MiScratch::<2000, WORK_256>::new());
         for sensor in [
             BearingSensor::bounded(0.1).unwrap(),
             BearingSensor::wrapped(0.1, 0.05).unwrap(),

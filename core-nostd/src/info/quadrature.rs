@@ -19,13 +19,17 @@
 //! beyond is 5.7e-7, below what the f32 entropy sums resolve), capped
 //! at Q/2 for a periodic Z (the table is then the whole circle) and at
 //! `min(Q, QMAX - 1)` otherwise (a kernel wider than the grid is truncated at its
-//! span; this only happens for sigma comparable to |Z|).
+//! span; this only happens for sigma comparable to |Z|). The table holds `TAPS`
+//! entries (8 bytes each), a const generic that defaults to QMAX, which any kernel
+//! on any grid fits; a smaller table saves RAM where sigma is known (the paper's
+//! sigma = 0.1 needs 23 taps on 256 bins, 7 on 64), and a grid whose kernel needs
+//! more is an `Err` ([`MiError::KernelTooWide`]), never a truncation.
 //!
 //! The convolution (`Deposit::convolve_into`) pairs the two bins at each offset
 //! (one multiply per tap for both) and sums each output bin's offsets in
 //! increasing order, so its bits do not depend on how the cells are fetched.
 //!
-//! Invariants: `4 <= Q <= QMAX`; all table entries finite.
+//! Invariants: `4 <= Q <= QMAX`; `R < TAPS`; all table entries finite.
 
 use super::MiError;
 use crate::math;
@@ -41,9 +45,10 @@ const REACH_SIGMAS: f32 = 5.0;
 pub const MIN_BINS: usize = 4;
 
 /// Measurement grid plus the noise kernel tabulated on it, for one noise model.
-/// `QMAX` is the compile-time capacity; the bin count Q is chosen at run time.
+/// `QMAX` is the compile-time bin capacity, `TAPS` that of the kernel table; the bin
+/// count Q is chosen at run time.
 #[derive(Debug, Clone)]
-pub struct Quadrature<const QMAX: usize> {
+pub struct Quadrature<const QMAX: usize, const TAPS: usize = QMAX> {
     q: usize,
     domain: MeasurementDomain,
     h: f32,
@@ -53,14 +58,21 @@ pub struct Quadrature<const QMAX: usize> {
     /// `peak(0)` and `floor(0)` of the model tabulated, to recognize it.
     signature: (f32, f32),
     radius: usize,
+    /// Fraction bits of a packed coordinate ([`Self::pack`]).
+    frac_bits: u32,
+    /// `2^-F`, exact.
+    frac_unit: f32,
+    /// [`Self::packed_measurement`] as `v * slope + offset`: one multiply-add.
+    packed_slope: f32,
+    packed_offset: f32,
     /// `[g(t h), h^2 / 2 g''(t h)]` for `t = 0..=R`, side by side as the
     /// convolution reads them.
-    taps: [[f32; 2]; QMAX],
+    taps: [[f32; 2]; TAPS],
 }
 
-impl<const QMAX: usize> Quadrature<QMAX> {
+impl<const QMAX: usize, const TAPS: usize> Quadrature<QMAX, TAPS> {
     // Bins (plus one) are stored as u16 and `Q - 1e-3` must round below Q in f32.
-    const CAPACITY_OK: () = assert!(QMAX >= MIN_BINS && QMAX <= 32_768);
+    const CAPACITY_OK: () = assert!(QMAX >= MIN_BINS && QMAX <= 32_768 && TAPS >= 1);
 
     /// Tabulates `noise` on `q` bins.
     pub fn new(noise: &impl NoiseModel, q: usize) -> Result<Self, MiError> {
@@ -80,9 +92,16 @@ impl<const QMAX: usize> Quadrature<QMAX> {
             q.min(QMAX - 1)
         };
         let want = math::ceil_to_usize(REACH_SIGMAS * sigma / h);
-        // cap <= QMAX - 1 already (q / 2 < QMAX); the second `min` shows it.
-        let radius = want.min(cap).min(QMAX - 1);
-        let mut taps = [[0.0; 2]; QMAX];
+        let radius = want.min(cap);
+        if radius >= TAPS {
+            return Err(MiError::KernelTooWide {
+                taps: radius + 1,
+                capacity: TAPS,
+            });
+        }
+        // Q <= 32 768 takes at most 16 bits; the rest of a u16 is fraction.
+        let frac_bits = 16u32.saturating_sub(usize::BITS - q.leading_zeros());
+        let mut taps = [[0.0; 2]; TAPS];
         for (t, tap) in taps.iter_mut().enumerate().take(radius + 1) {
             let d = t as f32 * h;
             *tap = [noise.peak(d), 0.5 * h * h * noise.peak_curvature(d)];
@@ -101,14 +120,19 @@ impl<const QMAX: usize> Quadrature<QMAX> {
             sigma,
             signature: (noise.peak(0.0), noise.floor(0.0)),
             radius,
+            frac_bits,
+            frac_unit: 1.0 / (1u32 << frac_bits) as f32,
+            // z = lo + (x + 1/2) h with x = v 2^-F - 1.
+            packed_slope: h / (1u32 << frac_bits) as f32,
+            packed_offset: domain.lo - 0.5 * h,
             taps,
         })
     }
 
     /// The kernel taps `[g(t h), h^2 / 2 g''(t h)]`, `t = 0..=R`.
     pub(super) fn kernel_taps(&self) -> &[[f32; 2]] {
-        // `new` keeps radius <= QMAX - 1; the `min` shows it.
-        &self.taps[..=self.radius.min(QMAX - 1)]
+        // `new` keeps radius < TAPS; the `min` shows it.
+        &self.taps[..=self.radius.min(TAPS.saturating_sub(1))]
     }
 
     /// Number of bins Q.
@@ -171,6 +195,60 @@ impl<const QMAX: usize> Quadrature<QMAX> {
         // x >= -1, so truncating x + 1 is floor(x) + 1 (cheaper than a soft floorf).
         let j = (x + 1.0) as isize - 1;
         (j, x - j as f32)
+    }
+
+    /// A [`Self::coordinate`] packed in 16 bits, so the fast pairwise path keeps two
+    /// per particle in one word: `x + 1` in fixed point with `F = 16 - bits(Q)`
+    /// fraction bits, rounded to nearest. The step, `2^-F` bins, is at most
+    /// `|Z| / 2^15` whatever Q (1.9e-4 rad for bearings), so the packed coordinate
+    /// is within `|Z| / 2^16` of `x` (9.6e-5 rad, 1e-3 sigma at the paper's
+    /// sigma = 0.1): moving every prediction by that little changes an entropy by
+    /// about `(9.6e-5 / sigma)^2 / 6`, 1.5e-7 nats, below f32 resolution of ~6 nats.
+    /// The bin `j` it unpacks to stays in `[-1, Q - 1]`, as `x`'s does.
+    #[inline]
+    pub(super) fn pack(&self, x: f32) -> u16 {
+        let scale = (1u32 << self.frac_bits) as f32;
+        // x + 1 >= 0, so truncating after + 0.5 rounds; `as` saturates.
+        let v = ((x + 1.0) * scale + 0.5) as u32;
+        // At most Q + 1 - 2^-F, which fits 16 bits since Q + 1 <= 2^bits(Q).
+        let top = ((self.q as u32 + 1) << self.frac_bits).saturating_sub(1);
+        v.min(top).min(u32::from(u16::MAX)) as u16
+    }
+
+    /// A [`Self::pack`]ed coordinate as bin and fraction, exactly (the fraction
+    /// has at most 16 significant bits).
+    #[inline]
+    pub(super) fn unpack_split(&self, v: u16) -> (isize, f32) {
+        let v = u32::from(v);
+        let j = (v >> self.frac_bits) as isize - 1;
+        let mask = (1u32 << self.frac_bits) - 1;
+        let f = (v & mask) as f32 * self.frac_unit;
+        (j, f)
+    }
+
+    /// The bin key of a packed coordinate in the pairwise sweep: `j + 1` (in
+    /// `0..=Q`) on a bounded Z, `j mod Q` on a periodic one.
+    #[inline]
+    pub(super) fn packed_key(&self, v: u16) -> usize {
+        let k = (u32::from(v) >> self.frac_bits) as usize;
+        if self.domain.periodic {
+            // k = j + 1 in 0..=Q; j = -1 is bin Q - 1.
+            if k == 0 {
+                self.q.saturating_sub(1)
+            } else {
+                (k - 1) % self.q.max(1)
+            }
+        } else {
+            k
+        }
+    }
+
+    /// The measurement at a packed coordinate, `lo + (x + 1/2) h` as one
+    /// multiply-add (a few f32 roundings of it), within the packing step of the
+    /// prediction it came from.
+    #[inline]
+    pub(super) fn packed_measurement(&self, v: u16) -> f32 {
+        f32::from(v) * self.packed_slope + self.packed_offset
     }
 }
 
@@ -249,14 +327,43 @@ impl<'a> Deposit<'a> {
 
     /// Deposits weight `w` at prediction `psi`.
     #[inline(always)]
-    pub fn put<const QMAX: usize>(&mut self, quad: &Quadrature<QMAX>, psi: f32, w: f32) {
+    pub fn put<const QMAX: usize, const TAPS: usize>(
+        &mut self,
+        quad: &Quadrature<QMAX, TAPS>,
+        psi: f32,
+        w: f32,
+    ) {
         self.put_coordinate(quad, quad.coordinate(psi), w);
     }
 
     /// Deposits weight `w` at grid coordinate `x` (from [`Quadrature::coordinate`]).
     #[inline(always)]
-    pub fn put_coordinate<const QMAX: usize>(&mut self, quad: &Quadrature<QMAX>, x: f32, w: f32) {
-        let (j, f) = Quadrature::<QMAX>::split(x);
+    pub fn put_coordinate<const QMAX: usize, const TAPS: usize>(
+        &mut self,
+        quad: &Quadrature<QMAX, TAPS>,
+        x: f32,
+        w: f32,
+    ) {
+        let (j, f) = Quadrature::<QMAX, TAPS>::split(x);
+        self.put_split(
+            quad.q,
+            quad.domain.periodic,
+            j,
+            (1.0 - f) * w,
+            f * w,
+            f * (1.0 - f),
+        );
+    }
+
+    /// Deposits weight `w` at a [`Quadrature::pack`]ed coordinate.
+    #[inline(always)]
+    pub fn put_packed<const QMAX: usize, const TAPS: usize>(
+        &mut self,
+        quad: &Quadrature<QMAX, TAPS>,
+        v: u16,
+        w: f32,
+    ) {
+        let (j, f) = quad.unpack_split(v);
         self.put_split(
             quad.q,
             quad.domain.periodic,
@@ -345,9 +452,9 @@ impl<'a> Deposit<'a> {
     /// whichever way its cells are fetched (as slices where both bins of the offset
     /// are in the arrays, which vectorizes; cell by cell at the ends: guards,
     /// periodic wrap, zeros), and the same bits on every target.
-    pub fn convolve_into<const QMAX: usize>(
+    pub fn convolve_into<const QMAX: usize, const TAPS: usize>(
         &self,
-        quad: &Quadrature<QMAX>,
+        quad: &Quadrature<QMAX, TAPS>,
         from: usize,
         out: &mut [f32],
     ) {
@@ -398,9 +505,9 @@ impl<'a> Deposit<'a> {
     /// Adds the offset-`t` terms (taps `p`, `c`) of [`Self::convolve_into`] to the
     /// output bins `b0..b1` (within `from..from + out.len()`).
     #[inline]
-    fn add_offset<const QMAX: usize>(
+    fn add_offset<const QMAX: usize, const TAPS: usize>(
         &self,
-        quad: &Quadrature<QMAX>,
+        quad: &Quadrature<QMAX, TAPS>,
         (t, p, c): (usize, f32, f32),
         (b0, b1): (usize, usize),
         from: usize,
@@ -434,9 +541,9 @@ impl<'a> Deposit<'a> {
 
     /// The offset-`t` term of [`Self::convolve_into`] at bin `b` where a cell is
     /// beyond the arrays: a guard, a wrapped bin of a periodic domain or nothing.
-    fn edge_term<const QMAX: usize>(
+    fn edge_term<const QMAX: usize, const TAPS: usize>(
         &self,
-        quad: &Quadrature<QMAX>,
+        quad: &Quadrature<QMAX, TAPS>,
         b: isize,
         t: isize,
         p: f32,
@@ -471,7 +578,10 @@ impl<'a> Deposit<'a> {
 
     /// Output bins that can be non-zero: the touched span widened by R, clipped to
     /// the grid (the whole grid when the span wraps around a periodic domain).
-    pub fn support<const QMAX: usize>(&self, quad: &Quadrature<QMAX>) -> Option<(usize, usize)> {
+    pub fn support<const QMAX: usize, const TAPS: usize>(
+        &self,
+        quad: &Quadrature<QMAX, TAPS>,
+    ) -> Option<(usize, usize)> {
         if self.lo > self.hi {
             return None;
         }
@@ -492,7 +602,11 @@ mod tests {
 
     /// [`Deposit::convolve_into`]'s formula bin by bin, every cell fetched with
     /// wrap, guards and zeros, in the documented order.
-    fn reference<const QMAX: usize>(dep: &Deposit<'_>, quad: &Quadrature<QMAX>, b: usize) -> f32 {
+    fn reference<const QMAX: usize, const TAPS: usize>(
+        dep: &Deposit<'_>,
+        quad: &Quadrature<QMAX, TAPS>,
+        b: usize,
+    ) -> f32 {
         let n = quad.bins() as isize;
         let periodic = quad.domain().periodic;
         let cell = |i: isize| {
@@ -523,7 +637,12 @@ mod tests {
     }
 
     /// Deposits `k` predictions spread over `[lo, hi]` with varied weights.
-    fn fill<const QMAX: usize>(dep: &mut Deposit<'_>, quad: &Quadrature<QMAX>, lo: f32, hi: f32) {
+    fn fill<const QMAX: usize, const TAPS: usize>(
+        dep: &mut Deposit<'_>,
+        quad: &Quadrature<QMAX, TAPS>,
+        lo: f32,
+        hi: f32,
+    ) {
         let k = 37;
         for i in 0..k {
             let u = i as f32 / (k - 1) as f32;
@@ -531,7 +650,10 @@ mod tests {
         }
     }
 
-    fn check<const QMAX: usize>(quad: &Quadrature<QMAX>, spans: &[(f32, f32)]) {
+    fn check<const QMAX: usize, const TAPS: usize>(
+        quad: &Quadrature<QMAX, TAPS>,
+        spans: &[(f32, f32)],
+    ) {
         let q = quad.bins();
         for &(lo, hi) in spans {
             let (mut mass, mut var) = ([0.0f32; QMAX], [0.0f32; QMAX]);

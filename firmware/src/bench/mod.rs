@@ -82,10 +82,10 @@ impl fmt::Display for BenchError {
 
 /// The MI and filter workloads over up to N particles and QMAX bins.
 #[derive(Debug, Clone)]
-pub struct MiBench<const N: usize, const QMAX: usize, const RING: usize> {
+pub struct MiBench<const N: usize, const QMAX: usize, const WORK: usize> {
     sensor: BearingSensor,
     filter: ParticleFilter<N>,
-    scratch: MiScratch<N, QMAX, RING>,
+    scratch: MiScratch<N, WORK>,
     filter_scratch: FilterScratch<N>,
     /// The MI's bearings of the cloud ([`MiBench::bearings_for_mi`]).
     predicted: [f32; N],
@@ -93,7 +93,7 @@ pub struct MiBench<const N: usize, const QMAX: usize, const RING: usize> {
     updates: u32,
 }
 
-impl<const N: usize, const QMAX: usize, const RING: usize> MiBench<N, QMAX, RING> {
+impl<const N: usize, const QMAX: usize, const WORK: usize> MiBench<N, QMAX, WORK> {
     /// The paper's sensor and the benchmark cloud of `particles` particles.
     pub fn new(particles: usize) -> Result<Self, BenchError> {
         if particles > N {

@@ -26,11 +26,11 @@ use std::vec::Vec;
 pub const MAX_N: usize = 4096;
 /// Largest bin count of the sweep.
 pub const MAX_Q: usize = 1024;
-/// Ring for the 64-bin pair grid (and any up to 256 bins at sigma = 0.1).
-pub const RING: usize = 16_384;
+/// MI scratch work for the 64-bin pair grid (and any up to 256 bins at sigma = 0.1).
+pub const WORK: usize = 16_384;
 
 /// The MI fixture of the report.
-pub type Fixture = MiBench<MAX_N, MAX_Q, RING>;
+pub type Fixture = MiBench<MAX_N, MAX_Q, WORK>;
 
 /// What to run.
 #[derive(Debug, Clone, Copy)]

@@ -31,7 +31,7 @@ mod bare {
     use cortex_m_semihosting::debug::{self, EXIT_FAILURE, EXIT_SUCCESS};
     use cosearch_core::agent::Strategy;
     use cosearch_core::{Mi, MiMethod, MiScratch, Quadrature, Sensor};
-    use cosearch_firmware::mission::{self, paper, MissionAgent, MissionError, N, QMAX, RING};
+    use cosearch_firmware::mission::{self, paper, MissionAgent, MissionError, N, QMAX, WORK};
     use defmt_semihosting as _;
 
     const TEAM: usize = 4;
@@ -103,7 +103,7 @@ mod bare {
             .map_err(|_| MissionError::Config)?;
         let mi =
             Mi::new(agent.sensor(), &quad, MiMethod::Fast).map_err(|_| MissionError::Config)?;
-        let mut scratch = MiScratch::<N, QMAX, RING>::new();
+        let mut scratch = MiScratch::<N, WORK>::new();
         let at = agent.kinematics().position;
         let t0 = ticks();
         let r = mi.single(agent.filter(), at, &mut scratch);
