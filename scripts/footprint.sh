@@ -3,7 +3,8 @@
 # committed in firmware/footprint.txt.
 #
 #   scripts/footprint.sh            print the current figures
-#   scripts/footprint.sh --check    fail when one grew by more than 10 %
+#   scripts/footprint.sh --check    fail when one grew by more than 10 %, or when the
+#                                   flash passes 128 KiB or one vehicle 32 KiB
 #   scripts/footprint.sh --update   rewrite firmware/footprint.txt
 #
 # text = vector table + .text + .rodata (flash), data = .data, bss = .bss +
@@ -75,7 +76,16 @@ case "$mode" in
             status=1
         fi
     done <<<"$current"
-    [ "$status" -eq 0 ] && echo "footprint within 10 % of $file"
+    # The targets themselves, whatever the committed figures say.
+    for limit in "text_bytes 131072" "vehicle_ram_bytes 32768"; do
+        read -r key max <<<"$limit"
+        value=$(awk -v k="$key" '$1 == k { print $2 }' <<<"$current")
+        if [ -n "$value" ] && [ "$value" -gt "$max" ]; then
+            echo "footprint: $key is $value, over its target of $max" >&2
+            status=1
+        fi
+    done
+    [ "$status" -eq 0 ] && echo "footprint within 10 % of $file and within its targets"
     exit "$status"
     ;;
 esac

@@ -54,7 +54,7 @@ pub const MEMO: usize = 256;
 /// needs, `(2 * 6 + 1 + 8) * 64` (`Mi::pair_work_floats`; the single MI on 256
 /// bins needs 832; `build` fails if the preset ever needs more).
 pub const WORK: usize = 1344;
-/// Taps of the MI kernel tables: the paper's sigma = 0.1 needs 23 on the 256-bin
+/// Taps of the MI kernel tables: the paper's sigma = 0.1 needs 22 on the 256-bin
 /// grid and 7 on the 64-bin pair grid (`build` fails if the preset ever needs more).
 pub const TAPS: usize = 32;
 

@@ -38,7 +38,7 @@ const STEPS: u32 = 4;
 
 type TestAgent<const MEMO: usize> = Agent<BearingSensor, N, V, Q, MEMO>;
 
-/// A filter's exact bits: states and log-weights.
+/// A filter's exact bits: states and weights.
 #[derive(Debug, Clone, PartialEq, Eq)]
 struct Bits {
     states: Vec<[u32; 2]>,

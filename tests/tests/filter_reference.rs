@@ -1,7 +1,8 @@
 //! The f32 particle filter agrees with the f64 reference in `cosearch_tests::filter_ref`.
 //!
-//! Both sides get the same inputs: the core's f32 values (log-weights, likelihoods,
-//! states, uniforms) widened exactly to f64, so every difference is f32 arithmetic.
+//! Both sides get the same inputs: the core's f32 values (weights, likelihoods,
+//! states, uniforms) widened exactly to f64 (the reference takes the weights' logs
+//! in f64), so every difference is f32 arithmetic.
 //! Tolerances are worst-case rounding bounds for the operations the core performs
 //! (`u = 2^-24` is the f32 unit roundoff), times a margin of 2 for second-order terms;
 //! each is named below with its justification. They are data-dependent (they scale

@@ -190,7 +190,7 @@ impl MiResult {
 }
 
 /// Working memory for MI evaluations over up to N particles: `6 N + 4 W + 20`
-/// bytes.
+/// bytes for an even N (2 more of padding for an odd one).
 ///
 /// Per particle it holds only what the fast pairwise path keeps between calls (the
 /// first vehicle's packed grid coordinates and sort order, 6 bytes, in the arrays

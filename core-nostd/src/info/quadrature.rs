@@ -22,7 +22,7 @@
 //! span; this only happens for sigma comparable to |Z|). The table holds `TAPS`
 //! entries (8 bytes each), a const generic that defaults to QMAX, which any kernel
 //! on any grid fits; a smaller table saves RAM where sigma is known (the paper's
-//! sigma = 0.1 needs 23 taps on 256 bins, 7 on 64), and a grid whose kernel needs
+//! sigma = 0.1 needs 22 taps on 256 bins, 7 on 64), and a grid whose kernel needs
 //! more is an `Err` ([`MiError::KernelTooWide`]), never a truncation.
 //!
 //! The convolution (`Deposit::convolve_into`) pairs the two bins at each offset

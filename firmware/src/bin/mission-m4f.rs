@@ -36,6 +36,12 @@ mod bare {
 
     const TEAM: usize = 4;
 
+    /// One vehicle's RAM budget on the flight controller: the image does not build
+    /// when a mission `Agent` outgrows it (`FOOTPRINT vehicle_ram_bytes` reports
+    /// the figure).
+    const VEHICLE_RAM_BUDGET: usize = 32 * 1024;
+    const _: () = assert!(core::mem::size_of::<MissionAgent>() <= VEHICLE_RAM_BUDGET);
+
     /// SysTick reload: the full 24-bit range.
     const RELOAD: u32 = 0x00FF_FFFF;
     /// Instructions per SysTick tick under `-icount shift=0` on a 25 MHz board.
