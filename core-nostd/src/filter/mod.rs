@@ -300,7 +300,16 @@ impl<const N: usize, const D: usize> ParticleFilter<N, D> {
             return Err(FilterError::ZeroLikelihood);
         }
         for (slot, &w) in staged.iter_mut().zip(&self.weights) {
-            *slot = (math::ln(w) + (f32::from_bits(*slot) - ll_max)).to_bits();
+            let ll = f32::from_bits(*slot);
+            // A finite likelihood stays finite after the shift: `ll - ll_max` can
+            // overflow to -inf when the two are more than f32::MAX apart, which
+            // would reject a measurement some weighted particle finds possible.
+            let shifted = if ll.is_finite() {
+                (ll - ll_max).max(-f32::MAX)
+            } else {
+                ll
+            };
+            *slot = (math::ln(w) + shifted).to_bits();
         }
         let logs = staged.iter().map(|&b| f32::from_bits(b));
         let (max, ln_sum) = match math::log_sum_exp_of(logs.clone()) {
@@ -528,6 +537,30 @@ mod tests {
             FilterError::NonFiniteLikelihood { index: 0 }
         );
         assert!(same(&f, &before));
+    }
+
+    #[test]
+    fn likelihoods_further_apart_than_f32_max_keep_a_weighted_particle_possible() {
+        // The case proptest found: particle 0's weight underflows to 0, then the
+        // only weighted particle's likelihood is 3.4e38 below the best one's.
+        let mut rng = Rng::new(0);
+        let mut f =
+            ParticleFilter::<4>::new(field(), FilterConfig::default(), 2, &uniform(), &mut rng)
+                .unwrap();
+        let mut scratch = FilterScratch::new();
+        // The update calls the likelihood once per particle, in index order.
+        let by_index = |lls: [f32; 2]| {
+            let mut k = 0;
+            move |_: &State<2>| {
+                k += 1;
+                lls[(k - 1) % 2]
+            }
+        };
+        f.update(by_index([-f32::MAX, 0.0]), &mut scratch).unwrap();
+        assert_eq!(f.weights(), &[0.0, 1.0]);
+        let r = f.update(by_index([3.495e34, -f32::MAX]), &mut scratch);
+        assert!(r.is_ok(), "{r:?}");
+        assert_eq!(f.weights(), &[0.0, 1.0]);
     }
 
     #[test]

@@ -762,8 +762,9 @@ impl<'a, S: Sensor, const QMAX: usize, const TAPS: usize> Mi<'a, S, QMAX, TAPS> 
             for ((states, weights), words) in particles.zip(words.chunks_mut(size)) {
                 self.sensor.predict_all_for_mi(a, states, batch);
                 for ((&w, word), &pa) in weights.iter().zip(words.iter_mut()).zip(batch.iter()) {
-                    // The same test as every path's.
-                    if w <= 0.0 {
+                    // The same test as every path's (a NaN weight, which the filter never
+                    // holds, would count nowhere).
+                    if w.is_nan() || w <= 0.0 {
                         continue;
                     }
                     h_a += w * noise.conditional_entropy(pa);
@@ -862,7 +863,7 @@ impl<'a, S: Sensor, const QMAX: usize, const TAPS: usize> Mi<'a, S, QMAX, TAPS> 
             for ((states, weights), words) in particles.zip(words.chunks_mut(size)) {
                 self.sensor.predict_all_for_mi(b, states, batch);
                 for ((&w, word), &pb) in weights.iter().zip(words.iter_mut()).zip(batch.iter()) {
-                    if w <= 0.0 {
+                    if w.is_nan() || w <= 0.0 {
                         continue;
                     }
                     let xa = *word as u16;
