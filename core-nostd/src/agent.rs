@@ -628,6 +628,26 @@ mod tests {
     use std::boxed::Box;
     use std::vec::Vec;
 
+    /// The parts of the flight mission's vehicle (N = 1000, 4 vehicles, Q = 256,
+    /// 256 memo slots, 1 344 work floats, 32 taps) as the README breaks them down;
+    /// on a 64-bit host, whose `usize` fields make a few of them larger than the M4F's
+    /// (which reports the total, `FOOTPRINT vehicle_ram_bytes`).
+    #[cfg(target_pointer_width = "64")]
+    #[test]
+    fn the_flight_vehicles_parts_are_as_documented() {
+        use core::mem::size_of;
+        assert_eq!(size_of::<ParticleFilter<1000>>(), 12_040);
+        assert_eq!(size_of::<MiScratch<1000, 1344>>(), 11_396);
+        assert_eq!(size_of::<MiMemo<256>>(), 5_128);
+        assert_eq!(size_of::<Quadrature<256, 32>>(), 320);
+        assert_eq!(size_of::<BearingSensor>(), 1_072);
+        assert_eq!(size_of::<Planner<4>>(), 592);
+        assert_eq!(
+            size_of::<Agent<BearingSensor, 1000, 4, 256, 256, 1344, 32>>(),
+            32_040
+        );
+    }
+
     type TestAgent = Agent<BearingSensor, 300, 4, 64>;
 
     fn config(id: u8, team: usize, strategy: Strategy, seed: u64) -> AgentConfig {

@@ -753,25 +753,13 @@ impl<'a, S: Sensor, const QMAX: usize, const TAPS: usize> Mi<'a, S, QMAX, TAPS> 
             work,
             ..
         } = scratch;
-        let (states, weights) = (filter.states(), filter.weights());
+        let weights = filter.weights();
         let mut h_a = 0.0f32;
-        {
-            let batch = split_mut(work, CHUNK).0;
-            let size = batch.len().max(1);
-            let particles = states.chunks(size).zip(weights.chunks(size));
-            for ((states, weights), words) in particles.zip(words.chunks_mut(size)) {
-                self.sensor.predict_all_for_mi(a, states, batch);
-                for ((&w, word), &pa) in weights.iter().zip(words.iter_mut()).zip(batch.iter()) {
-                    // The same test as every path's (a NaN weight, which the filter never
-                    // holds, would count nowhere).
-                    if w.is_nan() || w <= 0.0 {
-                        continue;
-                    }
-                    h_a += w * noise.conditional_entropy(pa);
-                    *word = u32::from(quad.pack(quad.coordinate(pa)));
-                }
-            }
-        }
+        let batch = split_mut(work, CHUNK).0;
+        for_each_prediction_and_word(self.sensor, a, filter, batch, words, |w, pa, word| {
+            h_a += w * noise.conditional_entropy(pa);
+            *word = u32::from(quad.pack(quad.coordinate(pa)));
+        });
 
         // Counting sort by key (`Quadrature::packed_key`): `slots[k]` counts key k,
         // then is where its run starts, then its fill cursor (integers below 2^24
@@ -838,7 +826,7 @@ impl<'a, S: Sensor, const QMAX: usize, const TAPS: usize> Mi<'a, S, QMAX, TAPS> 
             work,
             ..
         } = scratch;
-        let (states, weights) = (filter.states(), filter.weights());
+        let weights = filter.weights();
         // The work holds `pair_work_floats` = (H + 8) Q floats (checked by the caller).
         let (marg_a, rest) = split_mut(work, q);
         let (marg_b, rest) = split_mut(rest, q);
@@ -858,25 +846,17 @@ impl<'a, S: Sensor, const QMAX: usize, const TAPS: usize> Mi<'a, S, QMAX, TAPS> 
             let (mb, rest) = split_mut(bank, q);
             let (vb, batch) = split_mut(rest, q);
             let mut dep_b = Deposit::new(mb, vb);
-            let size = batch.len().max(1);
-            let particles = states.chunks(size).zip(weights.chunks(size));
-            for ((states, weights), words) in particles.zip(words.chunks_mut(size)) {
-                self.sensor.predict_all_for_mi(b, states, batch);
-                for ((&w, word), &pb) in weights.iter().zip(words.iter_mut()).zip(batch.iter()) {
-                    if w.is_nan() || w <= 0.0 {
-                        continue;
-                    }
-                    let xa = *word as u16;
-                    let (fb, cb) = noise.floor_and_entropy(pb);
-                    let wfa = w * noise.floor(quad.packed_measurement(xa));
-                    h_b += w * cb;
-                    c += wfa * fb;
-                    dep_a.put_packed(quad, xa, w * fb);
-                    let xb = quad.pack(quad.coordinate(pb));
-                    dep_b.put_packed(quad, xb, wfa);
-                    *word = u32::from(xa) | u32::from(xb) << 16;
-                }
-            }
+            for_each_prediction_and_word(self.sensor, b, filter, batch, words, |w, pb, word| {
+                let xa = *word as u16;
+                let (fb, cb) = noise.floor_and_entropy(pb);
+                let wfa = w * noise.floor(quad.packed_measurement(xa));
+                h_b += w * cb;
+                c += wfa * fb;
+                dep_a.put_packed(quad, xa, w * fb);
+                let xb = quad.pack(quad.coordinate(pb));
+                dep_b.put_packed(quad, xb, wfa);
+                *word = u32::from(xa) | u32::from(xb) << 16;
+            });
             dep_a.convolve_into(quad, 0, marg_a);
             dep_b.convolve_into(quad, 0, marg_b);
         }
@@ -1146,6 +1126,38 @@ fn for_each_prediction<S: Sensor, const N: usize, const D: usize>(
         for (&w, &psi) in weights.iter().zip(batch.iter()) {
             if w > 0.0 {
                 f(w, psi);
+            }
+        }
+    }
+}
+
+/// [`for_each_prediction`] with each particle's word of the pairwise side:
+/// `f(w, psi, word)`.
+fn for_each_prediction_and_word<S: Sensor, const N: usize, const D: usize>(
+    sensor: &S,
+    at: &Vector2<f32>,
+    filter: &ParticleFilter<N, D>,
+    batch: &mut [f32],
+    words: &mut [u32],
+    mut f: impl FnMut(f32, f32, &mut u32),
+) {
+    let (states, weights) = (filter.states(), filter.weights());
+    if batch.is_empty() {
+        // No room for a batch (callers size the work so there is): one by one.
+        for ((s, &w), word) in states.iter().zip(weights).zip(words.iter_mut()) {
+            if w > 0.0 {
+                f(w, sensor.predict_for_mi(at, s), word);
+            }
+        }
+        return;
+    }
+    let size = batch.len();
+    let particles = states.chunks(size).zip(weights.chunks(size));
+    for ((states, weights), words) in particles.zip(words.chunks_mut(size)) {
+        sensor.predict_all_for_mi(at, states, batch);
+        for ((&w, word), &psi) in weights.iter().zip(words.iter_mut()).zip(batch.iter()) {
+            if w > 0.0 {
+                f(w, psi, word);
             }
         }
     }

@@ -345,14 +345,7 @@ impl<'a> Deposit<'a> {
         w: f32,
     ) {
         let (j, f) = Quadrature::<QMAX, TAPS>::split(x);
-        self.put_split(
-            quad.q,
-            quad.domain.periodic,
-            j,
-            (1.0 - f) * w,
-            f * w,
-            f * (1.0 - f),
-        );
+        self.put_fraction(quad, j, f, w);
     }
 
     /// Deposits weight `w` at a [`Quadrature::pack`]ed coordinate.
@@ -364,6 +357,18 @@ impl<'a> Deposit<'a> {
         w: f32,
     ) {
         let (j, f) = quad.unpack_split(v);
+        self.put_fraction(quad, j, f, w);
+    }
+
+    /// Deposits weight `w` a fraction `f` of the way from bin `j` to `j + 1`.
+    #[inline(always)]
+    fn put_fraction<const QMAX: usize, const TAPS: usize>(
+        &mut self,
+        quad: &Quadrature<QMAX, TAPS>,
+        j: isize,
+        f: f32,
+        w: f32,
+    ) {
         self.put_split(
             quad.q,
             quad.domain.periodic,
