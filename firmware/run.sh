@@ -22,16 +22,18 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 
 target="${1:-}"
+# The program to run on a Linux target: the mission (cosearch-firmware) or the
+# bench report (cosearch-bench).
+package=(-p cosearch-firmware --bin mission)
 bin=mission
-features=()
 case "$target" in
 bench-m4f)
     echo "run.sh: the bench binary needs std; on the M4F, firmware/run.sh m4f prints the ICOUNT figures" >&2
     exit 2
     ;;
 bench-*)
+    package=(-p cosearch-bench --features std --bin bench)
     bin=bench
-    features=(--features std)
     target="${target#bench-}"
     ;;
 esac
@@ -60,8 +62,8 @@ m4f)
     need_apt qemu-system-arm
     need_target thumbv7em-none-eabihf
     command -v defmt-print >/dev/null || cargo install defmt-print --locked >&2
-    DEFMT_LOG=info cargo build -q -p cosearch-firmware --profile flash \
-        --target thumbv7em-none-eabihf --features defmt --bin mission-m4f >&2
+    DEFMT_LOG=info cargo build -q -p cosearch-m4f --profile flash \
+        --target thumbv7em-none-eabihf --bin mission-m4f >&2
     elf=target/thumbv7em-none-eabihf/flash/mission-m4f
     raw="$(mktemp)"
     trap 'rm -f "$raw"' EXIT
@@ -77,8 +79,7 @@ armv7)
     need_apt qemu-user gcc-arm-linux-gnueabihf libc6-dev-armhf-cross
     need_target armv7-unknown-linux-gnueabihf
     CARGO_TARGET_ARMV7_UNKNOWN_LINUX_GNUEABIHF_LINKER=arm-linux-gnueabihf-gcc \
-        cargo build -q -p cosearch-firmware --release \
-        --target armv7-unknown-linux-gnueabihf --bin "$bin" "${features[@]}" >&2
+        cargo build -q "${package[@]}" --release --target armv7-unknown-linux-gnueabihf >&2
     exec timeout "$TIMEOUT" qemu-arm -L /usr/arm-linux-gnueabihf \
         "target/armv7-unknown-linux-gnueabihf/release/$bin" "${@:2}"
     ;;
@@ -88,13 +89,13 @@ pxa255)
     # No prebuilt std for armv5te: build it from rust-src (a stable toolchain needs
     # RUSTC_BOOTSTRAP for -Zbuild-std).
     RUSTC_BOOTSTRAP=1 CARGO_TARGET_ARMV5TE_UNKNOWN_LINUX_GNUEABI_LINKER=arm-linux-gnueabi-gcc \
-        cargo build -q -Zbuild-std=std,panic_abort -p cosearch-firmware --release \
-        --target armv5te-unknown-linux-gnueabi --bin "$bin" "${features[@]}" >&2
+        cargo build -q -Zbuild-std=std,panic_abort "${package[@]}" --release \
+        --target armv5te-unknown-linux-gnueabi >&2
     exec timeout "$TIMEOUT" qemu-arm -cpu pxa255 -L /usr/arm-linux-gnueabi \
         "target/armv5te-unknown-linux-gnueabi/release/$bin" "${@:2}"
     ;;
 host)
-    cargo build -q -p cosearch-firmware --release --bin "$bin" "${features[@]}" >&2
+    cargo build -q "${package[@]}" --release >&2
     exec "target/release/$bin" "${@:2}"
     ;;
 *)

@@ -52,7 +52,7 @@ for t in "${NOSTD_TARGETS[@]}"; do
 done
 
 step "no_std + no alloc: link the bare-metal probe that runs the filter"
-cargo build -p cosearch-firmware --release --target thumbv7em-none-eabihf --bin nostd-probe
+cargo build -p cosearch-m4f --release --target thumbv7em-none-eabihf --bin nostd-probe
 
 step "panic-never: no panic of this workspace's code on a vehicle's control step (M4F image)"
 bash scripts/panic-never.sh --own-code

@@ -21,7 +21,7 @@ cd "$(dirname "$0")/.."
 mode="${1:-}"
 file=firmware/footprint.txt
 
-DEFMT_LOG=info cargo build -q -p cosearch-firmware --profile flash --target thumbv7em-none-eabihf --features defmt --bin mission-m4f
+DEFMT_LOG=info cargo build -q -p cosearch-m4f --profile flash --target thumbv7em-none-eabihf --bin mission-m4f
 elf=target/thumbv7em-none-eabihf/flash/mission-m4f
 section() { size -A "$elf" | awk -v s="$1" '$1 == s { v = $2 } END { print v + 0 }'; }
 text=$(( $(section .vector_table) + $(section .text) + $(section .rodata) ))

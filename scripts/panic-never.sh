@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
-# The panic-never check of the flight image: builds firmware/src/bin/panic-never.rs
+# The panic-never check of the flight image: builds m4f/src/bin/panic-never.rs
 # exactly as firmware/run.sh builds the Cortex-M4F mission image (target
-# thumbv7em-none-eabihf, profile `flash`, feature `defmt`, DEFMT_LOG=info) with the
+# thumbv7em-none-eabihf, profile `flash`, DEFMT_LOG=info) with the
 # feature `panic-never`, whose panic handler calls a symbol defined nowhere. The
 # image links only if no panic is reachable from one vehicle's control step.
 #
@@ -38,13 +38,13 @@ if command -v rustup >/dev/null 2>&1; then
 fi
 
 build() {
-    DEFMT_LOG=info cargo build -q -p cosearch-firmware --profile flash \
+    DEFMT_LOG=info cargo build -q -p cosearch-m4f --profile flash \
         --target "$TARGET" --bin panic-never "$@"
 }
 
 log="$(mktemp)"
 trap 'rm -f "$log"' EXIT
-if build --features defmt,panic-never 2>"$log"; then
+if build --features panic-never 2>"$log"; then
     echo "panic-never: OK, the flight image links with a panic handler that cannot: no panic is reachable from a vehicle's control step"
     exit 0
 fi
@@ -57,7 +57,7 @@ fi
 cat >&2 <<'EOF'
 panic-never: the proof does not link: a panic is still reachable from a vehicle's
 control step (the link needs the undefined symbol
-cosearch_panic_never_a_panic_path_survived, called by the panic handler). firmware/src/bin/panic-never.rs documents the known sites;
+cosearch_panic_never_a_panic_path_survived, called by the panic handler). m4f/src/bin/panic-never.rs documents the known sites;
 remove a new one with a change that keeps the bits (get/get_mut, zips, `min` on
 indices; `cargo test -p cosearch-sim --test golden` must still pass).
 EOF
@@ -68,7 +68,7 @@ if ! command -v python3 >/dev/null 2>&1; then
     [ "$own_code" -eq 0 ] || exit 2
     exit 1
 fi
-if ! build --features defmt 2>"$log"; then
+if ! build 2>"$log"; then
     cat "$log" >&2
     echo "panic-never: (the listing build failed)" >&2
     exit 1
@@ -123,7 +123,7 @@ sys.exit(3 if own or not found else 0)
 EOF
 if [ "$own_code" -eq 1 ]; then
     if [ "$status" -eq 0 ]; then
-        echo "panic-never: --own-code: every surviving panic site is in core or a dependency (known, see firmware/src/bin/panic-never.rs); none in this workspace" >&2
+        echo "panic-never: --own-code: every surviving panic site is in core or a dependency (known, see m4f/src/bin/panic-never.rs); none in this workspace" >&2
         exit 0
     fi
     echo "panic-never: --own-code: FAILED: a panic site in this workspace's code (marked above)" >&2

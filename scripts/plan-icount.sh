@@ -17,7 +17,7 @@ if ! command -v valgrind >/dev/null 2>&1; then
     $sudo apt-get update -qq >&2
     DEBIAN_FRONTEND=noninteractive $sudo apt-get install -y -qq valgrind >&2
 fi
-cargo build -q --release -p cosearch-firmware --features std --bin bench >&2
+cargo build -q --release -p cosearch-bench --features std --bin bench >&2
 bin=target/release/bench
 
 count() {

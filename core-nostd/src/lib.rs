@@ -18,6 +18,8 @@
 //! - [`penalty`]: collision and consensus penalties and the beta schedule (Eqs. 24-28).
 //! - [`optimize`]: bounded derivative-free maximization over control boxes.
 //! - [`agent`]: one vehicle (filter + sensor + MI + planner) driven by explicit calls.
+//! - [`capacity`]: the standard capacity sets (flight computer, host simulator) and
+//!   their agent types.
 //! - [`msg`]: wire messages with a bounded, versioned binary encoding.
 //! - [`planner`]: Algorithm 1 as a per-vehicle state machine, and the centralized
 //!   reference (Eq. 23).
@@ -27,6 +29,7 @@
 #![deny(missing_docs)]
 
 pub mod agent;
+pub mod capacity;
 pub mod filter;
 pub mod info;
 pub mod math;
@@ -38,6 +41,7 @@ pub mod rng;
 pub mod sensor;
 pub mod vehicle;
 
+pub use capacity::{FlightAgent, SimAgent};
 pub use filter::{
     Domain, FilterConfig, FilterError, FilterScratch, ParticleFilter, Prior, Resampler, State,
     UpdateReport,

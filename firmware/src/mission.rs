@@ -1,5 +1,5 @@
 //! The paper's mission flown inside one program, for flight-computer images: a team
-//! of [`Vehicle`]s, each with its own core [`Agent`], filter and seed, its frames
+//! of [`Vehicle`]s, each with its own core agent, filter and seed, its frames
 //! carried by an in-memory broadcast [`Bus`], measuring a simulated target through
 //! the bearing-sensor line protocol with seeded noise drawn from core's sensor
 //! model, and moving a simulated plant.
@@ -7,10 +7,10 @@
 //! The same function runs on the host, in the Cortex-M4F image under QEMU and in the
 //! ARM Linux builds (armv7 and the soft-float PXA255 class); it is deterministic
 //! from its seed, so all of them must print the same bits (`firmware/run.sh`
-//! compares them). The parameters come from `host-sim/presets/paper.toml`
-//! ([`paper`], generated at build time, which also checks that the preset still
-//! makes the choices this module hardcodes: bounded sensor, residual resampling,
-//! uniform prior, fast MI).
+//! compares them). The parameters are the paper scenario of `presets/paper.toml`
+//! ([`paper`], which `cosearch-config` generates when it is built), and every
+//! vehicle is built by [`paper_agent`], from the parameters the host simulator
+//! builds its own from.
 //!
 //! Invariants: allocation-free (the caller provides the agents, which are large);
 //! the planning loop of a step ends by a tick cap; every error is returned, none
@@ -23,46 +23,23 @@ use crate::sim::{SimBearing, SimPlant};
 use crate::time::CellClock;
 use crate::SerialBearing;
 use core::cell::Cell;
-use cosearch_core::agent::{Agent, AgentConfig, AgentError, Strategy};
-use cosearch_core::optimize::OptimizerConfig;
-use cosearch_core::penalty::{BetaSchedule, CollisionPenalty};
-use cosearch_core::planner::{Mode, PlannerConfig};
+use cosearch_config::{paper, paper_agent, BuildError, ParamError};
+use cosearch_core::agent::{AgentError, Strategy};
+use cosearch_core::capacity::flight;
 use cosearch_core::rng::{stream, stream_seed};
-use cosearch_core::vehicle::{Dynamics, Kinematics};
-use cosearch_core::{BearingSensor, Domain, FilterConfig, MiMethod, Prior, Resampler, State};
+use cosearch_core::vehicle::Kinematics;
+use cosearch_core::{BearingSensor, FlightAgent};
 use nalgebra::Vector2;
 
-/// The paper scenario's parameters, generated from `host-sim/presets/paper.toml`.
-pub mod paper {
-    include!(concat!(env!("OUT_DIR"), "/paper.rs"));
-}
-
 /// The seed the flight images fly (`firmware/run.sh`): the preset's single-run
-/// seed, so `cosearch run --preset paper-4-pairwise` flies the same mission
-/// (`host-sim/tests/flight_identity.rs`).
+/// seed, so `cosearch run --preset paper-4-pairwise` flies the same mission.
 pub const SEED: u64 = paper::SEED;
 
-/// Particle capacity of a mission vehicle.
-pub const N: usize = 1000;
 /// Largest team.
-pub const TEAM: usize = 4;
-/// Bin capacity of the MI grids.
-pub const QMAX: usize = 256;
-/// MI memo entries per vehicle (20 bytes each).
-pub const MEMO: usize = 256;
-/// Floats of MI scratch work: what the paper's 64-bin pair grid at sigma = 0.1
-/// needs, `(2 * 6 + 1 + 8) * 64` (`Mi::pair_work_floats`; the single MI on 256
-/// bins needs 832; `build` fails if the preset ever needs more).
-pub const WORK: usize = 1344;
-/// Taps of the MI kernel tables: the paper's sigma = 0.1 needs 22 on the 256-bin
-/// grid and 7 on the 64-bin pair grid (`build` fails if the preset ever needs more).
-pub const TAPS: usize = 32;
-
-const FITS: () =
-    assert!(paper::PARTICLES <= N && paper::BINS <= QMAX && paper::PAIR_BINS <= QMAX && TEAM <= 4);
+pub const TEAM: usize = flight::TEAM;
 
 /// One mission vehicle.
-pub type MissionAgent = Agent<BearingSensor, N, TEAM, QMAX, MEMO, WORK, TAPS>;
+pub type MissionAgent = FlightAgent<BearingSensor>;
 
 /// Why a mission stopped.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -70,8 +47,8 @@ pub type MissionAgent = Agent<BearingSensor, N, TEAM, QMAX, MEMO, WORK, TAPS>;
 pub enum MissionError {
     /// Team size outside `1..=TEAM`.
     Team,
-    /// The paper's parameters were rejected by core (a bad preset).
-    Config,
+    /// The paper's parameters were rejected (a bad preset).
+    Config(ParamError),
     /// An agent rejected a call.
     Agent(AgentError),
     /// A vehicle's runtime reported a problem.
@@ -118,83 +95,22 @@ pub struct Outcome {
     pub min_separation_m: f32,
 }
 
-/// The preset's dynamics and field.
-pub fn dynamics() -> Result<Dynamics, MissionError> {
-    let field = Domain::new(paper::FIELD_LO, paper::FIELD_HI).map_err(|_| MissionError::Config)?;
-    Dynamics::new(paper::DT, paper::U_MAX, paper::V_MAX, field).map_err(|_| MissionError::Config)
-}
-
-/// The bearing sensor of the preset.
-pub fn sensor() -> Result<BearingSensor, MissionError> {
-    BearingSensor::bounded(paper::SIGMA).map_err(|_| MissionError::Config)
-}
-
-/// The configuration of vehicle `id` in a team of `team` flying `strategy`, seeded
-/// from the mission seed, starting at rest at its preset start.
-pub fn agent_config(
-    id: usize,
-    team: usize,
-    strategy: Strategy,
-    seed: u64,
-) -> Result<AgentConfig, MissionError> {
-    let () = FITS;
-    let () = STEPS_FIT;
-    if team == 0 || team > TEAM || id >= team {
-        return Err(MissionError::Team);
-    }
-    let dynamics = dynamics()?;
-    Ok(AgentConfig {
-        id: id as u8,
-        team,
-        strategy,
-        dynamics,
-        planner: PlannerConfig {
-            mode: Mode::Single,
-            penalty: CollisionPenalty::new(paper::D_MIN, paper::GAMMA)
-                .map_err(|_| MissionError::Config)?,
-            schedule: BetaSchedule::new(paper::BETA0, paper::ALPHA)
-                .map_err(|_| MissionError::Config)?,
-            eps: paper::EPS,
-            settle: paper::SETTLE,
-            round_cap: paper::ROUND_CAP,
-            timeout_ticks: paper::TIMEOUT_TICKS,
-            optimizer: OptimizerConfig {
-                coarse: paper::COARSE,
-                min_step: 1e-3,
-                max_evals: paper::MAX_EVALS,
-                sweeps: paper::SWEEPS,
-            },
-        },
-        filter: FilterConfig {
-            resampler: Resampler::Residual,
-            neff_fraction: paper::NEFF_FRACTION,
-            roughening: paper::ROUGHENING,
-        },
-        particles: paper::PARTICLES,
-        prior: Prior::Uniform {
-            lo: State::<2>::from(paper::FIELD_LO),
-            hi: State::<2>::from(paper::FIELD_HI),
-        },
-        bins: paper::BINS,
-        pair_bins: paper::PAIR_BINS,
-        method: MiMethod::Fast,
-        seed: stream_seed(seed, stream::agent(id as u8)),
-        start: Kinematics {
-            position: Vector2::from(paper::STARTS[id % paper::STARTS.len()]),
-            velocity: Vector2::zeros(),
-        },
-    })
-}
-
-/// Vehicle `id` of a team of `team` flying `strategy`, seeded from `seed`.
+/// Vehicle `id` of a team of `team` flying `strategy`, seeded from `seed`
+/// ([`paper_agent`]).
 pub fn build(
     id: usize,
     team: usize,
     strategy: Strategy,
     seed: u64,
 ) -> Result<MissionAgent, MissionError> {
-    let config = agent_config(id, team, strategy, seed)?;
-    Ok(MissionAgent::new(&config, sensor()?)?)
+    let () = STEPS_FIT;
+    if team == 0 || team > TEAM {
+        return Err(MissionError::Team);
+    }
+    paper_agent(id, team, strategy, seed).map_err(|e| match e {
+        BuildError::Param(e) => MissionError::Config(e),
+        BuildError::Agent(e) => MissionError::Agent(e),
+    })
 }
 
 /// Bytes each vehicle's receive queue on the in-memory bus holds.
@@ -211,12 +127,12 @@ pub type MissionVehicle<'a> = Vehicle<
     SimPlant<'a>,
     CellClock<'a>,
     BearingSensor,
-    N,
+    { flight::PARTICLES },
     TEAM,
-    QMAX,
-    MEMO,
-    WORK,
-    TAPS,
+    { flight::BINS },
+    { flight::MEMO },
+    { flight::WORK },
+    { flight::TAPS },
 >;
 
 /// A vehicle's port on the mission bus.
@@ -244,7 +160,10 @@ pub fn vehicle<'a>(
         agent,
         SerialBearing::new(SimBearing::new(model, target, truth, noise)),
         SerialLink::new(port),
-        SimPlant::new(truth, dynamics()?),
+        SimPlant::new(
+            truth,
+            paper::PARAMS.dynamics().map_err(MissionError::Config)?,
+        ),
         CellClock::new(clock),
         runtime,
     )
@@ -354,7 +273,7 @@ pub fn fly(
             last = Some(report);
         }
     }
-    let last = last.ok_or(MissionError::Config)?;
+    let last = last.ok_or(MissionError::Hung)?;
     let half = 0.5 * paper::D_SIDE;
     let inside = (0..2).all(|a| (last.estimate[a] - target[a]).abs() <= half);
     Ok(Outcome {

@@ -441,7 +441,7 @@ impl Figure for CompareFig<'_> {
 /// direct single MI and the bearings-only floor, from a `cosearch bench --sweep`
 /// report: `stem.png` and `stem.svg` in `dir`.
 pub fn write_bench(
-    report: &cosearch_firmware::bench::report::Report,
+    report: &cosearch_bench::report::Report,
     dir: &Path,
     stem: &str,
 ) -> Result<Vec<PathBuf>, String> {
@@ -449,7 +449,7 @@ pub fn write_bench(
 }
 
 struct BenchFig<'a> {
-    report: &'a cosearch_firmware::bench::report::Report,
+    report: &'a cosearch_bench::report::Report,
 }
 
 impl BenchFig<'_> {

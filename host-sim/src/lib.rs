@@ -18,7 +18,6 @@
 #![deny(missing_docs)]
 
 pub mod batch;
-pub mod bench_doc;
 pub mod figures;
 pub mod filter_demo;
 pub mod input;

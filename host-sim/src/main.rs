@@ -479,7 +479,7 @@ fn run(cli: Cli) -> Result<String, InputError> {
             commit,
             plot,
         } => {
-            use cosearch_firmware::bench::report;
+            use cosearch_bench::report;
             if plot.is_some() && !sweep {
                 return Err(InputError("--plot draws the sweep: add --sweep".into()));
             }
@@ -506,7 +506,8 @@ fn run(cli: Cli) -> Result<String, InputError> {
                     if sweep { " --sweep" } else { "" },
                     if json { " --json" } else { "" }
                 );
-                let text = cosearch_sim::bench_doc::markdown(&r, &command, &commit, rel.as_deref());
+                let text =
+                    cosearch_bench::markdown::markdown(&r, &command, &commit, rel.as_deref());
                 std::fs::write(path, text)
                     .map_err(|e| InputError(format!("{}: {e}", path.display())))?;
             }

@@ -6,24 +6,32 @@
 //! strategy set; `cosearch presets --show NAME` prints one as TOML to start a
 //! custom scenario from. Unknown keys and bad values are rejected with a message
 //! naming the field and the reason.
+//!
+//! The vehicle sections (`dt`, `[field]`, `[prior]`, `[sensor]`, `[dynamics]`,
+//! `[filter]`, `[mi]`, `[planner]`) are `cosearch-config`'s [`Params`], which the
+//! flight missions read from the same file; the rest describes the simulated
+//! world (target, team, radio, faults) and what is reported.
 
 use crate::input::InputError;
+pub use cosearch_config::{
+    DynamicsSpec, Field, FilterSpec, MethodName, MiSpec, Params, PlannerSpec, PriorSpec,
+    ResamplerName, SensorModel, SensorSpec,
+};
+use cosearch_core::capacity::sim;
 use serde::{Deserialize, Serialize};
 
 /// The file every preset starts from.
-pub const PAPER_TOML: &str = include_str!("../presets/paper.toml");
+pub const PAPER_TOML: &str = include_str!("../../presets/paper.toml");
 
 /// Largest team the simulator runs.
-pub const MAX_TEAM: usize = 8;
+pub const MAX_TEAM: usize = sim::TEAM;
 /// Largest particle count the simulator runs.
-pub const MAX_PARTICLES: usize = 4096;
+pub const MAX_PARTICLES: usize = sim::PARTICLES;
 /// Largest bin count the simulator runs.
-pub const MAX_BINS: usize = 512;
-/// MI scratch work of the agents: enough for a 256-bin pair grid at sigma = 0.1
-/// (13 056 floats, `Mi::pair_work_floats`) and for the joint MI of three over
-/// every particle the simulator runs (3 * 4096 + 3 * 512); [`Scenario::validate`]
-/// refuses a pair grid that needs more.
-pub const SIM_WORK: usize = 16_384;
+pub const MAX_BINS: usize = sim::BINS;
+/// MI scratch work of the agents ([`Scenario::validate`] refuses a pair grid that
+/// needs more).
+pub const SIM_WORK: usize = sim::WORK;
 
 /// Name of the preset with radio loss, a vehicle failure and sensor faults on.
 pub const FAULTS_PRESET: &str = "faults-4-pairwise";
@@ -34,6 +42,8 @@ pub const FAULTS_PRESET: &str = "faults-4-pairwise";
 pub struct Scenario {
     /// Name, for reports.
     pub name: String,
+    /// How the team chooses controls.
+    pub strategy: StrategyName,
     /// Time steps T.
     pub steps: u32,
     /// Step length, seconds.
@@ -56,9 +66,9 @@ pub struct Scenario {
     pub filter: FilterSpec,
     /// MI quadrature.
     pub mi: MiSpec,
-    /// Planner and strategy.
+    /// Planner (Algorithm 1).
     pub planner: PlannerSpec,
-    /// Localization criterion.
+    /// Localization criterion and the entropy reported.
     pub localization: LocalizationSpec,
     /// Simulated radio.
     pub radio: RadioSpec,
@@ -68,31 +78,6 @@ pub struct Scenario {
     /// Faulty sensor readings.
     #[serde(default)]
     pub sensor_faults: SensorFaults,
-}
-
-/// Rectangular field.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct Field {
-    /// Lower corner, metres.
-    pub lo: [f32; 2],
-    /// Upper corner, metres.
-    pub hi: [f32; 2],
-}
-
-/// Prior kinds.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, tag = "kind", rename_all = "kebab-case")]
-pub enum PriorSpec {
-    /// Uniform over the field.
-    Uniform,
-    /// Gaussian with per-axis std (folded into the field).
-    Gaussian {
-        /// Mean.
-        mean: [f32; 2],
-        /// Per-axis standard deviation.
-        std: [f32; 2],
-    },
 }
 
 /// Where the target is.
@@ -113,86 +98,6 @@ pub struct TargetSpec {
 pub struct TeamSpec {
     /// Start positions (at rest), one per vehicle.
     pub starts: Vec<[f32; 2]>,
-}
-
-/// Bearing noise model names.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum SensorModel {
-    /// The paper's bounded modified Gaussian.
-    Bounded,
-    /// Wrapped Gaussian with outlier weight.
-    Wrapped,
-}
-
-/// Sensor.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct SensorSpec {
-    /// Noise model.
-    pub model: SensorModel,
-    /// Bearing noise standard deviation, radians.
-    pub sigma: f32,
-    /// Outlier weight (wrapped model only; must be 0 for bounded).
-    pub outlier: f32,
-}
-
-/// Dynamics bounds.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct DynamicsSpec {
-    /// Per-axis control bound.
-    pub u_max: f32,
-    /// Per-axis speed bound.
-    pub v_max: f32,
-}
-
-/// Resampler names.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum ResamplerName {
-    /// Residual (the paper's).
-    Residual,
-    /// Systematic.
-    Systematic,
-}
-
-/// Particle filter.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct FilterSpec {
-    /// Particles N.
-    pub particles: usize,
-    /// Resampling scheme.
-    pub resampler: ResamplerName,
-    /// Resample when Neff < fraction * N.
-    pub neff_fraction: f32,
-    /// Gordon roughening K.
-    pub roughening: f32,
-    /// Entropy histogram cell side, metres.
-    pub entropy_cell: f32,
-}
-
-/// MI path names.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum MethodName {
-    /// Binned and convolved.
-    Fast,
-    /// Per particle and bin.
-    Direct,
-}
-
-/// MI quadrature.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct MiSpec {
-    /// Bins Q.
-    pub bins: usize,
-    /// Bins of the fast pairwise sweep.
-    pub pair_bins: usize,
-    /// Path.
-    pub method: MethodName,
 }
 
 /// Strategies: the paper's three and the baselines.
@@ -246,36 +151,6 @@ impl StrategyName {
     }
 }
 
-/// Planner.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct PlannerSpec {
-    /// Strategy.
-    pub strategy: StrategyName,
-    /// Minimum separation, metres.
-    pub d_min: f32,
-    /// Penalty exponent (>= 2).
-    pub gamma: f32,
-    /// Initial beta.
-    pub beta0: f32,
-    /// beta factor per round, in (0, 1).
-    pub alpha: f32,
-    /// Feasibility tolerance, metres.
-    pub eps: f32,
-    /// Settle tolerance, control units.
-    pub settle: f32,
-    /// Round cap of Algorithm 1.
-    pub round_cap: u8,
-    /// Planner ticks before a silent vehicle is skipped.
-    pub timeout_ticks: u64,
-    /// Coarse grid points per axis of the local optimizer.
-    pub coarse: usize,
-    /// Evaluation cap of one local optimization.
-    pub max_evals: usize,
-    /// Block-coordinate sweeps (pairwise).
-    pub sweeps: usize,
-}
-
 /// Localization criterion.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -284,6 +159,8 @@ pub struct LocalizationSpec {
     pub d_side: f32,
     /// P(D) at which the target counts as localized.
     pub p_threshold: f32,
+    /// Entropy histogram cell side, metres.
+    pub entropy_cell: f32,
 }
 
 /// Simulated radio.
@@ -448,107 +325,76 @@ impl Scenario {
         let mut s = Self::paper();
         s.name = name.to_owned();
         s.team.starts.truncate(n);
-        s.planner.strategy = strategy;
+        s.strategy = strategy;
         s.validate()?;
         Ok(s)
     }
 
-    /// The scenario's bearing sensor, as core builds it.
-    fn bearing_sensor(&self) -> Result<cosearch_core::BearingSensor, InputError> {
-        match self.sensor.model {
-            SensorModel::Bounded => cosearch_core::BearingSensor::bounded(self.sensor.sigma),
-            SensorModel::Wrapped => {
-                cosearch_core::BearingSensor::wrapped(self.sensor.sigma, self.sensor.outlier)
-            }
+    /// The vehicle parameters (`cosearch-config`'s schema).
+    pub fn params(&self) -> Params {
+        Params {
+            dt: self.dt,
+            field: self.field,
+            prior: self.prior,
+            sensor: self.sensor,
+            dynamics: self.dynamics,
+            filter: self.filter,
+            mi: self.mi,
+            planner: self.planner,
         }
-        .map_err(|e| bad("sensor.sigma", format!("{e}, got {}", self.sensor.sigma)))
-    }
-
-    /// What only core can tell: the field, dynamics, penalty and entropy grid it
-    /// would refuse (a mission would otherwise fail on them mid-run, with core's
-    /// message naming no field).
-    fn validate_with_core(&self) -> Result<(), InputError> {
-        use cosearch_core::filter::{Domain, FilterScratch, ParticleFilter, State};
-        let field = Domain::new(self.field.lo, self.field.hi).map_err(|_| {
-            bad(
-                "field",
-                "the width hi - lo must be finite in f32 on both axes",
-            )
-        })?;
-        cosearch_core::vehicle::Dynamics::new(
-            self.dt,
-            self.dynamics.u_max,
-            self.dynamics.v_max,
-            field,
-        )
-        .map_err(|e| bad("dt/dynamics.u_max/dynamics.v_max", e))?;
-        cosearch_core::penalty::CollisionPenalty::new(self.planner.d_min, self.planner.gamma)
-            .map_err(|e| bad("planner.d_min/planner.gamma", e))?;
-        self.bearing_sensor()?;
-        let probe = ParticleFilter::<1>::from_particles(
-            field,
-            cosearch_core::FilterConfig::default(),
-            &[State::<2>::from(self.field.lo)],
-            &[1.0],
-        )
-        .map_err(|e| bad("field", e))?;
-        probe
-            .entropy(self.filter.entropy_cell, &mut FilterScratch::new())
-            .map_err(|_| {
-                bad(
-                    "filter.entropy_cell",
-                    "too small for the field: the entropy grid may have at most 2^24 cells",
-                )
-            })?;
-        Ok(())
-    }
-
-    /// Floats of MI scratch work the scenario's sensor and pair grid need.
-    fn pair_work_floats(&self) -> Result<usize, InputError> {
-        let sensor = self.bearing_sensor()?;
-        let quad = cosearch_core::Quadrature::<MAX_BINS>::new(
-            cosearch_core::Sensor::noise(&sensor),
-            self.mi.pair_bins,
-        )
-        .map_err(|e| bad("mi.pair_bins", e.to_string()))?;
-        cosearch_core::Mi::new(&sensor, &quad, cosearch_core::MiMethod::Fast)
-            .map(|mi| mi.pair_work_floats())
-            .map_err(|e| bad("mi.pair_bins", e.to_string()))
     }
 
     /// Checks every value; the message names the field and the reason.
     pub fn validate(&self) -> Result<(), InputError> {
-        let finite_pos = |name: &str, v: f32| {
-            if v.is_finite() && v > 0.0 {
-                Ok(())
-            } else {
-                Err(bad(name, format!("must be finite and > 0, got {v}")))
+        let params = self.params();
+        params.validate().map_err(|e| InputError(e.to_string()))?;
+        self.check_capacity(&params)?;
+        self.check_world()?;
+        self.check_strategy()?;
+        self.check_faults()
+    }
+
+    /// What the simulator's agents were compiled to hold ([`sim`]).
+    fn check_capacity(&self, params: &Params) -> Result<(), InputError> {
+        if self.filter.particles > MAX_PARTICLES {
+            return Err(bad(
+                "filter.particles",
+                format!("must be in 1..={MAX_PARTICLES}"),
+            ));
+        }
+        for (name, bins) in [
+            ("mi.bins", self.mi.bins),
+            ("mi.pair_bins", self.mi.pair_bins),
+        ] {
+            if bins > MAX_BINS {
+                return Err(bad(name, format!("must be in 4..={MAX_BINS}")));
             }
-        };
+        }
+        let n = self.team.starts.len();
+        let sweeps_pairs = self.strategy == StrategyName::Pairwise
+            || (self.strategy == StrategyName::Joint && n == 2);
+        if sweeps_pairs && self.mi.method == MethodName::Fast {
+            let needed = pair_work_floats(params)?;
+            if needed > SIM_WORK {
+                return Err(bad(
+                    "mi.pair_bins",
+                    format!(
+                        "{} bins at sensor.sigma = {} need {needed} floats of MI scratch work, \
+                         the simulator has {SIM_WORK}: use fewer bins",
+                        self.mi.pair_bins, self.sensor.sigma
+                    ),
+                ));
+            }
+        }
+        Ok(())
+    }
+
+    /// The run's length, the target, the team and what is reported.
+    fn check_world(&self) -> Result<(), InputError> {
         if self.steps == 0 || self.steps > 10_000 {
             return Err(bad("steps", "must be in 1..=10000"));
         }
-        finite_pos("dt", self.dt)?;
-        let [x0, y0] = self.field.lo;
-        let [x1, y1] = self.field.hi;
-        if !(x0.is_finite()
-            && y0.is_finite()
-            && x1.is_finite()
-            && y1.is_finite()
-            && x0 < x1
-            && y0 < y1)
-        {
-            return Err(bad("field", "need finite lo < hi on both axes"));
-        }
-        let inside = |p: [f32; 2]| p[0] >= x0 && p[0] <= x1 && p[1] >= y0 && p[1] <= y1;
-        if let PriorSpec::Gaussian { mean, std } = self.prior {
-            if !inside(mean) {
-                return Err(bad("prior.mean", "must be inside the field"));
-            }
-            if !std.iter().all(|s| s.is_finite() && *s >= 0.0) {
-                return Err(bad("prior.std", "must be finite and >= 0"));
-            }
-        }
+        let inside = |p: [f32; 2]| self.field.contains(p);
         if !inside(self.target.position) {
             return Err(bad("target.position", "must be inside the field"));
         }
@@ -566,47 +412,51 @@ impl Scenario {
                 format!("team size must be in 1..={MAX_TEAM}, got {n}"),
             ));
         }
-        for (i, s) in self.team.starts.iter().enumerate() {
-            if !inside(*s) {
-                return Err(bad(
-                    &format!("team.starts[{i}]"),
-                    "must be inside the field",
-                ));
-            }
-        }
-        finite_pos("sensor.sigma", self.sensor.sigma)?;
-        let o = self.sensor.outlier;
-        if !(o.is_finite() && (0.0..1.0).contains(&o)) {
-            return Err(bad("sensor.outlier", "must be in [0, 1)"));
-        }
-        if self.sensor.model == SensorModel::Bounded && o != 0.0 {
-            return Err(bad("sensor.outlier", "applies to model = \"wrapped\" only"));
-        }
-        finite_pos("dynamics.u_max", self.dynamics.u_max)?;
-        finite_pos("dynamics.v_max", self.dynamics.v_max)?;
-        let f = &self.filter;
-        if f.particles == 0 || f.particles > MAX_PARTICLES {
+        if let Some(i) = self.team.starts.iter().position(|s| !inside(*s)) {
             return Err(bad(
-                "filter.particles",
-                format!("must be in 1..={MAX_PARTICLES}"),
+                &format!("team.starts[{i}]"),
+                "must be inside the field",
             ));
         }
-        if !(f.neff_fraction > 0.0 && f.neff_fraction <= 1.0) {
-            return Err(bad("filter.neff_fraction", "must be in (0, 1]"));
+        let l = &self.localization;
+        finite_pos("localization.d_side", l.d_side)?;
+        if !(l.p_threshold > 0.0 && l.p_threshold <= 1.0) {
+            return Err(bad("localization.p_threshold", "must be in (0, 1]"));
         }
-        if !(f.roughening.is_finite() && f.roughening >= 0.0) {
-            return Err(bad("filter.roughening", "must be finite and >= 0"));
+        finite_pos("localization.entropy_cell", l.entropy_cell)?;
+        self.check_entropy_grid()
+    }
+
+    /// The entropy histogram over the field, as core would refuse it.
+    fn check_entropy_grid(&self) -> Result<(), InputError> {
+        use cosearch_core::filter::{Domain, FilterScratch, ParticleFilter, State};
+        let field =
+            Domain::new(self.field.lo, self.field.hi).map_err(|e| bad("field", e.to_string()))?;
+        let probe = ParticleFilter::<1>::from_particles(
+            field,
+            cosearch_core::FilterConfig::default(),
+            &[State::<2>::from(self.field.lo)],
+            &[1.0],
+        )
+        .map_err(|e| bad("field", e))?;
+        probe
+            .entropy(self.localization.entropy_cell, &mut FilterScratch::new())
+            .map_err(|_| {
+                bad(
+                    "localization.entropy_cell",
+                    "too small for the field: the entropy grid may have at most 2^24 cells",
+                )
+            })?;
+        Ok(())
+    }
+
+    /// The joint strategy's limits.
+    fn check_strategy(&self) -> Result<(), InputError> {
+        if self.strategy != StrategyName::Joint {
+            return Ok(());
         }
-        finite_pos("filter.entropy_cell", f.entropy_cell)?;
-        if !(4..=MAX_BINS).contains(&self.mi.bins) {
-            return Err(bad("mi.bins", format!("must be in 4..={MAX_BINS}")));
-        }
-        if !(4..=MAX_BINS).contains(&self.mi.pair_bins) {
-            return Err(bad("mi.pair_bins", format!("must be in 4..={MAX_BINS}")));
-        }
-        let p = &self.planner;
-        if p.strategy == StrategyName::Joint && n > 3 {
-            return Err(bad("planner.strategy", "joint supports teams of up to 3"));
+        if self.team.starts.len() > 3 {
+            return Err(bad("strategy", "joint supports teams of up to 3"));
         }
         // Every vehicle solves the joint problem alone, from its own copy of the
         // team's states and measurements: they agree only if all arrive.
@@ -614,75 +464,36 @@ impl Scenario {
             || self.radio.delay_steps > 0
             || self.sensor_faults.dropout > 0.0
             || !self.failures.is_empty();
-        if p.strategy == StrategyName::Joint && lossy {
+        if lossy {
             return Err(bad(
-                "planner.strategy",
+                "strategy",
                 "joint needs every measurement to reach every vehicle: no radio loss, \
                  delay, sensor dropout or failures",
             ));
         }
-        let sweeps_pairs =
-            p.strategy == StrategyName::Pairwise || (p.strategy == StrategyName::Joint && n == 2);
-        if sweeps_pairs && self.mi.method == MethodName::Fast {
-            let needed = self.pair_work_floats()?;
-            if needed > SIM_WORK {
-                return Err(bad(
-                    "mi.pair_bins",
-                    format!(
-                        "{} bins at sensor.sigma = {} need {needed} floats of MI scratch work, \
-                         the simulator has {SIM_WORK}: use fewer bins",
-                        self.mi.pair_bins, self.sensor.sigma
-                    ),
-                ));
-            }
-        }
-        finite_pos("planner.d_min", p.d_min)?;
-        if !(p.gamma.is_finite() && p.gamma >= 2.0) {
-            return Err(bad("planner.gamma", "must be finite and >= 2"));
-        }
-        finite_pos("planner.beta0", p.beta0)?;
-        if !(p.alpha > 0.0 && p.alpha < 1.0) {
-            return Err(bad("planner.alpha", "must be in (0, 1)"));
-        }
-        finite_pos("planner.eps", p.eps)?;
-        finite_pos("planner.settle", p.settle)?;
-        if p.round_cap == 0 {
-            return Err(bad("planner.round_cap", "must be >= 1"));
-        }
-        if p.timeout_ticks == 0 {
-            return Err(bad("planner.timeout_ticks", "must be >= 1"));
-        }
-        if !(2..=33).contains(&p.coarse) {
-            return Err(bad("planner.coarse", "must be in 2..=33"));
-        }
-        if !(1..=100_000).contains(&p.max_evals) {
-            return Err(bad("planner.max_evals", "must be in 1..=100000"));
-        }
-        if !(1..=16).contains(&p.sweeps) {
-            return Err(bad("planner.sweeps", "must be in 1..=16"));
-        }
-        if p.timeout_ticks > 1000 {
-            return Err(bad("planner.timeout_ticks", "must be in 1..=1000"));
+        Ok(())
+    }
+
+    /// The radio, the failures and the sensor faults.
+    fn check_faults(&self) -> Result<(), InputError> {
+        let n = self.team.starts.len();
+        let loss = self.radio.loss;
+        if !(loss.is_finite() && (0.0..=1.0).contains(&loss)) {
+            return Err(bad("radio.loss", "must be in [0, 1]"));
         }
         if self.radio.delay_steps > 1000 {
             return Err(bad("radio.delay_steps", "must be in 0..=1000"));
         }
-        finite_pos("localization.d_side", self.localization.d_side)?;
-        let t = self.localization.p_threshold;
-        if !(t > 0.0 && t <= 1.0) {
-            return Err(bad("localization.p_threshold", "must be in (0, 1]"));
-        }
-        let l = self.radio.loss;
-        if !(l.is_finite() && (0.0..=1.0).contains(&l)) {
-            return Err(bad("radio.loss", "must be in [0, 1]"));
-        }
-        for (k, fl) in self.failures.iter().enumerate() {
-            if fl.vehicle >= n {
-                return Err(bad(
-                    &format!("failures[{k}].vehicle"),
-                    format!("no vehicle {} in a team of {n}", fl.vehicle),
-                ));
-            }
+        if let Some((k, fl)) = self
+            .failures
+            .iter()
+            .enumerate()
+            .find(|(_, f)| f.vehicle >= n)
+        {
+            return Err(bad(
+                &format!("failures[{k}].vehicle"),
+                format!("no vehicle {} in a team of {n}", fl.vehicle),
+            ));
         }
         let f = &self.sensor_faults;
         for (name, p) in [("dropout", f.dropout), ("nan", f.nan), ("inf", f.inf)] {
@@ -698,16 +509,35 @@ impl Scenario {
                 "dropout + nan + inf must be at most 1",
             ));
         }
-        for (k, st) in f.stuck.iter().enumerate() {
-            if st.vehicle >= n {
-                return Err(bad(
-                    &format!("sensor_faults.stuck[{k}].vehicle"),
-                    format!("no vehicle {} in a team of {n}", st.vehicle),
-                ));
-            }
+        if let Some((k, st)) = f.stuck.iter().enumerate().find(|(_, s)| s.vehicle >= n) {
+            return Err(bad(
+                &format!("sensor_faults.stuck[{k}].vehicle"),
+                format!("no vehicle {} in a team of {n}", st.vehicle),
+            ));
         }
-        self.validate_with_core()
+        Ok(())
     }
+}
+
+fn finite_pos(name: &str, v: f32) -> Result<(), InputError> {
+    if v.is_finite() && v > 0.0 {
+        Ok(())
+    } else {
+        Err(bad(name, format!("must be finite and > 0, got {v}")))
+    }
+}
+
+/// Floats of MI scratch work the parameters' sensor and pair grid need.
+fn pair_work_floats(params: &Params) -> Result<usize, InputError> {
+    let sensor = params.sensor().map_err(|e| InputError(e.to_string()))?;
+    let quad = cosearch_core::Quadrature::<MAX_BINS>::new(
+        cosearch_core::Sensor::noise(&sensor),
+        params.mi.pair_bins,
+    )
+    .map_err(|e| bad("mi.pair_bins", e.to_string()))?;
+    cosearch_core::Mi::new(&sensor, &quad, cosearch_core::MiMethod::Fast)
+        .map(|mi| mi.pair_work_floats())
+        .map_err(|e| bad("mi.pair_bins", e.to_string()))
 }
 
 /// A preset cut down for quick tests: few particles, coarse grids, few steps.
@@ -737,8 +567,8 @@ mod tests {
         s.sensor_faults.nan = 0.27;
         s.sensor_faults.inf = 0.66;
         s.sensor_faults.dropout = 0.07;
-        assert!(s.validate().unwrap_err().0.starts_with("planner.strategy"));
-        s.planner.strategy = StrategyName::Pairwise;
+        assert!(s.validate().unwrap_err().0.starts_with("strategy"));
+        s.strategy = StrategyName::Pairwise;
         s.validate().unwrap();
         for lossy in [
             |s: &mut Scenario| s.radio.loss = 0.1,
@@ -754,7 +584,7 @@ mod tests {
             let mut j = Scenario::preset("paper-2-joint").unwrap();
             j.validate().unwrap();
             lossy(&mut j);
-            assert!(j.validate().unwrap_err().0.starts_with("planner.strategy"));
+            assert!(j.validate().unwrap_err().0.starts_with("strategy"));
         }
     }
 
@@ -766,7 +596,7 @@ mod tests {
         }
         let p4 = Scenario::preset("paper-4-pairwise").unwrap();
         assert_eq!(p4.team.starts.len(), 4);
-        assert_eq!(p4.planner.strategy, StrategyName::Pairwise);
+        assert_eq!(p4.strategy, StrategyName::Pairwise);
         assert_eq!(
             Scenario::preset("paper-2-joint").unwrap().team.starts.len(),
             2
@@ -788,7 +618,7 @@ mod tests {
             "{e}"
         );
         // The single strategy never sweeps the pair grid; a joint team of two does.
-        s.planner.strategy = StrategyName::Single;
+        s.strategy = StrategyName::Single;
         assert!(s.validate().is_ok());
         let mut j = Scenario::preset("paper-2-joint").unwrap();
         j.mi.pair_bins = 512;
@@ -839,7 +669,7 @@ mod tests {
             .0
             .contains("unknown preset"));
         let mut s = Scenario::preset("paper-4-single").unwrap();
-        s.planner.strategy = StrategyName::Joint;
+        s.strategy = StrategyName::Joint;
         assert!(s.validate().unwrap_err().0.contains("joint"));
     }
 }

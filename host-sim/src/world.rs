@@ -11,33 +11,18 @@
 //! still expect it, and plan around its last known state once they presume it
 //! failed (core's `LOST_AFTER`). The separation reported is among live vehicles.
 
-use crate::scenario::SensorFaults;
-use crate::scenario::{
-    MethodName, PriorSpec, ResamplerName, Scenario, SensorModel, StrategyName, MAX_BINS,
-    MAX_PARTICLES, MAX_TEAM, SIM_WORK,
-};
-use cosearch_core::agent::{Agent, AgentConfig, Strategy};
-use cosearch_core::filter::{Domain, FilterConfig, Prior, Resampler, State};
-use cosearch_core::info::MiMethod;
+use crate::scenario::{Scenario, SensorFaults, StrategyName, MAX_PARTICLES, MAX_TEAM};
+use cosearch_core::agent::Strategy;
+use cosearch_core::filter::State;
 use cosearch_core::msg::{max_frame_len, Message};
-use cosearch_core::optimize::OptimizerConfig;
-use cosearch_core::penalty::{BetaSchedule, CollisionPenalty};
-use cosearch_core::planner::{Mode, PlannerConfig};
 use cosearch_core::rng::{stream, stream_seed};
 use cosearch_core::vehicle::{Dynamics, Kinematics};
 use cosearch_core::{BearingSensor, Rng, Sensor};
 use nalgebra::Vector2;
 use serde::{Deserialize, Serialize};
 
-/// The simulator's agent type.
-pub type SimAgent = Agent<
-    BearingSensor,
-    MAX_PARTICLES,
-    MAX_TEAM,
-    MAX_BINS,
-    { cosearch_core::agent::DEFAULT_MEMO },
-    SIM_WORK,
->;
+/// The simulator's agent: core's [`sim`](cosearch_core::capacity::sim) capacity set.
+pub type SimAgent = cosearch_core::SimAgent<BearingSensor>;
 
 /// What went wrong building or running a mission.
 #[derive(Debug, Clone, PartialEq)]
@@ -204,78 +189,14 @@ fn vehicle_seed(seed: u64, i: usize) -> u64 {
     stream_seed(seed, i as u64)
 }
 
-/// The core configuration objects a scenario describes.
-pub struct Setup {
-    /// Dynamics and field.
-    pub dynamics: Dynamics,
-    /// Planner parameters.
-    pub planner: PlannerConfig,
-    /// The sensor.
-    pub sensor: BearingSensor,
-    /// Filter parameters.
-    pub filter: FilterConfig,
-    /// Prior.
-    pub prior: Prior<2>,
-}
-
-/// Builds core objects from a validated scenario.
-pub fn setup(s: &Scenario) -> Result<Setup, WorldError> {
-    let field = Domain::new(s.field.lo, s.field.hi).map_err(werr)?;
-    let dynamics = Dynamics::new(s.dt, s.dynamics.u_max, s.dynamics.v_max, field).map_err(werr)?;
-    let p = &s.planner;
-    let planner = PlannerConfig {
-        mode: Mode::Single,
-        penalty: CollisionPenalty::new(p.d_min, p.gamma).map_err(werr)?,
-        schedule: BetaSchedule::new(p.beta0, p.alpha).map_err(werr)?,
-        eps: p.eps,
-        settle: p.settle,
-        round_cap: p.round_cap,
-        timeout_ticks: p.timeout_ticks,
-        optimizer: OptimizerConfig {
-            coarse: p.coarse,
-            min_step: 1e-3,
-            max_evals: p.max_evals,
-            sweeps: p.sweeps,
-        },
-    };
-    let sensor = match s.sensor.model {
-        SensorModel::Bounded => BearingSensor::bounded(s.sensor.sigma),
-        SensorModel::Wrapped => BearingSensor::wrapped(s.sensor.sigma, s.sensor.outlier),
-    }
-    .map_err(werr)?;
-    let filter = FilterConfig {
-        resampler: match s.filter.resampler {
-            ResamplerName::Residual => Resampler::Residual,
-            ResamplerName::Systematic => Resampler::Systematic,
-        },
-        neff_fraction: s.filter.neff_fraction,
-        roughening: s.filter.roughening,
-    };
-    let prior = match s.prior {
-        PriorSpec::Uniform => Prior::Uniform {
-            lo: State::<2>::from(s.field.lo),
-            hi: State::<2>::from(s.field.hi),
-        },
-        PriorSpec::Gaussian { mean, std } => Prior::Gaussian {
-            mean: State::<2>::from(mean),
-            std: State::<2>::from(std),
-        },
-    };
-    Ok(Setup {
-        dynamics,
-        planner,
-        sensor,
-        filter,
-        prior,
-    })
-}
-
 /// Runs one mission of `s` with world seed `seed` and the target at `target`.
 pub fn run_mission(s: &Scenario, seed: u64, target: [f32; 2]) -> Result<Trace, WorldError> {
     s.validate().map_err(werr)?;
-    let su = setup(s)?;
+    let params = s.params();
+    let sensor = params.sensor().map_err(werr)?;
+    let dynamics = params.dynamics().map_err(werr)?;
     let n = s.team.starts.len();
-    let strategy = s.planner.strategy;
+    let strategy = s.strategy;
     let core_strategy = match strategy {
         StrategyName::Pairwise => Strategy::Pairwise,
         StrategyName::Joint => Strategy::Joint,
@@ -284,38 +205,11 @@ pub fn run_mission(s: &Scenario, seed: u64, target: [f32; 2]) -> Result<Trace, W
     };
     let mut agents: Vec<Box<SimAgent>> = Vec::with_capacity(n);
     for (i, start) in s.team.starts.iter().enumerate() {
-        let config = AgentConfig {
-            id: i as u8,
-            team: n,
-            strategy: core_strategy,
-            dynamics: su.dynamics,
-            planner: su.planner,
-            filter: su.filter,
-            particles: s.filter.particles,
-            prior: su.prior,
-            bins: s.mi.bins,
-            pair_bins: s.mi.pair_bins,
-            method: match s.mi.method {
-                MethodName::Fast => MiMethod::Fast,
-                MethodName::Direct => MiMethod::Direct,
-            },
-            // The joint strategy solves the centralized problem on every vehicle: the
-            // same particle set (one seed, lossless sharing) gives the same plan.
-            seed: stream_seed(
-                seed,
-                stream::agent(if strategy == StrategyName::Joint {
-                    0
-                } else {
-                    i as u8
-                }),
-            ),
-            start: Kinematics {
-                position: Vector2::from(*start),
-                velocity: Vector2::zeros(),
-            },
-        };
+        let config = params
+            .agent_config(i, n, core_strategy, seed, *start)
+            .map_err(werr)?;
         agents.push(Box::new(
-            SimAgent::new(&config, su.sensor.clone()).map_err(werr)?,
+            SimAgent::new(&config, sensor.clone()).map_err(werr)?,
         ));
     }
     // Everyone knows where the team starts.
@@ -365,9 +259,7 @@ pub fn run_mission(s: &Scenario, seed: u64, target: [f32; 2]) -> Result<Trace, W
         // 1-2. sense and share.
         let mut measurements = Vec::new();
         for i in (0..n).filter(|&i| alive[i]) {
-            let truth = su
-                .sensor
-                .sample(&kin[i].position, &target_state, &mut sensors[i]);
+            let truth = sensor.sample(&kin[i].position, &target_state, &mut sensors[i]);
             let draw = fault_draws.uniform();
             let (z, fault) =
                 faulty_reading(&s.sensor_faults, i, t + 1, truth, last_reading[i], draw);
@@ -417,7 +309,7 @@ pub fn run_mission(s: &Scenario, seed: u64, target: [f32; 2]) -> Result<Trace, W
         let est = filter.position_estimate();
         let mut scratch = Box::new(cosearch_core::FilterScratch::<MAX_PARTICLES>::new());
         let entropy_nats = filter
-            .entropy(s.filter.entropy_cell, &mut scratch)
+            .entropy(s.localization.entropy_cell, &mut scratch)
             .map_err(werr)?;
         let p_in_d = filter
             .prob_near_estimate(s.localization.d_side)
@@ -444,7 +336,7 @@ pub fn run_mission(s: &Scenario, seed: u64, target: [f32; 2]) -> Result<Trace, W
             }
             _ => {
                 let u = (0..n)
-                    .map(|i| baseline.control(strategy, i, &agents[i], &su.dynamics, &mut world))
+                    .map(|i| baseline.control(strategy, i, &agents[i], &dynamics, &mut world))
                     .collect();
                 (u, 0)
             }
@@ -691,7 +583,7 @@ mod tests {
             StrategyName::Stay,
         ] {
             let mut b = small("paper-2-single");
-            b.planner.strategy = strategy;
+            b.strategy = strategy;
             let t = run_mission(&b, 3, [30.0, 30.0]).unwrap();
             assert!(
                 t.steps.iter().all(|s| s.error_m.is_finite()),

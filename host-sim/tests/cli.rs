@@ -1025,7 +1025,7 @@ fn bad_values_are_named_in_the_message() {
         (
             "entropy_cell = 1.0",
             "entropy_cell = 1e-30",
-            "filter.entropy_cell",
+            "localization.entropy_cell",
         ),
         ("gamma = 2.0", "gamma = 1e30", "planner.gamma"),
         (

@@ -8,8 +8,9 @@
 //! 4 vehicles, pairwise, `mission::SEED`); `mission --sizes` prints the RAM one vehicle
 //! needs and exits.
 
+use cosearch_config::paper;
 use cosearch_core::agent::Strategy;
-use cosearch_firmware::mission::{self, paper, MissionError};
+use cosearch_firmware::mission::{self, MissionError};
 use std::process::ExitCode;
 
 fn main() -> ExitCode {

@@ -1,7 +1,7 @@
 //! `BENCHMARKS.md` from a `cosearch bench` report: every figure in it comes from the
 //! report, none is typed by hand.
 
-use cosearch_firmware::bench::report::{human, Entry, Report};
+use crate::report::{human, Entry, Report, SLICES};
 use std::fmt::Write as _;
 
 fn dash(v: usize) -> String {
@@ -55,7 +55,7 @@ pub fn markdown(report: &Report, command: &str, commit: &str, plot: Option<&str>
         } else {
             "Release"
         },
-        cosearch_firmware::bench::report::SLICES,
+        SLICES,
     );
     let _ = writeln!(s, "| op | variant | N | Q | vehicles | calls | per call |");
     let _ = writeln!(s, "| --- | --- | ---: | ---: | ---: | ---: | ---: |");

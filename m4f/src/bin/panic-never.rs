@@ -74,8 +74,9 @@ mod bare {
     use core::cell::Cell;
     use core::hint::black_box;
     use cortex_m_rt::entry;
+    use cosearch_config::paper;
     use cosearch_core::agent::Strategy;
-    use cosearch_firmware::mission::{self, paper, MissionBus, MissionError};
+    use cosearch_firmware::mission::{self, MissionBus, MissionError};
     use cosearch_firmware::{Event, RuntimeConfig};
     use defmt_semihosting as _;
 

@@ -16,11 +16,11 @@
 //! replaces the preset's optimizer budget (coarse grid, evaluations per block,
 //! sweeps) for `team-step` and `plan-step`.
 
+use cosearch_bench::report::{self, Options};
+use cosearch_bench::{plan_team, team_step, BenchError};
 use cosearch_core::agent::Strategy;
 use cosearch_core::optimize::OptimizerConfig;
 use cosearch_core::{MiMethod, Rng};
-use cosearch_firmware::bench::report::{self, Options};
-use cosearch_firmware::bench::{plan_team, team_step, BenchError};
 use std::hint::black_box;
 use std::process::ExitCode;
 use std::time::Duration;

@@ -1,6 +1,6 @@
 //! Criterion benches of core's operations, on the workloads of
-//! `cosearch_firmware::bench` (the same ones `cosearch bench` times):
-//! `cargo bench -p cosearch-sim`.
+//! this crate (the same ones `cosearch bench` times): `cargo bench -p
+//! cosearch-bench`.
 //!
 //! - filter update plus resampling at N in {256, 1000, 4096};
 //! - single MI, direct and fast, at Q in {64, 256, 1024} (N = 1000);
@@ -9,10 +9,10 @@
 //!   single and pairwise;
 //! - one full step of the 4-vehicle pairwise team.
 
+use cosearch_bench::report::{fixture, team};
+use cosearch_bench::{plan_team, team_step};
 use cosearch_core::agent::Strategy;
 use cosearch_core::{MiMethod, Rng};
-use cosearch_firmware::bench::report::{fixture, team};
-use cosearch_firmware::bench::{plan_team, team_step};
 use criterion::{criterion_group, criterion_main, BatchSize, BenchmarkId, Criterion};
 use std::hint::black_box;
 

@@ -29,12 +29,12 @@ mod bare {
     use cortex_m::peripheral::SYST;
     use cortex_m_rt::{entry, exception, ExceptionFrame};
     use cortex_m_semihosting::debug::{self, EXIT_FAILURE, EXIT_SUCCESS};
-    use cosearch_core::agent::Strategy;
+    use cosearch_config::paper;
+    use cosearch_core::agent::{AgentError, Strategy};
+    use cosearch_core::capacity::flight;
     use cosearch_core::{Mi, MiMethod, MiScratch, Quadrature, Sensor};
-    use cosearch_firmware::mission::{self, paper, MissionAgent, MissionError, N, QMAX, WORK};
+    use cosearch_firmware::mission::{self, MissionAgent, MissionError, TEAM};
     use defmt_semihosting as _;
-
-    const TEAM: usize = 4;
 
     /// One vehicle's RAM budget on the flight controller: the image does not build
     /// when a mission `Agent` outgrows it (`FOOTPRINT vehicle_ram_bytes` reports
@@ -105,16 +105,17 @@ mod bare {
 
     /// One fast single MI at N = 1000, Q = 256 on `agent`'s filter (its prior).
     fn single_mi_instructions(agent: &MissionAgent) -> Result<u32, MissionError> {
-        let quad = Quadrature::<QMAX>::new(agent.sensor().noise(), paper::BINS)
-            .map_err(|_| MissionError::Config)?;
-        let mi =
-            Mi::new(agent.sensor(), &quad, MiMethod::Fast).map_err(|_| MissionError::Config)?;
-        let mut scratch = MiScratch::<N, WORK>::new();
+        let mi_error = |e| MissionError::Agent(AgentError::Mi(e));
+        let quad =
+            Quadrature::<{ flight::BINS }>::new(agent.sensor().noise(), paper::PARAMS.mi.bins)
+                .map_err(mi_error)?;
+        let mi = Mi::new(agent.sensor(), &quad, MiMethod::Fast).map_err(mi_error)?;
+        let mut scratch = MiScratch::<{ flight::PARTICLES }, { flight::WORK }>::new();
         let at = agent.kinematics().position;
         let t0 = ticks();
         let r = mi.single(agent.filter(), at, &mut scratch);
         let n = instructions(t0, ticks());
-        r.map(|_| n).map_err(|_| MissionError::Config)
+        r.map(|_| n).map_err(mi_error)
     }
 
     #[entry]

@@ -1,4 +1,4 @@
-//! The timed run of every workload in [`super`] on this machine (wall clock), as a
+//! The timed run of every workload of this crate on this machine (wall clock), as a
 //! text table or JSON: what `cosearch bench` and the `bench` binary print.
 //!
 //! Each op runs for its time budget in [`SLICES`] equal slices (at least one call
@@ -9,8 +9,11 @@
 //! team workloads restore their agents from a template before every call; that copy
 //! is timed on its own and subtracted.
 
-use super::{first_step, plan_team, plan_team_metered, team_step, BenchError, Meter, MiBench};
-use crate::mission::{self, MissionAgent, TEAM};
+use crate::{
+    first_step, plan_team, plan_team_metered, team_step, BenchError, Meter, MiBench, TeamAgent,
+    TEAM,
+};
+use cosearch_config::{paper, paper_agent_config, BuildError};
 use cosearch_core::agent::Strategy;
 use cosearch_core::optimize::OptimizerConfig;
 use cosearch_core::{MiMethod, Rng};
@@ -69,7 +72,7 @@ pub struct Entry {
     pub seconds: f64,
 }
 
-/// The ratios at N = 1000, Q = 256 (pair grid 64).
+/// The headline ratios at N = 1000, Q = 256 (pair grid 64), with their targets.
 #[derive(Debug, Clone, Serialize)]
 pub struct Ratios {
     /// Direct over fast single MI (target >= 50).
@@ -211,8 +214,8 @@ impl Recorder {
         op: &str,
         variant: &str,
         dims: (usize, usize, usize),
-        template: &[MissionAgent],
-        mut f: impl FnMut(&mut [MissionAgent]) -> Result<(f32, Option<Duration>), BenchError>,
+        template: &[TeamAgent],
+        mut f: impl FnMut(&mut [TeamAgent]) -> Result<(f32, Option<Duration>), BenchError>,
     ) -> Result<(), BenchError> {
         let mut work = template.to_vec();
         let [mut t] = time(
@@ -267,7 +270,7 @@ pub fn fixture(n: usize) -> Result<Box<Fixture>, BenchError> {
 }
 
 /// Builds a team of `n` mission agents with `strategy` at their first step.
-pub fn team(n: usize, strategy: Strategy) -> Result<Vec<MissionAgent>, BenchError> {
+pub fn team(n: usize, strategy: Strategy) -> Result<Vec<TeamAgent>, BenchError> {
     team_with(n, strategy, None)
 }
 
@@ -277,14 +280,15 @@ pub fn team_with(
     n: usize,
     strategy: Strategy,
     optimizer: Option<OptimizerConfig>,
-) -> Result<Vec<MissionAgent>, BenchError> {
+) -> Result<Vec<TeamAgent>, BenchError> {
     let mut agents = Vec::with_capacity(n);
     for id in 0..n {
-        let mut config = mission::agent_config(id, n, strategy, 1)?;
+        let mut config = paper_agent_config(id, n, strategy, 1).map_err(BuildError::Param)?;
         if let Some(o) = optimizer {
             config.planner.optimizer = o;
         }
-        agents.push(MissionAgent::new(&config, mission::sensor()?)?);
+        let sensor = paper::PARAMS.sensor().map_err(BuildError::Param)?;
+        agents.push(TeamAgent::new(&config, sensor)?);
     }
     first_step(&mut agents, &mut Rng::new(1))?;
     Ok(agents)

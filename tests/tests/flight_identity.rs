@@ -12,8 +12,9 @@
 //! `rng::stream`, the bearing crosses the flight sensor's serial line bit for bit,
 //! and fusion and Algorithm 1 do not depend on when a frame arrives.
 
+use cosearch_config::paper;
 use cosearch_core::agent::Strategy;
-use cosearch_firmware::mission::{self, paper};
+use cosearch_firmware::mission;
 use cosearch_sim::scenario::{Scenario, StrategyName};
 use cosearch_sim::world::run_mission;
 

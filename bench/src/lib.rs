@@ -1,39 +1,55 @@
+//! # cosearch-bench
+//!
 //! What one control step costs: the workloads behind `cosearch bench`, the `bench`
-//! binary (host, armv7, PXA255) and the criterion benches (`host-sim/benches`).
+//! binary (host, armv7, PXA255) and the criterion benches (`benches/core.rs`).
 //!
-//! `no_std` and allocation-free like the rest of the crate: the fixtures are plain
-//! structs the caller places (a `Box` on a host, a `static` on an MCU), and the
-//! caller times them (the wall clock on Linux, in `report`), so every target
-//! runs the same code.
+//! `no_std` and allocation-free like core: the fixtures are plain structs the
+//! caller places (a `Box` on a host, a `static` on an MCU), and the caller times
+//! them (the wall clock on Linux, in [`report`]), so every target runs the same
+//! code.
 //!
-//! The workloads (paper parameters: bearing sensor sigma = 0.1, bounded model):
+//! The workloads (the paper's parameters, `cosearch_config::paper`):
 //! - MI on a fixed cloud, a Gaussian blob of std 4 m around (25, 28) on the 40 m
 //!   field (a posterior part-way through a search), seen from (5, 5) and (35, 10);
 //! - the filter: one bearing update plus a residual resampling;
-//! - the team: the paper mission's agents ([`mission::build`]) after their first
-//!   fused bearings, planning one step by Algorithm 1 over a lossless in-memory
-//!   exchange, and one full step (sense, share, fuse, plan, act).
+//! - the team: the paper mission's agents ([`cosearch_config::paper_agent`]) after
+//!   their first fused bearings, planning one step by Algorithm 1 over a lossless
+//!   in-memory exchange, and one full step (sense, share, fuse, plan, act).
 //!
-//! With the `std` feature, `report` times them all and writes the report.
+//! With the `std` feature, [`report`] times them all and writes the report, and
+//! [`markdown`] renders it as `BENCHMARKS.md`.
 //!
 //! Invariants: the MI ops leave their fixture as they found it, so repeated calls
 //! time the same work; the filter update moves its cloud but not its cost; the
 //! team ops change their agents (filters, planners, memos), so a caller timing
 //! them repeatedly restores the agents from a template before each call, as
-//! `report` does.
+//! [`report`] does.
 
+#![cfg_attr(not(any(test, feature = "std")), no_std)]
+#![forbid(unsafe_code)]
+#![deny(missing_docs)]
+
+#[cfg(feature = "std")]
+pub mod markdown;
 #[cfg(feature = "std")]
 pub mod report;
 
-use crate::mission::{self, MissionAgent, MissionError, TEAM};
 use core::fmt;
+use cosearch_config::{paper, BuildError};
 use cosearch_core::agent::AgentError;
+use cosearch_core::capacity::flight;
 use cosearch_core::msg::Message;
 use cosearch_core::{
-    BearingSensor, Domain, FilterConfig, FilterScratch, Mi, MiError, MiMethod, MiScratch,
+    BearingSensor, FilterConfig, FilterScratch, FlightAgent, Mi, MiError, MiMethod, MiScratch,
     ParticleFilter, Prior, Quadrature, Resampler, Rng, Sensor, State,
 };
 use nalgebra::Vector2;
+
+/// The team workloads' agent: the flight capacity set.
+pub type TeamAgent = FlightAgent<BearingSensor>;
+
+/// Largest team of the team workloads.
+pub const TEAM: usize = flight::TEAM;
 
 /// The vehicle positions the MI workloads measure from.
 pub const FROM: [[f32; 2]; 2] = [[5.0, 5.0], [35.0, 10.0]];
@@ -47,8 +63,12 @@ pub enum BenchError {
     Mi(MiError),
     /// The filter rejected the cloud or an update.
     Filter,
-    /// A team workload failed.
-    Mission(MissionError),
+    /// A team's vehicle was not built.
+    Build(BuildError),
+    /// An agent rejected a call.
+    Agent(AgentError),
+    /// Planning did not finish within its tick cap.
+    Hung,
 }
 
 impl From<MiError> for BenchError {
@@ -59,13 +79,13 @@ impl From<MiError> for BenchError {
 
 impl From<AgentError> for BenchError {
     fn from(e: AgentError) -> Self {
-        Self::Mission(MissionError::Agent(e))
+        Self::Agent(e)
     }
 }
 
-impl From<MissionError> for BenchError {
-    fn from(e: MissionError) -> Self {
-        Self::Mission(e)
+impl From<BuildError> for BenchError {
+    fn from(e: BuildError) -> Self {
+        Self::Build(e)
     }
 }
 
@@ -75,7 +95,9 @@ impl fmt::Display for BenchError {
             Self::Capacity => f.write_str("fixture capacity too small"),
             Self::Mi(e) => write!(f, "MI: {e}"),
             Self::Filter => f.write_str("the filter rejected the cloud or an update"),
-            Self::Mission(e) => write!(f, "team: {e:?}"),
+            Self::Build(e) => write!(f, "team: {e}"),
+            Self::Agent(e) => write!(f, "team: {e}"),
+            Self::Hung => f.write_str("team: planning did not finish"),
         }
     }
 }
@@ -99,8 +121,11 @@ impl<const N: usize, const QMAX: usize, const WORK: usize> MiBench<N, QMAX, WORK
         if particles > N {
             return Err(BenchError::Capacity);
         }
-        let sensor = mission::sensor()?;
-        let field = Domain::new([0.0, 0.0], [40.0, 40.0]).map_err(|_| BenchError::Filter)?;
+        let params = &paper::PARAMS;
+        let sensor = params
+            .sensor()
+            .map_err(|e| BenchError::Build(BuildError::Param(e)))?;
+        let field = params.field_domain().map_err(|_| BenchError::Filter)?;
         let prior = Prior::Gaussian {
             mean: State::<2>::new(25.0, 28.0),
             std: State::<2>::new(4.0, 4.0),
@@ -193,19 +218,19 @@ impl<const N: usize, const QMAX: usize, const WORK: usize> MiBench<N, QMAX, WORK
     }
 }
 
-/// Brings freshly built mission agents ([`mission::build`], one team) to their
-/// first planning step: each has sensed the target at the paper's (30, 30) and
+/// Brings freshly built team agents ([`cosearch_config::paper_agent`], one team) to their
+/// first planning step: each has sensed the paper's target ([`paper::TARGET`]) and
 /// fused everyone's bearing. `world` draws the noise.
-pub fn first_step(agents: &mut [MissionAgent], world: &mut Rng) -> Result<(), BenchError> {
+pub fn first_step(agents: &mut [TeamAgent], world: &mut Rng) -> Result<(), BenchError> {
     sense_share_fuse(agents, world, 0)
 }
 
 fn sense_share_fuse(
-    agents: &mut [MissionAgent],
+    agents: &mut [TeamAgent],
     world: &mut Rng,
     tick: u64,
 ) -> Result<(), BenchError> {
-    let target = State::<2>::new(30.0, 30.0);
+    let target = State::<2>::from(paper::TARGET);
     for i in 0..agents.len() {
         let at = agents[i].kinematics().position;
         let z = agents[i].sensor().sample(&at, &target, world);
@@ -242,7 +267,7 @@ impl Meter for () {
 
 /// Algorithm 1 for one step over a lossless exchange (each proposal reaches every
 /// other agent at the next tick); returns the largest round count.
-pub fn plan_team(agents: &mut [MissionAgent], tick: &mut u64) -> Result<u8, BenchError> {
+pub fn plan_team(agents: &mut [TeamAgent], tick: &mut u64) -> Result<u8, BenchError> {
     plan_team_metered(agents, tick, &mut ())
 }
 
@@ -250,7 +275,7 @@ pub fn plan_team(agents: &mut [MissionAgent], tick: &mut u64) -> Result<u8, Benc
 /// tick the agents' calls depend only on the previous tick's messages, so vehicles
 /// flying their own computers would make them at the same time.
 pub fn plan_team_metered(
-    agents: &mut [MissionAgent],
+    agents: &mut [TeamAgent],
     tick: &mut u64,
     meter: &mut impl Meter,
 ) -> Result<u8, BenchError> {
@@ -287,13 +312,13 @@ pub fn plan_team_metered(
         }
         meter.tick();
     }
-    Err(BenchError::Mission(MissionError::Hung))
+    Err(BenchError::Hung)
 }
 
 /// One full step of the team: plan (Algorithm 1), act, then sense, share and fuse
 /// the next bearings.
 pub fn team_step(
-    agents: &mut [MissionAgent],
+    agents: &mut [TeamAgent],
     world: &mut Rng,
     tick: &mut u64,
 ) -> Result<(), BenchError> {
