@@ -21,7 +21,8 @@ use crate::filter::{Domain, FilterConfig, FilterError, ParticleFilter, Prior};
 use crate::info::{Mi, MiError, MiMemo, MiMethod, MiScratch, MiSession, Quadrature, DEFAULT_WORK};
 use crate::msg::{Measurement, Message, ProposalWire};
 use crate::planner::{
-    centralized, Mode, PlanError, Planner, PlannerConfig, Staleness, TeamObjective, LOST_AFTER,
+    centralized, Mode, PlanError, Planner, PlannerConfig, Proposal, Staleness, TeamObjective,
+    LOST_AFTER,
 };
 use crate::rng::Rng;
 use crate::sensor::Sensor;
@@ -421,7 +422,7 @@ impl<
                 Ok(None)
             }
             Message::Proposal(p) => {
-                let Some(p) = p.to_proposal() else {
+                let Some(p) = Proposal::from_wire(p) else {
                     return Ok(None);
                 };
                 self.heard(from, p.step, &p.state);
@@ -623,8 +624,8 @@ mod tests {
     use super::*;
     use crate::filter::State;
     use crate::optimize::OptimizerConfig;
-    use crate::penalty::{BetaSchedule, CollisionPenalty};
     use crate::sensor::BearingSensor;
+    use crate::testkit;
     use std::boxed::Box;
     use std::vec::Vec;
 
@@ -651,26 +652,18 @@ mod tests {
     type TestAgent = Agent<BearingSensor, 300, 4, 64>;
 
     fn config(id: u8, team: usize, strategy: Strategy, seed: u64) -> AgentConfig {
-        let field = Domain::new([0.0, 0.0], [40.0, 40.0]).unwrap();
-        let starts = [(5.0, 5.0), (9.0, 5.0), (5.0, 9.0), (9.0, 9.0)];
-        let (x, y) = starts[usize::from(id)];
         AgentConfig {
             id,
             team,
             strategy,
-            dynamics: Dynamics::new(1.0, 1.0, 4.0, field).unwrap(),
+            dynamics: testkit::dynamics(),
             planner: PlannerConfig {
-                mode: Mode::Single,
-                penalty: CollisionPenalty::new(2.0, 2.0).unwrap(),
-                schedule: BetaSchedule::new(1.0, 0.5).unwrap(),
-                eps: 0.05,
-                settle: 1e-3,
-                round_cap: 10,
                 timeout_ticks: 4,
                 optimizer: OptimizerConfig {
                     max_evals: 60,
                     ..OptimizerConfig::default()
                 },
+                ..testkit::planner_config(Mode::Single)
             },
             filter: FilterConfig::default(),
             particles: 300,
@@ -682,10 +675,7 @@ mod tests {
             pair_bins: 64,
             method: MiMethod::Fast,
             seed,
-            start: Kinematics {
-                position: Vector2::new(x, y),
-                velocity: Vector2::zeros(),
-            },
+            start: testkit::square_team()[usize::from(id)],
         }
     }
 

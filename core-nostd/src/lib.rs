@@ -41,6 +41,9 @@ pub mod rng;
 pub mod sensor;
 pub mod vehicle;
 
+#[cfg(test)]
+mod testkit;
+
 pub use capacity::{FlightAgent, SimAgent};
 pub use filter::{
     Domain, FilterConfig, FilterError, FilterScratch, ParticleFilter, Prior, Resampler, State,

@@ -15,11 +15,8 @@
 //! filter rejects it at fusion; a proposal with controls beyond u_max decodes, and the
 //! planner ignores it (one within u_max it clamps into its boxes).
 
-use crate::planner::Proposal;
-use crate::vehicle::Kinematics;
 use core::fmt;
 use heapless::Vec;
-use nalgebra::Vector2;
 use serde::{Deserialize, Serialize};
 
 /// Version byte of the current encoding; bump on any change of the layout.
@@ -91,20 +88,31 @@ pub struct Heartbeat {
     pub step: u32,
 }
 
-/// A planner proposal on the wire (see [`Proposal`]).
+/// A planner proposal on the wire: the fields of `planner::Proposal`, its
+/// per-vehicle arrays cut to the team's size (which the planner converts from and
+/// to, `Proposal::from_wire`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ProposalWire<const V: usize> {
-    from: u8,
-    step: u32,
-    round: u8,
-    beta: f32,
-    done: bool,
-    controls: Vec<[f32; 2], V>,
-    reference: Vec<[f32; 2], V>,
+    /// Sender id.
+    pub from: u8,
+    /// Time step the proposal plans for.
+    pub step: u32,
+    /// Round of Algorithm 1.
+    pub round: u8,
+    /// beta of the round.
+    pub beta: f32,
+    /// Whether this is the agreed plan.
+    pub done: bool,
+    /// The team's controls, one per vehicle.
+    pub controls: Vec<[f32; 2], V>,
+    /// The controls at the start of the round, one per vehicle.
+    pub reference: Vec<[f32; 2], V>,
     /// Sender position and velocity.
-    state: [f32; 4],
-    stale: u32,
-    lost: u32,
+    pub state: [f32; 4],
+    /// Mask of teammates whose states of this step the plan lacks.
+    pub stale: u32,
+    /// Mask of teammates the plan presumes failed.
+    pub lost: u32,
 }
 
 /// Any message between vehicles, for a team of up to V.
@@ -118,67 +126,12 @@ pub enum Message<const V: usize> {
     Heartbeat(Heartbeat),
 }
 
-impl<const V: usize> From<&Proposal<V>> for ProposalWire<V> {
-    fn from(p: &Proposal<V>) -> Self {
-        let n = usize::from(p.n).min(V);
-        let pack = |xs: &[Vector2<f32>; V]| {
-            let mut v = heapless::Vec::new();
-            for x in &xs[..n] {
-                // n <= V entries: every push fits (`collect` would panic if not).
-                let _ = v.push([x[0], x[1]]);
-            }
-            v
-        };
-        Self {
-            from: p.from,
-            step: p.step,
-            round: p.round,
-            beta: p.beta,
-            done: p.done,
-            controls: pack(&p.controls),
-            reference: pack(&p.reference),
-            state: [
-                p.state.position[0],
-                p.state.position[1],
-                p.state.velocity[0],
-                p.state.velocity[1],
-            ],
-            stale: p.stale,
-            lost: p.lost,
-        }
-    }
-}
-
 impl<const V: usize> ProposalWire<V> {
-    /// Back to a planner proposal; `None` if the sizes disagree.
-    pub fn to_proposal(&self) -> Option<Proposal<V>> {
+    /// Structure only: a team of at least one, both control vectors one entry per
+    /// vehicle, the sender inside the team.
+    pub fn is_well_formed(&self) -> bool {
         let n = self.controls.len();
-        if n == 0 || n != self.reference.len() || usize::from(self.from) >= n {
-            return None;
-        }
-        let unpack = |xs: &Vec<[f32; 2], V>| {
-            let mut out = [Vector2::zeros(); V];
-            for (o, x) in out.iter_mut().zip(xs) {
-                *o = Vector2::new(x[0], x[1]);
-            }
-            out
-        };
-        Some(Proposal {
-            from: self.from,
-            step: self.step,
-            round: self.round,
-            beta: self.beta,
-            done: self.done,
-            n: n as u8,
-            controls: unpack(&self.controls),
-            reference: unpack(&self.reference),
-            state: Kinematics {
-                position: Vector2::new(self.state[0], self.state[1]),
-                velocity: Vector2::new(self.state[2], self.state[3]),
-            },
-            stale: self.stale,
-            lost: self.lost,
-        })
+        n > 0 && n == self.reference.len() && usize::from(self.from) < n
     }
 }
 
@@ -204,7 +157,7 @@ impl<const V: usize> Message<V> {
     fn valid(&self) -> bool {
         let v = V.min(usize::from(u8::MAX));
         match self {
-            Self::Proposal(p) => p.to_proposal().is_some(),
+            Self::Proposal(p) => p.is_well_formed(),
             _ => usize::from(self.sender()) < v,
         }
     }
@@ -247,25 +200,17 @@ impl<const V: usize> Message<V> {
 mod tests {
     use super::*;
 
-    fn proposal() -> Proposal<4> {
-        Proposal {
+    fn proposal() -> ProposalWire<4> {
+        let vec = |xs: &[[f32; 2]]| Vec::from_slice(xs).unwrap();
+        ProposalWire {
             from: 2,
             step: 7,
             round: 3,
             beta: 0.125,
             done: false,
-            n: 4,
-            controls: [
-                Vector2::new(1.0, -1.0),
-                Vector2::new(0.5, 0.25),
-                Vector2::zeros(),
-                Vector2::new(-1.0, 1.0),
-            ],
-            reference: [Vector2::new(-0.1, 0.2); 4],
-            state: Kinematics {
-                position: Vector2::new(12.5, 3.0),
-                velocity: Vector2::new(-2.0, 0.5),
-            },
+            controls: vec(&[[1.0, -1.0], [0.5, 0.25], [0.0, 0.0], [-1.0, 1.0]]),
+            reference: vec(&[[-0.1, 0.2]; 4]),
+            state: [12.5, 3.0, -2.0, 0.5],
             stale: 0b1000,
             lost: 0b0001,
         }
@@ -282,7 +227,7 @@ mod tests {
                 velocity: [-4.0, 4.0],
                 z: f32::NAN,
             }),
-            Message::Proposal((&proposal()).into()),
+            Message::Proposal(proposal()),
             Message::Heartbeat(Heartbeat {
                 vehicle: 3,
                 step: 0,
@@ -302,20 +247,21 @@ mod tests {
                 _ => assert_eq!(m, &back),
             }
         }
-        let frame_len = Message::<4>::Proposal((&proposal()).into())
+        let frame_len = Message::<4>::Proposal(proposal())
             .encode(&mut buf)
             .unwrap()
             .len();
         assert!(frame_len <= 106, "{frame_len}");
-        if let Message::Proposal(p) = Message::<4>::decode(&buf[..frame_len]).unwrap() {
-            assert_eq!(p.to_proposal().unwrap(), proposal());
-        }
+        assert_eq!(
+            Message::<4>::decode(&buf[..frame_len]).unwrap(),
+            Message::Proposal(proposal())
+        );
     }
 
     #[test]
     fn rejects_bad_frames() {
         let mut buf = [0u8; 128];
-        let frame_len = Message::<4>::Proposal((&proposal()).into())
+        let frame_len = Message::<4>::Proposal(proposal())
             .encode(&mut buf)
             .unwrap()
             .len();
@@ -340,12 +286,10 @@ mod tests {
             Err(MsgError::Malformed)
         );
         // A team of 4 cannot carry 2 controls from vehicle 3.
-        let mut p = proposal();
-        p.n = 2;
-        let wire = ProposalWire::<4> {
-            from: 3,
-            ..(&p).into()
-        };
+        let mut wire = proposal();
+        wire.controls.truncate(2);
+        wire.reference.truncate(2);
+        wire.from = 3;
         let len = Message::Proposal(wire).encode(&mut buf).unwrap().len();
         assert_eq!(Message::<4>::decode(&buf[..len]), Err(MsgError::Invalid));
         let len = Message::<4>::Heartbeat(Heartbeat {

@@ -37,7 +37,7 @@ pub fn message_bits<const V: usize>(m: &Message<V>) -> Vec<u32> {
         ],
         Message::Heartbeat(h) => vec![1, u32::from(h.vehicle), h.step],
         Message::Proposal(w) => {
-            let p = w.to_proposal().expect("a decoded proposal is well formed");
+            let p = Proposal::from_wire(w).expect("a decoded proposal is well formed");
             let mut v = vec![2];
             v.extend(proposal_bits(&p, usize::from(p.n)));
             v

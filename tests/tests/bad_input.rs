@@ -1173,7 +1173,7 @@ proptest! {
         let wire = Message::Proposal(ProposalWire::from(&bad));
         match a.receive(&wire, 1) {
             Ok(Some(Message::Proposal(w))) => {
-                let out = w.to_proposal().unwrap();
+                let out = Proposal::from_wire(&w).unwrap();
                 prop_assert!(ok && proposal_ok(&out, &paper_dynamics(), &team), "{out:?}");
             }
             Ok(_) => if !ok { prop_assert_eq!(a.planner().latest().map(|p| proposal_bits(p, PV)), planned); },

@@ -280,7 +280,7 @@ proptest! {
         let Message::Proposal(w) = Message::<4>::decode(&encode(&m)).unwrap() else {
             panic!("a proposal decodes to a proposal");
         };
-        let q = w.to_proposal().unwrap();
+        let q = Proposal::from_wire(&w).unwrap();
         prop_assert_eq!(
             (q.from, q.step, q.round, q.done, q.n),
             (p.from, p.step, p.round, p.done, p.n)
