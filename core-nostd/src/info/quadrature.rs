@@ -603,6 +603,7 @@ impl<'a> Deposit<'a> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::sensor::Sensor;
     use crate::sensor::{BoundedGaussian, WrappedGaussian};
 
     /// [`Deposit::convolve_into`]'s formula bin by bin, every cell fetched with
@@ -717,6 +718,50 @@ mod tests {
             check(
                 &quad,
                 &[(-0.3, 0.4), (-pi, -2.9), (2.9, 3.1), (3.0, 3.0), (-pi, 3.1)],
+            );
+        }
+    }
+
+    #[test]
+    fn a_packed_coordinate_is_within_half_a_step_and_keeps_its_bin_range() {
+        for (q, periodic_model) in [
+            (4, false),
+            (64, false),
+            (255, false),
+            (256, true),
+            (4096, true),
+        ] {
+            let sensor = if periodic_model {
+                crate::sensor::BearingSensor::wrapped(0.1, 0.0).unwrap()
+            } else {
+                crate::sensor::BearingSensor::bounded(0.1).unwrap()
+            };
+            let Ok(quad) = Quadrature::<4096>::new(sensor.noise(), q) else {
+                continue;
+            };
+            // 2^-F bins, F = 16 - bits(Q).
+            let step = quad.bin_width() * (q + 1).next_power_of_two() as f32 / 65_536.0;
+            let mut worst = 0.0f32;
+            for i in 0..=20_000 {
+                let psi = -core::f32::consts::PI + i as f32 * (core::f32::consts::TAU / 20_000.0);
+                let psi = psi.min(core::f32::consts::PI - 1e-6);
+                let x = quad.coordinate(psi);
+                let v = quad.pack(x);
+                let (j, f) = quad.unpack_split(v);
+                assert!(
+                    (-1..q as isize).contains(&j) && (0.0..1.0).contains(&f),
+                    "{q} {psi}"
+                );
+                let err = ((j as f32 + f) - x).abs() * quad.bin_width();
+                worst = worst.max(err);
+                assert!(quad.packed_key(v) <= q, "{q}");
+                let back = quad.packed_measurement(v);
+                assert!((back - psi).abs() <= 0.5 * step + 1e-5, "{q} {psi} {back}");
+            }
+            assert!(worst <= 0.5 * step * 1.001 + 1e-6, "{q}: {worst} vs {step}");
+            assert!(
+                step <= core::f32::consts::TAU / 32_768.0 * 1.0001,
+                "{q}: {step}"
             );
         }
     }

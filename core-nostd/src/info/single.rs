@@ -1,0 +1,79 @@
+//! Single-vehicle MI `I(z; theta)` (Eq. 19): the direct O(N Q) sum and the fast
+//! path (cloud-in-cell deposit convolved with the tabulated kernel).
+//!
+//! Invariant: both paths share `H(z | theta)` exactly (the same per-particle
+//! sums); only `H(z)` differs, by the deposit's third-order residual.
+
+use super::entropy::{neg_p_ln_p, AxisSum};
+use super::predict::for_each_prediction;
+use super::quadrature::Deposit;
+use super::{split_mut, Mi, MiResult, MiScratch, CHUNK};
+use crate::filter::ParticleFilter;
+use crate::sensor::{NoiseModel, Sensor};
+use nalgebra::Vector2;
+
+impl<S: Sensor, const QMAX: usize, const TAPS: usize> Mi<'_, S, QMAX, TAPS> {
+    pub(super) fn single_fast<const N: usize, const D: usize, const W: usize>(
+        &self,
+        filter: &ParticleFilter<N, D>,
+        at: &Vector2<f32>,
+        scratch: &mut MiScratch<N, W>,
+    ) -> MiResult {
+        let quad = self.quad;
+        let noise = self.noise();
+        let q = quad.bins();
+        let (mass, rest) = split_mut(&mut scratch.work, q);
+        let (var, rest) = split_mut(rest, q);
+        let (density, rest) = split_mut(rest, q);
+        let batch = split_mut(rest, CHUNK).0;
+        let mut dep = Deposit::new(mass, var);
+        let (mut floor, mut h_cond) = (0.0f32, 0.0f32);
+        for_each_prediction(self.sensor, at, filter, batch, |w, psi| {
+            dep.put(quad, psi, w);
+            let (f, c) = noise.floor_and_entropy(psi);
+            floor += w * f;
+            h_cond += w * c;
+        });
+        // Outside the deposit's reach the density is the floor alone.
+        let (lo, hi) = dep.support(quad).unwrap_or((1, 0));
+        let density = density.get_mut(lo..=hi).unwrap_or(&mut []);
+        dep.convolve_into(quad, lo, density);
+        let floor_only = neg_p_ln_p(floor);
+        let mut sum = AxisSum::new();
+        for b in 0..q {
+            sum.push(match b.checked_sub(lo).and_then(|i| density.get(i)) {
+                Some(&d) => neg_p_ln_p(floor + d),
+                None => floor_only,
+            });
+        }
+        let correct = quad.end_corrected();
+        MiResult::new(sum.integral(quad.bin_width(), correct), h_cond)
+    }
+
+    pub(super) fn single_direct<const N: usize, const D: usize, const W: usize>(
+        &self,
+        filter: &ParticleFilter<N, D>,
+        at: &Vector2<f32>,
+        scratch: &mut MiScratch<N, W>,
+    ) -> MiResult {
+        let noise = self.noise();
+        let q = self.quad.bins();
+        let (density, rest) = split_mut(&mut scratch.work, q);
+        let batch = split_mut(rest, CHUNK).0;
+        density.fill(0.0);
+        let (mut floor, mut h_cond) = (0.0f32, 0.0f32);
+        for_each_prediction(self.sensor, at, filter, batch, |w, psi| {
+            floor += w * noise.floor(psi);
+            h_cond += w * noise.conditional_entropy(psi);
+            for (b, d) in density.iter_mut().enumerate() {
+                *d += w * self.peak_at(b, psi);
+            }
+        });
+        let mut sum = AxisSum::new();
+        for &p in density.iter() {
+            sum.push(neg_p_ln_p(floor + p));
+        }
+        let correct = self.quad.end_corrected();
+        MiResult::new(sum.integral(self.quad.bin_width(), correct), h_cond)
+    }
+}
