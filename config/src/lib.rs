@@ -221,17 +221,33 @@ impl fmt::Display for BuildError {
 
 impl core::error::Error for BuildError {}
 
+/// Configures `agent` in place as vehicle `id` of a team of `team` in the paper
+/// scenario ([`paper_agent_config`]), with the sensor it holds (the paper's is
+/// `paper::PARAMS.sensor()`). An `Err` leaves it as it was ([`FlightAgent::init`]).
+pub fn init_paper_agent(
+    agent: &mut FlightAgent,
+    id: usize,
+    team: usize,
+    strategy: Strategy,
+    seed: u64,
+) -> Result<(), BuildError> {
+    let config = paper_agent_config(id, team, strategy, seed).map_err(BuildError::Param)?;
+    agent.init(&config).map_err(BuildError::Agent)
+}
+
 /// Vehicle `id` of a team of `team` in the paper scenario ([`paper_agent_config`]),
-/// with the flight capacity set and the paper's sensor.
+/// with the flight capacity set and the paper's sensor, returned by value (about
+/// 32 KB; [`init_paper_agent`] builds one where it lives).
 pub fn paper_agent(
     id: usize,
     team: usize,
     strategy: Strategy,
     seed: u64,
 ) -> Result<FlightAgent, BuildError> {
-    let config = paper_agent_config(id, team, strategy, seed).map_err(BuildError::Param)?;
     let sensor = paper::PARAMS.sensor().map_err(BuildError::Param)?;
-    FlightAgent::new(&config, sensor).map_err(BuildError::Agent)
+    let mut agent = FlightAgent::empty(sensor);
+    init_paper_agent(&mut agent, id, team, strategy, seed)?;
+    Ok(agent)
 }
 
 #[cfg(test)]

@@ -17,7 +17,7 @@
 //! Invariants: the same configuration, seed and inputs give the same bits; a
 //! rejected call returns an [`AgentError`] and changes nothing it has not reported.
 
-use crate::filter::{Domain, FilterConfig, FilterError, ParticleFilter, Prior};
+use crate::filter::{FilterConfig, FilterError, ParticleFilter, Prior};
 use crate::info::{Mi, MiError, MiMemo, MiMethod, MiScratch, MiSession, Quadrature, DEFAULT_WORK};
 use crate::msg::{Measurement, Message, ProposalWire};
 use crate::planner::{
@@ -66,6 +66,8 @@ pub enum AgentError {
     JointTeamTooLarge,
     /// [`INBOX`] measurements already await fusion.
     InboxFull,
+    /// An [`Agent::empty`] agent that [`Agent::init`] has not configured.
+    NotConfigured,
 }
 
 impl fmt::Display for AgentError {
@@ -79,6 +81,7 @@ impl fmt::Display for AgentError {
             Self::UnknownVehicle => f.write_str("sender is not in the team"),
             Self::JointTeamTooLarge => f.write_str("the joint strategy supports teams of up to 3"),
             Self::InboxFull => f.write_str("measurement inbox full; fuse first"),
+            Self::NotConfigured => f.write_str("agent not configured; init it first"),
         }
     }
 }
@@ -131,20 +134,21 @@ pub struct FuseReport {
 /// Default capacity of an agent's MI memo (see [`MiMemo`]): 20 bytes a slot.
 pub const DEFAULT_MEMO: usize = 512;
 
-/// One vehicle with capacity N particles, team of up to V, QMAX bins (kernel tables
-/// of TAPS taps, [`Quadrature`]), an MI memo of
-/// MEMO entries (a power of two), and WORK floats of MI scratch work (an agent
-/// whose MI terms need more, [`Mi::single_work_floats`], [`Mi::pair_work_floats`]
-/// and [`Mi::joint_work_floats`], is refused by [`Agent::new`]).
+/// One vehicle: capacity for N particles, a team of up to V, QMAX quadrature bins
+/// with kernel tables of TAPS taps ([`Quadrature`]), WORK floats of MI scratch
+/// work and an MI memo of MEMO entries (a power of two). An agent whose MI terms
+/// need more work ([`Mi::single_work_floats`], [`Mi::pair_work_floats`],
+/// [`Mi::joint_work_floats`]) is refused by [`Agent::init`]. The standard
+/// capacity sets have aliases in [`crate::capacity`].
 #[derive(Debug, Clone)]
 pub struct Agent<
     S: Sensor,
     const N: usize,
     const V: usize,
     const QMAX: usize,
-    const MEMO: usize = DEFAULT_MEMO,
-    const WORK: usize = DEFAULT_WORK,
     const TAPS: usize = QMAX,
+    const WORK: usize = DEFAULT_WORK,
+    const MEMO: usize = DEFAULT_MEMO,
 > {
     id: usize,
     n: usize,
@@ -179,8 +183,8 @@ struct FilterObjective<
     const N: usize,
     const QMAX: usize,
     const TAPS: usize,
-    const MEMO: usize,
     const WORK: usize,
+    const MEMO: usize,
 > {
     session: MiSession<'a, 'a, S, N, 2, QMAX, TAPS, WORK>,
     memo: &'a mut MiMemo<MEMO>,
@@ -191,9 +195,9 @@ impl<
         const N: usize,
         const QMAX: usize,
         const TAPS: usize,
-        const MEMO: usize,
         const WORK: usize,
-    > FilterObjective<'_, S, N, QMAX, TAPS, MEMO, WORK>
+        const MEMO: usize,
+    > FilterObjective<'_, S, N, QMAX, TAPS, WORK, MEMO>
 {
     /// The exact joint MI of a team of up to 3 at `x` (NaN on error).
     fn joint(&mut self, x: &[Vector2<f32>]) -> f32 {
@@ -206,9 +210,9 @@ impl<
         const N: usize,
         const QMAX: usize,
         const TAPS: usize,
-        const MEMO: usize,
         const WORK: usize,
-    > TeamObjective for FilterObjective<'_, S, N, QMAX, TAPS, MEMO, WORK>
+        const MEMO: usize,
+    > TeamObjective for FilterObjective<'_, S, N, QMAX, TAPS, WORK, MEMO>
 {
     fn single(&mut self, at: Vector2<f32>) -> f32 {
         let Self { session, memo } = self;
@@ -229,13 +233,53 @@ impl<
         const N: usize,
         const V: usize,
         const QMAX: usize,
-        const MEMO: usize,
-        const WORK: usize,
         const TAPS: usize,
-    > Agent<S, N, V, QMAX, MEMO, WORK, TAPS>
+        const WORK: usize,
+        const MEMO: usize,
+    > Agent<S, N, V, QMAX, TAPS, WORK, MEMO>
 {
-    /// Builds the agent (filter drawn from the prior with the seed).
+    /// Builds the agent (filter drawn from the prior with the seed). It is
+    /// returned by value; where an agent is too large for the stack, build it
+    /// where it lives with [`Agent::empty`] and [`Agent::init`].
     pub fn new(config: &AgentConfig, sensor: S) -> Result<Self, AgentError> {
+        let mut agent = Self::empty(sensor);
+        agent.init(config)?;
+        Ok(agent)
+    }
+
+    /// An agent that holds `sensor` and nothing else: no particles, no team. Every
+    /// step call refuses it with [`AgentError::NotConfigured`] until
+    /// [`Agent::init`] succeeds.
+    pub fn empty(sensor: S) -> Self {
+        Self {
+            id: 0,
+            n: 0,
+            strategy: Strategy::Single,
+            dynamics: Dynamics::unset(),
+            sensor,
+            quad: Quadrature::unset(),
+            pair_quad: Quadrature::unset(),
+            method: MiMethod::Fast,
+            filter: ParticleFilter::empty(),
+            mi_scratch: MiScratch::new(),
+            memo: MiMemo::new(),
+            planner: Planner::unset(),
+            planner_config: PlannerConfig::unset(),
+            rng: Rng::new(0),
+            step: 0,
+            own: Kinematics::default(),
+            team: [Kinematics::default(); V],
+            team_step: [None; V],
+            inbox: heapless::Vec::new(),
+            joint_control: None,
+        }
+    }
+
+    /// Configures this agent in place (filter drawn from the prior with the seed),
+    /// as [`Agent::new`] would build it, with the sensor it holds. Everything that
+    /// can fail is checked before anything changes: an `Err` leaves the agent as
+    /// it was.
+    pub fn init(&mut self, config: &AgentConfig) -> Result<(), AgentError> {
         let n = config.team;
         if config.strategy == Strategy::Joint && n > 3 {
             return Err(AgentError::JointTeamTooLarge);
@@ -244,21 +288,11 @@ impl<
             .dynamics
             .check(&config.start)
             .map_err(AgentError::Vehicle)?;
-        let mut rng = Rng::new(config.seed);
-        let field: Domain<2> = *config.dynamics.field();
-        let filter = ParticleFilter::new(
-            field,
-            config.filter,
-            config.particles,
-            &config.prior,
-            &mut rng,
-        )
-        .map_err(AgentError::Filter)?;
-        let quad = Quadrature::new(sensor.noise(), config.bins).map_err(AgentError::Mi)?;
+        let quad = Quadrature::new(self.sensor.noise(), config.bins).map_err(AgentError::Mi)?;
         let pair_quad =
-            Quadrature::new(sensor.noise(), config.pair_bins).map_err(AgentError::Mi)?;
+            Quadrature::new(self.sensor.noise(), config.pair_bins).map_err(AgentError::Mi)?;
         // Every MI term the strategy evaluates must fit the scratch's work.
-        let mi = Mi::with_pair_grid(&sensor, &quad, &pair_quad, config.method)
+        let mi = Mi::with_pair_grid(&self.sensor, &quad, &pair_quad, config.method)
             .map_err(AgentError::Mi)?;
         let needed = match config.strategy {
             Strategy::Single => mi.single_work_floats(),
@@ -280,32 +314,44 @@ impl<
         };
         let planner = Planner::new(usize::from(config.id), n, planner_config, config.dynamics)
             .map_err(AgentError::Plan)?;
-        let mut team = [config.start; V];
-        if let Some(own) = team.get_mut(usize::from(config.id)) {
-            *own = config.start;
+        // The filter is the last fallible step, and it changes nothing on `Err`.
+        let mut rng = Rng::new(config.seed);
+        self.filter
+            .reset(
+                *config.dynamics.field(),
+                config.filter,
+                config.particles,
+                &config.prior,
+                &mut rng,
+            )
+            .map_err(AgentError::Filter)?;
+        self.id = usize::from(config.id);
+        self.n = n;
+        self.strategy = config.strategy;
+        self.dynamics = config.dynamics;
+        self.quad = quad;
+        self.pair_quad = pair_quad;
+        self.method = config.method;
+        self.memo.clear();
+        self.planner = planner;
+        self.planner_config = planner_config;
+        self.rng = rng;
+        self.step = 0;
+        self.own = config.start;
+        self.team = [config.start; V];
+        self.team_step = [None; V];
+        self.inbox.clear();
+        self.joint_control = None;
+        Ok(())
+    }
+
+    /// `Err(NotConfigured)` until [`Agent::init`] has succeeded.
+    fn configured(&self) -> Result<(), AgentError> {
+        if self.n == 0 {
+            Err(AgentError::NotConfigured)
+        } else {
+            Ok(())
         }
-        Ok(Self {
-            id: usize::from(config.id),
-            n,
-            strategy: config.strategy,
-            dynamics: config.dynamics,
-            sensor,
-            quad,
-            pair_quad,
-            method: config.method,
-            filter,
-            mi_scratch: MiScratch::new(),
-            memo: MiMemo::new(),
-            planner,
-            planner_config,
-            rng,
-            step: 0,
-            own: config.start,
-            team,
-            team_step: [None; V],
-            inbox: heapless::Vec::new(),
-            joint_control: None,
-        })
     }
 
     /// Own id.
@@ -325,6 +371,7 @@ impl<
 
     /// Overrides the own state (a real vehicle's navigation solution).
     pub fn set_kinematics(&mut self, k: Kinematics) -> Result<(), AgentError> {
+        self.configured()?;
         self.dynamics.check(&k).map_err(AgentError::Vehicle)?;
         self.own = k;
         self.team[self.id] = k;
@@ -335,6 +382,7 @@ impl<
     /// message (e.g. the mission's start positions: plans are made and flown on it,
     /// so it must be the true one); later messages from it replace it.
     pub fn set_peer(&mut self, id: usize, k: Kinematics) -> Result<(), AgentError> {
+        self.configured()?;
         if id >= self.n || id == self.id {
             return Err(AgentError::UnknownVehicle);
         }
@@ -367,6 +415,7 @@ impl<
     /// Records the own measurement `z` of this step; returns the message to broadcast.
     /// `Err(InboxFull)` (nothing recorded) if [`INBOX`] measurements await fusion.
     pub fn sense(&mut self, z: f32) -> Result<Measurement, AgentError> {
+        self.configured()?;
         let m = Measurement {
             vehicle: self.id as u8,
             step: self.step,
@@ -401,6 +450,7 @@ impl<
         msg: &Message<V>,
         tick: u64,
     ) -> Result<Option<Message<V>>, AgentError> {
+        self.configured()?;
         let from = usize::from(msg.sender());
         if from >= self.n {
             return Err(AgentError::UnknownVehicle);
@@ -471,9 +521,13 @@ impl<
     /// Fuses every queued measurement in (step, vehicle id) order, so the result
     /// does not depend on arrival order, then resamples (and roughens) when Neff <
     /// threshold. Non-finite measurements and ones that every particle finds
-    /// impossible are rejected and counted.
+    /// impossible are rejected and counted. An unconfigured agent has nothing to
+    /// fuse.
     pub fn fuse(&mut self) -> FuseReport {
         let mut report = FuseReport::default();
+        if self.configured().is_err() {
+            return report;
+        }
         // (step, sender) is unique in the inbox (`queue` replaces repeats), so this
         // insertion sort gives the one sorted order; unlike `sort_unstable` it has
         // no panic path in it (the flight image's panic-never check).
@@ -515,6 +569,7 @@ impl<
     /// Starts planning this step from the team states last heard (own state exact).
     /// Returns the proposal to broadcast, if this vehicle moves first.
     pub fn plan(&mut self, tick: u64) -> Result<Option<Message<V>>, AgentError> {
+        self.configured()?;
         if let Some(own) = self.team.get_mut(self.id) {
             *own = self.own;
         }
@@ -540,6 +595,7 @@ impl<
 
     /// Advances the planner's clock; returns a proposal if a timeout made it act.
     pub fn poll(&mut self, tick: u64) -> Result<Option<Message<V>>, AgentError> {
+        self.configured()?;
         if self.strategy == Strategy::Joint {
             return Ok(None);
         }
@@ -555,7 +611,7 @@ impl<
     ) -> Result<
         (
             &mut Planner<V>,
-            FilterObjective<'_, S, N, QMAX, TAPS, MEMO, WORK>,
+            FilterObjective<'_, S, N, QMAX, TAPS, WORK, MEMO>,
         ),
         AgentError,
     > {
@@ -605,8 +661,11 @@ impl<
     }
 
     /// Applies `u` (clamped into the feasible box) to the own state and moves to the
-    /// next step. Returns the new state.
+    /// next step. Returns the new state (an unconfigured agent stays where it is).
     pub fn advance(&mut self, u: Vector2<f32>) -> Kinematics {
+        if self.configured().is_err() {
+            return self.own;
+        }
         self.own = self.dynamics.step(&self.own, u);
         if let Some(own) = self.team.get_mut(self.id) {
             *own = self.own;
@@ -644,7 +703,7 @@ mod tests {
         assert_eq!(size_of::<BearingSensor>(), 1_072);
         assert_eq!(size_of::<Planner<4>>(), 592);
         assert_eq!(
-            size_of::<Agent<BearingSensor, 1000, 4, 256, 256, 1344, 32>>(),
+            size_of::<Agent<BearingSensor, 1000, 4, 256, 32, 1344, 256>>(),
             32_040
         );
     }
@@ -690,6 +749,12 @@ mod tests {
                 )
             })
             .collect();
+        fly_agents(&mut agents, steps);
+        agents
+    }
+
+    /// Flies `agents` `steps` steps over a perfect in-memory broadcast.
+    fn fly_agents(agents: &mut [Box<TestAgent>], steps: u32) {
         let target = State::<2>::new(30.0, 30.0);
         let mut world = Rng::new(99);
         let mut tick = 0u64;
@@ -736,7 +801,85 @@ mod tests {
                 a.advance(u);
             }
         }
-        agents
+    }
+
+    /// The bits of an agent that later steps depend on.
+    fn bits(a: &TestAgent) -> (u32, [u32; 4], Vec<u32>) {
+        let k = a.kinematics();
+        let mut bits: Vec<u32> = a.filter().weights().iter().map(|w| w.to_bits()).collect();
+        bits.extend(
+            a.filter()
+                .states()
+                .iter()
+                .flat_map(|s| s.iter().map(|c| c.to_bits())),
+        );
+        let kin = [k.position[0], k.position[1], k.velocity[0], k.velocity[1]].map(f32::to_bits);
+        (a.step(), kin, bits)
+    }
+
+    #[test]
+    fn init_in_place_flies_the_same_bits_as_a_new_agent() {
+        let seeds = [5, 6];
+        let fresh = fly(2, Strategy::Pairwise, &seeds, 3);
+        // The same agents, flown for two steps and then configured again in place.
+        let mut reused = fly(2, Strategy::Pairwise, &[7, 8], 2);
+        for (i, a) in reused.iter_mut().enumerate() {
+            a.init(&config(i as u8, 2, Strategy::Pairwise, seeds[i]))
+                .unwrap();
+        }
+        fly_agents(&mut reused, 3);
+        for (f, r) in fresh.iter().zip(&reused) {
+            assert_eq!(bits(f), bits(r));
+        }
+    }
+
+    #[test]
+    fn an_empty_agent_refuses_every_step_until_init() {
+        let sensor = BearingSensor::bounded(0.1).unwrap();
+        let mut a = Box::new(TestAgent::empty(sensor));
+        let m = Message::Heartbeat(crate::msg::Heartbeat {
+            vehicle: 0,
+            step: 0,
+        });
+        assert_eq!(a.sense(0.0), Err(AgentError::NotConfigured));
+        assert_eq!(a.receive(&m, 0), Err(AgentError::NotConfigured));
+        assert_eq!(a.plan(0), Err(AgentError::NotConfigured));
+        assert_eq!(a.poll(0), Err(AgentError::NotConfigured));
+        assert_eq!(
+            a.set_kinematics(Kinematics::default()),
+            Err(AgentError::NotConfigured)
+        );
+        assert_eq!(a.fuse(), FuseReport::default());
+        let before = a.kinematics();
+        assert_eq!(a.advance(Vector2::new(1.0, 1.0)), before);
+        assert_eq!((a.control(), a.is_planned()), (None, false));
+        a.init(&config(0, 2, Strategy::Single, 1)).unwrap();
+        assert!(a.sense(0.0).is_ok());
+    }
+
+    #[test]
+    fn a_refused_init_leaves_the_agent_as_it_was() {
+        let mut agents = fly(2, Strategy::Single, &[3, 4], 1);
+        let a = &mut agents[0];
+        let before = bits(a);
+        let bad = [
+            AgentConfig {
+                particles: 301,
+                ..config(0, 2, Strategy::Single, 9)
+            },
+            AgentConfig {
+                team: 4,
+                ..config(0, 4, Strategy::Joint, 9)
+            },
+            AgentConfig {
+                bins: 0,
+                ..config(0, 2, Strategy::Single, 9)
+            },
+        ];
+        for c in &bad {
+            assert!(a.init(c).is_err());
+            assert_eq!(bits(a), before);
+        }
     }
 
     fn same_bits(a: &ParticleFilter<300>, b: &ParticleFilter<300>) -> bool {
@@ -779,7 +922,7 @@ mod tests {
     fn a_scratch_too_small_for_the_mi_terms_is_refused_up_front() {
         let sensor = || BearingSensor::bounded(0.1).unwrap();
         // 64 pair bins at sigma = 0.1 need 1 344 floats.
-        type Small = Agent<BearingSensor, 300, 4, 64, 64, 1343>;
+        type Small = Agent<BearingSensor, 300, 4, 64, 64, 1343, 64>;
         for (team, strategy) in [(2, Strategy::Pairwise), (2, Strategy::Joint)] {
             let c = AgentConfig {
                 pair_bins: 64,

@@ -51,9 +51,9 @@ pub type FlightAgent<S = BearingSensor> = Agent<
     { flight::PARTICLES },
     { flight::TEAM },
     { flight::BINS },
-    { flight::MEMO },
-    { flight::WORK },
     { flight::TAPS },
+    { flight::WORK },
+    { flight::MEMO },
 >;
 
 /// An agent of the [`sim`] capacity set.
@@ -62,7 +62,7 @@ pub type SimAgent<S = BearingSensor> = Agent<
     { sim::PARTICLES },
     { sim::TEAM },
     { sim::BINS },
-    { sim::MEMO },
-    { sim::WORK },
     { sim::TAPS },
+    { sim::WORK },
+    { sim::MEMO },
 >;

@@ -58,6 +58,15 @@ pub struct CollisionPenalty {
 }
 
 impl CollisionPenalty {
+    /// Zeros, held only by an agent not yet built (`Agent::empty`), which refuses
+    /// every call that would read it.
+    pub(crate) const fn unset() -> Self {
+        Self {
+            d_min: 0.0,
+            gamma: 0.0,
+        }
+    }
+
     /// `d_min > 0`, `gamma >= 2`, both finite, and `d_min^gamma` finite
     /// ([`PenaltyError::Overflow`] otherwise).
     pub fn new(d_min: f32, gamma: f32) -> Result<Self, PenaltyError> {
@@ -151,6 +160,15 @@ pub struct BetaSchedule {
 }
 
 impl BetaSchedule {
+    /// Zeros, held only by an agent not yet built (`Agent::empty`), which refuses
+    /// every call that would read it.
+    pub(crate) const fn unset() -> Self {
+        Self {
+            beta0: 0.0,
+            alpha: 0.0,
+        }
+    }
+
     /// `beta0 > 0`, `alpha` in (0, 1).
     pub fn new(beta0: f32, alpha: f32) -> Result<Self, PenaltyError> {
         if beta0.is_finite() && beta0 > 0.0 && alpha > 0.0 && alpha < 1.0 {

@@ -116,6 +116,17 @@ pub struct Dynamics {
 }
 
 impl Dynamics {
+    /// Zeros, held only by an agent not yet built (`Agent::empty`), which refuses
+    /// every call that would read it.
+    pub(crate) const fn unset() -> Self {
+        Self {
+            dt: 0.0,
+            u_max: 0.0,
+            v_max: 0.0,
+            field: Domain::unset(),
+        }
+    }
+
     /// Dynamics with time step `dt`, per-axis bounds `u_max`, `v_max`, in `field`.
     pub fn new(dt: f32, u_max: f32, v_max: f32, field: Domain<2>) -> Result<Self, VehicleError> {
         let ok = |x: f32| x.is_finite() && x > 0.0;

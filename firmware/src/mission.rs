@@ -9,10 +9,11 @@
 //! from its seed, so all of them must print the same bits (`firmware/run.sh`
 //! compares them). The parameters are the paper scenario of `presets/paper.toml`
 //! ([`paper`], which `cosearch-config` generates when it is built), and every
-//! vehicle is built by [`paper_agent`], from the parameters the host simulator
+//! vehicle is configured by [`init_paper_agent`], from the parameters the host simulator
 //! builds its own from.
 //!
-//! Invariants: allocation-free (the caller provides the agents, which are large);
+//! Invariants: allocation-free (the caller provides the agents, which are large,
+//! and configures them where they live with [`init`]);
 //! the planning loop of a step ends by a tick cap; every error is returned, none
 //! panics.
 
@@ -23,7 +24,7 @@ use crate::sim::{SimBearing, SimPlant};
 use crate::time::CellClock;
 use crate::SerialBearing;
 use core::cell::Cell;
-use cosearch_config::{paper, paper_agent, BuildError, ParamError};
+use cosearch_config::{init_paper_agent, paper, BuildError, ParamError};
 use cosearch_core::agent::{AgentError, Strategy};
 use cosearch_core::capacity::flight;
 use cosearch_core::rng::{stream, stream_seed};
@@ -95,22 +96,43 @@ pub struct Outcome {
     pub min_separation_m: f32,
 }
 
-/// Vehicle `id` of a team of `team` flying `strategy`, seeded from `seed`
-/// ([`paper_agent`]).
+/// The paper's sensor model, for [`MissionAgent::empty`]; building it fills its
+/// tables (about 32 M instructions on the M4F), so build it once and clone it.
+pub fn sensor() -> Result<BearingSensor, MissionError> {
+    paper::PARAMS.sensor().map_err(MissionError::Config)
+}
+
+/// Configures `agent` in place as vehicle `id` of a team of `team` flying
+/// `strategy`, seeded from `seed` ([`init_paper_agent`]); an `Err` leaves it as it
+/// was.
+pub fn init(
+    agent: &mut MissionAgent,
+    id: usize,
+    team: usize,
+    strategy: Strategy,
+    seed: u64,
+) -> Result<(), MissionError> {
+    let () = STEPS_FIT;
+    if team == 0 || team > TEAM {
+        return Err(MissionError::Team);
+    }
+    init_paper_agent(agent, id, team, strategy, seed).map_err(|e| match e {
+        BuildError::Param(e) => MissionError::Config(e),
+        BuildError::Agent(e) => MissionError::Agent(e),
+    })
+}
+
+/// Vehicle `id` of a team of `team` flying `strategy`, seeded from `seed`, returned
+/// by value (for hosts; [`init`] builds one where it lives).
 pub fn build(
     id: usize,
     team: usize,
     strategy: Strategy,
     seed: u64,
 ) -> Result<MissionAgent, MissionError> {
-    let () = STEPS_FIT;
-    if team == 0 || team > TEAM {
-        return Err(MissionError::Team);
-    }
-    paper_agent(id, team, strategy, seed).map_err(|e| match e {
-        BuildError::Param(e) => MissionError::Config(e),
-        BuildError::Agent(e) => MissionError::Agent(e),
-    })
+    let mut agent = MissionAgent::empty(sensor()?);
+    init(&mut agent, id, team, strategy, seed)?;
+    Ok(agent)
 }
 
 /// Bytes each vehicle's receive queue on the in-memory bus holds.

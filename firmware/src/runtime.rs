@@ -395,7 +395,7 @@ pub struct Vehicle<
     const WORK: usize = DEFAULT_WORK,
     const TAPS: usize = QMAX,
 > {
-    agent: &'a mut Agent<S, N, V, QMAX, MEMO, WORK, TAPS>,
+    agent: &'a mut Agent<S, N, V, QMAX, TAPS, WORK, MEMO>,
     bearing: B,
     link: L,
     setpoint: C,
@@ -445,7 +445,7 @@ where
     /// `Err(Config)` if `config` does not fit (team outside `1..=V`, the agent's id
     /// outside the team, zero `tick_ms` or attempts).
     pub fn new(
-        agent: &'a mut Agent<S, N, V, QMAX, MEMO, WORK, TAPS>,
+        agent: &'a mut Agent<S, N, V, QMAX, TAPS, WORK, MEMO>,
         bearing: B,
         link: L,
         setpoint: C,
@@ -524,13 +524,13 @@ where
     }
 
     /// The agent.
-    pub fn agent(&self) -> &Agent<S, N, V, QMAX, MEMO, WORK, TAPS> {
+    pub fn agent(&self) -> &Agent<S, N, V, QMAX, TAPS, WORK, MEMO> {
         &*self.agent
     }
 
     /// The agent, e.g. to feed it a navigation solution
     /// ([`Agent::set_kinematics`]) between steps.
-    pub fn agent_mut(&mut self) -> &mut Agent<S, N, V, QMAX, MEMO, WORK, TAPS> {
+    pub fn agent_mut(&mut self) -> &mut Agent<S, N, V, QMAX, TAPS, WORK, MEMO> {
         &mut *self.agent
     }
 

@@ -20,6 +20,7 @@
 //! - seeded differently, agents' filters differ (the comparison can fail).
 
 use cosearch_core::agent::{Agent, AgentConfig, Strategy};
+use cosearch_core::info::DEFAULT_WORK;
 use cosearch_core::msg::{max_frame_len, Heartbeat, Message};
 use cosearch_core::optimize::OptimizerConfig;
 use cosearch_core::penalty::{BetaSchedule, CollisionPenalty};
@@ -36,7 +37,7 @@ const Q: usize = 64;
 const TEAM: usize = 3;
 const STEPS: u32 = 4;
 
-type TestAgent<const MEMO: usize> = Agent<BearingSensor, N, V, Q, MEMO>;
+type TestAgent<const MEMO: usize> = Agent<BearingSensor, N, V, Q, Q, DEFAULT_WORK, MEMO>;
 
 /// A filter's exact bits: states and weights.
 #[derive(Debug, Clone, PartialEq, Eq)]

@@ -30,6 +30,15 @@ impl<const D: usize> Domain<D> {
         }
     }
 
+    /// The degenerate box at the origin, held only by a filter not yet built
+    /// ([`super::ParticleFilter::empty`]), which holds no particle.
+    pub(crate) const fn unset() -> Self {
+        Self {
+            lo: [0.0; D],
+            hi: [0.0; D],
+        }
+    }
+
     /// Lower corner.
     pub fn lo(&self) -> [f32; D] {
         self.lo

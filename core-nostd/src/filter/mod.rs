@@ -169,17 +169,41 @@ impl<const N: usize, const D: usize> ParticleFilter<N, D> {
         prior: &Prior<D>,
         rng: &mut Rng,
     ) -> Result<Self, FilterError> {
+        let mut f = Self::empty();
+        f.reset(domain, config, n, prior, rng)?;
+        Ok(f)
+    }
+
+    /// A filter holding no particle, to be [`reset`](Self::reset) where it lives
+    /// (its arrays are zeros). Until then it estimates nothing: every weight is 0.
+    pub fn empty() -> Self {
         let () = Self::CAPACITY_OK;
-        config.validate()?;
-        let mut f = Self {
+        Self {
             states: [State::<D>::zeros(); N],
             weights: [0.0; N],
             len: 0,
-            domain,
-            config,
-        };
-        f.reinitialize(n, prior, rng)?;
-        Ok(f)
+            domain: Domain::unset(),
+            config: FilterConfig::default(),
+        }
+    }
+
+    /// [`Self::new`] in place: `n` particles drawn from `prior` over `domain`, the
+    /// arrays written where they are. `Err` leaves the filter unchanged.
+    pub fn reset(
+        &mut self,
+        domain: Domain<D>,
+        config: FilterConfig,
+        n: usize,
+        prior: &Prior<D>,
+        rng: &mut Rng,
+    ) -> Result<(), FilterError> {
+        let () = Self::CAPACITY_OK;
+        config.validate()?;
+        self.check_count(n)?;
+        check_prior(&domain, prior)?;
+        self.domain = domain;
+        self.config = config;
+        self.reinitialize(n, prior, rng)
     }
 
     /// A filter holding the given particles, weights proportional to `weights`
@@ -190,14 +214,11 @@ impl<const N: usize, const D: usize> ParticleFilter<N, D> {
         states: &[State<D>],
         weights: &[f32],
     ) -> Result<Self, FilterError> {
-        let () = Self::CAPACITY_OK;
         config.validate()?;
         let mut f = Self {
-            states: [State::<D>::zeros(); N],
-            weights: [0.0; N],
-            len: 0,
             domain,
             config,
+            ..Self::empty()
         };
         f.set_particles(states, weights)?;
         Ok(f)
@@ -211,7 +232,7 @@ impl<const N: usize, const D: usize> ParticleFilter<N, D> {
         rng: &mut Rng,
     ) -> Result<(), FilterError> {
         self.check_count(n)?;
-        self.check_prior(prior)?;
+        check_prior(&self.domain, prior)?;
         for s in &mut self.states[..n] {
             *s = match prior {
                 Prior::Uniform { lo, hi } => State::from_fn(|a, _| rng.uniform_in(lo[a], hi[a])),
@@ -415,29 +436,29 @@ impl<const N: usize, const D: usize> ParticleFilter<N, D> {
         }
     }
 
-    fn check_prior(&self, prior: &Prior<D>) -> Result<(), FilterError> {
-        let ok = match prior {
-            Prior::Uniform { lo, hi } => {
-                self.domain.contains(lo)
-                    && self.domain.contains(hi)
-                    && (0..D).all(|a| lo[a] <= hi[a])
-            }
-            Prior::Gaussian { mean, std } => {
-                self.domain.contains(mean) && std.iter().all(|s| s.is_finite() && *s >= 0.0)
-            }
-        };
-        if ok {
-            Ok(())
-        } else {
-            Err(FilterError::InvalidPrior)
-        }
-    }
-
     fn set_uniform_weights(&mut self) {
         // exp(-ln n), the weight the update would give: the same bits either way.
         let w = math::exp(-math::ln(self.len as f32));
         let n = self.n();
         self.weights[..n].fill(w);
+    }
+}
+
+/// `Err(InvalidPrior)` unless `prior` lies in `domain` with finite, ordered
+/// parameters.
+fn check_prior<const D: usize>(domain: &Domain<D>, prior: &Prior<D>) -> Result<(), FilterError> {
+    let ok = match prior {
+        Prior::Uniform { lo, hi } => {
+            domain.contains(lo) && domain.contains(hi) && (0..D).all(|a| lo[a] <= hi[a])
+        }
+        Prior::Gaussian { mean, std } => {
+            domain.contains(mean) && std.iter().all(|s| s.is_finite() && *s >= 0.0)
+        }
+    };
+    if ok {
+        Ok(())
+    } else {
+        Err(FilterError::InvalidPrior)
     }
 }
 

@@ -74,6 +74,29 @@ impl<const QMAX: usize, const TAPS: usize> Quadrature<QMAX, TAPS> {
     // Bins (plus one) are stored as u16 and `Q - 1e-3` must round below Q in f32.
     const CAPACITY_OK: () = assert!(QMAX >= MIN_BINS && QMAX <= 32_768 && TAPS >= 1);
 
+    /// Zeros, held only by an agent not yet built (`Agent::empty`), which refuses
+    /// every call that would read it.
+    pub(crate) const fn unset() -> Self {
+        Self {
+            q: 0,
+            domain: MeasurementDomain {
+                lo: 0.0,
+                hi: 0.0,
+                periodic: false,
+            },
+            h: 0.0,
+            inv_h: 0.0,
+            sigma: 0.0,
+            signature: (0.0, 0.0),
+            radius: 0,
+            frac_bits: 0,
+            frac_unit: 0.0,
+            packed_slope: 0.0,
+            packed_offset: 0.0,
+            taps: [[0.0; 2]; TAPS],
+        }
+    }
+
     /// Tabulates `noise` on `q` bins.
     pub fn new(noise: &impl NoiseModel, q: usize) -> Result<Self, MiError> {
         let () = Self::CAPACITY_OK;

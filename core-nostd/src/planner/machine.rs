@@ -61,15 +61,27 @@ impl<const V: usize> Planner<V> {
             return Err(PlanError::Team);
         }
         config.validate()?;
-        let zero_box = ControlBox {
-            lo: Vector2::zeros(),
-            hi: Vector2::zeros(),
-        };
         Ok(Self {
             id,
             n,
             config,
             dynamics,
+            ..Self::unset()
+        })
+    }
+
+    /// A planner of no team, held only by an agent not yet built
+    /// (`Agent::empty`), which never calls it.
+    pub(crate) fn unset() -> Self {
+        let zero_box = ControlBox {
+            lo: Vector2::zeros(),
+            hi: Vector2::zeros(),
+        };
+        Self {
+            id: 0,
+            n: 0,
+            config: PlannerConfig::unset(),
+            dynamics: Dynamics::unset(),
             step: 0,
             team: [Kinematics::default(); V],
             braked: [Kinematics::default(); V],
@@ -80,7 +92,7 @@ impl<const V: usize> Planner<V> {
             rounds_acted: 0,
             staleness: Staleness::default(),
             confirmed: 0,
-        })
+        }
     }
 
     /// Team size as an index bound: `n`, which [`Self::new`] keeps in `1..=V`

@@ -138,6 +138,26 @@ pub struct PlannerConfig {
 }
 
 impl PlannerConfig {
+    /// Zeros, held only by an agent not yet built (`Agent::empty`), which refuses
+    /// every call that would read it.
+    pub(crate) const fn unset() -> Self {
+        Self {
+            mode: Mode::Single,
+            penalty: CollisionPenalty::unset(),
+            schedule: BetaSchedule::unset(),
+            eps: 0.0,
+            settle: 0.0,
+            round_cap: 0,
+            timeout_ticks: 0,
+            optimizer: OptimizerConfig {
+                coarse: 0,
+                min_step: 0.0,
+                max_evals: 0,
+                sweeps: 0,
+            },
+        }
+    }
+
     fn validate(&self) -> Result<(), PlanError> {
         let pos = |x: f32| x.is_finite() && x > 0.0;
         if pos(self.eps) && pos(self.settle) && self.round_cap >= 1 && self.timeout_ticks >= 1 {

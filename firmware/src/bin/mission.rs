@@ -46,6 +46,15 @@ fn run() -> Result<bool, String> {
                     "FOOTPRINT vehicle_ram_bytes {}",
                     std::mem::size_of::<mission::MissionAgent>()
                 );
+                // Its drivers and runtime state, and the team's in-memory radio.
+                println!(
+                    "FOOTPRINT vehicle_runtime_bytes {}",
+                    std::mem::size_of::<mission::MissionVehicle<'_>>()
+                );
+                println!(
+                    "FOOTPRINT bus_bytes {}",
+                    std::mem::size_of::<mission::MissionBus>()
+                );
                 return Ok(true);
             }
             "--strategy" => {

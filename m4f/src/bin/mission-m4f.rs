@@ -147,9 +147,16 @@ mod bare {
     }
 
     fn run() -> Result<bool, MissionError> {
-        let build = |id| mission::build(id, TEAM, Strategy::Pairwise, mission::SEED);
-        // About 53 KB each, on the 4 MiB stack of the board.
-        let mut agents: [MissionAgent; TEAM] = [build(0)?, build(1)?, build(2)?, build(3)?];
+        // Built where they live, on the board's 4 MiB stack, one sensor model cloned
+        // into each: an array literal of calls writes each agent into its slot,
+        // where `core::array::from_fn` at opt-level s built the array in a
+        // temporary and copied it (128 KB more peak stack).
+        let sensor = mission::sensor()?;
+        let empty = || MissionAgent::empty(sensor.clone());
+        let mut agents: [MissionAgent; TEAM] = [empty(), empty(), empty(), empty()];
+        for (id, agent) in agents.iter_mut().enumerate() {
+            mission::init(agent, id, TEAM, Strategy::Pairwise, mission::SEED)?;
+        }
         defmt::println!(
             "ICOUNT single_mi_instructions {=u32}",
             single_mi_instructions(&agents[0])?
