@@ -45,9 +45,6 @@ use cosearch_core::{
 };
 use nalgebra::Vector2;
 
-/// The team workloads' agent: the flight capacity set.
-pub type TeamAgent = FlightAgent<BearingSensor>;
-
 /// Largest team of the team workloads.
 pub const TEAM: usize = flight::TEAM;
 
@@ -221,12 +218,12 @@ impl<const N: usize, const QMAX: usize, const WORK: usize> MiBench<N, QMAX, WORK
 /// Brings freshly built team agents ([`cosearch_config::paper_agent`], one team) to their
 /// first planning step: each has sensed the paper's target ([`paper::TARGET`]) and
 /// fused everyone's bearing. `world` draws the noise.
-pub fn first_step(agents: &mut [TeamAgent], world: &mut Rng) -> Result<(), BenchError> {
+pub fn first_step(agents: &mut [FlightAgent], world: &mut Rng) -> Result<(), BenchError> {
     sense_share_fuse(agents, world, 0)
 }
 
 fn sense_share_fuse(
-    agents: &mut [TeamAgent],
+    agents: &mut [FlightAgent],
     world: &mut Rng,
     tick: u64,
 ) -> Result<(), BenchError> {
@@ -267,7 +264,7 @@ impl Meter for () {
 
 /// Algorithm 1 for one step over a lossless exchange (each proposal reaches every
 /// other agent at the next tick); returns the largest round count.
-pub fn plan_team(agents: &mut [TeamAgent], tick: &mut u64) -> Result<u8, BenchError> {
+pub fn plan_team(agents: &mut [FlightAgent], tick: &mut u64) -> Result<u8, BenchError> {
     plan_team_metered(agents, tick, &mut ())
 }
 
@@ -275,7 +272,7 @@ pub fn plan_team(agents: &mut [TeamAgent], tick: &mut u64) -> Result<u8, BenchEr
 /// tick the agents' calls depend only on the previous tick's messages, so vehicles
 /// flying their own computers would make them at the same time.
 pub fn plan_team_metered(
-    agents: &mut [TeamAgent],
+    agents: &mut [FlightAgent],
     tick: &mut u64,
     meter: &mut impl Meter,
 ) -> Result<u8, BenchError> {
@@ -318,7 +315,7 @@ pub fn plan_team_metered(
 /// One full step of the team: plan (Algorithm 1), act, then sense, share and fuse
 /// the next bearings.
 pub fn team_step(
-    agents: &mut [TeamAgent],
+    agents: &mut [FlightAgent],
     world: &mut Rng,
     tick: &mut u64,
 ) -> Result<(), BenchError> {

@@ -10,13 +10,12 @@
 //! is timed on its own and subtracted.
 
 use crate::{
-    first_step, plan_team, plan_team_metered, team_step, BenchError, Meter, MiBench, TeamAgent,
-    TEAM,
+    first_step, plan_team, plan_team_metered, team_step, BenchError, Meter, MiBench, TEAM,
 };
 use cosearch_config::{paper, paper_agent_config, BuildError};
 use cosearch_core::agent::Strategy;
 use cosearch_core::optimize::OptimizerConfig;
-use cosearch_core::{MiMethod, Rng};
+use cosearch_core::{FlightAgent, MiMethod, Rng};
 use serde::Serialize;
 use std::boxed::Box;
 use std::format;
@@ -214,8 +213,8 @@ impl Recorder {
         op: &str,
         variant: &str,
         dims: (usize, usize, usize),
-        template: &[TeamAgent],
-        mut f: impl FnMut(&mut [TeamAgent]) -> Result<(f32, Option<Duration>), BenchError>,
+        template: &[FlightAgent],
+        mut f: impl FnMut(&mut [FlightAgent]) -> Result<(f32, Option<Duration>), BenchError>,
     ) -> Result<(), BenchError> {
         let mut work = template.to_vec();
         let [mut t] = time(
@@ -270,7 +269,7 @@ pub fn fixture(n: usize) -> Result<Box<Fixture>, BenchError> {
 }
 
 /// Builds a team of `n` mission agents with `strategy` at their first step.
-pub fn team(n: usize, strategy: Strategy) -> Result<Vec<TeamAgent>, BenchError> {
+pub fn team(n: usize, strategy: Strategy) -> Result<Vec<FlightAgent>, BenchError> {
     team_with(n, strategy, None)
 }
 
@@ -280,7 +279,7 @@ pub fn team_with(
     n: usize,
     strategy: Strategy,
     optimizer: Option<OptimizerConfig>,
-) -> Result<Vec<TeamAgent>, BenchError> {
+) -> Result<Vec<FlightAgent>, BenchError> {
     let mut agents = Vec::with_capacity(n);
     for id in 0..n {
         let mut config = paper_agent_config(id, n, strategy, 1).map_err(BuildError::Param)?;
@@ -288,7 +287,7 @@ pub fn team_with(
             config.planner.optimizer = o;
         }
         let sensor = paper::PARAMS.sensor().map_err(BuildError::Param)?;
-        agents.push(TeamAgent::new(&config, sensor)?);
+        agents.push(FlightAgent::new(&config, sensor)?);
     }
     first_step(&mut agents, &mut Rng::new(1))?;
     Ok(agents)

@@ -50,6 +50,6 @@ mod vehicle_tests;
 pub use bearing::{BearingError, BearingReading, BearingSource, SerialBearing};
 pub use bus::{Bus, BusPort};
 pub use link::{Link, LinkError, SerialLink};
-pub use runtime::{Event, Phase, RuntimeConfig, Stats, Vehicle, VehicleError};
+pub use runtime::{Event, Phase, RuntimeConfig, Stats, TeamAgent, Vehicle, VehicleError};
 pub use setpoint::{PwmSetpoint, SerialSetpoint, SetpointError, SetpointSink};
 pub use time::{CellClock, StepClock, TimeBase};

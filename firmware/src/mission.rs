@@ -144,19 +144,13 @@ pub type MissionBus = Bus<TEAM, BUS_CAP>;
 /// the mission's shared clock.
 pub type MissionVehicle<'a> = Vehicle<
     'a,
+    MissionAgent,
     SerialBearing<SimBearing<'a, BearingSensor>>,
     SerialLink<MissionPort<'a>, { link_buffer_len(TEAM) }>,
     SimPlant<'a>,
     CellClock<'a>,
-    BearingSensor,
-    { flight::PARTICLES },
     TEAM,
-    { flight::BINS },
-    { flight::MEMO },
-    { flight::WORK },
-    { flight::TAPS },
 >;
-
 /// A vehicle's port on the mission bus.
 pub type MissionPort<'a> = BusPort<'a, TEAM, BUS_CAP>;
 

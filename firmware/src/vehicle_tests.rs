@@ -37,14 +37,12 @@ type TestAgent = Agent<BearingSensor, 200, TEAM, 64>;
 type Port<'a> = BusPort<'a, 3, BUS_CAP>;
 type TestVehicle<'a> = Vehicle<
     'a,
+    TestAgent,
     SerialBearing<SimBearing<'a, BearingSensor>>,
     SerialLink<Throttle<'a, Port<'a>>, { link_buffer_len(TEAM) }>,
     SimPlant<'a>,
     CellClock<'a>,
-    BearingSensor,
-    200,
     TEAM,
-    64,
 >;
 
 fn sensor() -> BearingSensor {

@@ -44,7 +44,8 @@ pub fn systematic_counts(weights: &[f32], u0: f32, counts: &mut [u16]) {
     };
     let inv_n = 1.0 / n as f32;
     let mut k = 0;
-    let mut cum = weights[0];
+    // `last` exists, so n > 0: the first weight is there.
+    let mut cum = weights.first().copied().unwrap_or(0.0);
     for j in 0..n {
         let u = (j as f32 + u0) * inv_n;
         // Stop at `last`: rounding may leave the cumulative sum a hair below 1.

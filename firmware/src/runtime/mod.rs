@@ -1,9 +1,10 @@
-//! The vehicle runtime: one core [`Agent`] driven by a bearing sensor, a radio link,
+//! The vehicle runtime: one agent (core's [`Agent`], or anything else that
+//! implements [`TeamAgent`]) driven by a bearing sensor, a radio link,
 //! a setpoint output and a time base, as a non-blocking state machine.
 //!
 //! [`Vehicle::poll`] does a bounded amount of work and returns at once; call it
 //! from the main loop (or a timer task) as often as you like. Each time step t
-//! goes through the phases of DESIGN.md:
+//! goes through four phases (the data flow of one step in docs/ARCHITECTURE.md):
 //!
 //! 1. [`Phase::Sense`]: wait for the step's start (`step_period_ms` after the last
 //!    one), request a bearing, wait for the reply (`sensor_timeout_ms` per request,
@@ -17,7 +18,8 @@
 //! 3. [`Phase::Plan`]: [`Agent::plan`], then proposals in through
 //!    [`Agent::receive`] and clock ticks through [`Agent::poll`] (tick =
 //!    `now_ms / tick_ms`), every proposal out on the link, until
-//!    [`Agent::is_planned`] or `plan_timeout_ms` (then braking, unless the plan is confirmed: `Agent::control`).
+//!    [`Agent::is_planned`] or `plan_timeout_ms`; then [`Agent::control`] is
+//!    flown (braking unless the plan is confirmed).
 //! 4. [`Phase::Act`]: write the setpoint, [`Agent::advance`], step t + 1. A failed
 //!    write is retried on the next polls, `setpoint_attempts` times in all; then
 //!    the vehicle advances anyway (its model assumes the control was flown) and
@@ -132,15 +134,22 @@
 //! hang (every wait has a deadline from the time base); no panic on any input;
 //! the agent only ever sees calls in the order of the phases above.
 
+mod agent;
+mod phases;
+mod routing;
+
+pub use agent::TeamAgent;
+
 use crate::bearing::{BearingError, BearingSource};
 use crate::link::{Link, LinkError};
 use crate::setpoint::{SetpointError, SetpointSink};
 use crate::time::TimeBase;
 use core::fmt;
-use cosearch_core::agent::{Agent, AgentError, FuseReport, DEFAULT_MEMO};
-use cosearch_core::info::DEFAULT_WORK;
-use cosearch_core::msg::{Heartbeat, Message};
-use cosearch_core::Sensor;
+#[cfg(doc)]
+use cosearch_core::agent::Agent;
+use cosearch_core::agent::{AgentError, FuseReport};
+use cosearch_core::msg::Message;
+use phases::State;
 
 /// Peer messages held for a later phase or step.
 pub const HOLD: usize = 16;
@@ -344,58 +353,12 @@ pub struct Stats {
     pub plan_timeouts: u32,
 }
 
-#[derive(Debug, Clone, Copy, PartialEq)]
-enum State {
-    Sense {
-        /// Request number and time of the outstanding request.
-        request: Option<(u32, u64)>,
-        attempts: u8,
-    },
-    Collect {
-        since: u64,
-    },
-    /// Fused; planning starts on the next poll.
-    PlanStart,
-    Planning {
-        since: u64,
-    },
-    Act {
-        u: [f32; 2],
-        agreed: bool,
-        attempts: u8,
-    },
-}
-
-impl State {
-    fn phase(&self) -> Phase {
-        match self {
-            Self::Sense { .. } => Phase::Sense,
-            Self::Collect { .. } => Phase::Collect,
-            Self::PlanStart | Self::Planning { .. } => Phase::Plan,
-            Self::Act { .. } => Phase::Act,
-        }
-    }
-}
-
 /// One vehicle: an agent and its drivers (see the module docs).
 ///
-/// `B` bearing source, `L` link, `C` setpoint sink, `T` time base; `S`, `N`, `V`,
-/// `QMAX`, `MEMO`, `WORK`, `TAPS` are the agent's parameters.
-pub struct Vehicle<
-    'a,
-    B,
-    L,
-    C,
-    T,
-    S: Sensor,
-    const N: usize,
-    const V: usize,
-    const QMAX: usize,
-    const MEMO: usize = DEFAULT_MEMO,
-    const WORK: usize = DEFAULT_WORK,
-    const TAPS: usize = QMAX,
-> {
-    agent: &'a mut Agent<S, N, V, QMAX, TAPS, WORK, MEMO>,
+/// `A` the agent ([`TeamAgent`], of a team of up to `V`), `B` bearing source, `L`
+/// link, `C` setpoint sink, `T` time base.
+pub struct Vehicle<'a, A, B, L, C, T, const V: usize> {
+    agent: &'a mut A,
     bearing: B,
     link: L,
     setpoint: C,
@@ -413,39 +376,19 @@ pub struct Vehicle<
     stats: Stats,
 }
 
-fn bit(id: usize) -> u32 {
-    u32::try_from(id)
-        .ok()
-        .and_then(|i| 1u32.checked_shl(i))
-        .unwrap_or(0)
-}
-
-impl<
-        'a,
-        B,
-        L,
-        C,
-        T,
-        S,
-        const N: usize,
-        const V: usize,
-        const QMAX: usize,
-        const MEMO: usize,
-        const WORK: usize,
-        const TAPS: usize,
-    > Vehicle<'a, B, L, C, T, S, N, V, QMAX, MEMO, WORK, TAPS>
+impl<'a, A, B, L, C, T, const V: usize> Vehicle<'a, A, B, L, C, T, V>
 where
+    A: TeamAgent<V>,
     B: BearingSource,
     L: Link,
     C: SetpointSink,
     T: TimeBase,
-    S: Sensor,
 {
     /// A vehicle flying `agent` (at whatever step it is) with these drivers.
     /// `Err(Config)` if `config` does not fit (team outside `1..=V`, the agent's id
     /// outside the team, zero `tick_ms` or attempts).
     pub fn new(
-        agent: &'a mut Agent<S, N, V, QMAX, TAPS, WORK, MEMO>,
+        agent: &'a mut A,
         bearing: B,
         link: L,
         setpoint: C,
@@ -524,13 +467,13 @@ where
     }
 
     /// The agent.
-    pub fn agent(&self) -> &Agent<S, N, V, QMAX, TAPS, WORK, MEMO> {
+    pub fn agent(&self) -> &A {
         &*self.agent
     }
 
     /// The agent, e.g. to feed it a navigation solution
     /// ([`Agent::set_kinematics`]) between steps.
-    pub fn agent_mut(&mut self) -> &mut Agent<S, N, V, QMAX, TAPS, WORK, MEMO> {
+    pub fn agent_mut(&mut self) -> &mut A {
         &mut *self.agent
     }
 
@@ -578,330 +521,9 @@ where
         // still hold the error.
         let _ = self.outcomes.push_back(o);
     }
-
-    /// Takes up to [`RX_PER_POLL`] messages; stops at the first bad one.
-    fn drain(&mut self, tick: u64) -> Result<(), VehicleError> {
-        for _ in 0..RX_PER_POLL {
-            match self.link.recv::<V>() {
-                Ok(None) => return Ok(()),
-                Ok(Some(m)) => {
-                    self.stats.received = self.stats.received.saturating_add(1);
-                    self.route(m, tick)?;
-                }
-                Err(e) => {
-                    self.stats.bad_frames = self.stats.bad_frames.saturating_add(1);
-                    return Err(VehicleError::Link(e));
-                }
-            }
-        }
-        Ok(())
-    }
-
-    /// Sends a message to the agent now, holds it for later, or ignores it.
-    fn route(&mut self, m: Message<V>, tick: u64) -> Result<(), VehicleError> {
-        let from = usize::from(m.sender());
-        if from == self.agent.id() {
-            return Ok(());
-        }
-        if from >= self.config.team {
-            return Err(VehicleError::Agent(AgentError::UnknownVehicle));
-        }
-        let step = self.agent.step();
-        let before_fusion = matches!(self.state, State::Sense { .. } | State::Collect { .. });
-        match &m {
-            Message::Measurement(x) => {
-                if x.step <= step && before_fusion {
-                    self.agent.receive(&m, tick).map_err(VehicleError::Agent)?;
-                    if x.step == step {
-                        self.heard |= bit(from);
-                    }
-                    Ok(())
-                } else {
-                    self.hold(m)
-                }
-            }
-            Message::Heartbeat(h) => {
-                if h.step == step {
-                    self.heard |= bit(from);
-                    Ok(())
-                } else if h.step > step {
-                    self.hold(m)
-                } else {
-                    Ok(())
-                }
-            }
-            Message::Proposal(_) => {
-                let planning = matches!(self.state, State::Planning { .. });
-                let acted = matches!(self.state, State::Act { .. });
-                if m.step() < step || (m.step() == step && acted) {
-                    self.stats.stale = self.stats.stale.saturating_add(1);
-                    Ok(())
-                } else if m.step() == step && planning {
-                    let out = self.agent.receive(&m, tick).map_err(VehicleError::Agent)?;
-                    self.queue_proposal(out);
-                    Ok(())
-                } else {
-                    self.hold(m)
-                }
-            }
-        }
-    }
-
-    fn hold(&mut self, m: Message<V>) -> Result<(), VehicleError> {
-        self.held.push_back(m).map_err(|_| {
-            self.stats.backlog = self.stats.backlog.saturating_add(1);
-            VehicleError::Backlog
-        })
-    }
-
-    /// Routes every held message again (those still early are held again).
-    fn replay(&mut self, tick: u64) {
-        for _ in 0..self.held.len() {
-            let Some(m) = self.held.pop_front() else {
-                break;
-            };
-            if let Err(e) = self.route(m, tick) {
-                self.report(Err(e));
-            }
-        }
-    }
-
-    fn queue_proposal(&mut self, p: Option<Message<V>>) {
-        if let Some(p) = p {
-            if self.out_proposal.replace(p).is_some() {
-                self.stats.superseded = self.stats.superseded.saturating_add(1);
-            }
-        }
-    }
-
-    fn queue_measurement(&mut self, m: Message<V>) {
-        if self.out_measurement.replace(m).is_some() {
-            self.stats.superseded = self.stats.superseded.saturating_add(1);
-        }
-    }
-
-    /// Sends the queued measurement, then the queued proposal.
-    fn flush(&mut self) -> Result<(), VehicleError> {
-        for slot in [&mut self.out_measurement, &mut self.out_proposal] {
-            if let Some(m) = slot.as_ref() {
-                match self.link.send(m) {
-                    Ok(()) => {
-                        *slot = None;
-                        self.stats.sent = self.stats.sent.saturating_add(1);
-                    }
-                    Err(e) => {
-                        self.stats.tx_refused = self.stats.tx_refused.saturating_add(1);
-                        return Err(VehicleError::Link(e));
-                    }
-                }
-            }
-        }
-        Ok(())
-    }
-
-    fn all_heard(&self) -> bool {
-        let team = (0..self.config.team).fold(0u32, |acc, i| acc | bit(i));
-        let need = team & !bit(self.agent.id());
-        self.heard & need == need
-    }
-
-    fn heartbeat(&self) -> Message<V> {
-        Message::Heartbeat(Heartbeat {
-            vehicle: u8::try_from(self.agent.id()).unwrap_or(u8::MAX),
-            step: self.agent.step(),
-        })
-    }
-
-    /// One step of the phase machine.
-    fn step_phase(&mut self, now: u64, tick: u64) -> Result<Event, VehicleError> {
-        let step = self.agent.step();
-        match self.state {
-            State::Sense {
-                request: None,
-                attempts,
-            } => {
-                if attempts == 0 {
-                    if now < self.next_step_at {
-                        return Ok(Event::Waiting);
-                    }
-                    self.next_step_at = now.saturating_add(self.config.step_period_ms);
-                }
-                if attempts >= self.config.sensor_attempts {
-                    self.queue_measurement(self.heartbeat());
-                    self.state = State::Collect { since: now };
-                    return Ok(Event::NoMeasurement { step });
-                }
-                let attempts = attempts.saturating_add(1);
-                self.state = State::Sense {
-                    request: None,
-                    attempts,
-                };
-                let seq = self.bearing.request().map_err(|e| self.bearing_error(e))?;
-                self.state = State::Sense {
-                    request: Some((seq, now)),
-                    attempts,
-                };
-                Ok(Event::Requested { step, seq })
-            }
-            State::Sense {
-                request: Some((_, at)),
-                attempts,
-            } => match self.bearing.poll_reading() {
-                Ok(Some(r)) => {
-                    self.state = State::Collect { since: now };
-                    match self.agent.sense(r.bearing) {
-                        Ok(m) => {
-                            self.queue_measurement(Message::Measurement(m));
-                            Ok(Event::Sensed { step, z: r.bearing })
-                        }
-                        Err(e) => {
-                            self.queue_measurement(self.heartbeat());
-                            Err(VehicleError::Agent(e))
-                        }
-                    }
-                }
-                Ok(None) if now.saturating_sub(at) >= self.config.sensor_timeout_ms => {
-                    self.state = State::Sense {
-                        request: None,
-                        attempts,
-                    };
-                    Err(self.bearing_error(BearingError::NoReply))
-                }
-                Ok(None) => Ok(Event::Waiting),
-                // A late answer to an earlier request: keep waiting for ours.
-                Err(BearingError::Stale) => Err(self.bearing_error(BearingError::Stale)),
-                Err(e) => {
-                    self.state = State::Sense {
-                        request: None,
-                        attempts,
-                    };
-                    Err(self.bearing_error(e))
-                }
-            },
-            State::Collect { since } => {
-                let timed_out = now.saturating_sub(since) >= self.config.collect_timeout_ms;
-                if !(self.all_heard() || timed_out) {
-                    return Ok(Event::Waiting);
-                }
-                let report = self.agent.fuse();
-                self.state = State::PlanStart;
-                let heard = (self.heard & !bit(self.agent.id())).count_ones();
-                Ok(Event::Fused {
-                    step,
-                    heard: u8::try_from(heard).unwrap_or(u8::MAX),
-                    timed_out: timed_out && !self.all_heard(),
-                    report,
-                })
-            }
-            State::PlanStart => {
-                self.state = State::Planning { since: now };
-                let begun = match self.agent.plan(tick) {
-                    Ok(out) => {
-                        self.queue_proposal(out);
-                        Ok(Event::Planning { step })
-                    }
-                    Err(e) => Err(VehicleError::Agent(e)),
-                };
-                self.replay(tick);
-                begun
-            }
-            State::Planning { since } => {
-                // An agent error is reported, but never keeps the deadline from acting.
-                let polled = match self.agent.poll(tick) {
-                    Ok(out) => {
-                        self.queue_proposal(out);
-                        Ok(Event::Waiting)
-                    }
-                    Err(e) => Err(VehicleError::Agent(e)),
-                };
-                let agreed = self.agent.is_planned();
-                if agreed || now.saturating_sub(since) >= self.config.plan_timeout_ms {
-                    if !agreed {
-                        self.stats.plan_timeouts = self.stats.plan_timeouts.saturating_add(1);
-                    }
-                    let u = self
-                        .agent
-                        .control()
-                        .map(|c| [c[0], c[1]])
-                        .filter(|c| c.iter().all(|x| x.is_finite()))
-                        .unwrap_or([0.0; 2]);
-                    if polled.is_err() {
-                        self.report(polled);
-                    }
-                    self.act(u, agreed, 0, tick)
-                } else {
-                    polled
-                }
-            }
-            State::Act {
-                u,
-                agreed,
-                attempts,
-            } => self.act(u, agreed, attempts, tick),
-        }
-    }
-
-    fn bearing_error(&mut self, e: BearingError) -> VehicleError {
-        self.stats.bearing_errors = self.stats.bearing_errors.saturating_add(1);
-        VehicleError::Bearing(e)
-    }
-
-    /// Writes the setpoint; on success (or the last failure) advances the agent.
-    fn act(
-        &mut self,
-        u: [f32; 2],
-        agreed: bool,
-        attempts: u8,
-        tick: u64,
-    ) -> Result<Event, VehicleError> {
-        let step = self.agent.step();
-        let written = match self.setpoint.apply(step, u) {
-            Ok(()) => true,
-            Err(e) => {
-                let attempts = attempts.saturating_add(1);
-                if attempts < self.config.setpoint_attempts {
-                    self.state = State::Act {
-                        u,
-                        agreed,
-                        attempts,
-                    };
-                    return Err(VehicleError::Setpoint(e));
-                }
-                self.report(Err(VehicleError::Setpoint(e)));
-                false
-            }
-        };
-        let k = self.agent.advance(u.into());
-        self.heard = 0;
-        self.state = State::Sense {
-            request: None,
-            attempts: 0,
-        };
-        self.replay(tick);
-        Ok(Event::Advanced {
-            step,
-            u,
-            agreed,
-            written,
-            position: [k.position[0], k.position[1]],
-        })
-    }
 }
 
-impl<
-        B,
-        L,
-        C,
-        T,
-        S: Sensor,
-        const N: usize,
-        const V: usize,
-        const QMAX: usize,
-        const MEMO: usize,
-        const WORK: usize,
-        const TAPS: usize,
-    > fmt::Debug for Vehicle<'_, B, L, C, T, S, N, V, QMAX, MEMO, WORK, TAPS>
-{
+impl<A: TeamAgent<V>, B, L, C, T, const V: usize> fmt::Debug for Vehicle<'_, A, B, L, C, T, V> {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         f.debug_struct("Vehicle")
             .field("id", &self.agent.id())

@@ -1,0 +1,78 @@
+//! What the runtime asks of an agent: the few step calls of core's [`Agent`],
+//! in the order of the phases. Core's `Agent` implements it for every capacity;
+//! a wrapper (logging, replay, a test double) can implement it too.
+//!
+//! Invariants: an implementation keeps the contract of the `Agent` method of the
+//! same name.
+
+use cosearch_core::agent::{Agent, AgentError, FuseReport};
+use cosearch_core::msg::{Measurement, Message};
+use cosearch_core::vehicle::Kinematics;
+use cosearch_core::Sensor;
+use nalgebra::Vector2;
+
+/// An agent of a team of up to `V` that a [`super::Vehicle`] can fly.
+pub trait TeamAgent<const V: usize> {
+    /// Own id ([`Agent::id`]).
+    fn id(&self) -> usize;
+    /// Current time step ([`Agent::step`]).
+    fn step(&self) -> u32;
+    /// Records the own measurement ([`Agent::sense`]).
+    fn sense(&mut self, z: f32) -> Result<Measurement, AgentError>;
+    /// Takes a peer's message ([`Agent::receive`]).
+    fn receive(&mut self, msg: &Message<V>, tick: u64) -> Result<Option<Message<V>>, AgentError>;
+    /// Fuses the queued measurements ([`Agent::fuse`]).
+    fn fuse(&mut self) -> FuseReport;
+    /// Starts planning this step ([`Agent::plan`]).
+    fn plan(&mut self, tick: u64) -> Result<Option<Message<V>>, AgentError>;
+    /// Advances the planner's clock ([`Agent::poll`]).
+    fn poll(&mut self, tick: u64) -> Result<Option<Message<V>>, AgentError>;
+    /// Whether this step's control is settled ([`Agent::is_planned`]).
+    fn is_planned(&self) -> bool;
+    /// The control to apply ([`Agent::control`]).
+    fn control(&self) -> Option<Vector2<f32>>;
+    /// Applies `u` and moves to the next step ([`Agent::advance`]).
+    fn advance(&mut self, u: Vector2<f32>) -> Kinematics;
+}
+
+impl<
+        S: Sensor,
+        const N: usize,
+        const V: usize,
+        const QMAX: usize,
+        const TAPS: usize,
+        const WORK: usize,
+        const MEMO: usize,
+    > TeamAgent<V> for Agent<S, N, V, QMAX, TAPS, WORK, MEMO>
+{
+    fn id(&self) -> usize {
+        Agent::id(self)
+    }
+    fn step(&self) -> u32 {
+        Agent::step(self)
+    }
+    fn sense(&mut self, z: f32) -> Result<Measurement, AgentError> {
+        Agent::sense(self, z)
+    }
+    fn receive(&mut self, msg: &Message<V>, tick: u64) -> Result<Option<Message<V>>, AgentError> {
+        Agent::receive(self, msg, tick)
+    }
+    fn fuse(&mut self) -> FuseReport {
+        Agent::fuse(self)
+    }
+    fn plan(&mut self, tick: u64) -> Result<Option<Message<V>>, AgentError> {
+        Agent::plan(self, tick)
+    }
+    fn poll(&mut self, tick: u64) -> Result<Option<Message<V>>, AgentError> {
+        Agent::poll(self, tick)
+    }
+    fn is_planned(&self) -> bool {
+        Agent::is_planned(self)
+    }
+    fn control(&self) -> Option<Vector2<f32>> {
+        Agent::control(self)
+    }
+    fn advance(&mut self, u: Vector2<f32>) -> Kinematics {
+        Agent::advance(self, u)
+    }
+}
