@@ -9,7 +9,7 @@ use cosearch_sim::mi_cmd::{self, Evaluator, SensorOptions};
 use cosearch_sim::scenario::{self, Scenario};
 use cosearch_sim::summary::MissionSummary;
 use cosearch_sim::{figures, filter_demo, mi_map, world};
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 #[derive(Parser)]
@@ -288,7 +288,7 @@ impl Series {
     }
 }
 
-fn write_json(path: &std::path::Path, value: &impl serde::Serialize) -> Result<(), InputError> {
+fn write_json(path: &Path, value: &impl serde::Serialize) -> Result<(), InputError> {
     let text = serde_json::to_string_pretty(value).expect("plain data serializes");
     std::fs::write(path, text + "\n").map_err(|e| InputError(format!("{}: {e}", path.display())))
 }
@@ -324,43 +324,14 @@ fn run(cli: Cli) -> Result<String, InputError> {
                 entropy_cell: cell,
                 seed,
             };
-            filter_demo::check(&params).map_err(InputError)?;
-            let (steps, filter) =
-                filter_demo::run_keep(&params).map_err(|e| InputError(e.to_string()))?;
-            if let Some(path) = particles_out {
-                let mut file = std::io::BufWriter::new(
-                    std::fs::File::create(&path)
-                        .map_err(|e| InputError(format!("{}: {e}", path.display())))?,
-                );
-                filter_demo::write_particles(&filter, &mut file)
-                    .and_then(|()| std::io::Write::flush(&mut file))
-                    .map_err(|e| InputError(format!("{}: {e}", path.display())))?;
-            }
-            Ok(if json {
-                serde_json::to_string_pretty(&steps).expect("plain data serializes") + "\n"
-            } else {
-                filter_demo::format_table(&steps)
-            })
+            filter(&params, json, particles_out.as_deref())
         }
         Command::Mi {
             sensor,
             at,
             pair,
             json,
-        } => {
-            if at.is_empty() && pair.is_empty() {
-                return Err(InputError(
-                    "give at least one --at X,Y or --pair X1,Y1:X2,Y2".into(),
-                ));
-            }
-            let mut ev = Evaluator::new(&sensor.particles, &sensor.options())?;
-            let report = ev.report(&at, &pair)?;
-            Ok(if json {
-                serde_json::to_string(&report).expect("plain data serializes") + "\n"
-            } else {
-                mi_cmd::format_table(&report)
-            })
-        }
+        } => mi(&sensor, &at, &pair, json),
         Command::Presets { show } => match show {
             Some(name) => Ok(Scenario::preset(&name)?.to_toml()),
             None => Ok(Scenario::preset_names().join("\n") + "\n"),
@@ -369,40 +340,7 @@ fn run(cli: Cli) -> Result<String, InputError> {
             scenario,
             seed,
             out,
-        } => {
-            let s = scenario.load()?;
-            let seed = seed.unwrap_or(s.seed);
-            let trace = world::run_mission(&s, seed, s.target.position)
-                .map_err(|e| InputError(e.to_string()))?;
-            let summary = MissionSummary::of(&trace, s.localization.p_threshold);
-            std::fs::create_dir_all(&out)
-                .map_err(|e| InputError(format!("{}: {e}", out.display())))?;
-            write_json(&out.join("trace.json"), &trace)?;
-            write_json(&out.join("summary.json"), &summary)?;
-            let files = figures::write_all(
-                &trace,
-                [s.field.lo, s.field.hi],
-                s.localization.d_side,
-                &out,
-            )
-            .map_err(|e| InputError(format!("figures: {e}")))?;
-            let mut text = format!(
-                "{}: final error {:.2} m, P(D) {:.3}, localized at step {}, min separation {:.2} m\n",
-                s.name,
-                summary.final_error_m,
-                summary.p_in_d.last().copied().unwrap_or(0.0),
-                summary.time_to_localize.map_or("never".to_string(), |t| t.to_string()),
-                summary.min_separation_m
-            );
-            for f in ["trace.json", "summary.json"]
-                .iter()
-                .map(|f| out.join(f))
-                .chain(files)
-            {
-                text += &format!("wrote {}\n", f.display());
-            }
-            Ok(text)
-        }
+        } => mission(&scenario.load()?, seed, &out),
         Command::Batch {
             scenario,
             runs,
@@ -413,39 +351,14 @@ fn run(cli: Cli) -> Result<String, InputError> {
         } => {
             let s = scenario.load()?;
             batch::check_runs(runs)?;
-            let file = batch::run_batch(
-                &s,
-                seed.unwrap_or(s.seed),
-                runs,
-                shard,
-                jobs.unwrap_or_else(cores),
-            )?;
+            let seed = seed.unwrap_or(s.seed);
+            let file = batch::run_batch(&s, seed, runs, shard, jobs.unwrap_or_else(cores))?;
             let summary = batch::write_batch(&file, &out)?;
             Ok(serde_json::to_string_pretty(&summary).expect("serializes") + "\n")
         }
-        Command::Faults { levels, series } => {
-            batch::check_runs(series.runs)?;
-            let mut scenarios = levels
-                .iter()
-                .map(|&l| Scenario::at_fault_level(l).map(|s| (Some(l), s)))
-                .collect::<Result<Vec<_>, _>>()?;
-            scenarios.push((None, Scenario::preset(scenario::FAULTS_PRESET)?));
-            let mut rows = Vec::new();
-            for (level, s) in &scenarios {
-                rows.push(batch::FaultRow {
-                    level: *level,
-                    radio_loss: s.radio.loss,
-                    faults: s.sensor_faults.clone(),
-                    summary: series.summary(s, &s.name)?,
-                });
-            }
-            let table = batch::faults_markdown(&rows);
-            series.write("faults", table, &rows, |dir| {
-                figures::write_faults(&rows, dir)
-            })
-        }
+        Command::Faults { levels, series } => faults(&levels, &series),
         Command::Merge { dirs, out } => {
-            let refs: Vec<&std::path::Path> = dirs.iter().map(|d| d.as_path()).collect();
+            let refs: Vec<&Path> = dirs.iter().map(|d| d.as_path()).collect();
             let file = batch::merge(&refs)?;
             let summary = match out {
                 Some(dir) => batch::write_batch(&file, &dir)?,
@@ -453,24 +366,7 @@ fn run(cli: Cli) -> Result<String, InputError> {
             };
             Ok(serde_json::to_string_pretty(&summary).expect("serializes") + "\n")
         }
-        Command::Compare { presets, series } => {
-            batch::check_runs(series.runs)?;
-            let scenarios = presets
-                .iter()
-                .map(|p| Scenario::preset(p))
-                .collect::<Result<Vec<_>, _>>()?;
-            let mut rows = Vec::new();
-            for (name, s) in presets.iter().zip(&scenarios) {
-                rows.push(CompareRow {
-                    preset: name.clone(),
-                    summary: series.summary(s, name)?,
-                });
-            }
-            let table = batch::compare_markdown(&rows);
-            series.write("compare", table, &rows, |dir| {
-                figures::write_compare(&rows, dir)
-            })
-        }
+        Command::Compare { presets, series } => compare(&presets, &series),
         Command::Bench {
             json,
             sweep,
@@ -479,45 +375,17 @@ fn run(cli: Cli) -> Result<String, InputError> {
             commit,
             plot,
         } => {
-            use cosearch_bench::report;
-            if plot.is_some() && !sweep {
-                return Err(InputError("--plot draws the sweep: add --sweep".into()));
-            }
-            let options = report::Options {
+            let options = cosearch_bench::report::Options {
                 sweep,
                 budget: std::time::Duration::from_millis(budget_ms),
             };
-            let r = report::run(&options).map_err(|e| InputError(format!("bench: {e}")))?;
-            let mut plotted = None;
-            if let Some(dir) = &plot {
-                std::fs::create_dir_all(dir)
-                    .map_err(|e| InputError(format!("{}: {e}", dir.display())))?;
-                let files = figures::write_bench(&r, dir, "bench-cost")
-                    .map_err(|e| InputError(format!("plot: {e}")))?;
-                plotted = files.first().cloned();
-            }
-            if let Some(path) = &markdown {
-                let base = path.parent().unwrap_or(std::path::Path::new("."));
-                let rel = plotted
-                    .as_ref()
-                    .map(|p| p.strip_prefix(base).unwrap_or(p).display().to_string());
-                let command = format!(
-                    "cosearch bench{}{} --budget-ms {budget_ms}",
-                    if sweep { " --sweep" } else { "" },
-                    if json { " --json" } else { "" }
-                );
-                let text =
-                    cosearch_bench::markdown::markdown(&r, &command, &commit, rel.as_deref());
-                std::fs::write(path, text)
-                    .map_err(|e| InputError(format!("{}: {e}", path.display())))?;
-            }
-            if json {
-                serde_json::to_string_pretty(&r)
-                    .map(|s| s + "\n")
-                    .map_err(|e| InputError(format!("json: {e}")))
-            } else {
-                Ok(r.to_string())
-            }
+            let out = BenchOutputs {
+                json,
+                markdown: markdown.as_deref(),
+                commit: &commit,
+                plot: plot.as_deref(),
+            };
+            bench(&options, budget_ms, &out)
         }
         Command::MiMap {
             sensor,
@@ -536,6 +404,178 @@ fn run(cli: Cli) -> Result<String, InputError> {
                 best[1]
             ))
         }
+    }
+}
+
+/// An I/O error on `path`, as the command line reports it.
+fn io_error(path: &Path) -> impl Fn(std::io::Error) -> InputError + '_ {
+    move |e| InputError(format!("{}: {e}", path.display()))
+}
+
+/// `cosearch filter`: the demo's steps as a table or JSON, the final particles
+/// to `particles_out`.
+fn filter(
+    params: &filter_demo::DemoParams,
+    json: bool,
+    particles_out: Option<&Path>,
+) -> Result<String, InputError> {
+    filter_demo::check(params).map_err(InputError)?;
+    let (steps, filter) = filter_demo::run_keep(params).map_err(|e| InputError(e.to_string()))?;
+    if let Some(path) = particles_out {
+        let mut file =
+            std::io::BufWriter::new(std::fs::File::create(path).map_err(io_error(path))?);
+        filter_demo::write_particles(&filter, &mut file)
+            .and_then(|()| std::io::Write::flush(&mut file))
+            .map_err(io_error(path))?;
+    }
+    Ok(if json {
+        serde_json::to_string_pretty(&steps).expect("plain data serializes") + "\n"
+    } else {
+        filter_demo::format_table(&steps)
+    })
+}
+
+/// `cosearch mi`: the MI at each point and pair.
+fn mi(
+    sensor: &SensorArgs,
+    at: &[[f32; 2]],
+    pair: &[[[f32; 2]; 2]],
+    json: bool,
+) -> Result<String, InputError> {
+    if at.is_empty() && pair.is_empty() {
+        return Err(InputError(
+            "give at least one --at X,Y or --pair X1,Y1:X2,Y2".into(),
+        ));
+    }
+    let mut ev = Evaluator::new(&sensor.particles, &sensor.options())?;
+    let report = ev.report(at, pair)?;
+    Ok(if json {
+        serde_json::to_string(&report).expect("plain data serializes") + "\n"
+    } else {
+        mi_cmd::format_table(&report)
+    })
+}
+
+/// `cosearch run`: one mission of `s`; its trace, summary and figures in `out`.
+fn mission(s: &Scenario, seed: Option<u64>, out: &Path) -> Result<String, InputError> {
+    let seed = seed.unwrap_or(s.seed);
+    let trace =
+        world::run_mission(s, seed, s.target.position).map_err(|e| InputError(e.to_string()))?;
+    let summary = MissionSummary::of(&trace, s.localization.p_threshold);
+    std::fs::create_dir_all(out).map_err(io_error(out))?;
+    write_json(&out.join("trace.json"), &trace)?;
+    write_json(&out.join("summary.json"), &summary)?;
+    let files = figures::write_all(&trace, [s.field.lo, s.field.hi], s.localization.d_side, out)
+        .map_err(|e| InputError(format!("figures: {e}")))?;
+    let mut text = format!(
+        "{}: final error {:.2} m, P(D) {:.3}, localized at step {}, min separation {:.2} m\n",
+        s.name,
+        summary.final_error_m,
+        summary.p_in_d.last().copied().unwrap_or(0.0),
+        summary
+            .time_to_localize
+            .map_or("never".to_string(), |t| t.to_string()),
+        summary.min_separation_m
+    );
+    for f in ["trace.json", "summary.json"]
+        .iter()
+        .map(|f| out.join(f))
+        .chain(files)
+    {
+        text += &format!("wrote {}\n", f.display());
+    }
+    Ok(text)
+}
+
+/// `cosearch faults`: one batch per fault level and the preset's own faults.
+fn faults(levels: &[f32], series: &Series) -> Result<String, InputError> {
+    batch::check_runs(series.runs)?;
+    let mut scenarios = levels
+        .iter()
+        .map(|&l| Scenario::at_fault_level(l).map(|s| (Some(l), s)))
+        .collect::<Result<Vec<_>, _>>()?;
+    scenarios.push((None, Scenario::preset(scenario::FAULTS_PRESET)?));
+    let mut rows = Vec::new();
+    for (level, s) in &scenarios {
+        rows.push(batch::FaultRow {
+            level: *level,
+            radio_loss: s.radio.loss,
+            faults: s.sensor_faults.clone(),
+            summary: series.summary(s, &s.name)?,
+        });
+    }
+    let table = batch::faults_markdown(&rows);
+    series.write("faults", table, &rows, |dir| {
+        figures::write_faults(&rows, dir)
+    })
+}
+
+/// `cosearch compare`: one batch per preset, on the same seeds and targets.
+fn compare(presets: &[String], series: &Series) -> Result<String, InputError> {
+    batch::check_runs(series.runs)?;
+    let mut rows = Vec::new();
+    for name in presets {
+        let s = Scenario::preset(name)?;
+        rows.push(CompareRow {
+            preset: name.clone(),
+            summary: series.summary(&s, name)?,
+        });
+    }
+    let table = batch::compare_markdown(&rows);
+    series.write("compare", table, &rows, |dir| {
+        figures::write_compare(&rows, dir)
+    })
+}
+
+/// Where `cosearch bench` writes its report besides stdout.
+struct BenchOutputs<'a> {
+    /// JSON on stdout instead of the text table.
+    json: bool,
+    /// The BENCHMARKS.md page.
+    markdown: Option<&'a Path>,
+    /// The commit the page names.
+    commit: &'a str,
+    /// The directory of the sweep's figure.
+    plot: Option<&'a Path>,
+}
+
+/// `cosearch bench`: the workloads' report, its page and its figure.
+fn bench(
+    options: &cosearch_bench::report::Options,
+    budget_ms: u64,
+    out: &BenchOutputs<'_>,
+) -> Result<String, InputError> {
+    use cosearch_bench::report;
+    if out.plot.is_some() && !options.sweep {
+        return Err(InputError("--plot draws the sweep: add --sweep".into()));
+    }
+    let r = report::run(options).map_err(|e| InputError(format!("bench: {e}")))?;
+    let mut plotted = None;
+    if let Some(dir) = out.plot {
+        std::fs::create_dir_all(dir).map_err(io_error(dir))?;
+        let files = figures::write_bench(&r, dir, "bench-cost")
+            .map_err(|e| InputError(format!("plot: {e}")))?;
+        plotted = files.first().cloned();
+    }
+    if let Some(path) = out.markdown {
+        let base = path.parent().unwrap_or(Path::new("."));
+        let rel = plotted
+            .as_ref()
+            .map(|p| p.strip_prefix(base).unwrap_or(p).display().to_string());
+        let command = format!(
+            "cosearch bench{}{} --budget-ms {budget_ms}",
+            if options.sweep { " --sweep" } else { "" },
+            if out.json { " --json" } else { "" }
+        );
+        let text = cosearch_bench::markdown::markdown(&r, &command, out.commit, rel.as_deref());
+        std::fs::write(path, text).map_err(io_error(path))?;
+    }
+    if out.json {
+        serde_json::to_string_pretty(&r)
+            .map(|s| s + "\n")
+            .map_err(|e| InputError(format!("json: {e}")))
+    } else {
+        Ok(r.to_string())
     }
 }
 

@@ -2,7 +2,7 @@
 //! carries their encoded messages, with loss, measurement delay, vehicle failure
 //! and sensor faults. Deterministic from the scenario and one seed.
 //!
-//! One time step t, as in DESIGN.md: every live vehicle senses (truth plus noise
+//! One time step t (docs/ARCHITECTURE.md, the data flow of a step): every live vehicle senses (truth plus noise
 //! drawn from core's sensor model, then the injected faults) and broadcasts its
 //! measurement (none after a dropout); due frames are delivered; every live
 //! vehicle fuses; then the team plans (Algorithm 1 over the radio in planner ticks,
@@ -191,80 +191,166 @@ fn vehicle_seed(seed: u64, i: usize) -> u64 {
 
 /// Runs one mission of `s` with world seed `seed` and the target at `target`.
 pub fn run_mission(s: &Scenario, seed: u64, target: [f32; 2]) -> Result<Trace, WorldError> {
-    s.validate().map_err(werr)?;
-    let params = s.params();
-    let sensor = params.sensor().map_err(werr)?;
-    let dynamics = params.dynamics().map_err(werr)?;
-    let n = s.team.starts.len();
-    let strategy = s.strategy;
-    let core_strategy = match strategy {
-        StrategyName::Pairwise => Strategy::Pairwise,
-        StrategyName::Joint => Strategy::Joint,
-        // Baselines use the agent for sensing and fusion only.
-        _ => Strategy::Single,
-    };
-    let mut agents: Vec<Box<SimAgent>> = Vec::with_capacity(n);
-    for (i, start) in s.team.starts.iter().enumerate() {
-        let config = params
-            .agent_config(i, n, core_strategy, seed, *start)
-            .map_err(werr)?;
-        agents.push(Box::new(
-            SimAgent::new(&config, sensor.clone()).map_err(werr)?,
-        ));
-    }
-    // Everyone knows where the team starts.
-    for (i, a) in agents.iter_mut().enumerate() {
-        for (j, start) in s.team.starts.iter().enumerate().filter(|&(j, _)| j != i) {
-            let k = Kinematics {
-                position: Vector2::from(*start),
-                velocity: Vector2::zeros(),
-            };
-            a.set_peer(j, k).map_err(werr)?;
-        }
-    }
-    let target_state = State::<2>::from(target);
-    let mut world = Rng::new(seed);
-    // Each sensor has its own noise stream, as on the flight missions: a vehicle's
-    // readings do not depend on its teammates.
-    let mut sensors: Vec<Rng> = (0..n)
-        .map(|i| Rng::new(stream_seed(seed, stream::sensor(i as u8))))
-        .collect();
-    // Losses draw from their own stream, so that the radio's chatter (how many
-    // frames a plan took) never shifts the sensor noise.
-    let mut radio = Rng::new(vehicle_seed(seed, RADIO_STREAM));
-    let mut fault_draws = Rng::new(vehicle_seed(seed, FAULT_STREAM));
-    let mut last_reading: Vec<Option<f32>> = vec![None; n];
-    let mut in_flight: Vec<Frame> = Vec::new();
-    let mut tick = 0u64;
-    let mut baseline = Baseline::new(s, seed);
+    let mut mission = Mission::new(s, seed, target)?;
     let mut trace = Trace {
         scenario: s.name.clone(),
-        strategy,
+        strategy: s.strategy,
         seed,
         target,
         starts: s.team.starts.clone(),
         steps: Vec::new(),
         snapshots: Vec::new(),
     };
-    let mut buf = vec![0u8; max_frame_len(MAX_TEAM)];
     for t in 0..s.steps {
-        let alive: Vec<bool> = (0..n)
+        let alive = mission.alive(t);
+        let kin: Vec<Kinematics> = mission.agents.iter().map(|a| a.kinematics()).collect();
+        // 1-2. sense and share; 3. fuse.
+        let measurements = mission.sense_and_share(t, &alive, &kin)?;
+        mission.deliver(t, &alive)?;
+        mission.fuse(&alive);
+        let seen = mission.observe(t, &alive)?;
+        trace.snapshots.extend(seen.snapshot);
+        // 4. plan; 5. act.
+        let (controls, rounds) = mission.plan(&alive)?;
+        let min_sep = mission.act(&alive, &controls);
+        trace.steps.push(StepRecord {
+            step: t + 1,
+            positions: kin.iter().map(|k| [k.position[0], k.position[1]]).collect(),
+            velocities: kin.iter().map(|k| [k.velocity[0], k.velocity[1]]).collect(),
+            controls: controls.iter().map(|u| [u[0], u[1]]).collect(),
+            alive,
+            measurements,
+            estimate: seen.estimate,
+            entropy_nats: seen.entropy_nats,
+            error_m: (Vector2::from(seen.estimate) - Vector2::from(target)).norm(),
+            p_in_d: seen.p_in_d,
+            planner_rounds: rounds,
+            min_separation_m: if min_sep.is_finite() {
+                min_sep
+            } else {
+                f32::MAX
+            },
+        });
+    }
+    Ok(trace)
+}
+
+/// A mission under way: the team, the world's random streams and the radio.
+struct Mission<'s> {
+    s: &'s Scenario,
+    sensor: BearingSensor,
+    dynamics: Dynamics,
+    target: State<2>,
+    agents: Vec<Box<SimAgent>>,
+    /// The baselines' draws.
+    world: Rng,
+    /// One noise stream per sensor, as on the flight missions: a vehicle's
+    /// readings do not depend on its teammates.
+    sensors: Vec<Rng>,
+    /// Losses draw from their own stream, so that the radio's chatter (how many
+    /// frames a plan took) never shifts the sensor noise.
+    radio: Rng,
+    fault_draws: Rng,
+    last_reading: Vec<Option<f32>>,
+    in_flight: Vec<Frame>,
+    tick: u64,
+    baseline: Baseline,
+    buf: Vec<u8>,
+}
+
+/// What the lead vehicle's filter says after the fusion of a step.
+struct Seen {
+    estimate: [f32; 2],
+    entropy_nats: f32,
+    p_in_d: f32,
+    snapshot: Option<Snapshot>,
+}
+
+impl<'s> Mission<'s> {
+    /// The team of `s` at its starts, each knowing where the others start.
+    fn new(s: &'s Scenario, seed: u64, target: [f32; 2]) -> Result<Self, WorldError> {
+        s.validate().map_err(werr)?;
+        let params = s.params();
+        let sensor = params.sensor().map_err(werr)?;
+        let dynamics = params.dynamics().map_err(werr)?;
+        let n = s.team.starts.len();
+        let core_strategy = match s.strategy {
+            StrategyName::Pairwise => Strategy::Pairwise,
+            StrategyName::Joint => Strategy::Joint,
+            // Baselines use the agent for sensing and fusion only.
+            _ => Strategy::Single,
+        };
+        let mut agents: Vec<Box<SimAgent>> = Vec::with_capacity(n);
+        for (i, start) in s.team.starts.iter().enumerate() {
+            let config = params
+                .agent_config(i, n, core_strategy, seed, *start)
+                .map_err(werr)?;
+            // Configured where it lives: a sim agent is too large for the stack.
+            let mut agent = Box::new(SimAgent::empty(sensor.clone()));
+            agent.init(&config).map_err(werr)?;
+            agents.push(agent);
+        }
+        for (i, a) in agents.iter_mut().enumerate() {
+            for (j, start) in s.team.starts.iter().enumerate().filter(|&(j, _)| j != i) {
+                let k = Kinematics {
+                    position: Vector2::from(*start),
+                    velocity: Vector2::zeros(),
+                };
+                a.set_peer(j, k).map_err(werr)?;
+            }
+        }
+        Ok(Self {
+            s,
+            sensor,
+            dynamics,
+            target: State::<2>::from(target),
+            agents,
+            world: Rng::new(seed),
+            sensors: (0..n)
+                .map(|i| Rng::new(stream_seed(seed, stream::sensor(i as u8))))
+                .collect(),
+            radio: Rng::new(vehicle_seed(seed, RADIO_STREAM)),
+            fault_draws: Rng::new(vehicle_seed(seed, FAULT_STREAM)),
+            last_reading: vec![None; n],
+            in_flight: Vec::new(),
+            tick: 0,
+            baseline: Baseline::new(s, seed),
+            buf: vec![0u8; max_frame_len(MAX_TEAM)],
+        })
+    }
+
+    /// Which vehicles fly step `t` (0-based): those not failed by its end.
+    fn alive(&self, t: u32) -> Vec<bool> {
+        (0..self.agents.len())
             .map(|i| {
-                !s.failures
+                !self
+                    .s
+                    .failures
                     .iter()
                     .any(|f| f.vehicle == i && t + 1 >= f.at_step)
             })
-            .collect();
-        let kin: Vec<Kinematics> = agents.iter().map(|a| a.kinematics()).collect();
-        // 1-2. sense and share.
+            .collect()
+    }
+
+    /// Every live vehicle measures from `kin` (truth plus noise, then the injected
+    /// faults) and puts its measurement on the radio.
+    fn sense_and_share(
+        &mut self,
+        t: u32,
+        alive: &[bool],
+        kin: &[Kinematics],
+    ) -> Result<Vec<MeasurementRecord>, WorldError> {
+        let (s, n) = (self.s, self.agents.len());
         let mut measurements = Vec::new();
         for i in (0..n).filter(|&i| alive[i]) {
-            let truth = sensor.sample(&kin[i].position, &target_state, &mut sensors[i]);
-            let draw = fault_draws.uniform();
-            let (z, fault) =
-                faulty_reading(&s.sensor_faults, i, t + 1, truth, last_reading[i], draw);
+            let truth = self
+                .sensor
+                .sample(&kin[i].position, &self.target, &mut self.sensors[i]);
+            let draw = self.fault_draws.uniform();
+            let last = self.last_reading[i];
+            let (z, fault) = faulty_reading(&s.sensor_faults, i, t + 1, truth, last, draw);
             if fault.is_none() {
-                last_reading[i] = Some(truth);
+                self.last_reading[i] = Some(truth);
             }
             measurements.push(MeasurementRecord {
                 vehicle: i,
@@ -275,14 +361,14 @@ pub fn run_mission(s: &Scenario, seed: u64, target: [f32; 2]) -> Result<Trace, W
             // A missing reading is neither fused nor shared; a non-finite one is
             // shared like any other, and every filter rejects it at fusion.
             let Some(z) = z else { continue };
-            let m = agents[i].sense(z).map_err(werr)?;
+            let m = self.agents[i].sense(z).map_err(werr)?;
             let bytes = Message::<MAX_TEAM>::Measurement(m)
-                .encode(&mut buf)
+                .encode(&mut self.buf)
                 .map_err(werr)?
                 .to_vec();
             for to in (0..n).filter(|&j| j != i) {
-                if radio.uniform() >= s.radio.loss {
-                    in_flight.push(Frame {
+                if self.radio.uniform() >= s.radio.loss {
+                    self.in_flight.push(Frame {
                         due_step: t + s.radio.delay_steps,
                         to,
                         bytes: bytes.clone(),
@@ -290,89 +376,113 @@ pub fn run_mission(s: &Scenario, seed: u64, target: [f32; 2]) -> Result<Trace, W
                 }
             }
         }
-        // Deliver what is due (in send order), keep the rest.
-        let (due, later): (Vec<Frame>, Vec<Frame>) =
-            in_flight.into_iter().partition(|f| f.due_step <= t);
-        in_flight = later;
+        Ok(measurements)
+    }
+
+    /// Delivers the frames due at step `t` to live vehicles (in send order) and
+    /// keeps the rest in flight.
+    fn deliver(&mut self, t: u32, alive: &[bool]) -> Result<(), WorldError> {
+        let (due, later): (Vec<Frame>, Vec<Frame>) = core::mem::take(&mut self.in_flight)
+            .into_iter()
+            .partition(|f| f.due_step <= t);
+        self.in_flight = later;
         for f in due {
             if alive[f.to] {
                 let msg = Message::<MAX_TEAM>::decode(&f.bytes).map_err(werr)?;
-                agents[f.to].receive(&msg, tick).map_err(werr)?;
+                self.agents[f.to].receive(&msg, self.tick).map_err(werr)?;
             }
         }
-        // 3. fuse.
-        for i in (0..n).filter(|&i| alive[i]) {
-            agents[i].fuse();
+        Ok(())
+    }
+
+    fn fuse(&mut self, alive: &[bool]) {
+        for (a, _) in self.agents.iter_mut().zip(alive).filter(|(_, &live)| live) {
+            a.fuse();
         }
-        let lead = (0..n).find(|&i| alive[i]).unwrap_or(0);
-        let filter = agents[lead].filter();
+    }
+
+    /// The estimate, entropy and P(D) of the first live vehicle's filter after the
+    /// fusion of step `t`, with its particles on a snapshot step.
+    fn observe(&self, t: u32, alive: &[bool]) -> Result<Seen, WorldError> {
+        let lead = alive.iter().position(|&live| live).unwrap_or(0);
+        let filter = self.agents[lead].filter();
         let est = filter.position_estimate();
         let mut scratch = Box::new(cosearch_core::FilterScratch::<MAX_PARTICLES>::new());
+        let loc = &self.s.localization;
         let entropy_nats = filter
-            .entropy(s.localization.entropy_cell, &mut scratch)
+            .entropy(loc.entropy_cell, &mut scratch)
             .map_err(werr)?;
-        let p_in_d = filter
-            .prob_near_estimate(s.localization.d_side)
-            .map_err(werr)?;
-        if SNAPSHOT_STEPS.contains(&(t + 1)) {
-            trace.snapshots.push(Snapshot {
-                step: t + 1,
-                particles: filter.states().iter().map(|p| [p[0], p[1]]).collect(),
-                weights: filter.weights().to_vec(),
-            });
-        }
-        // 4. plan.
-        let (controls, rounds) = match strategy {
-            StrategyName::Single | StrategyName::Pairwise => {
-                plan_over_radio(&mut agents, &alive, s, &mut radio, &mut tick, &mut buf)?
-            }
+        let p_in_d = filter.prob_near_estimate(loc.d_side).map_err(werr)?;
+        let snapshot = SNAPSHOT_STEPS.contains(&(t + 1)).then(|| Snapshot {
+            step: t + 1,
+            particles: filter.states().iter().map(|p| [p[0], p[1]]).collect(),
+            weights: filter.weights().to_vec(),
+        });
+        Ok(Seen {
+            estimate: [est[0], est[1]],
+            entropy_nats,
+            p_in_d,
+            snapshot,
+        })
+    }
+
+    /// Every vehicle's control of this step (zero for the failed) and the most
+    /// planner rounds any took.
+    fn plan(&mut self, alive: &[bool]) -> Result<(Vec<Vector2<f32>>, u8), WorldError> {
+        let (s, n) = (self.s, self.agents.len());
+        match s.strategy {
+            StrategyName::Single | StrategyName::Pairwise => plan_over_radio(
+                &mut self.agents,
+                alive,
+                s,
+                &mut self.radio,
+                &mut self.tick,
+                &mut self.buf,
+            ),
             StrategyName::Joint => {
                 let mut u = vec![Vector2::zeros(); n];
                 for i in (0..n).filter(|&i| alive[i]) {
-                    agents[i].plan(tick).map_err(werr)?;
-                    u[i] = agents[i].control().unwrap_or_else(Vector2::zeros);
+                    self.agents[i].plan(self.tick).map_err(werr)?;
+                    u[i] = self.agents[i].control().unwrap_or_else(Vector2::zeros);
                 }
-                (u, 0)
+                Ok((u, 0))
             }
-            _ => {
+            strategy => {
+                let Self {
+                    agents,
+                    baseline,
+                    dynamics,
+                    world,
+                    ..
+                } = self;
                 let u = (0..n)
-                    .map(|i| baseline.control(strategy, i, &agents[i], &dynamics, &mut world))
+                    .map(|i| baseline.control(strategy, i, &agents[i], dynamics, world))
                     .collect();
-                (u, 0)
+                Ok((u, 0))
             }
-        };
-        // 5. act.
-        // A failed vehicle stays where it stopped.
-        for i in (0..n).filter(|&i| alive[i]) {
-            agents[i].advance(controls[i]);
         }
-        let after: Vec<Vector2<f32>> = agents.iter().map(|a| a.kinematics().position).collect();
+    }
+
+    /// Every live vehicle flies its control (a failed one stays where it
+    /// stopped); returns the smallest separation among the live ones.
+    fn act(&mut self, alive: &[bool], controls: &[Vector2<f32>]) -> f32 {
+        let n = self.agents.len();
+        for i in (0..n).filter(|&i| alive[i]) {
+            self.agents[i].advance(controls[i]);
+        }
+        let after: Vec<Vector2<f32>> = self
+            .agents
+            .iter()
+            .map(|a| a.kinematics().position)
+            .collect();
         let mut min_sep = f32::INFINITY;
         for i in (0..n).filter(|&i| alive[i]) {
             for j in (i + 1..n).filter(|&j| alive[j]) {
                 min_sep = min_sep.min((after[i] - after[j]).norm());
             }
         }
-        trace.steps.push(StepRecord {
-            step: t + 1,
-            positions: kin.iter().map(|k| [k.position[0], k.position[1]]).collect(),
-            velocities: kin.iter().map(|k| [k.velocity[0], k.velocity[1]]).collect(),
-            controls: controls.iter().map(|u| [u[0], u[1]]).collect(),
-            alive,
-            measurements,
-            estimate: [est[0], est[1]],
-            entropy_nats,
-            error_m: (est - Vector2::from(target)).norm(),
-            p_in_d,
-            planner_rounds: rounds,
-            min_separation_m: if min_sep.is_finite() {
-                min_sep
-            } else {
-                f32::MAX
-            },
-        });
+        min_sep
     }
-    Ok(trace)
 }
 
 /// Runs Algorithm 1 over the simulated radio until every live vehicle holds a
