@@ -5,7 +5,7 @@
 //! deadline from the time base; the agent sees sense, fuse, plan, poll and advance
 //! in that order, once per step (poll repeatedly).
 
-use super::{routing::bit, Event, Phase, TeamAgent, Vehicle, VehicleError};
+use super::{bit, Event, Phase, TeamAgent, Vehicle, VehicleError};
 use crate::bearing::{BearingError, BearingSource};
 use crate::link::Link;
 use crate::setpoint::SetpointSink;

@@ -7,21 +7,13 @@
 //! it plans that step; nothing of a later step is dropped unless [`HOLD`] messages
 //! are already held (then [`VehicleError::Backlog`], [`HOLD`](super::HOLD)); the own echoes are ignored.
 
-use super::{phases::State, TeamAgent, Vehicle, VehicleError, RX_PER_POLL};
+use super::{bit, phases::State, TeamAgent, Vehicle, VehicleError, RX_PER_POLL};
 use crate::bearing::BearingSource;
 use crate::link::Link;
 use crate::setpoint::SetpointSink;
 use crate::time::TimeBase;
 use cosearch_core::agent::AgentError;
 use cosearch_core::msg::{Heartbeat, Message};
-
-/// The bit of vehicle `id` in a team mask (0 outside 32).
-pub(super) fn bit(id: usize) -> u32 {
-    u32::try_from(id)
-        .ok()
-        .and_then(|i| 1u32.checked_shl(i))
-        .unwrap_or(0)
-}
 
 impl<'a, A, B, L, C, T, const V: usize> Vehicle<'a, A, B, L, C, T, V>
 where
