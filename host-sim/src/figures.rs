@@ -4,13 +4,90 @@
 //!   target and estimate (Figs. 3-6 a);
 //! - `timeseries`: entropy, MMSE error and P(D) against time (Figs. 3-6 b-d);
 //! - `snapshots`: the field at steps 1, 3, 5 and 10 (Figs. 7-8).
+//!
+//! Their text is drawn with DejaVu Sans, built into the binary from
+//! `host-sim/assets/fonts/` (license beside it) and registered with plotters once,
+//! by [`register_fonts`]: no system font library or installed font is needed.
 
 use crate::world::{Snapshot, Trace};
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
 
 type Res = Result<(), String>;
+
+/// DejaVu Sans 2.37 (Bitstream Vera and Arev licenses, `assets/fonts/LICENSE`).
+const SANS: &[u8] = include_bytes!("../assets/fonts/DejaVuSans.ttf");
+
+/// plotters draws text of size `s` with an em of `s / SIZE_PER_EM` pixels (its
+/// `ttf` text and the SVG backend's `font-size` do).
+const SIZE_PER_EM: f64 = 1.24;
+
+/// The built-in font could not be registered with plotters.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct FontError;
+
+impl std::fmt::Display for FontError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("the built-in font DejaVuSans.ttf is not a usable TrueType font")
+    }
+}
+
+impl std::error::Error for FontError {}
+
+/// Registers the built-in DejaVu Sans as plotters' `sans-serif`, the family every
+/// figure (and plotters' defaults) name. The first call registers, later calls
+/// return its result; every figure writer of this crate calls it first.
+pub fn register_fonts() -> Result<(), FontError> {
+    static FONT: OnceLock<Option<Vec<u8>>> = OnceLock::new();
+    static REGISTERED: OnceLock<Result<(), FontError>> = OnceLock::new();
+    REGISTERED
+        .get_or_init(|| {
+            let bytes = FONT
+                .get_or_init(|| with_plotters_em(SANS))
+                .as_deref()
+                .ok_or(FontError)?;
+            plotters::style::register_font("sans-serif", FontStyle::Normal, bytes)
+                .map_err(|_| FontError)
+        })
+        .clone()
+}
+
+/// `font` with its ascent raised so that ascent - descent is `SIZE_PER_EM` em.
+/// plotters' `ab_glyph` text scales a size to ascent - descent (1.16 em for DejaVu
+/// Sans), its `ttf` text to `SIZE_PER_EM` em; with this, text keeps its size and
+/// width, and the layout its pixels. Not mended here: plotters 0.3.7 draws an
+/// `ab_glyph` glyph without the whole pixels of its left side bearing, and its
+/// baseline size / 2 below the text's top, not 0.76 em (1-2 px higher).
+/// `None` if a table is missing or out of bounds.
+fn with_plotters_em(font: &[u8]) -> Option<Vec<u8>> {
+    let be16 = |at: usize| Some(u16::from_be_bytes([*font.get(at)?, *font.get(at + 1)?]));
+    let be32 = |at: usize| Some((u32::from(be16(at)?) << 16) | u32::from(be16(at + 2)?));
+    let table = |tag: &[u8; 4]| {
+        (0..usize::from(be16(4)?)).find_map(|i| {
+            let record = 12 + 16 * i;
+            if font.get(record..record + 4)? == tag {
+                usize::try_from(be32(record + 8)?).ok()
+            } else {
+                None
+            }
+        })
+    };
+    let units_per_em = f64::from(be16(table(b"head")? + 18)?);
+    // ab_glyph (ttf-parser) reads OS/2's typographic metrics if its fsSelection
+    // has USE_TYPO_METRICS (bit 7), else hhea's.
+    let ascent_at = match table(b"OS/2") {
+        Some(os2) if be16(os2 + 62)? & 0x80 != 0 => os2 + 68,
+        _ => table(b"hhea")? + 4,
+    };
+    let descent = i64::from(be16(ascent_at + 2)? as i16);
+    let ascent = i16::try_from((SIZE_PER_EM * units_per_em).round() as i64 + descent).ok()?;
+    let mut out = font.to_vec();
+    out.get_mut(ascent_at..ascent_at + 2)?
+        .copy_from_slice(&ascent.to_be_bytes());
+    Some(out)
+}
 
 /// Colours of up to eight vehicles.
 const VEHICLE: [RGBColor; 8] = [
@@ -294,6 +371,7 @@ fn both(
     size: (u32, u32),
     fig: impl Figure,
 ) -> Result<Vec<PathBuf>, String> {
+    register_fonts().map_err(|e| e.to_string())?;
     let png = dir.join(format!("{stem}.png"));
     let svg = dir.join(format!("{stem}.svg"));
     fig.draw(BitMapBackend::new(&png, size).into_drawing_area())?;
@@ -562,5 +640,27 @@ impl Figure for BenchFig<'_> {
                 .map_err(e)?;
         }
         root.present().map_err(e)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_built_in_font_registers_once_at_plotters_text_size() {
+        assert_eq!(register_fonts(), Ok(()));
+        assert_eq!(register_fonts(), Ok(()));
+        // A DejaVu Sans digit advances 1303 of 2048 units: at size 248 an em is
+        // 200 px, as with plotters' `ttf` text (unpatched ab_glyph: 1355 px).
+        let font: FontDesc<'_> = ("sans-serif", 248.0).into();
+        assert_eq!(font.box_size("0000000000").ok(), Some((1272, 200)));
+    }
+
+    #[test]
+    fn a_truncated_font_is_refused() {
+        assert_eq!(with_plotters_em(&[]), None);
+        assert_eq!(with_plotters_em(&SANS[..100]), None);
+        assert!(with_plotters_em(SANS).is_some());
     }
 }

@@ -95,6 +95,7 @@ fn draw_on<DB: DrawingBackend>(
 where
     DB::ErrorType: 'static,
 {
+    crate::figures::register_fonts().map_err(|e| e.to_string())?;
     let e = |x: DrawingAreaErrorKind<DB::ErrorType>| x.to_string();
     root.fill(&WHITE).map_err(e)?;
     let (plot_area, bar_area) = root.split_horizontally(700);
