@@ -1,5 +1,6 @@
 //! One vehicle: particle filter + sensor model + MI engine + planner, driven by
-//! explicit calls (sans-IO). The data flow of one time step t (see DESIGN.md):
+//! explicit calls (sans-IO). The data flow of one time step t
+//! (docs/ARCHITECTURE.md, "Data flow of one time step"):
 //!
 //! 1. **sense**: [`Agent::sense`] records the own measurement and returns the
 //!    [`Measurement`] to broadcast;

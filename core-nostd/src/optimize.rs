@@ -33,7 +33,7 @@ pub struct OptimizerConfig {
 
 /// A thorough budget (7, 1e-3, 160, 2), which the tests hold the optimizer to; the
 /// paper presets fly 4, 48, 2, measured as good at a quarter of the planning cost
-/// (README, "Optimizer budget").
+/// (docs/cost.md, "Optimizer budget").
 impl Default for OptimizerConfig {
     fn default() -> Self {
         Self {

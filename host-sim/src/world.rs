@@ -1,15 +1,19 @@
-//! The simulated world: a true target, a team of core [`Agent`]s, and a radio that
-//! carries their encoded messages, with loss, measurement delay, vehicle failure
-//! and sensor faults. Deterministic from the scenario and one seed.
+//! The simulated world: a true target, a team of core
+//! [`Agent`](cosearch_core::agent::Agent)s, and a radio that carries their encoded
+//! messages, with loss, measurement delay, vehicle failure and sensor faults.
+//! Deterministic from the scenario and one seed.
 //!
-//! One time step t (docs/ARCHITECTURE.md, the data flow of a step): every live vehicle senses (truth plus noise
-//! drawn from core's sensor model, then the injected faults) and broadcasts its
-//! measurement (none after a dropout); due frames are delivered; every live
-//! vehicle fuses; then the team plans (Algorithm 1 over the radio in planner ticks,
-//! the centralized joint problem, or a baseline) and moves. A failed vehicle stops
-//! sensing, talking and moving; the others skip it by timeout, brake while they
-//! still expect it, and plan around its last known state once they presume it
-//! failed (core's `LOST_AFTER`). The separation reported is among live vehicles.
+//! One time step t follows docs/ARCHITECTURE.md, "Data flow of one time step".
+//! Every live vehicle senses (truth plus noise drawn from core's sensor model, then
+//! the injected faults) and broadcasts its measurement (none after a dropout). Due
+//! frames are delivered, and every live vehicle fuses. Then the team plans
+//! (Algorithm 1 over the radio in planner ticks, the centralized joint problem, or
+//! a baseline) and moves.
+//!
+//! A failed vehicle stops sensing, talking and moving. The others skip it by
+//! timeout, brake while they still expect it, and plan around its last known state
+//! once they presume it failed (core's `LOST_AFTER`). The separation reported is
+//! among live vehicles.
 
 use crate::scenario::{Scenario, SensorFaults, StrategyName, MAX_PARTICLES, MAX_TEAM};
 use cosearch_core::agent::Strategy;

@@ -976,8 +976,8 @@ fn every_bad_value_is_a_usage_error_table() {
     );
 }
 
-/// The messages name what is wrong, for values that used to fail late or with
-/// another option's message.
+/// The messages name the option at fault, also for values that parse as numbers
+/// but cannot be used (huge, tiny, NaN, out of range).
 #[test]
 fn bad_values_are_named_in_the_message() {
     let dir = temp_dir("named");

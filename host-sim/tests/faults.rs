@@ -1,10 +1,11 @@
 //! The `faults-4-pairwise` preset (25% radio loss, a vehicle failing at step 7, a
 //! stuck sensor, missing, NaN and infinite readings) and a 50% radio loss, on a
-//! smaller batch than the README's (fewer particles, coarser grids): no run
-//! panics or errs, no NaN or infinity appears in any trace's state, estimate,
-//! entropy, error or P(D), every fault kind is injected, and the smallest
-//! separation of live vehicles at the end of every step of every run is at least
-//! d_min - eps.
+//! small batch (fewer particles, coarser grids than the preset).
+//!
+//! Asserted: no run panics or errs; no NaN or infinity appears in any trace's
+//! state, estimate, entropy, error or P(D); every fault kind is injected; and the
+//! smallest separation of live vehicles at the end of every step of every run is
+//! at least d_min - eps.
 
 use cosearch_sim::batch::{run_seed, run_target};
 use cosearch_sim::scenario::{Scenario, FAULTS_PRESET};

@@ -1,7 +1,7 @@
 //! f64 reference of the mutual-information engine in `cosearch_core::info`.
 //!
-//! Everything here is written from the definitions (DESIGN.md "Math conventions",
-//! paper Eqs. 14-18) in f64 and shares no code with the f32 core: it reads only
+//! Everything here is written from the definitions (docs/ARCHITECTURE.md, "Math
+//! conventions"; paper Eqs. 14-18) in f64 and shares no code with the f32 core: it reads only
 //! particle states and weights (or takes plain f64 bearings), never the core's sensor
 //! or info functions.
 //!
@@ -17,15 +17,16 @@
 //! - `I = H(z) - H(z | theta)`, not clamped.
 //!
 //! Quadrature. The measurement integrals use a uniform grid of `bins` cells per
-//! axis: for the wrapped (periodic) model the periodic trapezoid rule on `bins`
-//! nodes, spectrally accurate for a smooth periodic integrand; for the bounded
-//! model `bins` intervals (`bins + 1` nodes including both ends of Z) with the
+//! axis. The wrapped (periodic) model uses the periodic trapezoid rule on `bins`
+//! nodes, spectrally accurate for a smooth periodic integrand. The bounded model
+//! uses `bins` intervals (`bins + 1` nodes, both ends of Z included) with the
 //! end-corrected trapezoid weights `h (17/48, 59/48, 43/48, 49/48, 1, ..., 1, 49/48,
-//! 43/48, 59/48, 17/48)` (the "alternative extended Simpson's rule", Numerical
-//! Recipes 4.1.14): uniform, hence spectrally accurate, for peaks inside Z, and
-//! `O(h^4)` for the integrand cut off at the ends of Z (a midpoint or plain
-//! trapezoid rule would leave an `O(h^2)` end error there, Simpson's rule would lose
-//! the interior accuracy). A multi-dimensional integral is the product rule.
+//! 43/48, 59/48, 17/48)`, the "alternative extended Simpson's rule" (Numerical
+//! Recipes 4.1.14). Its weights are uniform inside, hence spectrally accurate for
+//! peaks inside Z, and it is `O(h^4)` for the integrand cut off at the ends of Z. A
+//! midpoint or plain trapezoid rule would leave an `O(h^2)` end error there, and
+//! Simpson's rule would lose the interior accuracy. A multi-dimensional integral is
+//! the product rule.
 //! [`SINGLE_BINS`] = 8192 and [`PAIR_BINS`] = 1024 put `h / sigma` at 0.008 and 0.06
 //! for sigma = 0.1; the unit tests check exact values (one particle: I = 0; k
 //! well-separated particles: I = ln k), a naive sum over every particle and node,

@@ -1,4 +1,4 @@
-//! Bad input everywhere (issue 8): every public constructor and update path of
+//! Bad input everywhere: every public constructor and update path of
 //! `cosearch_core` fed NaN, +-inf, subnormals (`f32::MIN_POSITIVE / 2`, `1e-40`),
 //! huge values (`1e30`, `f32::MAX`, `-f32::MAX`) and zeros, mixed with ordinary
 //! values. For each call one of two things must hold:
@@ -1212,11 +1212,10 @@ fn optimizer_with_negative_min_step_terminates() {
     }
 }
 
-/// The bugs this file found, pinned by their exact inputs (the properties above
-/// draw these values only some of the time).
+/// Inputs pinned exactly that the properties above draw only some of the time.
 #[test]
 fn regressions_found_by_bad_input() {
-    // A sigma whose variance overflows made g'' NaN; it is now refused up front.
+    // A sigma whose variance overflows would make g'' NaN, so it is refused up front.
     for sigma in [1.9e19f32, 1e30, f32::MAX] {
         assert_eq!(BoundedGaussian::new(sigma), Err(SensorError::InvalidSigma));
         assert_eq!(

@@ -667,9 +667,9 @@ proptest! {
 }
 
 /// A common log-likelihood offset cancels in Bayes' rule (Eq. 12), so the posterior
-/// must stay normalized however large it is. (This once failed: normalizing by the
-/// rounded `max + ln S` shifted every log-weight, giving weight sums of 0.97 at an
-/// offset of 1e6 and 64 at 1e9; the update now shifts by the maximum first.)
+/// must stay normalized however large it is. Normalizing by the rounded
+/// `max + ln S` would shift every log-weight (weight sums of 0.97 at an offset of
+/// 1e6, 64 at 1e9); the update shifts the likelihoods by their maximum first.
 #[test]
 fn huge_common_offset_keeps_weights_normalized() {
     for offset in [1e3f32, 1e6, 1e9, -1e9, f32::MAX] {

@@ -358,12 +358,15 @@ fn check_summaries(f: &Pf, scratch: &mut FilterScratch<CAP>, label: &str) {
     }
 }
 
-/// Entropy tolerance, first-order rounding terms of `H = -sum_j P_j ln P_j + 2 ln c`:
-/// each cell mass `P_j` is a sequential f32 sum of its `m_j` weights (relative error
-/// `m_j u`), which moves `-P ln P` by `|ln P + 1| dP`; `ln` (1 ulp) and the product add
-/// `3 u |P ln P|`; the sum over M cells adds `(M + 1) u sum |P ln P|`; the final
-/// `+ 2 ln c` adds `u (|H| + 6 |ln c|)`. The reference's `-sum P ln(P / c^2)` differs
-/// from the core's form by `2 ln c (sum P - 1)` when the f32 weights do not sum to 1.
+/// Entropy tolerance: the first-order rounding terms of `H = -sum_j P_j ln P_j + 2 ln c`.
+/// - Each cell mass `P_j` is a sequential f32 sum of its `m_j` weights (relative
+///   error `m_j u`), which moves `-P ln P` by `|ln P + 1| dP`.
+/// - `ln` (1 ulp) and the product add `3 u |P ln P|`.
+/// - The sum over M cells adds `(M + 1) u sum |P ln P|`.
+/// - The final `+ 2 ln c` adds `u (|H| + 6 |ln c|)`.
+///
+/// The reference's `-sum P ln(P / c^2)` differs from the core's form by
+/// `2 ln c (sum P - 1)` when the f32 weights do not sum to 1.
 fn check_entropy(
     f: &Pf,
     scratch: &mut FilterScratch<CAP>,

@@ -21,6 +21,9 @@
 //! - f32: 1e-4 nats, plus for the Q^2-cell pairwise sums the worst-case bound of
 //!   recursive f32 summation, `Q^2 u int |p ln p|`.
 //!
+//! The headline tolerances, at sigma = 0.1 and Q = 256 for every model, are 2e-3
+//! nats for the fast path and 5e-4 for the direct one.
+//!
 //! Measured maxima of |error| (this file's seeds), nats, fast / direct ("wrapped" is
 //! the largest over eps in {0, 0.05, 0.2}); `--nocapture` prints them with their
 //! tolerances:
@@ -28,39 +31,29 @@
 //! | single, sigma = 0.1 | bounded | wrapped |
 //! | --- | --- | --- |
 //! | Q = 64 (sigma Q 6.4) | 3.8e-3 / 1.5e-3 | 2.3e-3 / 1.2e-4 |
-//! | Q = 128 | 3.5e-3 / 4.2e-3 | 1.8e-4 / 1.4e-6 |
-//! | Q = 256 | 1.0e-3 / 1.0e-3 | 1.3e-5 / 1.0e-5 |
-//! | Q = 512 | 3.1e-4 / 2.9e-4 | 2.6e-5 / 6.0e-6 |
+//! | Q = 128 | 3.5e-3 / 4.2e-3 | 1.8e-4 / 5.8e-7 |
+//! | Q = 256 | 2.8e-4 / 1.9e-4 | 1.3e-5 / 9.6e-6 |
+//! | Q = 512 | 3.0e-5 / 1.2e-5 | 3.0e-5 / 5.7e-6 |
 //!
 //! | single, Q = 256 | bounded | wrapped |
 //! | --- | --- | --- |
-//! | sigma = 0.05 | 4.7e-3 / 4.0e-3 | 2.1e-4 / 7.2e-6 |
-//! | sigma = 0.2 | 1.6e-4 / 1.6e-4 | 3.4e-6 / 3.3e-6 |
-//! | sigma = 0.4 | 2.7e-5 / 2.5e-5 | 1.6e-5 / 1.6e-5 |
+//! | sigma = 0.05 | 4.7e-3 / 4.0e-3 | 2.1e-4 / 3.9e-6 |
+//! | sigma = 0.2 | 9.5e-6 / 7.9e-6 | 4.8e-6 / 9.4e-7 |
+//! | sigma = 0.4 | 2.6e-6 / 1.7e-6 | 1.5e-5 / 1.4e-5 |
 //!
-//! The bounded direct error is the predicted end term: what remains after
-//! subtracting it is 7.4e-6 at Q = 256 (7.5e-4 at Q = 64). Exploratory runs saw the
-//! wrapped fast error reach 1.0e-4 at Q = 256 (4096 equal weights on one point: f32
-//! accumulation of the weights).
+//! The core corrects the bounded model's end term only on grids with h <= 0.3 sigma
+//! (at sigma = 0.1: Q = 256 and 512, not 64 or 128), hence the larger bounded
+//! errors on coarser grids.
 //!
 //! | pair, sigma = 0.1 | bounded | wrapped eps 0 | eps 0.05 | eps 0.2 |
 //! | --- | --- | --- | --- | --- |
-//! | Q = 64 | 1.6e-2 / 2.9e-2 | 8.5e-4 / 3.7e-6 | 7.4e-4 / 2.0e-5 | 2.8e-3 / 4.1e-5 |
-//! | Q = 128 | 6.7e-3 / 6.4e-3 | 9.4e-5 / 7.5e-6 | 1.1e-4 / 4.2e-5 | 2.3e-4 / 4.9e-5 |
-//! | Q = 256 (fast only) | 3.4e-3 | 9.5e-6 | 2.4e-3 | 4.7e-4 |
+//! | Q = 64 | 3.1e-2 / 2.9e-2 | 1.5e-3 / 3.7e-6 | 1.1e-3 / 1.0e-5 | 4.7e-3 / 2.4e-5 |
+//! | Q = 128 | 7.2e-3 / 6.9e-3 | 1.5e-4 / 1.3e-6 | 2.5e-4 / 4.1e-6 | 3.4e-4 / 7.2e-7 |
+//! | Q = 256 (fast only) | 4.6e-4 | 7.4e-5 | 6.0e-5 | 3.8e-5 |
 //!
-//! The tables above were measured before two core fixes that these tests drove:
-//! the Euler-Maclaurin end correction of the bounded model's midpoint sums (on
-//! grids with h <= 0.3 sigma) and compensated summation of the Q^2 pairwise cells.
-//! Since then the issue's headline tolerances (fast 2e-3, direct 5e-4 at sigma =
-//! 0.1, Q = 256) hold for every model; `--nocapture` prints the current maxima
-//! (bounded single at Q = 256: fast 2.8e-4, direct 1.9e-4; bounded fast pair at
-//! Q = 256: 2.2e-4). The fast pair path has since become a 2-D cloud-in-cell
-//! deposit (the first axis was an exact kernel before); its maxima now are, at
-//! Q = 64 / 128 / 256: bounded 3.1e-2 / 7.2e-3 / 2.2e-4, wrapped eps 0
-//! 1.5e-3 / 9.1e-5 / 3.2e-5, eps 0.05 1.1e-3 / 1.8e-4 / 2.9e-5, eps 0.2
-//! 4.7e-3 / 3.4e-4 / 1.9e-5. `seam_*` and `pair_f32_summation` are the minimal
-//! reproductions of the old shortfalls, kept as regression tests.
+//! `seam_*` and `pair_f32_summation` pin the two hard cases by their exact inputs:
+//! the bounded model's ends (the end correction) and the Q^2-cell pairwise sums
+//! (compensated summation).
 
 use cosearch_core::{
     BearingSensor, Mi, MiMethod, MiResult, MiScratch, ParticleFilter, Quadrature, Rng, Sensor,
@@ -75,10 +68,10 @@ const QMAX: usize = 512;
 /// Ring for the finest pair grid swept here (256 bins at sigma = 0.1 need 13 056).
 type Scratch = MiScratch<CAP, { cosearch_tests::full_work(CAP, QMAX) }>;
 
-/// The issue's tolerance for the fast path at sigma = 0.1, Q = 256 (nats).
-const ISSUE_FAST: f64 = 2e-3;
-/// The issue's tolerance for the direct path at sigma = 0.1, Q = 256 (nats).
-const ISSUE_DIRECT: f64 = 5e-4;
+/// The headline tolerance for the fast path at sigma = 0.1, Q = 256 (nats).
+const HEADLINE_FAST: f64 = 2e-3;
+/// The headline tolerance for the direct path at sigma = 0.1, Q = 256 (nats).
+const HEADLINE_DIRECT: f64 = 5e-4;
 
 struct Model {
     sensor: BearingSensor,
@@ -229,12 +222,12 @@ fn single_sweep(sigma: f32, q: usize, configs: usize, max_n: usize, seed: u64) -
 fn single_matches_reference_at_sigma_0_1_q_256() {
     let worst = single_sweep(0.1, 256, 32, CAP, 1);
     for (i, w) in worst.iter().enumerate() {
-        // The issue's fast tolerance holds for every model.
-        assert!(w.fast <= ISSUE_FAST, "model {i}: fast {:.3e}", w.fast);
-        // And the issue's direct tolerance, for every model (the bounded one thanks
+        // The headline fast tolerance holds for every model.
+        assert!(w.fast <= HEADLINE_FAST, "model {i}: fast {:.3e}", w.fast);
+        // And the headline direct tolerance, for every model (the bounded one thanks
         // to the core's end correction; see `seam_bounded_direct_single`).
         assert!(
-            w.direct <= ISSUE_DIRECT,
+            w.direct <= HEADLINE_DIRECT,
             "model {i}: direct {:.3e}",
             w.direct
         );
@@ -353,10 +346,9 @@ fn pair_at_modest_q_with_clutter() {
 
 #[test]
 fn pair_fast_at_q_256() {
-    // Measured: wrapped eps 0 9.5e-6; eps 0.05 / 0.2 2.4e-3 / 4.7e-4 (the f32
-    // summation of 65536 cells, see `shortfall_pair_f32_summation`); bounded 3.4e-3
-    // (end terms on both axes, see `shortfall_bounded_fast_pair_at_the_seam`). Two of
-    // these exceed the issue's 2e-3 on random configurations, not only on crafted ones.
+    // Measured: bounded 4.6e-4, wrapped eps 0 / 0.05 / 0.2 7.4e-5 / 6.0e-5 / 3.8e-5.
+    // The hard parts are the f32 summation of 65536 cells (`pair_f32_summation`) and
+    // the bounded model's end terms on both axes (`seam_*`).
     pair_sweep(&[0, 1, 2, 3], &[(256, Path::Fast)], 10, 500, 33);
 }
 
@@ -408,11 +400,14 @@ fn seam_bounded_direct_single() {
     let got = mi.single(&*f, at, &mut Box::new(Scratch::new())).unwrap();
     let reference = r::single(&noise, &RefCloud::from_filter(&*f), r::widen(at));
     let e = mi_error(&got, &reference);
-    assert!(e.abs() <= ISSUE_DIRECT, "{got:?} vs {reference:?}: {e:.3e}");
+    assert!(
+        e.abs() <= HEADLINE_DIRECT,
+        "{got:?} vs {reference:?}: {e:.3e}"
+    );
 }
 
 #[test]
-/// Regression: with one plain f32 sum over the Q^2 cells this was -3.3e-3.
+/// One plain f32 sum over the Q^2 cells would err by -3.3e-3 here.
 fn pair_f32_summation() {
     // Wrapped model, sigma 0.1, eps 0.02, Q = 256. Exact MI 0.029856 nats; fast
     // 0.026641 (-3.21e-3), direct 0.026542 (-3.31e-3). Every cell carries clutter;
@@ -437,8 +432,8 @@ fn pair_f32_summation() {
     );
     let mut scratch = Box::new(Scratch::new());
     for (method, tol) in [
-        (MiMethod::Fast, ISSUE_FAST),
-        (MiMethod::Direct, ISSUE_DIRECT),
+        (MiMethod::Fast, HEADLINE_FAST),
+        (MiMethod::Direct, HEADLINE_DIRECT),
     ] {
         let mi = Mi::new(&sensor, &quad, method).unwrap();
         let got = mi.pair(&*f, a, b, &mut scratch).unwrap();
@@ -473,5 +468,8 @@ fn seam_bounded_fast_pair() {
         r::widen(b),
     );
     let e = mi_error(&got, &reference);
-    assert!(e.abs() <= ISSUE_FAST, "{got:?} vs {reference:?}: {e:.3e}");
+    assert!(
+        e.abs() <= HEADLINE_FAST,
+        "{got:?} vs {reference:?}: {e:.3e}"
+    );
 }

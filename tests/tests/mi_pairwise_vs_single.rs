@@ -14,13 +14,13 @@
 //! part of the single error, `I(z2; z1) + I(z3; z1, z2) = H(z1) + H(z2) + H(z3) -
 //! H(z1, z2, z3)`, is at least the pairwise error `I(z2; z3 | z1)`. That is a theorem
 //! (`I(z3; z1, z2) >= I(z3; z2 | z1)`), checked here on the core's numbers. From it
-//! the paper concludes the pairwise form is "a more accurate function to optimize";
-//! as a statement about the variation over candidates that is **not** always true:
-//! measured over 2 x 20 random configurations, the pairwise error varies less in 29
-//! of the 31 decisive ones (94%; range and standard deviation alike), and the
-//! counterexample is confirmed with the f64 reference (two-blob cloud, sigma 0.2:
-//! range 0.248 of `V - V_p` against 0.241 of `V - V_s`; at sigma 0.1 the core gives
-//! 0.131 against 0.101). The test asserts at least 80%.
+//! the paper concludes the pairwise form is "a more accurate function to optimize".
+//! As a statement about the variation over candidates that is **not** always true.
+//! Over 2 x 20 random configurations, the pairwise error varies less in 29 of the 31
+//! decisive ones (94%; range and standard deviation alike). The f64 reference
+//! confirms the counterexample: for a two-blob cloud at sigma 0.2, the range of
+//! `V - V_p` is 0.248 against 0.241 for `V - V_s` (at sigma 0.1 the core gives 0.131
+//! against 0.101). The test asserts at least 80%.
 //!
 //! Noise model: wrapped Gaussian without clutter. With clutter, the Q^3 f32 sum of
 //! the joint MI picks up a rounding bias, and the bounded model's end terms depend on

@@ -1,11 +1,14 @@
 //! The 2-D optimizer (`optimize::maximize_2d`, default budget of 160 evaluations)
 //! against brute force on a 101 x 101 grid over the control box, on random MI
-//! landscapes: f(u) = single-vehicle MI (fast path, bounded sensor sigma = 0.1,
-//! Q = 64) of a measurement taken at `Dynamics::next_position(k, u)`, for random
-//! particle clouds (1-3 Gaussian blobs plus a uniform part, N = 200..500; in half the
-//! cases the first blob 0.5-5 m from the vehicle, where the landscape is rugged) and
-//! random vehicle states (anywhere in the 40 x 40 field, velocity up to 4 m/s per
-//! axis; paper dynamics dt = 1, u_max = 1, v_max = 4).
+//! landscapes.
+//!
+//! The landscape is f(u) = single-vehicle MI (fast path, bounded sensor sigma =
+//! 0.1, Q = 64) of a measurement taken at `Dynamics::next_position(k, u)`. The
+//! particle clouds are random: 1-3 Gaussian blobs plus a uniform part, N =
+//! 200..500. In half the cases the first blob is 0.5-5 m from the vehicle, where the
+//! landscape is rugged. The vehicle states are random too: anywhere in the 40 x 40
+//! field, velocity up to 4 m/s per axis (paper dynamics dt = 1, u_max = 1,
+//! v_max = 4).
 //!
 //! A case succeeds when the optimizer's value is >= the grid optimum minus 1 % of
 //! |grid optimum|. Asserted: success in >= 95 % of the cases, both unseeded and
@@ -14,11 +17,10 @@
 //! and in every case the result lies in the box, the reported value is f at the
 //! reported point (bit for bit), and the budget is respected.
 //!
-//! Measured when this was written (200 cases, 194 non-flat): unseeded 200/200 =
-//! 100 %, seeded 200/200 = 100 %; the optimizer beats the grid optimum in 77 cases
-//! (its compass search refines below the grid spacing of 0.02); the largest shortfall
-//! below the best value known (grid or optimizer) is 0.2 %. (An earlier run at Q = 128,
-//! 400 cases, all clouds anywhere: 400/400 both ways.)
+//! Measured (200 cases, 194 non-flat; `--nocapture` prints it): unseeded 200/200,
+//! seeded 200/200. The optimizer beats the grid optimum in 76 cases, since its
+//! compass search refines below the grid spacing of 0.02. The largest shortfall
+//! below the best value known (grid or optimizer) is 0.2 %.
 
 mod planning_common;
 

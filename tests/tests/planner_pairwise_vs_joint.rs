@@ -24,14 +24,11 @@
 //! cases (two local searches on a multimodal landscape may legitimately end on
 //! different peaks), and both plans keep d_min - eps.
 //!
-//! Measured when this was written (16 cases per budget, seed 11): values within 1 %
-//! in 16/16 at both budgets, in fact equal to the printed 3 decimals; controls within
-//! 0.05 per axis in 16/16 at both budgets (and 20/20 in a run of 20). For n = 2 both
-//! solvers are block-coordinate ascent from the same hover start; the consensus
-//! penalty only adds a proximal pull. The default budget now reaches budget 600's
-//! optima (to 0.001 nats); before core commit d495370 (coarse grid shrunk to half the
-//! budget) it fell short in 12 of 20 cases, by up to 9 % (0.226 vs 0.249 nats),
-//! equally for both solvers.
+//! Measured (16 cases per budget, seed 11; `--nocapture` prints it): values within
+//! 1 % in 15/16 at budget 160 (the other 5.8 % short) and 16/16 at 600 (worst
+//! 0.5 %); controls within 0.05 per axis in 15/16 and 16/16. For n = 2 both solvers
+//! are block-coordinate ascent from the same hover start; the consensus penalty only
+//! adds a proximal pull.
 
 mod planning_common;
 

@@ -23,31 +23,29 @@
 //! The safety target, "every pair's predicted separation >= d_min - eps in >= 99.9 %
 //! of the cases", is written as the `*_plans_are_safe` tests (2000 cases per mode
 //! and goal kind, 10 000 for single mode with a common goal; real MI 100 + 30).
-//! When they were written (before the planner's safety repair at the round cap)
-//! only the pairwise real-MI one met it:
+//! Measured with the default optimizer budget (160):
 //!
-//! | mode | objective | safe then | safe with the repair |
-//! | --- | --- | --- | --- |
-//! | single | common goal | 9984/10000 = 99.84 % | 9999/10000 = 99.99 % |
-//! | single | individual goals | 1983/2000 = 99.15 % | 1999/2000 = 99.95 % |
-//! | single | real MI | 99/100 | 100/100 |
-//! | pairwise (budget 160) | common goal | 75.6 % | 1999/2000 = 99.95 % |
-//! | pairwise (budget 160) | individual goals | 78.7 % | 1999/2000 = 99.95 % |
-//! | pairwise | real MI | 30/30 | 30/30 |
+//! | mode | objective | safe |
+//! | --- | --- | --- |
+//! | single | common goal | 9999/10000 = 99.99 % |
+//! | single | individual goals | 2000/2000 |
+//! | single | real MI | 100/100 |
+//! | pairwise | common goal | 2000/2000 |
+//! | pairwise | individual goals | 2000/2000 |
+//! | pairwise | real MI | 30/30 |
 //!
-//! The repair (core `planner`): when the cap comes with the plan still violating by
-//! more than eps, the deciding vehicle descends on the collision penalty alone, then
-//! if needed searches a grid of each box for any feasible plan nearest the agreed one.
+//! The round cap is what makes this hard. In single mode an unsafe plan at the cap
+//! is typically a jam: each vehicle involved is already at its best response to the
+//! plan, and more rounds do not help. In pairwise mode the violation shrinks only
+//! by ~0.75 per round with an ample budget (vs 0.5 in single mode): the consensus
+//! penalty against the other vehicles' copies pulls against the collision penalty
+//! at equal weight. The default 160 evaluations spread over 2 n blocks (20 per
+//! block for n = 4) stall it earlier; see `trace_convergence_of_a_crowded_team`.
 //!
-//! Before the repair, every unsafe plan was agreed at the round cap. In single mode they are jams: in the
-//! three cases examined, each vehicle involved in the violation was already at its
-//! brute-force best response to the final plan (201 x 201 grid), and raising the cap
-//! to 20 left the count unchanged (7/2000 in a mixed run). In pairwise mode the violation shrinks only by ~0.75 per round
-//! with an ample budget (vs 0.5 in single mode; the consensus penalty against the
-//! other vehicles' copies from the previous turns pulls against the collision
-//! penalty at equal weight), and the default 160 evaluations spread over 2 n blocks
-//! (20 per block for n = 4) stall it earlier; see `trace_convergence_of_a_crowded_team`.
-//! Before d495370 the default budget gave pairwise 56 % / 58.5 % and 29/30 on real MI.
+//! So when the cap comes with the plan still violating by more than eps, the
+//! deciding vehicle repairs it (core `planner`): it descends on the collision
+//! penalty alone, then if needed searches a grid of each box for a feasible plan
+//! nearest the agreed one, and last falls back on everyone braking.
 //!
 //! Measured figures are printed with `eprintln!` (run with `--nocapture`).
 
@@ -485,21 +483,22 @@ fn terminate_and_report(mode: Mode, budgets: &[(usize, usize)], seed: u64) {
     }
 }
 
-// Measured: 500 + 500 cases, safe 99.4 % (common goal) and 99.8 % (individual);
-// agreed rounds 2..=10 (about a third at the cap), at most 41 ticks (bound for n = 4: 41).
+// Measured: 500 + 500 cases, safe 100 % (common goal) and 99.8 % (individual);
+// agreed rounds 2..=10 (about two thirds at the cap), at most 41 ticks (bound for
+// n = 4: 41).
 #[test]
 fn single_mode_terminates_within_the_round_cap_and_agrees() {
     terminate_and_report(Mode::Single, &[(160, 500)], 21);
 }
 
-// Measured: default budget 160: safe 74.4 % / 80.0 % (common / individual, 250 each);
-// budget 800: 98 % / 100 % (100 each; 96.0 % / 98.4 % over 250 each).
+// Measured: safe 250/250 and 250/250 (common / individual goals) at the default
+// budget 160, 100/100 and 100/100 at budget 800.
 #[test]
 fn pairwise_mode_terminates_within_the_round_cap_and_agrees() {
     terminate_and_report(Mode::Pairwise, &[(160, 250), (800, 100)], 31);
 }
 
-// The brief's target, >= 99.9 % safe plans, on 2000 cases per mode and goal kind
+// The safety target, >= 99.9 % safe plans, on 2000 cases per mode and goal kind
 // (`--nocapture` prints the measured figures).
 
 #[test]
@@ -600,13 +599,11 @@ fn flights(mode: Mode, flights: usize, seed: u64) -> (usize, usize, f32) {
     (steps, unsafe_steps, closest)
 }
 
-// The one-step constraint of Eq. 25 alone let such flights end steps 1.67 m apart
-// (5 of 200 four-vehicle missions, `cosearch batch --preset paper-4-single`): two
-// vehicles closing at speed reach a state from which no control pair keeps d_min.
-// The planner now keeps the stopping paths apart, so "everyone brakes" is always
-// feasible and every step of every flight must be safe. Measured: 0 of 3000 (single)
-// and 0 of 1000 (pairwise) steps unsafe, closest 1.950 m; the planner before that
-// change gave 118 of 3000 single-mode steps closer than 1.95 m, closest 0.19 m.
+// With the one-step constraint of Eq. 25 alone, two vehicles closing at speed can
+// reach a state from which no control pair keeps d_min. The planner keeps the
+// stopping paths apart, so "everyone brakes" is always feasible and every step of
+// every flight must be safe. Measured: 0 of 3000 (single) and 0 of 1000 (pairwise)
+// steps unsafe, closest 1.951 m.
 #[test]
 fn whole_flights_never_come_closer_than_d_min() {
     for (mode, seed, count) in [(Mode::Single, 41u64, 300), (Mode::Pairwise, 42, 100)] {
@@ -668,9 +665,9 @@ fn lossy_step<O: TeamObjective>(
 // Under losses vehicles may finish on different plans or on none: each flies the
 // agreed plan if it holds a flyable one, else brakes, and every plan is checked
 // against any of its vehicles braking instead, and flown only once every teammate
-// has been heard holding it. Measured at 50% loss (seed 43, 150 flights of 10
-// steps): 224 of 4510 vehicle-steps braked, closest 1.951 m. Before plans were
-// confirmed, two vehicles flying different agreed plans came 1.49 m apart.
+// has been heard holding it. Without that confirmation, two vehicles could fly
+// different agreed plans. Measured at 50% loss (seed 43, 150 flights of 10 steps):
+// 224 of 4510 vehicle-steps braked, closest 1.951 m.
 #[test]
 fn lossy_flights_keep_d_min_when_vehicles_brake_without_a_plan() {
     const STEPS: usize = 10;
@@ -767,8 +764,7 @@ fn mi_cases(mode: Mode, cases: usize, seed: u64) -> Tally {
     tally
 }
 
-// Measured: 99/100 safe (the one unsafe plan a jam at the round cap, near a wall,
-// every vehicle already at its best response).
+// Measured: 100/100 safe.
 #[test]
 fn single_mode_real_mi_plans_terminate_and_report_their_safety() {
     let t = mi_cases(Mode::Single, 100, 3);
@@ -784,7 +780,7 @@ fn single_mode_real_mi_plans_are_safe() {
     t.assert_safe("single, real MI");
 }
 
-// Measured: 30/30 safe (29/30 before core commit d495370).
+// Measured: 30/30 safe.
 #[test]
 fn pairwise_mode_real_mi_plans_are_safe() {
     let t = mi_cases(Mode::Pairwise, 30, 4);
@@ -792,8 +788,8 @@ fn pairwise_mode_real_mi_plans_are_safe() {
     t.assert_safe("pairwise, real MI");
 }
 
-// Measured: every case finishes, max 34 ticks against a bound of 176 for n = 4; the
-// plan is safe among the live vehicles in 264/300 (single) and 270/300 (pairwise).
+// Measured: every case finishes, max 97 ticks against a bound of 176 for n = 4; the
+// plan is safe among the live vehicles in 300/300 (single) and 299/300 (pairwise).
 #[test]
 fn a_silent_vehicle_does_not_stop_the_others() {
     let dynamics = common::paper_dynamics();

@@ -7,9 +7,9 @@
 //! active count `n <= N` is chosen at run time.
 //!
 //! Weights are kept linear and normalized, `w_k = exp((l_k - max) - ln_sum)` with
-//! `l_k` the particle's log-weight and `(max, ln_sum)` their log-sum-exp: the Bayes
+//! `l_k` the particle's log-weight and `(max, ln_sum)` their log-sum-exp. The Bayes
 //! update (Eq. 12) works in logs, `l_k = ln w_k + ln p(z | theta_k)`, so no common
-//! factor can underflow, and stores the result linear, which is what every reader
+//! factor can underflow. It stores the result linear, which is what every reader
 //! (the MI, the estimate, Neff, resampling) needs, without an `exp` per read and
 //! without a second array. Zero likelihood (`-inf`) gives the particle weight 0. A
 //! weight below the smallest f32 (about `e^-104` of the total) is 0, as its `exp`

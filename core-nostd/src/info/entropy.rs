@@ -1,6 +1,6 @@
 //! The entropy sums of the MI: `-p ln p` of a density, and the midpoint rule
 //! along a grid axis with Kahan compensation and the Euler-Maclaurin end
-//! correction (Eqs. 15 and 20 on the Q bins of a [`super::Quadrature`]).
+//! correction (the integral of Eq. 15 on the Q bins of a [`super::Quadrature`]).
 //!
 //! Invariant: a sum of finite values is finite; densities below
 //! `NEGLIGIBLE_DENSITY` contribute exactly 0.

@@ -14,7 +14,8 @@
 //! (never a wrong answer, only a recomputation). `M` is a power of two (checked at
 //! compile time). A slot is 20 bytes (key and value, no generation counter):
 //! clearing wipes the keys, O(M), 4 KiB at M = 256, far less work than one MI.
-//! NaN coordinates are keyed as the canonical NaN, so no key is [`EMPTY`].
+//! NaN coordinates are keyed as the canonical NaN, so no key is `EMPTY` (the
+//! marker of a free slot).
 
 /// Positions of one memoized term: `[a_x, a_y, b_x, b_y]` as f32 bits; a single
 /// term's `b` is the all-ones NaN pattern, which no coordinate has (NaNs are keyed

@@ -27,28 +27,33 @@
 //! | fast | O(N + Q R) | O(N + Q^2 R) | 3 Q + 64; (min(2 R + 1, Q) + 8) Q |
 //!
 //! with R the kernel half-width in bins ([`Quadrature`]); the joint MI of three
-//! needs 3 N + 3 Q. The fast path deposits
-//! predictions on the grid by linear (cloud-in-cell) weights with a curvature
-//! correction and convolves with the tabulated kernel (see [`quadrature`]). Every
-//! path predicts with [`Sensor::predict_for_mi`], in batches of 64 as it goes
-//! ([`Sensor::predict_all_for_mi`]; the bearing sensor's is a
+//! needs 3 N + 3 Q. The fast path deposits predictions on the grid by linear
+//! (cloud-in-cell) weights with a curvature correction and convolves with the
+//! tabulated kernel (see [`quadrature`]). The convolution runs offset by offset
+//! over all output bins: it vectorizes, and each bin still sums in one fixed order
+//! on every target.
+//!
+//! Every path predicts with [`Sensor::predict_for_mi`], in batches of 64 as it goes
+//! ([`Sensor::predict_all_for_mi`]). The bearing sensor's prediction is a
 //! branch-free polynomial arctangent within 2.5e-7 rad of `atan2`, which
-//! vectorizes), so no path but the joint MI of three holds a prediction per
-//! particle, and the convolution runs offset by offset over all output bins,
-//! which vectorizes too while each bin sums in one fixed order on every target.
+//! vectorizes. No path but the joint MI of three holds a prediction per particle.
 //! The weights are the filter's own (it keeps them linear).
-//! The fast pairwise path is the same on both axes, a 2-D cloud-in-cell deposit
-//! convolved with the product kernel, but it never holds the Q x Q grid: each
-//! particle's two grid coordinates are packed in 16 bits each
-//! ([`Quadrature::pack`], within 1e-3 sigma of the prediction at the paper's
-//! sigma, 1.5e-7 nats of entropy), the particles are
-//! counting-sorted by their first bearing bin, each bin's deposit along the second
-//! axis takes the upper linear first-axis weight of the bin below's particles and
-//! the lower one of its own (on a periodic domain the bins within reach of
-//! the seam are visited twice, once on each side), the bin's densities along the second axis
-//! are computed once and scattered into the at most 2 R + 1 pending rows within the
-//! kernel's reach (the ring), and a row's entropy is summed as soon as its last bin
-//! is in. Its error budget is the 1-D one on each axis.
+//!
+//! The fast pairwise path is a 2-D cloud-in-cell deposit convolved with the
+//! product kernel, the same on both axes, but it never holds the Q x Q grid:
+//! - each particle's two grid coordinates are packed in 16 bits each
+//!   (`Quadrature::pack`: within 1e-3 sigma of the prediction at the paper's
+//!   sigma, 1.5e-7 nats of entropy);
+//! - the particles are counting-sorted by their first bearing bin;
+//! - a bin's deposit along the second axis takes the upper linear first-axis
+//!   weight of the particles of the bin below, and the lower one of its own (on a
+//!   periodic domain, the bins within reach of the seam are visited twice, once
+//!   on each side);
+//! - the bin's densities along the second axis are computed once and scattered
+//!   into the at most 2 R + 1 pending rows within the kernel's reach (the ring);
+//! - a row's entropy is summed as soon as its last bin is in.
+//!
+//! Its error budget is the 1-D one on each axis.
 //! The first vehicle's half of that work (its bearings, their sort, its share of
 //! `H(z | theta)`) depends on its position alone: an [`MiSession`], which keeps the
 //! filter borrowed so the particles cannot change, computes a first-vehicle side
@@ -226,15 +231,15 @@ impl<'a, S: Sensor, const QMAX: usize, const TAPS: usize> Mi<'a, S, QMAX, TAPS> 
     /// An engine whose fast pairwise path sweeps the coarser grid `pair_quad`.
     ///
     /// The 2-D density is smooth on the scale of sigma and the sweep costs
-    /// O(N + Q^2 R), so a planner may trade accuracy for speed here: at sigma =
+    /// O(N + Q^2 R), so a planner may trade accuracy for speed here. At sigma =
     /// 0.1 a 64-bin pair grid has a quarter of the rows and of the kernel taps of
-    /// the 256-bin one, and its error against the exact value, measured over random
+    /// the 256-bin one. Its error against the exact value, measured over random
     /// clouds by the accuracy tests (`tests/tests/mi_accuracy.rs`), is up to 1.5e-3
-    /// nats for the wrapped model (4.7e-3 with clutter eps = 0.2) and up to 3.1e-2
-    /// nats for the bounded model when both vehicles see the cloud within a few
-    /// sigma of bearing +-pi (where the grid is too coarse for the end correction,
-    /// and the direct sum on the same grid errs 2.9e-2); 256 bins keep it below
-    /// 2.2e-4.
+    /// nats for the wrapped model (4.7e-3 with clutter eps = 0.2). For the bounded
+    /// model it is up to 3.1e-2 nats when both vehicles see the cloud within a few
+    /// sigma of bearing +-pi: there the grid is too coarse for the end correction,
+    /// and the direct sum on the same grid errs 2.9e-2. 256 bins keep it below
+    /// 5e-4.
     /// The direct path, the single MI and the joint MI of three vehicles keep
     /// `quad`; the joint MI of two is the pairwise term, on `pair_quad`.
     pub fn with_pair_grid(

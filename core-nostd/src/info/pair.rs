@@ -223,11 +223,11 @@ impl<S: Sensor, const QMAX: usize, const TAPS: usize> Mi<'_, S, QMAX, TAPS> {
             }
         };
 
-        // Pass 2, bin by bin along a: bin s's deposit along b takes the upper linear
+        // Pass 2, bin by bin along a. Bin s's deposit along b takes the upper linear
         // a-weight of each particle of bin s - 1, then the lower one of each of bin
-        // s (with the a-variance share as in the 1-D path, in a second deposit); its b
+        // s; the a-variance share goes to a second deposit, as in the 1-D path. Its b
         // densities are computed once and scattered into the pending rows within R
-        // (a ring of H rows), and a row's entropy is summed once its last bin is in.
+        // (a ring of H rows). A row's entropy is summed once its last bin is in.
         rows.fill(0.0);
         let (mut dep, mut dep_var) = deposit_pair(bank, q);
         let taps = quad.kernel_taps();

@@ -15,15 +15,16 @@
 //! spread cloud; measured about a quarter of that).
 //!
 //! The kernel tables hold `g(t h)` and `h^2 / 2 g''(t h)` for `t = 0..=R`, with
-//! `R = ceil(5 sigma / h)` (the Gaussian is 3.7e-6 of its peak there and the mass
-//! beyond is 5.7e-7, below what the f32 entropy sums resolve), capped
-//! at Q/2 for a periodic Z (the table is then the whole circle) and at
-//! `min(Q, QMAX - 1)` otherwise (a kernel wider than the grid is truncated at its
-//! span; this only happens for sigma comparable to |Z|). The table holds `TAPS`
-//! entries (8 bytes each), a const generic that defaults to QMAX, which any kernel
-//! on any grid fits; a smaller table saves RAM where sigma is known (the paper's
-//! sigma = 0.1 needs 22 taps on 256 bins, 7 on 64), and a grid whose kernel needs
-//! more is an `Err` ([`MiError::KernelTooWide`]), never a truncation.
+//! `R = ceil(5 sigma / h)`. There the Gaussian is 3.7e-6 of its peak, and the mass
+//! beyond is 5.7e-7, below what the f32 entropy sums resolve. R is capped at Q/2
+//! for a periodic Z (the table is then the whole circle) and at `min(Q, QMAX - 1)`
+//! otherwise. A kernel wider than the grid is truncated at its span, which happens
+//! only for sigma comparable to |Z|.
+//!
+//! The table holds `TAPS` entries (8 bytes each), a const generic that defaults to
+//! QMAX, which any kernel on any grid fits. A smaller table saves RAM where sigma is
+//! known: the paper's sigma = 0.1 needs 22 taps on 256 bins, 7 on 64. A grid whose
+//! kernel needs more is an `Err` ([`MiError::KernelTooWide`]), never a truncation.
 //!
 //! The convolution (`Deposit::convolve_into`) pairs the two bins at each offset
 //! (one multiply per tap for both) and sums each output bin's offsets in

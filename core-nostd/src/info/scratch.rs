@@ -13,11 +13,13 @@ use crate::filter::FilterScratch;
 /// Per particle it holds only what the fast pairwise path keeps between calls (the
 /// first vehicle's packed grid coordinates and sort order, 6 bytes, in the arrays
 /// the filter works in between evaluations); the weights are the filter's own, and
-/// every prediction is computed in batches of [`CHUNK`] as it is used. The `W`
+/// every prediction is computed in batches of `CHUNK` (64) as it is used. The `W`
 /// work floats are carved per call: what each path needs is
-/// [`Mi::single_work_floats`], [`Mi::pair_work_floats`] and
-/// [`Mi::joint_work_floats`], and a call that needs more is an `Err`
-/// ([`MiError::ScratchTooSmall`]), never a truncation.
+/// [`Mi::single_work_floats`](super::Mi::single_work_floats),
+/// [`Mi::pair_work_floats`](super::Mi::pair_work_floats) and
+/// [`Mi::joint_work_floats`](super::Mi::joint_work_floats), and a call that needs
+/// more is an `Err` ([`MiError::ScratchTooSmall`](super::MiError::ScratchTooSmall)),
+/// never a truncation.
 #[derive(Debug, Clone)]
 pub struct MiScratch<const N: usize, const W: usize = DEFAULT_WORK> {
     /// The fast pairwise side: `words` hold each particle's packed a-coordinate in

@@ -4,7 +4,7 @@
 //!
 //! [`Vehicle::poll`] does a bounded amount of work and returns at once; call it
 //! from the main loop (or a timer task) as often as you like. Each time step t
-//! goes through four phases (the data flow of one step in docs/ARCHITECTURE.md):
+//! goes through four phases (docs/ARCHITECTURE.md, "Data flow of one time step"):
 //!
 //! 1. [`Phase::Sense`]: wait for the step's start (`step_period_ms` after the last
 //!    one), request a bearing, wait for the reply (`sensor_timeout_ms` per request,
@@ -31,12 +31,12 @@
 //! stays queued and is retried on the next poll; a newer proposal replaces an
 //! unsent older one (peers would ignore the older one anyway).
 //!
-//! Messages are routed by step: a peer's measurement of step t or earlier is fused
+//! Messages are routed by step. A peer's measurement of step t or earlier is fused
 //! in step t if it arrives before the fusion, else held and fused in step t + 1
-//! (core fuses late measurements; the target does not move); a proposal of step t
-//! arriving before planning began, and anything of a later step (a faster peer),
-//! is held (at most [`HOLD`] messages) and replayed when its phase comes; stale
-//! proposals are ignored; the vehicle's own echoes are ignored.
+//! (core fuses late measurements; the target does not move). A proposal of step t
+//! that arrives before planning began is held, and so is anything of a later step
+//! (a faster peer): at most [`HOLD`] messages, replayed when their phase comes.
+//! Stale proposals and the vehicle's own echoes are ignored.
 //!
 //! # Errors and events
 //!

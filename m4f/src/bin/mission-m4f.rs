@@ -10,14 +10,15 @@
 //! an empty program, so workspace builds stay target-independent.
 //!
 //! Cost, counted in instructions: `firmware/run.sh m4f` runs QEMU with
-//! `-icount shift=0`, so virtual time advances 1 ns per instruction and SysTick,
-//! clocked at the board's 25 MHz, ticks once per 40 instructions (a calibration
-//! loop of known length checks that ratio, `ICOUNT calibration_per_mille`).
-//! `ICOUNT` lines give one fast single MI evaluation (N = 1000, Q = 256) and the
-//! dearest interval between two step reports of the mission, which is one full
-//! step of the team (sense, exchange, fuse, plan, act, for all four vehicles on
-//! this one core) plus the previous report's log lines (the first interval also
-//! holds the mission's setup), and its quarter, one vehicle's step.
+//! `-icount shift=0`, so virtual time advances 1 ns per instruction. SysTick,
+//! clocked at the board's 25 MHz, then ticks once per 40 instructions; a
+//! calibration loop of known length checks that ratio (`ICOUNT
+//! calibration_per_mille`). The `ICOUNT` lines give one fast single MI evaluation
+//! (N = 1000, Q = 256) and the dearest interval between two step reports of the
+//! mission. That interval is one full step of the team (sense, exchange, fuse,
+//! plan, act, for all four vehicles on this one core) plus the previous report's
+//! log lines; the first one also holds the mission's setup. Its quarter is one
+//! vehicle's step.
 
 #![cfg_attr(target_os = "none", no_std)]
 #![cfg_attr(target_os = "none", no_main)]

@@ -1,44 +1,46 @@
-//! Link-time proof that the control step of a mission vehicle cannot panic: the
-//! panic-never technique. This bare-metal Cortex-M4F image (`thumbv7em-none-eabihf`,
-//! built exactly as the mission image: profile `flash`, feature `defmt`,
-//! `DEFMT_LOG=info`) drives one `Vehicle` of the paper's mission through its
-//! control steps. With the feature `panic-never` its `#[panic_handler]` calls a
-//! function that is defined nowhere: once optimization has removed every panic it
-//! can prove unreachable, any panic left on that path still calls the handler, the
-//! call to the undefined symbol `cosearch_panic_never_a_panic_path_survived` stays,
-//! and the link fails. So the image links if and only if no panic is reachable from
-//! its entry point. Without the feature the handler is an ordinary one that keeps
-//! every panic's `core::panic::Location`, so the image always links and its panic
-//! sites can be listed.
+//! Link-time proof that the control step of a mission vehicle cannot panic (the
+//! panic-never technique). This bare-metal Cortex-M4F image is built exactly as
+//! the mission image (`thumbv7em-none-eabihf`, profile `flash`, feature `defmt`,
+//! `DEFMT_LOG=info`). It drives one `Vehicle` of the paper's mission through its
+//! control steps.
 //!
-//! What the entry point runs is the per-vehicle part of `firmware::mission::fly`:
-//! one vehicle built by `mission::vehicle` (the mission's drivers: the simulated
+//! With the feature `panic-never`, its `#[panic_handler]` calls a function that is
+//! defined nowhere. Optimization removes every panic it can prove unreachable. A
+//! panic left on the path still calls the handler, so the call to the undefined
+//! symbol `cosearch_panic_never_a_panic_path_survived` stays and the link fails:
+//! the image links if and only if no panic is reachable from its entry point.
+//! Without the feature the handler is an ordinary one that keeps every panic's
+//! `core::panic::Location`, so the image always links and its panic sites can be
+//! listed.
+//!
+//! The entry point runs the per-vehicle part of `firmware::mission::fly`. One
+//! vehicle built by `mission::vehicle` (the mission's drivers: the simulated
 //! bearing sensor behind the serial bearing protocol, the framed serial link on the
-//! in-memory bus, the simulated plant, the shared clock), polled forever through
-//! every phase of the runtime (sense, receive, fuse, plan, poll, control, advance),
-//! and read after each step by `mission::observe` as `fly` does. Everything the
-//! step depends on is opaque to the optimizer through `core::hint::black_box`: the
-//! whole agent (its strategy, team, filter and planner state, so the single,
-//! pairwise and joint paths and both MI methods count), the bus contents (any bytes
-//! a peer or a noisy radio may send), the true state, the clock, the runtime
-//! configuration, the target and the seed. Nothing can be constant-folded away, and
-//! every step's outputs go through `black_box` so none is dead code. Building the
-//! agent (`mission::build`) is setup, before the agent is made opaque; its panics
-//! count too.
+//! in-memory bus, the simulated plant, the shared clock) is polled forever through
+//! every phase of the runtime, and read after each step by `mission::observe` as
+//! `fly` does.
 //!
-//! Check: `scripts/panic-never.sh` (exit 0 when the image links, 1 with the list of
-//! panic sites when it does not); `scripts/panic-never.sh --own-code` passes while
+//! Everything the step depends on is opaque to the optimizer through
+//! `core::hint::black_box`: the whole agent (strategy, team, filter and planner
+//! state, so the single, pairwise and joint paths and both MI methods count), the
+//! bus contents (any bytes a peer or a noisy radio may send), the true state, the
+//! clock, the runtime configuration, the target and the seed. Every step's outputs
+//! go through `black_box` too, so none is dead code. Building the agent
+//! (`mission::build`) is setup, before the agent is made opaque; its panics count
+//! too.
+//!
+//! Check: `scripts/panic-never.sh` exits 0 when the image links, 1 with the list of
+//! panic sites when it does not. `scripts/panic-never.sh --own-code` passes while
 //! every site left is outside this workspace, a guard against new ones of its own.
 //! On the host this is an empty program, so workspace builds and clippy stay
 //! target-independent.
 //!
 //! # Status: the check fails, on library code only
 //!
-//! No panic of this workspace's own code is left on the path (the ones found were
-//! removed with changes that keep every result bit, checked by the golden replay:
-//! indices and lengths bounded where the optimizer can see it, `get`/zips instead
-//! of indexing, `math::clamp` for `f32::clamp`). What still links the handler is
-//! in dependencies and in `core`, each believed unreachable but not provable by the
+//! No panic of this workspace's own code is on the path: indices and lengths are
+//! bounded where the optimizer can see it, `get` and zips replace indexing, and
+//! `math::clamp` replaces `f32::clamp`. What still links the handler is in
+//! dependencies and in `core`, each believed unreachable but not provable by the
 //! optimizer (`scripts/panic-never.sh` lists them with file:line:col):
 //!
 //! - the `cobs` crate's decoder (`cobs::decode_in_place`, two bounds checks): the
@@ -52,8 +54,8 @@
 //! - `core` float formatting, `<f32 as Display>::fmt` (`num/flt2dec/*`: Grisu and
 //!   Dragon, `num/bignum.rs`, `num/diy_float.rs`: about 25 asserts and bounds
 //!   checks): `bearing::format_reply` writes the simulated sensor's reply
-//!   (`{}`, shortest round trip), so it is the simulation's, not the flight path's; a real vehicle's
-//!   sensor formats its own replies.
+//!   (`{}`, shortest round trip), so it is the simulation's, not the flight
+//!   path's; a real vehicle's sensor formats its own replies.
 //! - `core` unstable sort (`slice/sort/shared/smallsort.rs:860`,
 //!   `panic_on_ord_violation`): `Planner::feasible_search` orders repair candidates
 //!   with `f32::total_cmp`, a total order, so it cannot fire. The sort stays because
