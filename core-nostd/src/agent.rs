@@ -690,7 +690,7 @@ mod tests {
     use std::vec::Vec;
 
     /// The parts of the flight mission's vehicle (N = 1000, 4 vehicles, Q = 256,
-    /// 256 memo slots, 1 344 work floats, 32 taps) as the README breaks them down;
+    /// 256 memo slots, 1 344 work floats, 32 taps) as docs/flight-computers.md breaks them down;
     /// on a 64-bit host, whose `usize` fields make a few of them larger than the M4F's
     /// (which reports the total, `FOOTPRINT vehicle_ram_bytes`).
     #[cfg(target_pointer_width = "64")]
