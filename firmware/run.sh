@@ -15,9 +15,9 @@
 #                           e.g. `firmware/run.sh bench-pxa255 --budget-ms 50`
 #
 # What is missing (Debian packages, rustup targets and components, defmt-print) is
-# installed first. The mission's lines go to stdout; the `RESULT` lines carry the
-# estimate's exact bits, so runs on different targets can be compared with diff.
-# Every QEMU run is under `timeout`.
+# installed first, by scripts/setup.sh. The mission's lines go to stdout; the
+# `RESULT` lines carry the estimate's exact bits, so runs on different targets can
+# be compared with diff. Every QEMU run is under `timeout`.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -39,29 +39,13 @@ bench-*)
 esac
 TIMEOUT="${COSEARCH_QEMU_TIMEOUT:-900}"
 
-need_apt() {
-    local missing=()
-    for p in "$@"; do
-        dpkg -s "$p" >/dev/null 2>&1 || missing+=("$p")
-    done
-    if [ "${#missing[@]}" -gt 0 ]; then
-        echo "run.sh: installing ${missing[*]}" >&2
-        local sudo=""
-        [ "$(id -u)" -eq 0 ] || sudo="sudo"
-        $sudo apt-get update -qq >&2
-        DEBIAN_FRONTEND=noninteractive $sudo apt-get install -y -qq "${missing[@]}" >&2
-    fi
-}
-
-need_target() {
-    rustup target list --installed | grep -qx "$1" || rustup target add "$1" >&2
-}
+# What the target needs (scripts/setup.sh lists it), on stderr: stdout is the run's.
+case "$target" in
+m4f | armv7 | pxa255) bash scripts/setup.sh "$target" >&2 ;;
+esac
 
 case "$target" in
 m4f)
-    need_apt qemu-system-arm
-    need_target thumbv7em-none-eabihf
-    command -v defmt-print >/dev/null || cargo install defmt-print --locked >&2
     DEFMT_LOG=info cargo build -q -p cosearch-m4f --profile flash \
         --target thumbv7em-none-eabihf --bin mission-m4f >&2
     elf=target/thumbv7em-none-eabihf/flash/mission-m4f
@@ -76,16 +60,12 @@ m4f)
     exit "$status"
     ;;
 armv7)
-    need_apt qemu-user gcc-arm-linux-gnueabihf libc6-dev-armhf-cross
-    need_target armv7-unknown-linux-gnueabihf
     CARGO_TARGET_ARMV7_UNKNOWN_LINUX_GNUEABIHF_LINKER=arm-linux-gnueabihf-gcc \
         cargo build -q "${package[@]}" --release --target armv7-unknown-linux-gnueabihf >&2
     exec timeout "$TIMEOUT" qemu-arm -L /usr/arm-linux-gnueabihf \
         "target/armv7-unknown-linux-gnueabihf/release/$bin" "${@:2}"
     ;;
 pxa255)
-    need_apt qemu-user gcc-arm-linux-gnueabi libc6-dev-armel-cross
-    rustup component list --installed | grep -q '^rust-src' || rustup component add rust-src >&2
     # No prebuilt std for armv5te: build it from rust-src (a stable toolchain needs
     # RUSTC_BOOTSTRAP for -Zbuild-std).
     RUSTC_BOOTSTRAP=1 CARGO_TARGET_ARMV5TE_UNKNOWN_LINUX_GNUEABI_LINKER=arm-linux-gnueabi-gcc \

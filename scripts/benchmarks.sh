@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Regenerates BENCHMARKS.md, docs/bench.json and docs/bench-cost.{png,svg} from one
 # `cosearch bench --sweep` run on this machine (release build, one thread). Run it
-# on an otherwise idle machine; it takes about a minute.
+# on an otherwise idle machine: the run takes about 20 s, after the release build of
+# cosearch-sim (about 2 min on this 2-core machine with its dependencies built).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 cargo build --release -p cosearch-sim

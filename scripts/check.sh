@@ -1,69 +1,100 @@
 #!/usr/bin/env bash
-# The whole test suite, from a fresh machine: installs what is missing, then runs
-# formatting, lints, every host test and the no_std builds. The README's test
-# command and CI's .ci/run both call exactly this.
+# The test suite, from a fresh machine: installs what the chosen stages need
+# (scripts/setup.sh), then runs them in the order given. The README's test command
+# and CI's .ci/run both call it with no argument: every stage, in the order below.
+#
+#   scripts/check.sh [stage...]     no stage: quick host cross qemu fuzz
+#
+#   quick   cargo fmt --check; clippy of the whole workspace, all targets, with
+#           -D warnings; the unit tests of cosearch-core, cosearch-config and
+#           cosearch-firmware (about two minutes once built)
+#   host    every host test: cargo test --workspace (quick's unit tests again,
+#           with the rest: the integration, doc and CLI tests)
+#   cross   no_std builds of cosearch-core for Cortex-M4F (thumbv7em-none-eabihf)
+#           and Cortex-M0 (thumbv6m-none-eabi, soft-float); the bare-metal
+#           nostd-probe linked with no allocator; the panic-never check of the M4F
+#           image (scripts/panic-never.sh --own-code)
+#   qemu    the mission on x86_64, Cortex-M4F, armv7 and PXA255 under QEMU, bit for
+#           bit, and the M4F footprint (scripts/firmware-missions.sh); the PXA255 and
+#           armv7 instruction counts (scripts/pxa255-icount.sh), both against the
+#           committed figures
+#   fuzz    20 s of each fuzz target from its seed corpus (scripts/fuzz.sh)
+#
+# Each stage ends with its time; an unknown stage is a usage error (exit 2).
 set -euo pipefail
 cd "$(dirname "$0")/.."
+. scripts/lib.sh
 
-step() { printf '\n==> %s\n' "$*"; }
+ALL_STAGES=(quick host cross qemu fuzz)
+usage() {
+    echo "usage: scripts/check.sh [quick|host|cross|qemu|fuzz ...]   (no stage: all five, in that order)" >&2
+    exit 2
+}
 
-# --- system packages (Debian) ------------------------------------------------
-# plotters draws text through fontconfig + freetype and needs one font installed.
-apt_needed=()
-command -v pkg-config >/dev/null 2>&1 || apt_needed+=(pkg-config)
-pkg-config --exists fontconfig 2>/dev/null || apt_needed+=(libfontconfig1-dev)
-pkg-config --exists freetype2 2>/dev/null || apt_needed+=(libfreetype-dev)
-# cargo-fuzz builds libFuzzer, which is C++.
-command -v c++ >/dev/null 2>&1 || apt_needed+=(g++)
-{ command -v fc-list >/dev/null 2>&1 && [ -n "$(fc-list 2>/dev/null | head -n 1)" ]; } || apt_needed+=(fontconfig fonts-dejavu-core)
-if [ ${#apt_needed[@]} -gt 0 ]; then
-  step "apt-get install ${apt_needed[*]}"
-  SUDO=""; [ "$(id -u)" -eq 0 ] || SUDO=sudo
-  $SUDO apt-get update -qq
-  DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq "${apt_needed[@]}"
-fi
+stage_quick() {
+    step "cargo fmt --check"
+    cargo fmt --all -- --check
 
-# --- toolchain pieces -------------------------------------------------------
-NOSTD_TARGETS=(thumbv7em-none-eabihf thumbv6m-none-eabi)
-if command -v rustup >/dev/null 2>&1; then
-  installed_targets=$(rustup target list --installed)
-  for t in "${NOSTD_TARGETS[@]}"; do
-    grep -qx "$t" <<<"$installed_targets" || { step "rustup target add $t"; rustup target add "$t"; }
-  done
-  installed_components=$(rustup component list --installed)
-  for c in rustfmt clippy; do
-    grep -q "^$c" <<<"$installed_components" || { step "rustup component add $c"; rustup component add "$c"; }
-  done
-fi
+    step "cargo clippy (all targets, warnings are errors)"
+    cargo clippy --workspace --all-targets -- -D warnings
 
-# --- checks -----------------------------------------------------------------
-step "cargo fmt --check"
-cargo fmt --all -- --check
+    step "unit tests of cosearch-core, cosearch-config and cosearch-firmware"
+    cargo test -p cosearch-core -p cosearch-config -p cosearch-firmware --lib
+}
 
-step "cargo clippy (all targets, warnings are errors)"
-cargo clippy --workspace --all-targets -- -D warnings
+stage_host() {
+    step "host tests"
+    cargo test --workspace
+}
 
-step "host tests"
-cargo test --workspace
+stage_cross() {
+    step "no_std: cosearch-core alone for Cortex-M4F and Cortex-M0 (soft-float)"
+    for t in thumbv7em-none-eabihf thumbv6m-none-eabi; do
+        cargo build -p cosearch-core --release --target "$t"
+    done
 
-step "no_std: cosearch-core alone for Cortex-M4F and Cortex-M0 (soft-float)"
-for t in "${NOSTD_TARGETS[@]}"; do
-  cargo build -p cosearch-core --release --target "$t"
+    step "no_std + no alloc: link the bare-metal probe that runs the filter"
+    cargo build -p cosearch-m4f --release --target thumbv7em-none-eabihf --bin nostd-probe
+
+    step "panic-never: no panic of this workspace's code on a vehicle's control step (M4F image)"
+    bash scripts/panic-never.sh --own-code
+}
+
+stage_qemu() {
+    step "the mission on x86_64, Cortex-M4F, armv7 and PXA255 under QEMU: same bits, footprint"
+    bash scripts/firmware-missions.sh
+
+    step "instruction counts of the PXA255 (soft-float) and armv7 builds under qemu-arm, against firmware/footprint-pxa255.txt"
+    bash scripts/pxa255-icount.sh
+}
+
+stage_fuzz() {
+    step "fuzz the message decoder and the link framing (20 s each, from the seed corpora)"
+    bash scripts/fuzz.sh
+}
+
+stages=("$@")
+[ "${#stages[@]}" -gt 0 ] || stages=("${ALL_STAGES[@]}")
+for s in "${stages[@]}"; do
+    case " ${ALL_STAGES[*]} " in
+    *" $s "*) ;;
+    *)
+        echo "check.sh: unknown stage '$s'" >&2
+        usage
+        ;;
+    esac
 done
 
-step "no_std + no alloc: link the bare-metal probe that runs the filter"
-cargo build -p cosearch-m4f --release --target thumbv7em-none-eabihf --bin nostd-probe
+bash scripts/setup.sh "${stages[@]}"
 
-step "panic-never: no panic of this workspace's code on a vehicle's control step (M4F image)"
-bash scripts/panic-never.sh --own-code
+for s in "${stages[@]}"; do
+    start=$SECONDS
+    "stage_$s"
+    step "stage $s passed ($((SECONDS - start)) s)"
+done
 
-step "the mission on x86_64, Cortex-M4F, armv7 and PXA255 under QEMU: same bits, footprint"
-bash scripts/firmware-missions.sh
-
-step "instruction counts of the PXA255 (soft-float) and armv7 builds under qemu-arm, against firmware/footprint-pxa255.txt"
-bash scripts/pxa255-icount.sh
-
-step "fuzz the message decoder and the link framing (20 s each, from the seed corpora)"
-bash scripts/fuzz.sh
-
-step "all checks passed"
+if [ "${stages[*]}" = "${ALL_STAGES[*]}" ]; then
+    step "all checks passed"
+else
+    step "checks passed: ${stages[*]}"
+fi

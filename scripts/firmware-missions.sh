@@ -6,11 +6,12 @@
 # checks the M4F image's footprint against firmware/footprint.txt.
 set -euo pipefail
 cd "$(dirname "$0")/.."
+. scripts/lib.sh
 
 out="$(mktemp -d)"
 trap 'rm -rf "$out"' EXIT
 for t in host m4f armv7 pxa255; do
-    printf '\n==> firmware/run.sh %s\n' "$t"
+    step "firmware/run.sh $t"
     start=$(date +%s)
     if ! bash firmware/run.sh "$t" >"$out/$t.log"; then
         cat "$out/$t.log"

@@ -15,11 +15,14 @@
 # single_mi_instructions (one fast single MI, N = 1000, Q = 256),
 # team_step_max_instructions (the dearest interval between two step reports: a full
 # step of the 4-vehicle pairwise team on the one core, with its log lines) and agent_step_instructions (its quarter: one vehicle's step).
-# Needs the thumbv7em target (firmware/run.sh m4f installs it).
+# Installs the thumbv7em target if it is missing.
 set -euo pipefail
 cd "$(dirname "$0")/.."
+. scripts/lib.sh
 mode="${1:-}"
 file=firmware/footprint.txt
+
+need_target thumbv7em-none-eabihf >&2
 
 DEFMT_LOG=info cargo build -q -p cosearch-m4f --profile flash --target thumbv7em-none-eabihf --bin mission-m4f
 elf=target/thumbv7em-none-eabihf/flash/mission-m4f
@@ -66,16 +69,7 @@ case "$mode" in
     ;;
 --check)
     status=0
-    while read -r key value; do
-        committed=$(awk -v k="$key" '$1 == k { print $2 }' "$file")
-        if [ -z "$committed" ]; then
-            echo "footprint: $key is not in $file (run scripts/footprint.sh --update)" >&2
-            status=1
-        elif [ $(( value * 10 )) -gt $(( committed * 11 )) ]; then
-            echo "footprint: $key grew from $committed to $value (> 10 %); update $file if intended" >&2
-            status=1
-        fi
-    done <<<"$current"
+    check_growth footprint "$file" "scripts/footprint.sh --update" "$current" || status=1
     # The targets themselves, whatever the committed figures say.
     for limit in "text_bytes 131072" "vehicle_ram_bytes 32768"; do
         read -r key max <<<"$limit"

@@ -2,15 +2,17 @@
 # Runs every cargo-fuzz target (fuzz/fuzz_targets) for a short budget on a scratch
 # copy of its committed seed corpus (fuzz/corpus/<target>); fails on any crash,
 # whose reproducer libFuzzer leaves in fuzz/artifacts/<target>/. Part of the test
-# command. A longer run: FUZZ_SECONDS=600 bash scripts/fuzz.sh
+# command; cargo-fuzz and g++ are installed first if missing (scripts/setup.sh
+# fuzz). A longer run: FUZZ_SECONDS=600 bash scripts/fuzz.sh
 set -euo pipefail
 cd "$(dirname "$0")/.."
+. scripts/lib.sh
 secs="${FUZZ_SECONDS:-20}"
-command -v cargo-fuzz >/dev/null 2>&1 || cargo install cargo-fuzz --locked
+bash scripts/setup.sh fuzz
 scratch="$(mktemp -d)"
 trap 'rm -rf "$scratch"' EXIT
 for t in msg_decode link_deframe; do
-    printf '\n==> fuzz %s for %s s\n' "$t" "$secs"
+    step "fuzz $t for $secs s"
     mkdir -p "$scratch/$t"
     # cargo-fuzz needs nightly flags; RUSTC_BOOTSTRAP lets the stable toolchain take them.
     RUSTC_BOOTSTRAP=1 cargo fuzz run "$t" "$scratch/$t" "fuzz/corpus/$t" -- \

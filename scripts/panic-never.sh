@@ -21,6 +21,7 @@
 # reported. CARGO_TARGET_DIR is honoured.
 set -euo pipefail
 cd "$(dirname "$0")/.."
+. scripts/lib.sh
 
 own_code=0
 case "${1:-}" in
@@ -33,9 +34,7 @@ case "${1:-}" in
 esac
 
 TARGET=thumbv7em-none-eabihf
-if command -v rustup >/dev/null 2>&1; then
-    rustup target list --installed | grep -qx "$TARGET" || rustup target add "$TARGET" >&2
-fi
+need_target "$TARGET" >&2
 
 build() {
     DEFMT_LOG=info cargo build -q -p cosearch-m4f --profile flash \

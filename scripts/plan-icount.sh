@@ -10,13 +10,9 @@
 #   bash scripts/plan-icount.sh 3,36,2 7,160,2  # chosen ones
 set -euo pipefail
 cd "$(dirname "$0")/.."
+. scripts/lib.sh
 
-if ! command -v valgrind >/dev/null 2>&1; then
-    sudo=""
-    [ "$(id -u)" -eq 0 ] || sudo="sudo"
-    $sudo apt-get update -qq >&2
-    DEBIAN_FRONTEND=noninteractive $sudo apt-get install -y -qq valgrind >&2
-fi
+command -v valgrind >/dev/null 2>&1 || need_apt valgrind >&2
 cargo build -q --release -p cosearch-bench --features std --bin bench >&2
 bin=target/release/bench
 

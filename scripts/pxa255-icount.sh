@@ -34,6 +34,7 @@
 #       -d plugin -D marks.log target/armv5te-unknown-linux-gnueabi/release/mission
 set -euo pipefail
 cd "$(dirname "$0")/.."
+. scripts/lib.sh
 mode="${1:-}"
 case "$mode" in
 "" | --update) ;;
@@ -119,16 +120,5 @@ if [ "$mode" = --update ]; then
     echo "wrote $file"
     exit 0
 fi
-status=0
-while read -r t key value; do
-    committed=$(awk -v t="$t" -v k="$key" '$1 == t && $2 == k { print $3 }' "$file")
-    if [ -z "$committed" ]; then
-        echo "icount: $t $key is not in $file (run scripts/pxa255-icount.sh --update)" >&2
-        status=1
-    elif [ $(( value * 10 )) -gt $(( committed * 11 )) ]; then
-        echo "icount: $t $key grew from $committed to $value (> 10 %); update $file if intended" >&2
-        status=1
-    fi
-done <<<"$current"
-[ "$status" -eq 0 ] && echo "instruction counts within 10 % of $file"
-exit "$status"
+check_growth icount "$file" "scripts/pxa255-icount.sh --update" "$current"
+echo "instruction counts within 10 % of $file"

@@ -4,14 +4,9 @@
 #   scripts/qemu-icount/build.sh    -> ${CARGO_TARGET_DIR:-target}/qemu-icount/icount.so
 set -euo pipefail
 cd "$(dirname "$0")/../.."
+. scripts/lib.sh
 
-if ! command -v gcc >/dev/null; then
-    echo "qemu-icount: installing gcc" >&2
-    sudo=""
-    [ "$(id -u)" -eq 0 ] || sudo="sudo"
-    $sudo apt-get update -qq >&2
-    DEBIAN_FRONTEND=noninteractive $sudo apt-get install -y -qq gcc >&2
-fi
+command -v gcc >/dev/null || need_apt gcc >&2
 out="${CARGO_TARGET_DIR:-target}/qemu-icount"
 mkdir -p "$out"
 so="$out/icount.so"
