@@ -13,22 +13,21 @@ use crate::runtime::{Event, Phase, RuntimeConfig, Vehicle, VehicleError};
 use crate::sim::{SimBearing, SimPlant};
 use crate::testutil::Throttle;
 use crate::time::CellClock;
+use cosearch_config::{paper, paper_agent_config};
 use cosearch_core::agent::{Agent, AgentConfig, Strategy};
 use cosearch_core::msg::{Heartbeat, Message, MsgError};
-use cosearch_core::optimize::OptimizerConfig;
-use cosearch_core::penalty::{BetaSchedule, CollisionPenalty};
-use cosearch_core::planner::{Mode, PlannerConfig};
+use cosearch_core::planner::PlannerConfig;
 use cosearch_core::vehicle::{Dynamics, Kinematics};
-use cosearch_core::{BearingSensor, Domain, FilterConfig, MiMethod, Prior, State};
+use cosearch_core::BearingSensor;
 use embedded_io::Write as _;
 use std::cell::Cell;
 
 const TEAM: usize = 2;
 const STEPS: u32 = 3;
 const TARGET: [f32; 2] = [30.0, 30.0];
-const STARTS: [[f32; 2]; TEAM] = [[5.0, 5.0], [9.0, 5.0]];
-const D_MIN: f32 = 2.0;
-const EPS: f32 = 0.05;
+const STARTS: [[f32; 2]; TEAM] = [paper::STARTS[0], paper::STARTS[1]];
+const D_MIN: f32 = paper::PARAMS.planner.d_min;
+const EPS: f32 = paper::PARAMS.planner.eps;
 const BUS_CAP: usize = 2048;
 /// Rounds (1 ms of the shared clock each) before a mission counts as hung.
 const ROUND_CAP: u64 = 20_000;
@@ -46,12 +45,11 @@ type TestVehicle<'a> = Vehicle<
 >;
 
 fn sensor() -> BearingSensor {
-    BearingSensor::bounded(0.1).unwrap()
+    paper::PARAMS.sensor().unwrap()
 }
 
 fn dynamics() -> Dynamics {
-    let field = Domain::new([0.0, 0.0], [40.0, 40.0]).unwrap();
-    Dynamics::new(1.0, 1.0, 4.0, field).unwrap()
+    paper::PARAMS.dynamics().unwrap()
 }
 
 fn at_rest(p: [f32; 2]) -> Kinematics {
@@ -61,36 +59,19 @@ fn at_rest(p: [f32; 2]) -> Kinematics {
     }
 }
 
+/// Vehicle `id` of the paper's pairwise team, small, with a planner that waits
+/// 10 ticks for a silent teammate: the faults below stall a vehicle for several.
 fn agent_config(id: u8) -> AgentConfig {
+    let paper = paper_agent_config(id.into(), TEAM, Strategy::Pairwise, 11).unwrap();
     AgentConfig {
-        id,
-        team: TEAM,
-        strategy: Strategy::Pairwise,
-        dynamics: dynamics(),
         planner: PlannerConfig {
-            mode: Mode::Pairwise,
-            penalty: CollisionPenalty::new(D_MIN, 2.0).unwrap(),
-            schedule: BetaSchedule::new(1.0, 0.5).unwrap(),
-            eps: EPS,
-            settle: 1e-3,
-            round_cap: 10,
             timeout_ticks: 10,
-            optimizer: OptimizerConfig {
-                max_evals: 60,
-                ..OptimizerConfig::default()
-            },
+            ..paper.planner
         },
-        filter: FilterConfig::default(),
         particles: 200,
-        prior: Prior::Uniform {
-            lo: State::<2>::new(0.0, 0.0),
-            hi: State::<2>::new(40.0, 40.0),
-        },
         bins: 64,
         pair_bins: 64,
-        method: MiMethod::Fast,
-        seed: 11 + u64::from(id),
-        start: at_rest(STARTS[usize::from(id)]),
+        ..paper
     }
 }
 

@@ -19,16 +19,11 @@
 //!   wire: the codec is lossless and fusion does not depend on arrival order;
 //! - seeded differently, agents' filters differ (the comparison can fail).
 
+use cosearch_config::{paper, paper_agent_config};
 use cosearch_core::agent::{Agent, AgentConfig, Strategy};
 use cosearch_core::info::DEFAULT_WORK;
 use cosearch_core::msg::{max_frame_len, Heartbeat, Message};
-use cosearch_core::optimize::OptimizerConfig;
-use cosearch_core::penalty::{BetaSchedule, CollisionPenalty};
-use cosearch_core::planner::{Mode, PlannerConfig};
-use cosearch_core::vehicle::{Dynamics, Kinematics};
-use cosearch_core::{
-    BearingSensor, Domain, FilterConfig, MiMethod, ParticleFilter, Prior, Rng, Sensor, State,
-};
+use cosearch_core::{BearingSensor, ParticleFilter, Rng, Sensor, State};
 use nalgebra::Vector2;
 
 const N: usize = 300;
@@ -72,39 +67,14 @@ struct Trace {
     frames: usize,
 }
 
+/// Vehicle `id` of the paper's team, small, every vehicle's filter on one `seed`.
 fn config(id: u8, strategy: Strategy, seed: u64) -> AgentConfig {
-    let field = Domain::new([0.0, 0.0], [40.0, 40.0]).unwrap();
-    let starts = [(5.0, 5.0), (9.0, 5.0), (5.0, 9.0), (9.0, 9.0)];
-    let (x, y) = starts[usize::from(id)];
     AgentConfig {
-        id,
-        team: TEAM,
-        strategy,
-        dynamics: Dynamics::new(1.0, 1.0, 4.0, field).unwrap(),
-        planner: PlannerConfig {
-            mode: Mode::Single,
-            penalty: CollisionPenalty::new(2.0, 2.0).unwrap(),
-            schedule: BetaSchedule::new(1.0, 0.5).unwrap(),
-            eps: 0.05,
-            settle: 1e-3,
-            round_cap: 10,
-            timeout_ticks: 4,
-            optimizer: OptimizerConfig::default(),
-        },
-        filter: FilterConfig::default(),
         particles: N,
-        prior: Prior::Uniform {
-            lo: State::<2>::new(0.0, 0.0),
-            hi: State::<2>::new(40.0, 40.0),
-        },
         bins: Q,
         pair_bins: Q,
-        method: MiMethod::Fast,
         seed,
-        start: Kinematics {
-            position: Vector2::new(x, y),
-            velocity: Vector2::zeros(),
-        },
+        ..paper_agent_config(id.into(), TEAM, strategy, seed).unwrap()
     }
 }
 
@@ -140,7 +110,7 @@ fn fly_with_memo<const MEMO: usize>(
     wire: bool,
     order_seed: u64,
 ) -> Trace {
-    let sensor = BearingSensor::bounded(0.1).unwrap();
+    let sensor = paper::PARAMS.sensor().unwrap();
     let mut agents: Vec<Box<TestAgent<MEMO>>> = (0..TEAM)
         .map(|i| {
             Box::new(

@@ -37,6 +37,7 @@
 //! Not here: the wire decoder (`msg`), which `msg_properties.rs` already feeds
 //! arbitrary bytes.
 
+use cosearch_config::paper;
 use cosearch_core::agent::{Agent, AgentConfig, AgentError, Strategy as Team};
 use cosearch_core::filter::{FilterScratch, Resampler};
 use cosearch_core::info::{weight_entropy, MiMemo};
@@ -121,14 +122,12 @@ fn bits(xs: impl IntoIterator<Item = f32>) -> Vec<u32> {
 }
 
 fn field() -> Domain<2> {
-    Domain::new([0.0, 0.0], [40.0, 40.0]).unwrap()
+    paper::PARAMS.field_domain().unwrap()
 }
 
+/// The paper's prior: uniform over the field.
 fn whole_field() -> Prior<2> {
-    Prior::Uniform {
-        lo: State::<2>::new(0.0, 0.0),
-        hi: State::<2>::new(40.0, 40.0),
-    }
+    paper::PARAMS.prior()
 }
 
 // ---- math ------------------------------------------------------------------
@@ -872,6 +871,8 @@ impl TeamObjective for Nasty {
     }
 }
 
+/// The paper's penalty and schedule, with the given protocol parameters and a
+/// small optimizer budget.
 fn planner_config(
     mode: Mode,
     eps: f32,
@@ -881,8 +882,6 @@ fn planner_config(
 ) -> PlannerConfig {
     PlannerConfig {
         mode,
-        penalty: CollisionPenalty::new(2.0, 2.0).unwrap(),
-        schedule: BetaSchedule::new(1.0, 0.5).unwrap(),
         eps,
         settle,
         round_cap,
@@ -891,11 +890,12 @@ fn planner_config(
             max_evals: 24,
             ..OptimizerConfig::default()
         },
+        ..paper::PARAMS.planner_config().unwrap()
     }
 }
 
 fn paper_dynamics() -> Dynamics {
-    Dynamics::new(1.0, 1.0, 4.0, field()).unwrap()
+    paper::PARAMS.dynamics().unwrap()
 }
 
 /// The planner's observable state, floats as bits.

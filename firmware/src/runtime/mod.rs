@@ -59,44 +59,29 @@
 //!
 //! ```
 //! use core::cell::Cell;
+//! use cosearch_config::{paper, paper_agent_config};
 //! use cosearch_core::agent::{Agent, AgentConfig, Strategy};
-//! use cosearch_core::optimize::OptimizerConfig;
-//! use cosearch_core::penalty::{BetaSchedule, CollisionPenalty};
-//! use cosearch_core::planner::{Mode, PlannerConfig};
-//! use cosearch_core::vehicle::{Dynamics, Kinematics};
-//! use cosearch_core::{BearingSensor, Domain, FilterConfig, MiMethod, Prior, State};
+//! use cosearch_core::planner::PlannerConfig;
+//! use cosearch_core::vehicle::Kinematics;
+//! use cosearch_core::BearingSensor;
 //! use cosearch_firmware::link::link_buffer_len;
 //! use cosearch_firmware::sim::{SimBearing, SimPlant};
 //! use cosearch_firmware::{Bus, CellClock, RuntimeConfig, SerialBearing, SerialLink, Vehicle};
 //!
-//! let field = Domain::new([0.0, 0.0], [40.0, 40.0]).unwrap();
-//! let dynamics = Dynamics::new(1.0, 1.0, 4.0, field).unwrap();
-//! let sensor = BearingSensor::bounded(0.1).unwrap();
-//! let start = |x: f32| Kinematics { position: [x, 5.0].into(), velocity: [0.0, 0.0].into() };
-//! let config = |id: u8| AgentConfig {
-//!     id,
-//!     team: 2,
-//!     strategy: Strategy::Single,
-//!     dynamics,
-//!     planner: PlannerConfig {
-//!         mode: Mode::Single,
-//!         penalty: CollisionPenalty::new(2.0, 2.0).unwrap(),
-//!         schedule: BetaSchedule::new(1.0, 0.5).unwrap(),
-//!         eps: 0.05,
-//!         settle: 1e-3,
-//!         round_cap: 10,
-//!         timeout_ticks: 10,
-//!         optimizer: OptimizerConfig { max_evals: 40, ..OptimizerConfig::default() },
-//!     },
-//!     filter: FilterConfig::default(),
-//!     particles: 100,
-//!     prior: Prior::Uniform { lo: State::<2>::new(0.0, 0.0), hi: State::<2>::new(40.0, 40.0) },
-//!     bins: 32,
-//!     pair_bins: 32,
-//!     method: MiMethod::Fast,
-//!     seed: u64::from(id),
-//!     start: start(5.0 + 4.0 * f32::from(id)),
+//! let dynamics = paper::PARAMS.dynamics().unwrap();
+//! let sensor = paper::PARAMS.sensor().unwrap();
+//! // The paper's vehicles, small (N = 100, Q = 32), waiting 10 ticks for a peer.
+//! let config = |id: u8| {
+//!     let paper = paper_agent_config(id.into(), 2, Strategy::Single, 7).unwrap();
+//!     AgentConfig {
+//!         planner: PlannerConfig { timeout_ticks: 10, ..paper.planner },
+//!         particles: 100,
+//!         bins: 32,
+//!         pair_bins: 32,
+//!         ..paper
+//!     }
 //! };
+//! let start = |id: usize| Kinematics { position: paper::STARTS[id].into(), velocity: [0.0; 2].into() };
 //! // Agents are large: build them where they fit (here the heap; on an MCU a
 //! // static cell or main's stack) and lend them to the vehicles.
 //! let mut agents = [0u8, 1].map(|id| {
@@ -104,7 +89,7 @@
 //! });
 //! let now = Cell::new(0u64);
 //! let bus = Bus::<2, 1024>::new();
-//! let truth = [Cell::new(start(5.0)), Cell::new(start(9.0))];
+//! let truth = [Cell::new(start(0)), Cell::new(start(1))];
 //! let runtime = RuntimeConfig { tick_ms: 1, step_period_ms: 0, ..RuntimeConfig::paper(2) };
 //! let [a0, a1] = &mut agents;
 //! let mut vehicles = [(0, &mut **a0), (1, &mut **a1)].map(|(i, agent)| {

@@ -6,8 +6,8 @@
 // Each test binary uses its own subset of these helpers.
 #![allow(dead_code)]
 
+use cosearch_config::paper;
 use cosearch_core::optimize::OptimizerConfig;
-use cosearch_core::penalty::{BetaSchedule, CollisionPenalty};
 use cosearch_core::planner::{Mode, PlannerConfig};
 use cosearch_core::vehicle::{Dynamics, Kinematics};
 use cosearch_core::{BearingSensor, Domain, FilterConfig, ParticleFilter, Rng, State};
@@ -19,42 +19,39 @@ pub const CLOUD_CAP: usize = 512;
 pub type Cloud = ParticleFilter<CLOUD_CAP, 2>;
 
 /// Field side, metres (the paper's 40 x 40 field).
-pub const FIELD: f32 = 40.0;
+pub const FIELD: f32 = paper::PARAMS.field.hi[0];
 /// Minimum separation d_min, metres.
-pub const D_MIN: f32 = 2.0;
+pub const D_MIN: f32 = paper::PARAMS.planner.d_min;
 /// Feasibility tolerance eps, metres.
-pub const EPS: f32 = 0.05;
+pub const EPS: f32 = paper::PARAMS.planner.eps;
 /// Algorithm 1 round cap.
-pub const ROUND_CAP: u8 = 10;
+pub const ROUND_CAP: u8 = paper::PARAMS.planner.round_cap;
 /// Ticks a planner waits for its predecessor before skipping it.
-pub const TIMEOUT_TICKS: u64 = 3;
+pub const TIMEOUT_TICKS: u64 = paper::PARAMS.planner.timeout_ticks;
 
 pub fn field() -> Domain<2> {
-    Domain::new([0.0, 0.0], [FIELD, FIELD]).unwrap()
+    paper::PARAMS.field_domain().unwrap()
 }
 
 /// dt = 1 s, |u| <= 1, |v| <= 4 per axis, in the 40 x 40 field.
 pub fn paper_dynamics() -> Dynamics {
-    Dynamics::new(1.0, 1.0, 4.0, field()).unwrap()
+    paper::PARAMS.dynamics().unwrap()
 }
 
 /// The paper's sensor: bounded modified Gaussian, sigma = 0.1 rad.
 pub fn paper_sensor() -> BearingSensor {
-    BearingSensor::bounded(0.1).unwrap()
+    paper::PARAMS.sensor().unwrap()
 }
 
-/// gamma = 2, beta_0 = 1, alpha = 0.5, d_min = 2, eps = 0.05, round cap 10,
-/// settle 1e-3, default optimizer budget.
+/// The paper's planner parameters (gamma = 2, beta_0 = 1, alpha = 0.5, d_min = 2,
+/// eps = 0.05, round cap 10, settle 1e-3) in `mode`, with the optimizer's default
+/// budget rather than the presets' leaner one: these tests hold the optimizer to
+/// the grid and the joint optimum, not to the flight budget.
 pub fn paper_planner(mode: Mode) -> PlannerConfig {
     PlannerConfig {
         mode,
-        penalty: CollisionPenalty::new(D_MIN, 2.0).unwrap(),
-        schedule: BetaSchedule::new(1.0, 0.5).unwrap(),
-        eps: EPS,
-        settle: 1e-3,
-        round_cap: ROUND_CAP,
-        timeout_ticks: TIMEOUT_TICKS,
         optimizer: OptimizerConfig::default(),
+        ..paper::PARAMS.planner_config().unwrap()
     }
 }
 
