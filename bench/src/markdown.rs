@@ -125,17 +125,7 @@ pub fn markdown(report: &Report, command: &str, commit: &str, plot: Option<&str>
         }
     }
     let a = &report.agreement;
-    let _ = writeln!(
-        s,
-        "\nMI on the benchmark cloud, fast against direct: single {:.6} against {:.6} nats \
-         ({:+.2e}); pair {:.6} against {:.6} nats ({:+.2e}).",
-        a.single_fast,
-        a.single_direct,
-        a.single_fast - a.single_direct,
-        a.pair_fast,
-        a.pair_direct,
-        a.pair_fast - a.pair_direct
-    );
+    let _ = writeln!(s, "\nMI on the benchmark cloud, fast against direct: {a}.");
     if let Some(p) = plot {
         let _ = writeln!(
             s,

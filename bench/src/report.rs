@@ -98,6 +98,21 @@ pub struct Agreement {
     pub pair_direct: f32,
 }
 
+impl core::fmt::Display for Agreement {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        write!(
+            f,
+            "single {:.6} against {:.6} nats ({:+.2e}); pair {:.6} against {:.6} nats ({:+.2e})",
+            self.single_fast,
+            self.single_direct,
+            self.single_fast - self.single_direct,
+            self.pair_fast,
+            self.pair_direct,
+            self.pair_fast - self.pair_direct
+        )
+    }
+}
+
 /// Everything a run measured.
 #[derive(Debug, Clone, Serialize)]
 pub struct Report {
@@ -490,17 +505,7 @@ impl core::fmt::Display for Report {
             "pair MI, direct / fast (64 bins): {:.0}x (target >= 20x)",
             r.pair_direct_over_fast
         )?;
-        let a = &self.agreement;
-        writeln!(
-            f,
-            "MI, fast vs direct: single {:.6} vs {:.6} nats ({:+.2e}); pair {:.6} vs {:.6} nats ({:+.2e})",
-            a.single_fast,
-            a.single_direct,
-            a.single_fast - a.single_direct,
-            a.pair_fast,
-            a.pair_direct,
-            a.pair_fast - a.pair_direct
-        )
+        writeln!(f, "MI, fast against direct: {}", self.agreement)
     }
 }
 
