@@ -21,6 +21,8 @@
 //! - [`capacity`]: the standard capacity sets (flight computer, host simulator) and
 //!   their agent types.
 //! - [`msg`]: wire messages with a bounded, versioned binary encoding.
+//! - [`seal`]: authenticated frames (HMAC-SHA256 under a team key), replay
+//!   windows and the team's configuration digest.
 //! - [`planner`]: Algorithm 1 as a per-vehicle state machine, and the centralized
 //!   reference (Eq. 23).
 
@@ -38,6 +40,7 @@ pub mod optimize;
 pub mod penalty;
 pub mod planner;
 pub mod rng;
+pub mod seal;
 pub mod sensor;
 pub mod vehicle;
 
