@@ -1,10 +1,11 @@
 //! # cosearch-config
 //!
 //! What a cosearch vehicle is built from, in one place: the parameter schema of a
-//! scenario file's vehicle sections ([`Params`], with `serde` behind the feature of
-//! that name), their checks, their translation into core's configurations
-//! ([`Params::agent_config`]), and the paper scenario itself ([`paper`]), which the
-//! build script generates from `presets/paper.toml`.
+//! scenario file's vehicle sections ([`Params`], with `Deserialize` behind the feature
+//! `serde`), their checks, their translation into core's
+//! configurations ([`Params::agent_config`]), the digest every frame of a team
+//! carries ([`Params::team_digest`]), and the paper scenario itself ([`paper`]),
+//! which the build script generates from `presets/paper.toml`.
 //!
 //! The host simulator reads scenario files into [`Params`]; the flight missions
 //! and the benchmarks fly [`paper::PARAMS`] through [`paper_agent_config`]. Both
@@ -33,6 +34,7 @@ use cosearch_core::optimize::OptimizerConfig;
 use cosearch_core::penalty::{BetaSchedule, CollisionPenalty};
 use cosearch_core::planner::{Mode, PlannerConfig};
 use cosearch_core::rng::{stream, stream_seed};
+use cosearch_core::seal::ConfigDigest;
 use cosearch_core::vehicle::{Dynamics, Kinematics};
 use cosearch_core::{BearingSensor, FlightAgent};
 use nalgebra::Vector2;
@@ -184,6 +186,53 @@ impl Params {
     }
 }
 
+impl Params {
+    /// The digest of a team flying these parameters ([`cosearch_core::seal`]):
+    /// SHA-256 over their postcard encoding (every field, f32 by its bits), the
+    /// team size, the strategy and the mission id. Vehicles that differ in any of
+    /// them drop each other's frames.
+    pub fn team_digest(&self, team: usize, strategy: Strategy, mission: u64) -> u32 {
+        let mut digest = ConfigDigest::new();
+        // Writing into a digest cannot fail; a failure would leave a digest that
+        // no teammate shares, which fails safe.
+        let _ = postcard::serialize_with_flavor(self, DigestFlavor(&mut digest));
+        digest.update(&(team as u64).to_le_bytes());
+        digest.update(&[strategy_code(strategy)]);
+        digest.update(&mission.to_le_bytes());
+        digest.finish()
+    }
+}
+
+/// One byte per strategy, stable across builds.
+fn strategy_code(s: Strategy) -> u8 {
+    match s {
+        Strategy::Single => 0,
+        Strategy::Pairwise => 1,
+        Strategy::Joint => 2,
+    }
+}
+
+/// A postcard output that feeds a [`ConfigDigest`].
+struct DigestFlavor<'a>(&'a mut ConfigDigest);
+
+impl postcard::ser_flavors::Flavor for DigestFlavor<'_> {
+    type Output = ();
+
+    fn try_push(&mut self, data: u8) -> postcard::Result<()> {
+        self.0.update(&[data]);
+        Ok(())
+    }
+
+    fn try_extend(&mut self, data: &[u8]) -> postcard::Result<()> {
+        self.0.update(data);
+        Ok(())
+    }
+
+    fn finalize(self) -> postcard::Result<()> {
+        Ok(())
+    }
+}
+
 /// Vehicle `id` of a team of `team` in the paper scenario, starting at its preset
 /// start ([`paper::STARTS`]) and seeded from `seed` ([`Params::agent_config`]).
 pub fn paper_agent_config(
@@ -253,6 +302,27 @@ pub fn paper_agent(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_team_digest_tells_every_difference_apart() {
+        let p = paper::PARAMS;
+        let base = p.team_digest(4, Strategy::Pairwise, 1);
+        assert_eq!(base, paper::PARAMS.team_digest(4, Strategy::Pairwise, 1));
+        let mut closer = p;
+        closer.planner.d_min = 0.3;
+        let mut wider = p;
+        wider.field.hi[0] += 1.0;
+        let others = [
+            closer.team_digest(4, Strategy::Pairwise, 1),
+            wider.team_digest(4, Strategy::Pairwise, 1),
+            p.team_digest(3, Strategy::Pairwise, 1),
+            p.team_digest(4, Strategy::Single, 1),
+            p.team_digest(4, Strategy::Pairwise, 2),
+        ];
+        for (i, d) in others.iter().enumerate() {
+            assert_ne!(*d, base, "{i}");
+        }
+    }
 
     #[test]
     fn the_paper_parameters_are_valid_and_build_every_vehicle() {

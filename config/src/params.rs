@@ -13,12 +13,13 @@ use cosearch_core::penalty::PenaltyError;
 use cosearch_core::sensor::SensorError;
 use cosearch_core::vehicle::VehicleError;
 #[cfg(feature = "serde")]
-use serde::{Deserialize, Serialize};
+use serde::Deserialize;
+use serde::Serialize;
 
 /// Everything a vehicle is built from but its id, team, strategy, seed and start.
-#[derive(Debug, Clone, Copy, PartialEq)]
-#[cfg_attr(feature = "serde", derive(Serialize, Deserialize))]
-#[cfg_attr(feature = "serde", serde(deny_unknown_fields))]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[cfg_attr(feature = "serde", derive(Deserialize))]
+#[serde(deny_unknown_fields)]
 pub struct Params {
     /// Step length, seconds.
     pub dt: f32,
@@ -39,9 +40,9 @@ pub struct Params {
 }
 
 /// Rectangular field.
-#[derive(Debug, Clone, Copy, PartialEq)]
-#[cfg_attr(feature = "serde", derive(Serialize, Deserialize))]
-#[cfg_attr(feature = "serde", serde(deny_unknown_fields))]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[cfg_attr(feature = "serde", derive(Deserialize))]
+#[serde(deny_unknown_fields)]
 pub struct Field {
     /// Lower corner, metres.
     pub lo: [f32; 2],
@@ -57,12 +58,9 @@ impl Field {
 }
 
 /// Prior kinds.
-#[derive(Debug, Clone, Copy, PartialEq)]
-#[cfg_attr(feature = "serde", derive(Serialize, Deserialize))]
-#[cfg_attr(
-    feature = "serde",
-    serde(deny_unknown_fields, tag = "kind", rename_all = "kebab-case")
-)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[cfg_attr(feature = "serde", derive(Deserialize))]
+#[serde(deny_unknown_fields, tag = "kind", rename_all = "kebab-case")]
 pub enum PriorSpec {
     /// Uniform over the field.
     Uniform,
@@ -76,9 +74,9 @@ pub enum PriorSpec {
 }
 
 /// Bearing noise models.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-#[cfg_attr(feature = "serde", derive(Serialize, Deserialize))]
-#[cfg_attr(feature = "serde", serde(rename_all = "kebab-case"))]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[cfg_attr(feature = "serde", derive(Deserialize))]
+#[serde(rename_all = "kebab-case")]
 pub enum SensorModel {
     /// The paper's bounded modified Gaussian (Eq. 29).
     Bounded,
@@ -87,9 +85,9 @@ pub enum SensorModel {
 }
 
 /// Bearing sensor.
-#[derive(Debug, Clone, Copy, PartialEq)]
-#[cfg_attr(feature = "serde", derive(Serialize, Deserialize))]
-#[cfg_attr(feature = "serde", serde(deny_unknown_fields))]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[cfg_attr(feature = "serde", derive(Deserialize))]
+#[serde(deny_unknown_fields)]
 pub struct SensorSpec {
     /// Noise model.
     pub model: SensorModel,
@@ -100,9 +98,9 @@ pub struct SensorSpec {
 }
 
 /// Dynamics bounds.
-#[derive(Debug, Clone, Copy, PartialEq)]
-#[cfg_attr(feature = "serde", derive(Serialize, Deserialize))]
-#[cfg_attr(feature = "serde", serde(deny_unknown_fields))]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[cfg_attr(feature = "serde", derive(Deserialize))]
+#[serde(deny_unknown_fields)]
 pub struct DynamicsSpec {
     /// Per-axis control bound.
     pub u_max: f32,
@@ -111,9 +109,9 @@ pub struct DynamicsSpec {
 }
 
 /// Resampling schemes.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-#[cfg_attr(feature = "serde", derive(Serialize, Deserialize))]
-#[cfg_attr(feature = "serde", serde(rename_all = "kebab-case"))]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[cfg_attr(feature = "serde", derive(Deserialize))]
+#[serde(rename_all = "kebab-case")]
 pub enum ResamplerName {
     /// Residual (the paper's).
     Residual,
@@ -122,9 +120,9 @@ pub enum ResamplerName {
 }
 
 /// Particle filter.
-#[derive(Debug, Clone, Copy, PartialEq)]
-#[cfg_attr(feature = "serde", derive(Serialize, Deserialize))]
-#[cfg_attr(feature = "serde", serde(deny_unknown_fields))]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[cfg_attr(feature = "serde", derive(Deserialize))]
+#[serde(deny_unknown_fields)]
 pub struct FilterSpec {
     /// Particles N.
     pub particles: usize,
@@ -137,9 +135,9 @@ pub struct FilterSpec {
 }
 
 /// MI paths.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-#[cfg_attr(feature = "serde", derive(Serialize, Deserialize))]
-#[cfg_attr(feature = "serde", serde(rename_all = "kebab-case"))]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[cfg_attr(feature = "serde", derive(Deserialize))]
+#[serde(rename_all = "kebab-case")]
 pub enum MethodName {
     /// Binned and convolved.
     Fast,
@@ -148,9 +146,9 @@ pub enum MethodName {
 }
 
 /// MI quadrature.
-#[derive(Debug, Clone, Copy, PartialEq)]
-#[cfg_attr(feature = "serde", derive(Serialize, Deserialize))]
-#[cfg_attr(feature = "serde", serde(deny_unknown_fields))]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[cfg_attr(feature = "serde", derive(Deserialize))]
+#[serde(deny_unknown_fields)]
 pub struct MiSpec {
     /// Bins Q.
     pub bins: usize,
@@ -161,9 +159,9 @@ pub struct MiSpec {
 }
 
 /// Planner.
-#[derive(Debug, Clone, Copy, PartialEq)]
-#[cfg_attr(feature = "serde", derive(Serialize, Deserialize))]
-#[cfg_attr(feature = "serde", serde(deny_unknown_fields))]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[cfg_attr(feature = "serde", derive(Deserialize))]
+#[serde(deny_unknown_fields)]
 pub struct PlannerSpec {
     /// Minimum separation, metres.
     pub d_min: f32,
