@@ -34,6 +34,11 @@ use nalgebra::Vector2;
 /// Measurements an agent holds between fusions (several steps of a team of 8).
 pub const INBOX: usize = 32;
 
+/// Steps back over which an agent remembers which measurements it fused: a
+/// measurement older than this is refused ([`AgentError::WrongStep`]), since it
+/// can no longer be told from one already fused.
+pub const FUSED_WINDOW: u32 = 64;
+
 /// How the team chooses controls.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
@@ -63,6 +68,10 @@ pub enum AgentError {
     WrongStep,
     /// Sender id outside the team.
     UnknownVehicle,
+    /// A message naming this vehicle as its sender.
+    OwnId,
+    /// A measurement of a sender and step already fused.
+    Duplicate,
     /// Joint strategy for more than 3 vehicles.
     JointTeamTooLarge,
     /// [`INBOX`] measurements already await fusion.
@@ -80,6 +89,8 @@ impl fmt::Display for AgentError {
             Self::Vehicle(e) => write!(f, "vehicle: {e}"),
             Self::WrongStep => f.write_str("message for another time step"),
             Self::UnknownVehicle => f.write_str("sender is not in the team"),
+            Self::OwnId => f.write_str("message names this vehicle as its sender"),
+            Self::Duplicate => f.write_str("measurement already fused"),
             Self::JointTeamTooLarge => f.write_str("the joint strategy supports teams of up to 3"),
             Self::InboxFull => f.write_str("measurement inbox full; fuse first"),
             Self::NotConfigured => f.write_str("agent not configured; init it first"),
@@ -172,6 +183,9 @@ pub struct Agent<
     /// Step of the newest state heard from each vehicle (None: only the start).
     team_step: [Option<u32>; V],
     inbox: heapless::Vec<Measurement, INBOX>,
+    /// Bit d of entry j: sender j's measurement of step `step - d` was fused (or
+    /// refused by the filter), so it is never fused again.
+    fused: [u64; V],
     joint_control: Option<Vector2<f32>>,
 }
 
@@ -272,6 +286,7 @@ impl<
             team: [Kinematics::default(); V],
             team_step: [None; V],
             inbox: heapless::Vec::new(),
+            fused: [0; V],
             joint_control: None,
         }
     }
@@ -342,6 +357,7 @@ impl<
         self.team = [config.start; V];
         self.team_step = [None; V];
         self.inbox.clear();
+        self.fused = [0; V];
         self.joint_control = None;
         Ok(())
     }
@@ -358,6 +374,11 @@ impl<
     /// Own id.
     pub fn id(&self) -> usize {
         self.id
+    }
+
+    /// How the team chooses controls.
+    pub fn strategy(&self) -> Strategy {
+        self.strategy
     }
 
     /// Current time step.
@@ -441,11 +462,14 @@ impl<
         self.inbox.push(m).map_err(|_| AgentError::InboxFull)
     }
 
-    /// Takes a peer's message. A measurement of this or an earlier step is queued for
-    /// [`Agent::fuse`] (the target is stationary, so a late measurement is still
-    /// valid; a repeat from the same sender and step replaces the first); a proposal
-    /// of this step goes to the planner and may return this vehicle's proposal to
-    /// broadcast; a heartbeat is accepted.
+    /// Takes a peer's message. A measurement of this or one of the
+    /// [`FUSED_WINDOW`] steps before is queued for [`Agent::fuse`] (the target is
+    /// stationary, so a late measurement is still valid; a repeat from the same
+    /// sender and step replaces the first; one already fused is
+    /// [`AgentError::Duplicate`]); a proposal of this step goes to the planner and
+    /// may return this vehicle's proposal to broadcast; a heartbeat is accepted.
+    /// The own id is [`AgentError::OwnId`]: the own messages never come back.
+    /// Every `Err` leaves the agent as it was.
     pub fn receive(
         &mut self,
         msg: &Message<V>,
@@ -456,12 +480,22 @@ impl<
         if from >= self.n {
             return Err(AgentError::UnknownVehicle);
         }
+        if from == self.id {
+            return Err(AgentError::OwnId);
+        }
         let late = msg.step() < self.step;
         if msg.step() > self.step || (late && !matches!(msg, Message::Measurement(_))) {
             return Err(AgentError::WrongStep);
         }
         match msg {
             Message::Measurement(m) => {
+                let age = self.step - m.step;
+                if age >= FUSED_WINDOW {
+                    return Err(AgentError::WrongStep);
+                }
+                if self.fused.get(from).is_some_and(|f| f >> age & 1 == 1) {
+                    return Err(AgentError::Duplicate);
+                }
                 self.queue(*m)?;
                 let k = Kinematics {
                     position: Vector2::from(m.position),
@@ -543,6 +577,11 @@ impl<
         }
         let inbox = core::mem::take(&mut self.inbox);
         for m in &inbox {
+            // `receive` and `sense` queue only steps within the window.
+            let age = self.step.wrapping_sub(m.step);
+            if let Some(f) = self.fused.get_mut(usize::from(m.vehicle)) {
+                *f |= 1u64.checked_shl(age).unwrap_or(0);
+            }
             let at = Vector2::from(m.position);
             let finite = m.z.is_finite() && at.iter().all(|c| c.is_finite());
             let sensor = &self.sensor;
@@ -661,6 +700,14 @@ impl<
         }
     }
 
+    /// Full braking from the own state, clamped into its feasible box: the
+    /// control of a vehicle that must not fly a plan.
+    pub fn braking_control(&self) -> Vector2<f32> {
+        self.dynamics
+            .control_box(&self.own)
+            .clamp(self.dynamics.braking_control(&self.own))
+    }
+
     /// Applies `u` (clamped into the feasible box) to the own state and moves to the
     /// next step. Returns the new state (an unconfigured agent stays where it is).
     pub fn advance(&mut self, u: Vector2<f32>) -> Kinematics {
@@ -673,6 +720,9 @@ impl<
         }
         self.step = self.step.wrapping_add(1);
         self.inbox.clear();
+        for f in &mut self.fused {
+            *f <<= 1;
+        }
         self.joint_control = None;
         self.own
     }
@@ -705,7 +755,7 @@ mod tests {
         assert_eq!(size_of::<Planner<4>>(), 592);
         assert_eq!(
             size_of::<Agent<BearingSensor, 1000, 4, 256, 32, 1344, 256>>(),
-            32_040
+            32_072
         );
     }
 
@@ -963,7 +1013,7 @@ mod tests {
     #[test]
     fn bad_messages_and_measurements_are_rejected() {
         let sensor = BearingSensor::bounded(0.1).unwrap();
-        let mut a = Box::new(TestAgent::new(&config(0, 2, Strategy::Single, 1), sensor).unwrap());
+        let mut a = Box::new(TestAgent::new(&config(0, 3, Strategy::Single, 1), sensor).unwrap());
         let before = a.filter().clone();
         let m = |vehicle, step, z| {
             Message::Measurement(Measurement {
@@ -976,11 +1026,14 @@ mod tests {
         };
         assert_eq!(a.receive(&m(5, 0, 0.1), 0), Err(AgentError::UnknownVehicle));
         assert_eq!(a.receive(&m(1, 3, 0.1), 0), Err(AgentError::WrongStep));
+        assert_eq!(a.receive(&m(0, 0, 0.1), 0), Err(AgentError::OwnId));
         a.receive(&m(1, 0, f32::NAN), 0).unwrap();
         a.sense(f32::INFINITY).unwrap();
         let r = a.fuse();
         assert_eq!((r.fused, r.rejected), (0, 2));
         assert!(same_bits(a.filter(), &before));
+        // A measurement fused (or refused) once is never fused again.
+        assert_eq!(a.receive(&m(1, 0, 0.9), 0), Err(AgentError::Duplicate));
 
         // Late measurements (a delayed radio) are still fused; repeats of (sender,
         // step) replace each other; a full inbox is an error, not a silent drop.
@@ -988,14 +1041,27 @@ mod tests {
         for _ in 0..steps {
             a.advance(Vector2::zeros());
         }
-        a.receive(&m(1, 0, 0.9), 0).unwrap();
-        for step in 0..steps {
-            for vehicle in 0..2 {
+        assert_eq!(a.receive(&m(1, 0, 0.9), 0), Err(AgentError::Duplicate));
+        a.receive(&m(1, 1, 0.9), 0).unwrap();
+        for step in 1..=steps {
+            for vehicle in 1..3 {
                 a.receive(&m(vehicle, step, 0.1), 0).unwrap();
             }
         }
-        assert_eq!(a.receive(&m(0, steps, 0.1), 0), Err(AgentError::InboxFull));
+        assert_eq!(a.receive(&m(2, 0, 0.1), 0), Err(AgentError::InboxFull));
         let r = a.fuse();
         assert_eq!((r.fused, r.rejected), (INBOX as u8, 0));
+        let fused = a.filter().clone();
+        for step in 1..=steps {
+            assert_eq!(a.receive(&m(2, step, 0.1), 0), Err(AgentError::Duplicate));
+        }
+        // Older than the window: refused, since it can no longer be told apart.
+        for _ in 0..FUSED_WINDOW - steps {
+            a.advance(Vector2::zeros());
+        }
+        assert_eq!(a.receive(&m(2, 0, 0.1), 0), Err(AgentError::WrongStep));
+        assert_eq!(a.receive(&m(2, 1, 0.1), 0), Err(AgentError::Duplicate));
+        a.receive(&m(2, FUSED_WINDOW, 0.1), 0).unwrap();
+        assert!(same_bits(a.filter(), &fused));
     }
 }
