@@ -13,6 +13,8 @@
 # (N = 1000, Q = 256, 4-vehicle team) and stack_peak_bytes = the painted-stack peak,
 # and its ICOUNT lines, instructions counted under `-icount shift=0`:
 # single_mi_instructions (one fast single MI, N = 1000, Q = 256),
+# seal_frame_instructions and open_frame_instructions (sealing and opening a
+# 4-vehicle proposal, the largest frame: HMAC-SHA256 and the checks),
 # team_step_max_instructions (the dearest interval between two step reports: a full
 # step of the 4-vehicle pairwise team on the one core, with its log lines) and agent_step_instructions (its quarter: one vehicle's step).
 # Installs the thumbv7em target if it is missing.
@@ -42,6 +44,7 @@ if [ -n "${COSEARCH_M4F_LOG:-}" ]; then
         exit 1
     fi
     for key in vehicle_ram_bytes stack_peak_bytes single_mi_instructions \
+        seal_frame_instructions open_frame_instructions \
         team_step_max_instructions agent_step_instructions; do
         value=$(awk -v k="$key" '($1 == "FOOTPRINT" || $1 == "ICOUNT") && $2 == k { print $3; exit }' "$COSEARCH_M4F_LOG")
         if [ -z "$value" ]; then

@@ -136,7 +136,7 @@ pub fn parse_reply(line: &[u8]) -> Result<BearingReading, BearingError> {
         return Err(BearingError::Malformed);
     }
     let seq: u32 = seq.parse().map_err(|_| BearingError::Malformed)?;
-    let bearing: f32 = bearing.parse().map_err(|_| BearingError::Malformed)?;
+    let bearing = crate::decimal::parse_f32(bearing.as_bytes()).ok_or(BearingError::Malformed)?;
     if !bearing.is_finite() {
         return Err(BearingError::NotFinite);
     }

@@ -233,7 +233,7 @@ mod tests {
     }
 
     #[test]
-    fn links_over_the_bus_carry_messages() {
+    fn links_over_the_bus_carry_frames() {
         let bus = Bus::<2, 64>::new();
         let mut a = SerialLink::<_, 128>::new(bus.port(0).unwrap());
         let mut b = SerialLink::<_, 128>::new(bus.port(1).unwrap());
@@ -241,9 +241,11 @@ mod tests {
             vehicle: 0,
             step: 3,
         });
-        a.send(&m).unwrap();
-        assert_eq!(a.recv::<4>(), Ok(None));
-        assert_eq!(b.recv::<4>(), Ok(Some(m)));
-        assert_eq!(b.recv::<4>(), Ok(None));
+        let mut buf = [0u8; 16];
+        let frame = m.encode(&mut buf).unwrap();
+        a.send(frame).unwrap();
+        assert_eq!(a.recv(), Ok(None));
+        assert_eq!(b.recv(), Ok(Some(frame)));
+        assert_eq!(b.recv(), Ok(None));
     }
 }

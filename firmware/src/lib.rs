@@ -9,11 +9,14 @@
 //!
 //! - [`line`](mod@line): NMEA-style `$<body>*hh` sentences (XOR checksum), bounded line buffer.
 //! - [`bearing`]: the bearing-sensor line protocol (`$BRQ` / `$BRG`) and its serial driver.
-//! - [`link`]: core's `msg` frames over a byte stream with a CRC-16 and COBS framing.
+//! - [`decimal`]: decimal text to f32, correctly rounded, without `core`'s tables.
+//! - [`link`]: sealed frames (`cosearch_core::seal`) over a byte stream with a
+//!   CRC-16 and COBS framing.
 //! - [`bus`]: an in-memory broadcast medium, so one MCU can run several vehicles.
 //! - [`setpoint`]: where each step's control goes: a `$CTL` line, or two PWM channels.
 //! - [`time`]: the millisecond time base, with two clocks for tests and simulations.
-//! - [`runtime`]: [`Vehicle`], one agent and its drivers as a non-blocking state machine.
+//! - [`runtime`]: [`Vehicle`], one agent and its drivers as a non-blocking state
+//!   machine; it seals what it sends and opens what it receives.
 //! - [`sim`]: a simulated bearing sensor (core's sensor model) and plant.
 //! - [`mission`]: the paper's mission flown by a team of [`Vehicle`]s on one
 //!   [`Bus`]: the same code in the Cortex-M4F image (crate `cosearch-m4f`, under
@@ -34,6 +37,7 @@ mod io;
 
 pub mod bearing;
 pub mod bus;
+pub mod decimal;
 pub mod line;
 pub mod link;
 pub mod mission;
@@ -50,6 +54,8 @@ mod vehicle_tests;
 pub use bearing::{BearingError, BearingReading, BearingSource, SerialBearing};
 pub use bus::{Bus, BusPort};
 pub use link::{Link, LinkError, SerialLink};
-pub use runtime::{Event, Phase, RuntimeConfig, Stats, TeamAgent, Vehicle, VehicleError};
+pub use runtime::{
+    Event, Phase, RuntimeConfig, SealConfig, Stats, TeamAgent, Vehicle, VehicleError,
+};
 pub use setpoint::{PwmSetpoint, SerialSetpoint, SetpointError, SetpointSink};
 pub use time::{CellClock, StepClock, TimeBase};

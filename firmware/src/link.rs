@@ -1,4 +1,4 @@
-//! Radio link: core's `msg` frames over a byte stream, with COBS framing and a CRC.
+//! Radio link: sealed frames over a byte stream, with COBS framing and a CRC.
 //!
 //! # Wire format
 //!
@@ -6,8 +6,9 @@
 //! 0x00 | COBS( M | CRC16-hi | CRC16-lo ) | 0x00
 //! ```
 //!
-//! - `M` is the frame of [`Message::encode`] (version byte + postcard body, at most
-//!   [`max_frame_len`]`(V)` bytes);
+//! - `M` is one frame of at most [`max_sealed_len`]`(V)` bytes: a
+//!   [`cosearch_core::seal`] frame (the runtime seals and opens them; the link
+//!   carries bytes and checks only the CRC, which tells line noise from forgery);
 //! - CRC16 is CRC-16/IBM-3740 (a.k.a. CRC-16/CCITT-FALSE: poly 0x1021, init
 //!   0xFFFF, no reflection, no final XOR; check value 0x29B1 over `"123456789"`)
 //!   over `M`, appended big-endian;
@@ -17,17 +18,16 @@
 //!   never takes the next good one down with it. Empty frames (two delimiters in a
 //!   row) are skipped.
 //!
-//! Example (a heartbeat of vehicle 1 at step 2, `M` = `01 02 01 02`, CRC 0x8F67):
-//! `00 07 01 02 01 02 8F 67 00`.
+//! Example (`M` = `01 02 01 02`, CRC 0x8F67): `00 07 01 02 01 02 8F 67 00`.
 //!
 //! # Receiving
 //!
 //! [`SerialLink::recv`] is streaming and non-blocking: bytes may arrive in any
 //! chunking; it consumes what is there (at most `2 * BUF` bytes per call) into a
-//! reassembly buffer of `BUF` bytes and returns at the first complete frame: a
-//! message, or a typed [`LinkError`] for a bad one (COBS violation, truncated, bad
-//! CRC, oversize, undecodable message), after which the next call carries on after
-//! that frame's closing 0x00.
+//! reassembly buffer of `BUF` bytes and returns at the first complete frame: its
+//! bytes `M`, or a typed [`LinkError`] for a bad one (COBS violation, truncated,
+//! bad CRC, oversize), after which the next call carries on after that frame's
+//! closing 0x00.
 //!
 //! # Sending
 //!
@@ -37,13 +37,12 @@
 //! and the caller decides to retry; nothing is dropped silently.
 //!
 //! Invariants: `BUF >= `[`link_buffer_len`]`(V)` (checked at compile time for every
-//! `V` used); no allocation; every input byte sequence yields messages or typed
-//! errors, never a panic; a message is returned only if its CRC and its decoding
-//! both passed.
+//! `V` used); no allocation; every input byte sequence yields frames or typed
+//! errors, never a panic; a frame is returned only if its CRC passed.
 
 use crate::io::{write_whole, RxChunk, TxError};
 use core::fmt;
-use cosearch_core::msg::{max_frame_len, Message, MsgError};
+use cosearch_core::seal::max_sealed_len;
 use crc::{Crc, CRC_16_IBM_3740};
 use embedded_io::{ErrorKind, Read, ReadReady, Write, WriteReady};
 
@@ -53,9 +52,9 @@ pub const CRC16: Crc<u16> = Crc::<u16>::new(&CRC_16_IBM_3740);
 pub const CRC_LEN: usize = 2;
 
 /// Bytes a link needs per buffer for team capacity `v`: the COBS encoding of the
-/// largest message frame plus its CRC, and the two delimiters.
+/// largest sealed frame plus its CRC, and the two delimiters.
 pub const fn link_buffer_len(v: usize) -> usize {
-    cobs::max_encoding_length(max_frame_len(v) + CRC_LEN) + 2
+    cobs::max_encoding_length(max_sealed_len(v) + CRC_LEN) + 2
 }
 
 /// Default buffer size of a [`SerialLink`]: enough for teams of up to 8.
@@ -69,8 +68,8 @@ pub enum LinkError {
     Io(ErrorKind),
     /// The port's outgoing buffer cannot take the whole frame; not sent.
     TxFull,
-    /// The message did not encode.
-    Encode(MsgError),
+    /// The frame is longer than the link's buffer can carry; not sent.
+    TooLong,
     /// More bytes than the reassembly buffer before a delimiter; skipped to it.
     Oversize,
     /// The bytes between two delimiters are not valid COBS (garbage or a cut frame).
@@ -79,8 +78,6 @@ pub enum LinkError {
     Truncated,
     /// The CRC does not match.
     Crc,
-    /// The CRC matched but the message did not decode.
-    Msg(MsgError),
 }
 
 impl fmt::Display for LinkError {
@@ -88,57 +85,56 @@ impl fmt::Display for LinkError {
         match self {
             Self::Io(k) => write!(f, "link port: {k:?}"),
             Self::TxFull => f.write_str("link outgoing buffer full; frame not sent"),
-            Self::Encode(e) => write!(f, "message did not encode: {e}"),
+            Self::TooLong => f.write_str("frame longer than the link buffer; not sent"),
             Self::Oversize => f.write_str("frame longer than the reassembly buffer"),
             Self::Cobs => f.write_str("frame is not valid COBS"),
             Self::Truncated => f.write_str("frame too short for a message and CRC"),
             Self::Crc => f.write_str("frame CRC mismatch"),
-            Self::Msg(e) => write!(f, "frame is not a message: {e}"),
         }
     }
 }
 
 impl core::error::Error for LinkError {}
 
-/// A message link, driven without blocking.
+/// A frame link, driven without blocking.
 pub trait Link {
-    /// Sends one message, or says why not (nothing is dropped silently).
-    fn send<const V: usize>(&mut self, msg: &Message<V>) -> Result<(), LinkError>;
-    /// The next received message, `Ok(None)` if no complete frame is in yet, or the
+    /// Sends one frame, or says why not (nothing is dropped silently).
+    fn send(&mut self, frame: &[u8]) -> Result<(), LinkError>;
+    /// The next received frame, `Ok(None)` if no complete one is in yet, or the
     /// error of one bad frame (the next call continues after it).
-    fn recv<const V: usize>(&mut self) -> Result<Option<Message<V>>, LinkError>;
+    fn recv(&mut self) -> Result<Option<&[u8]>, LinkError>;
 }
 
 impl<L: Link + ?Sized> Link for &mut L {
-    fn send<const V: usize>(&mut self, msg: &Message<V>) -> Result<(), LinkError> {
-        (**self).send(msg)
+    fn send(&mut self, frame: &[u8]) -> Result<(), LinkError> {
+        (**self).send(frame)
     }
-    fn recv<const V: usize>(&mut self) -> Result<Option<Message<V>>, LinkError> {
+    fn recv(&mut self) -> Result<Option<&[u8]>, LinkError> {
         (**self).recv()
     }
 }
 
-/// Encodes `msg` as one wire frame (both delimiters included) into `out`; returns
-/// its length. `Err(Encode(BufferTooSmall))` if `out` is too small
-/// ([`link_buffer_len`]`(V)` always suffices).
-pub fn encode_frame<const V: usize, const BUF: usize>(
-    msg: &Message<V>,
-    out: &mut [u8],
-) -> Result<usize, LinkError> {
-    let small = LinkError::Encode(MsgError::BufferTooSmall);
+/// Encodes `frame` as one wire frame (both delimiters included) into `out`;
+/// returns its length. `Err(TooLong)` if it does not fit `BUF` bytes of
+/// reassembly or `out` ([`link_buffer_len`]`(V)` always suffices for a team of V).
+pub fn encode_frame<const BUF: usize>(frame: &[u8], out: &mut [u8]) -> Result<usize, LinkError> {
+    let long = LinkError::TooLong;
     let mut raw = [0u8; BUF];
-    let body = raw.get_mut(..BUF.saturating_sub(CRC_LEN)).ok_or(small)?;
-    let m = msg.encode(body).map_err(LinkError::Encode)?.len();
-    let crc = CRC16.checksum(raw.get(..m).ok_or(small)?);
+    let m = frame.len();
+    raw.get_mut(..m).ok_or(long)?.copy_from_slice(frame);
+    let crc = CRC16.checksum(frame);
     raw.get_mut(m..m + CRC_LEN)
-        .ok_or(small)?
+        .ok_or(long)?
         .copy_from_slice(&crc.to_be_bytes());
-    let src = raw.get(..m + CRC_LEN).ok_or(small)?;
-    let (open, rest) = out.split_first_mut().ok_or(small)?;
+    let src = raw.get(..m + CRC_LEN).ok_or(long)?;
+    if cobs::max_encoding_length(src.len()) + 2 > BUF {
+        return Err(long);
+    }
+    let (open, rest) = out.split_first_mut().ok_or(long)?;
     *open = 0;
-    let inner = rest.len().checked_sub(1).ok_or(small)?;
-    let n = cobs::try_encode(src, rest.get_mut(..inner).ok_or(small)?).map_err(|_| small)?;
-    *rest.get_mut(n).ok_or(small)? = 0;
+    let inner = rest.len().checked_sub(1).ok_or(long)?;
+    let n = cobs::try_encode(src, rest.get_mut(..inner).ok_or(long)?).map_err(|_| long)?;
+    *rest.get_mut(n).ok_or(long)? = 0;
     Ok(n + 2)
 }
 
@@ -218,6 +214,14 @@ impl<const BUF: usize> Deframer<BUF> {
         Ok(m)
     }
 
+    /// The frame the last [`Deframer::push`] handed out (empty if none).
+    pub fn frame(&self) -> &[u8] {
+        match self.done {
+            Some(m) => self.buf.get(..m).unwrap_or(&[]),
+            None => &[],
+        }
+    }
+
     /// Drops a partial frame.
     pub fn clear(&mut self) {
         self.buf.clear();
@@ -262,46 +266,33 @@ impl<IO, const BUF: usize> SerialLink<IO, BUF> {
 }
 
 impl<IO: Read + ReadReady + Write + WriteReady, const BUF: usize> Link for SerialLink<IO, BUF> {
-    fn send<const V: usize>(&mut self, msg: &Message<V>) -> Result<(), LinkError> {
-        const {
-            assert!(
-                BUF >= link_buffer_len(V),
-                "link buffer too small for the team"
-            )
-        };
+    fn send(&mut self, frame: &[u8]) -> Result<(), LinkError> {
         let mut wire = [0u8; BUF];
-        let n = encode_frame::<V, BUF>(msg, &mut wire)?;
-        let bytes = wire
-            .get(..n)
-            .ok_or(LinkError::Encode(MsgError::BufferTooSmall))?;
+        let n = encode_frame::<BUF>(frame, &mut wire)?;
+        let bytes = wire.get(..n).ok_or(LinkError::TooLong)?;
         write_whole(&mut self.io, bytes).map_err(|e| match e {
             TxError::Full => LinkError::TxFull,
             TxError::Io(k) => LinkError::Io(k),
         })
     }
 
-    fn recv<const V: usize>(&mut self) -> Result<Option<Message<V>>, LinkError> {
-        const {
-            assert!(
-                BUF >= link_buffer_len(V),
-                "link buffer too small for the team"
-            )
-        };
+    fn recv(&mut self) -> Result<Option<&[u8]>, LinkError> {
+        let mut closed = None;
         for _ in 0..2 * BUF {
             let Some(b) = self.rx.next(&mut self.io).map_err(LinkError::Io)? else {
-                return Ok(None);
+                break;
             };
             match self.deframer.push(b) {
                 None => {}
                 Some(Err(e)) => return Err(e),
                 Some(Ok(frame)) => {
-                    return Message::<V>::decode(frame)
-                        .map(Some)
-                        .map_err(LinkError::Msg)
+                    closed = Some(frame.len());
+                    break;
                 }
             }
         }
-        Ok(None)
+        // The deframer holds the frame until its next push.
+        Ok(closed.and_then(|n| self.deframer.frame().get(..n)))
     }
 }
 
@@ -309,22 +300,27 @@ impl<IO: Read + ReadReady + Write + WriteReady, const BUF: usize> Link for Seria
 mod tests {
     use super::*;
     use crate::testutil::ScriptIo;
-    use cosearch_core::msg::{Heartbeat, Measurement};
+    use cosearch_core::msg::{Heartbeat, Measurement, Message};
 
     type L = SerialLink<ScriptIo, { link_buffer_len(4) }>;
 
-    fn heartbeat(vehicle: u8, step: u32) -> Message<4> {
-        Message::Heartbeat(Heartbeat { vehicle, step })
+    /// The link carries any bytes; message frames make realistic ones.
+    fn bytes(m: Message<4>) -> Vec<u8> {
+        m.encode(&mut [0u8; 128]).unwrap().to_vec()
     }
 
-    fn measurement() -> Message<4> {
-        Message::Measurement(Measurement {
+    fn heartbeat(vehicle: u8, step: u32) -> Vec<u8> {
+        bytes(Message::Heartbeat(Heartbeat { vehicle, step }))
+    }
+
+    fn measurement() -> Vec<u8> {
+        bytes(Message::Measurement(Measurement {
             vehicle: 0,
             step: 0,
             position: [5.0, 5.0],
             velocity: [0.0, 0.0],
             z: 0.5,
-        })
+        }))
     }
 
     /// Reference bytes computed outside this crate (CRC-16/IBM-3740 and COBS by hand).
@@ -334,18 +330,27 @@ mod tests {
         0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x04, 0x3f, 0xbc, 0x95, 0x00,
     ];
 
-    fn frame(m: &Message<4>) -> Vec<u8> {
+    fn frame(m: &[u8]) -> Vec<u8> {
         let mut l = L::new(ScriptIo::new());
         l.send(m).unwrap();
         l.release().tx
     }
 
-    fn drain(l: &mut L) -> Vec<Result<Message<4>, LinkError>> {
+    fn drain(l: &mut L) -> Vec<Result<Vec<u8>, LinkError>> {
         let mut out = Vec::new();
+        let mut idle = 0;
         loop {
-            match l.recv::<4>() {
-                // A call has a byte budget: `None` with bytes still waiting is no end.
-                Ok(None) if l.io().pending() == 0 => return out,
+            let got = l.recv().map(|f| f.map(<[u8]>::to_vec));
+            match got {
+                // A call has a byte budget, and the link's read chunk may still
+                // hold bytes the port no longer does: the end is two empty calls
+                // with the port drained.
+                Ok(None) if l.io().pending() == 0 => {
+                    idle += 1;
+                    if idle == 2 {
+                        return out;
+                    }
+                }
                 Ok(None) => {}
                 Ok(Some(m)) => out.push(Ok(m)),
                 Err(e) => out.push(Err(e)),
@@ -389,17 +394,12 @@ mod tests {
         corrupt[3] ^= 0x10;
         let cut = &MEASUREMENT[..12];
         let oversize = [0x55u8; 300];
-        let cases: [(&[u8], LinkError); 6] = [
+        let cases: [(&[u8], LinkError); 5] = [
             (b"\x05hello world\x00", LinkError::Cobs),
             (cut, LinkError::Cobs),
             (&corrupt, LinkError::Crc),
             (&[0x00, 0x02, 0x05, 0x00], LinkError::Truncated),
             (&oversize, LinkError::Oversize),
-            // CRC right, but wire version 9.
-            (
-                &[0x00, 0x04, 0x09, 0x70, 0xd9, 0x00],
-                LinkError::Msg(MsgError::Version(9)),
-            ),
         ];
         for (bad, want) in cases {
             let mut l = L::new(ScriptIo::new());
@@ -454,19 +454,19 @@ mod tests {
             l.send(&heartbeat(1, 2)),
             Err(LinkError::Io(ErrorKind::Other))
         );
-        assert_eq!(l.recv::<4>(), Err(LinkError::Io(ErrorKind::Other)));
+        assert_eq!(l.recv(), Err(LinkError::Io(ErrorKind::Other)));
     }
 
     #[test]
     fn encode_frame_reports_a_small_buffer() {
         let mut out = [0u8; 8];
         assert_eq!(
-            encode_frame::<4, { link_buffer_len(4) }>(&measurement(), &mut out),
-            Err(LinkError::Encode(MsgError::BufferTooSmall))
+            encode_frame::<{ link_buffer_len(4) }>(&measurement(), &mut out),
+            Err(LinkError::TooLong)
         );
         assert_eq!(
-            encode_frame::<4, { link_buffer_len(4) }>(&heartbeat(1, 2), &mut []),
-            Err(LinkError::Encode(MsgError::BufferTooSmall))
+            encode_frame::<{ link_buffer_len(4) }>(&heartbeat(1, 2), &mut []),
+            Err(LinkError::TooLong)
         );
     }
 }

@@ -19,7 +19,7 @@
 
 use crate::bus::{Bus, BusPort};
 use crate::link::{link_buffer_len, SerialLink};
-use crate::runtime::{Event, RuntimeConfig, Vehicle, VehicleError};
+use crate::runtime::{Event, RuntimeConfig, SealConfig, Vehicle, VehicleError};
 use crate::sim::{SimBearing, SimPlant};
 use crate::time::CellClock;
 use crate::SerialBearing;
@@ -28,6 +28,7 @@ use cosearch_config::{init_paper_agent, paper, BuildError, ParamError};
 use cosearch_core::agent::{AgentError, Strategy};
 use cosearch_core::capacity::flight;
 use cosearch_core::rng::{stream, stream_seed};
+use cosearch_core::seal::TeamKey;
 use cosearch_core::vehicle::Kinematics;
 use cosearch_core::{BearingSensor, FlightAgent};
 use nalgebra::Vector2;
@@ -38,6 +39,21 @@ pub const SEED: u64 = paper::SEED;
 
 /// Largest team.
 pub const TEAM: usize = flight::TEAM;
+
+/// The simulated mission's team key: the mission runs inside one program, so
+/// its key guards nothing; a real team's comes from its key file.
+pub const SIMULATION_KEY: [u8; 32] = *b"cosearch simulated mission key!!";
+
+/// How the vehicles of a simulated mission seal their frames: the
+/// [`SIMULATION_KEY`], the digest of the paper's parameters for this team,
+/// strategy and mission (its seed), counters from the mission clock.
+pub fn seal(team: usize, strategy: Strategy, seed: u64) -> SealConfig {
+    SealConfig {
+        key: TeamKey::new(&SIMULATION_KEY),
+        digest: paper::PARAMS.team_digest(team, strategy, seed),
+        epoch: 0,
+    }
+}
 
 /// One mission vehicle.
 pub type MissionAgent = FlightAgent<BearingSensor>;
@@ -155,10 +171,11 @@ pub type MissionVehicle<'a> = Vehicle<
 pub type MissionPort<'a> = BusPort<'a, TEAM, BUS_CAP>;
 
 /// A mission vehicle: `agent` flown with `runtime` on `port` (port i for the
-/// vehicle in place i of [`fly`]'s slice, which is its id), a simulated bearing
-/// sensor measuring the target at `target` from the true state `truth` (noise
-/// seeded from `seed` and the port), the simulated plant moving `truth`, and the
-/// mission clock `clock` (ms). [`fly`] builds every vehicle of its team so.
+/// vehicle in place i of [`fly`]'s slice, which is its id), its frames sealed
+/// by [`seal`], a simulated bearing sensor measuring the target at `target` from
+/// the true state `truth` (noise seeded from `seed` and the port), the simulated
+/// plant moving `truth`, and the mission clock `clock` (ms). [`fly`] builds
+/// every vehicle of its team so.
 pub fn vehicle<'a>(
     agent: &'a mut MissionAgent,
     port: MissionPort<'a>,
@@ -172,6 +189,7 @@ pub fn vehicle<'a>(
     // The agent's model, cloned: building one fills its tables (about 32 M
     // instructions on the M4F).
     let model = agent.sensor().clone();
+    let sealing = seal(runtime.team, agent.strategy(), seed);
     Vehicle::new(
         agent,
         SerialBearing::new(SimBearing::new(model, target, truth, noise)),
@@ -182,6 +200,7 @@ pub fn vehicle<'a>(
         ),
         CellClock::new(clock),
         runtime,
+        sealing,
     )
     .map_err(MissionError::Vehicle)
 }

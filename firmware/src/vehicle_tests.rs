@@ -9,14 +9,15 @@
 use crate::bearing::{BearingError, SerialBearing};
 use crate::bus::{Bus, BusPort};
 use crate::link::{encode_frame, link_buffer_len, LinkError, SerialLink};
-use crate::runtime::{Event, Phase, RuntimeConfig, Vehicle, VehicleError};
+use crate::runtime::{Event, Phase, RuntimeConfig, SealConfig, Vehicle, VehicleError};
 use crate::sim::{SimBearing, SimPlant};
 use crate::testutil::Throttle;
 use crate::time::CellClock;
 use cosearch_config::{paper, paper_agent_config};
 use cosearch_core::agent::{Agent, AgentConfig, Strategy};
-use cosearch_core::msg::{Heartbeat, Message, MsgError};
+use cosearch_core::msg::{Heartbeat, Measurement, Message};
 use cosearch_core::planner::PlannerConfig;
+use cosearch_core::seal::{Reject, Sealer, TeamKey};
 use cosearch_core::vehicle::{Dynamics, Kinematics};
 use cosearch_core::BearingSensor;
 use embedded_io::Write as _;
@@ -75,6 +76,26 @@ fn agent_config(id: u8) -> AgentConfig {
     }
 }
 
+/// The team's key and digest: the simulated mission's, with this test's team.
+fn seal() -> SealConfig {
+    crate::mission::seal(TEAM, Strategy::Pairwise, 11)
+}
+
+/// `m` sealed as its sender would seal it, under `key`.
+fn sealed(m: &Message<TEAM>, key: &[u8; 32]) -> Vec<u8> {
+    let SealConfig { digest, .. } = seal();
+    let mut sealer = Sealer::new(TeamKey::new(key), m.sender(), digest);
+    let mut buf = [0u8; 256];
+    sealer.seal(m, 1, &mut buf).unwrap().to_vec()
+}
+
+/// One wire frame (delimiters included) carrying `frame`.
+fn wire(frame: &[u8]) -> Vec<u8> {
+    let mut out = [0u8; link_buffer_len(TEAM)];
+    let n = encode_frame::<{ link_buffer_len(TEAM) }>(frame, &mut out).unwrap();
+    out[..n].to_vec()
+}
+
 fn runtime_config() -> RuntimeConfig {
     RuntimeConfig::simulated(TEAM)
 }
@@ -124,6 +145,7 @@ fn fly(scenario: Scenario) -> Flight {
                 SimPlant::new(&truth[i], dynamics()),
                 CellClock::new(&clock),
                 runtime_config(),
+                seal(),
             )
             .unwrap()
         })
@@ -212,31 +234,35 @@ fn fly(scenario: Scenario) -> Flight {
     }
 }
 
-/// Writes each kind of bad frame onto the medium, one write per kind.
+/// Writes each kind of bad frame onto the medium, one write per kind: garbage,
+/// a cut frame, a corrupt one, an oversize run, a frame forged without the key,
+/// one from a sender outside the team, and a replay of a good one.
 fn put_garbage(port: &mut Port<'_>) {
-    let mut frame = [0u8; 64];
-    let hb = Message::<TEAM>::Heartbeat(Heartbeat {
-        vehicle: 1,
-        step: 1,
-    });
-    let n = encode_frame::<TEAM, { link_buffer_len(TEAM) }>(&hb, &mut frame).unwrap();
-    let good = &frame[..n];
-    let mut corrupt = good.to_vec();
+    let hb = |vehicle| Message::<TEAM>::Heartbeat(Heartbeat { vehicle, step: 1 });
+    let good = wire(&sealed(&hb(1), &crate::mission::SIMULATION_KEY));
+    let mut corrupt = good.clone();
     corrupt[3] ^= 0x40;
-    let foreign = Message::<8>::Heartbeat(Heartbeat {
+    let forged = wire(&sealed(&hb(1), &[7u8; 32]));
+    // Vehicle 5 of this team's digest, with the team key: a sender outside it.
+    let foreign = Message::<TEAM>::Measurement(Measurement {
         vehicle: 5,
         step: 1,
+        position: [1.0, 1.0],
+        velocity: [0.0, 0.0],
+        z: 0.0,
     });
-    let mut big = [0u8; 64];
-    let m = encode_frame::<8, { link_buffer_len(8) }>(&foreign, &mut big).unwrap();
-    let oversize = [0x55u8; 200];
+    let outside = wire(&sealed(&foreign, &crate::mission::SIMULATION_KEY));
+    let oversize = [0x55u8; 400];
     for bytes in [
         &b"\x00\x05hello world\x00"[..],
-        &good[..n - 3],
+        &good[..good.len() - 3],
         &corrupt,
         &oversize,
         &[0x00],
-        &big[..m],
+        &forged,
+        &outside,
+        &good,
+        &good,
     ] {
         port.write(bytes).unwrap();
     }
@@ -369,24 +395,38 @@ fn garbage_and_truncated_frames_are_typed_errors_and_every_step_still_completes(
                 _ => None,
             })
             .collect();
-        // Twice each: garbage, the cut frame, the corrupt one, the oversize run, the
-        // frame from a team of 8.
-        for want in [
-            LinkError::Cobs,
-            LinkError::Crc,
-            LinkError::Oversize,
-            LinkError::Msg(MsgError::Invalid),
-        ] {
+        let rejected: Vec<Reject> = f.errors[i]
+            .iter()
+            .filter_map(|e| match e {
+                VehicleError::Rejected(r) => Some(*r),
+                _ => None,
+            })
+            .collect();
+        // Twice each: garbage, the cut frame, the corrupt one, the oversize run;
+        // the forged frame, the sender outside the team, and the good frame of
+        // vehicle 1 played back: to 1 its own, to 0 older than its window.
+        for want in [LinkError::Cobs, LinkError::Crc, LinkError::Oversize] {
             assert!(
                 link.contains(&want),
                 "vehicle {i}: {want:?} not in {link:?}"
+            );
+        }
+        let replayed = if i == 0 {
+            Reject::Replay
+        } else {
+            Reject::OwnId
+        };
+        for want in [Reject::Tag, Reject::UnknownSender, replayed] {
+            assert!(
+                rejected.contains(&want),
+                "vehicle {i}: {want:?} not in {rejected:?}"
             );
         }
         assert!(link.len() >= 8, "vehicle {i}: {link:?}");
         assert!(
             f.errors[i]
                 .iter()
-                .all(|e| matches!(e, VehicleError::Link(_))),
+                .all(|e| matches!(e, VehicleError::Link(_) | VehicleError::Rejected(_))),
             "{:?}",
             f.errors[i]
         );
@@ -430,6 +470,7 @@ fn configurations_that_do_not_fit_the_agent_are_refused() {
             SerialSetpoint::new(ScriptIo::new()),
             StepClock::new(0, 1),
             config,
+            seal(),
         )
         .map(|_| ())
     };

@@ -1,11 +1,12 @@
-//! Fuzzes the firmware's link framing: bytes of any kind fed one at a time to a
-//! `Deframer` must never panic, and every frame it accepts (COBS and CRC good)
-//! whose message decodes must survive a round trip: `encode_frame` of that message
-//! deframes to the same message bytes.
+//! Fuzzes the firmware's link framing and the frame opener: bytes of any kind fed
+//! one at a time to a `Deframer` must never panic; every frame it accepts (COBS
+//! and CRC good) must survive a round trip through `encode_frame`, and opening it
+//! must never panic: it is rejected with a reason, or, were it a sealed frame of
+//! the team, opens to a message that re-encodes.
 
 #![no_main]
 
-use cosearch_core::msg::Message;
+use cosearch_core::seal::{Opener, TeamKey};
 use cosearch_firmware::link::{encode_frame, link_buffer_len, Deframer};
 use libfuzzer_sys::fuzz_target;
 
@@ -14,15 +15,14 @@ const BUF: usize = link_buffer_len(V);
 
 fuzz_target!(|data: &[u8]| {
     let mut deframer = Deframer::<BUF>::new();
+    let mut opener = Opener::<V>::new(TeamKey::new(&[1; 32]), 0, V, 0);
     for &b in data {
         let Some(Ok(frame)) = deframer.push(b) else {
             continue;
         };
-        let Ok(msg) = Message::<V>::decode(frame) else {
-            continue;
-        };
+        let frame = frame.to_vec();
         let mut wire = [0u8; BUF + 2];
-        let n = encode_frame::<V, BUF>(&msg, &mut wire).expect("a decoded message re-encodes");
+        let n = encode_frame::<BUF>(&frame, &mut wire).expect("an accepted frame re-encodes");
         let mut again = Deframer::<BUF>::new();
         let mut got = None;
         for &c in &wire[..n] {
@@ -30,14 +30,10 @@ fuzz_target!(|data: &[u8]| {
                 got = Some(r.expect("a frame we encoded deframes").to_vec());
             }
         }
-        let got = got.expect("the encoded frame closes");
-        let back = Message::<V>::decode(&got).expect("our frame decodes");
-        let mut m1 = [0u8; BUF];
-        let mut m2 = [0u8; BUF];
-        assert_eq!(
-            msg.encode(&mut m1).expect("encodes"),
-            back.encode(&mut m2).expect("encodes"),
-            "round trip changed the message"
-        );
+        assert_eq!(got.as_deref(), Some(&frame[..]), "round trip changed the frame");
+        if let Ok((msg, _)) = opener.open(&frame) {
+            let mut m = [0u8; BUF];
+            msg.encode(&mut m).expect("an opened message re-encodes");
+        }
     }
 });

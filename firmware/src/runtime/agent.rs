@@ -31,6 +31,8 @@ pub trait TeamAgent<const V: usize> {
     fn is_planned(&self) -> bool;
     /// The control to apply ([`Agent::control`]).
     fn control(&self) -> Option<Vector2<f32>>;
+    /// Full braking ([`Agent::braking_control`]).
+    fn braking_control(&self) -> Vector2<f32>;
     /// Applies `u` and moves to the next step ([`Agent::advance`]).
     fn advance(&mut self, u: Vector2<f32>) -> Kinematics;
 }
@@ -71,6 +73,9 @@ impl<
     }
     fn control(&self) -> Option<Vector2<f32>> {
         Agent::control(self)
+    }
+    fn braking_control(&self) -> Vector2<f32> {
+        Agent::braking_control(self)
     }
     fn advance(&mut self, u: Vector2<f32>) -> Kinematics {
         Agent::advance(self, u)

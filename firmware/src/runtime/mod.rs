@@ -100,6 +100,8 @@
 //!         SimPlant::new(&truth[i], dynamics),
 //!         CellClock::new(&now),
 //!         runtime,
+//!         // The simulated mission's key; a real team reads its own from a file.
+//!         cosearch_firmware::mission::seal(2, Strategy::Single, 7),
 //!     )
 //!     .unwrap()
 //! });
@@ -134,15 +136,21 @@ use core::fmt;
 use cosearch_core::agent::Agent;
 use cosearch_core::agent::{AgentError, FuseReport};
 use cosearch_core::msg::Message;
+use cosearch_core::seal::{Opener, Reject, Rejections, SealError, Sealer, TeamKey};
 use phases::State;
 
 /// Peer messages held for a later phase or step.
 pub const HOLD: usize = 16;
+/// The largest team a vehicle runs in.
+pub const MAX_TEAM: usize = 8;
+/// Bytes of the largest sealed frame of a team of [`MAX_TEAM`].
+const SEALED_MAX: usize = cosearch_core::seal::max_sealed_len(MAX_TEAM);
 /// Most link messages taken per poll.
 pub const RX_PER_POLL: usize = 8;
-/// Outcomes one poll can queue: a receive error, a phase outcome and the errors
-/// around it (a failed agent call, a replayed message rejected), a send error.
-const OUTCOMES: usize = 8;
+/// Outcomes one poll can queue: an error per frame received, a phase outcome and
+/// the errors around it (a failed agent call, a held message rejected), a send
+/// error.
+const OUTCOMES: usize = RX_PER_POLL + 8;
 
 /// Timing and retry parameters of the runtime.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -208,6 +216,21 @@ impl RuntimeConfig {
             && self.sensor_attempts >= 1
             && self.setpoint_attempts >= 1
     }
+}
+
+/// How a vehicle seals its frames and opens its teammates'
+/// ([`cosearch_core::seal`]).
+#[derive(Debug, Clone)]
+pub struct SealConfig {
+    /// The team key.
+    pub key: TeamKey,
+    /// The team's configuration digest (`cosearch_config::Params::team_digest`).
+    pub digest: u32,
+    /// The frame counter at clock 0, in 10 us units; the counter grows with the
+    /// clock (100 per ms) and by one per frame. A vehicle with a wall clock puts
+    /// the wall time at its clock's 0 here, so after a restart its counters
+    /// resume above the old ones; a simulation puts 0.
+    pub epoch: u64,
 }
 
 /// Where in the time step a vehicle is.
@@ -297,6 +320,14 @@ pub enum VehicleError {
     Agent(AgentError),
     /// [`HOLD`] messages were already held; this one was dropped.
     Backlog,
+    /// A received frame was rejected (counted in [`Vehicle::rejected`]); nothing
+    /// changed.
+    Rejected(Reject),
+    /// A frame was not sealed; not sent.
+    Seal(SealError),
+    /// Teammates (bit per id) send authenticated frames of another configuration
+    /// or mission: this vehicle does not fly (it brakes every step).
+    ConfigMismatch(u32),
 }
 
 impl fmt::Display for VehicleError {
@@ -308,6 +339,11 @@ impl fmt::Display for VehicleError {
             Self::Setpoint(e) => write!(f, "setpoint: {e}"),
             Self::Agent(e) => write!(f, "agent: {e}"),
             Self::Backlog => f.write_str("held-message queue full; message dropped"),
+            Self::Rejected(why) => write!(f, "frame rejected: {why}"),
+            Self::Seal(e) => write!(f, "{e}"),
+            Self::ConfigMismatch(m) => {
+                write!(f, "teammates {m:#b} fly another configuration; not flying")
+            }
         }
     }
 }
@@ -359,6 +395,9 @@ pub struct Vehicle<'a, A, B, L, C, T, const V: usize> {
     out_proposal: Option<Message<V>>,
     outcomes: heapless::Deque<Result<Event, VehicleError>, OUTCOMES>,
     stats: Stats,
+    sealer: Sealer,
+    opener: Opener<V>,
+    epoch: u64,
 }
 
 /// The bit of vehicle `id` in a team mask (0 outside 32).
@@ -377,9 +416,10 @@ where
     C: SetpointSink,
     T: TimeBase,
 {
-    /// A vehicle flying `agent` (at whatever step it is) with these drivers.
-    /// `Err(Config)` if `config` does not fit (team outside `1..=V`, the agent's id
-    /// outside the team, zero `tick_ms` or attempts).
+    /// A vehicle flying `agent` (at whatever step it is) with these drivers,
+    /// its frames sealed by `seal`. `Err(Config)` if `config` does not fit (team
+    /// outside `1..=V`, the agent's id outside the team, zero `tick_ms` or
+    /// attempts).
     pub fn new(
         agent: &'a mut A,
         bearing: B,
@@ -387,11 +427,18 @@ where
         setpoint: C,
         clock: T,
         config: RuntimeConfig,
+        seal: SealConfig,
     ) -> Result<Self, VehicleError> {
+        const { assert!(V <= MAX_TEAM, "a vehicle's team is at most MAX_TEAM") };
+        let id = u8::try_from(agent.id()).map_err(|_| VehicleError::Config)?;
         if !config.valid(agent.id(), V) {
             return Err(VehicleError::Config);
         }
+        let SealConfig { key, digest, epoch } = seal;
         Ok(Self {
+            sealer: Sealer::new(key.clone(), id, digest),
+            opener: Opener::new(key, id, config.team, digest),
+            epoch,
             agent,
             bearing,
             link,
@@ -420,9 +467,7 @@ where
         }
         let now = self.clock.now_ms();
         let tick = now / self.config.tick_ms.max(1);
-        if let Err(e) = self.drain(tick) {
-            self.report(Err(e));
-        }
+        self.drain(tick);
         let before = self.state.phase();
         let r = self.step_phase(now, tick);
         if !matches!(r, Ok(Event::Waiting)) {
@@ -442,6 +487,11 @@ where
             self.report(Err(e));
         }
         self.outcomes.pop_front().unwrap_or(Ok(Event::Waiting))
+    }
+
+    /// Received frames rejected so far, per reason.
+    pub fn rejected(&self) -> &Rejections {
+        self.opener.rejected()
     }
 
     /// The current phase.
@@ -505,7 +555,7 @@ where
         (self.bearing, self.link, self.setpoint, self.clock)
     }
 
-    fn report(&mut self, o: Result<Event, VehicleError>) {
+    pub(super) fn report(&mut self, o: Result<Event, VehicleError>) {
         match &o {
             Err(e) => log_warn!("vehicle {}: {}", self.agent.id(), e),
             Ok(ev) => log_info!("vehicle {}: {}", self.agent.id(), ev),

@@ -160,16 +160,21 @@ where
                     if !agreed {
                         self.stats.plan_timeouts = self.stats.plan_timeouts.saturating_add(1);
                     }
-                    let u = self
-                        .agent
-                        .control()
+                    let mismatched = self.opener.mismatched();
+                    let control = if mismatched == 0 {
+                        self.agent.control()
+                    } else {
+                        self.report(Err(VehicleError::ConfigMismatch(mismatched)));
+                        Some(self.agent.braking_control())
+                    };
+                    let u = control
                         .map(|c| [c[0], c[1]])
                         .filter(|c| c.iter().all(|x| x.is_finite()))
                         .unwrap_or([0.0; 2]);
                     if polled.is_err() {
                         self.report(polled);
                     }
-                    self.act(u, agreed, 0, tick)
+                    self.act(u, agreed && mismatched == 0, 0, tick)
                 } else {
                     polled
                 }

@@ -1,19 +1,23 @@
-//! Message routing of the [`Vehicle`] runtime: what the link delivers goes to the
-//! agent now, is held for its phase or step, or is ignored; what the agent says
-//! goes out, one slot per kind.
+//! Message routing of the [`Vehicle`] runtime: what the link delivers is opened
+//! ([`cosearch_core::seal::Opener`]), then goes to the agent now, is held for its
+//! phase or the next step, or is ignored; what the agent says is sealed and goes
+//! out, one slot per kind.
 //!
 //! Invariants: a peer's measurement of step t or earlier reaches the agent before
 //! its fusion of step t or is held for step t + 1; a proposal reaches it only while
-//! it plans that step; nothing of a later step is dropped unless [`HOLD`] messages
-//! are already held (then [`VehicleError::Backlog`], [`HOLD`](super::HOLD)); the own echoes are ignored.
+//! it plans that step; only the next step's messages are held, and none is dropped
+//! unless [`HOLD`](super::HOLD) are already held (then [`VehicleError::Backlog`]);
+//! a frame the opener or the agent rejects (a later step than the next, a
+//! measurement already fused, ...) is counted by reason and changes nothing.
 
-use super::{bit, phases::State, TeamAgent, Vehicle, VehicleError, RX_PER_POLL};
+use super::{bit, phases::State, TeamAgent, Vehicle, VehicleError, RX_PER_POLL, SEALED_MAX};
 use crate::bearing::BearingSource;
 use crate::link::Link;
 use crate::setpoint::SetpointSink;
 use crate::time::TimeBase;
 use cosearch_core::agent::AgentError;
 use cosearch_core::msg::{Heartbeat, Message};
+use cosearch_core::seal::Reject;
 
 impl<'a, A, B, L, C, T, const V: usize> Vehicle<'a, A, B, L, C, T, V>
 where
@@ -23,39 +27,63 @@ where
     C: SetpointSink,
     T: TimeBase,
 {
-    /// Takes up to [`RX_PER_POLL`] messages; stops at the first bad one.
-    pub(super) fn drain(&mut self, tick: u64) -> Result<(), VehicleError> {
+    /// Takes up to [`RX_PER_POLL`] frames and reports each problem. Bad frames
+    /// do not stop it, so a flood of them only takes their share of each poll.
+    pub(super) fn drain(&mut self, tick: u64) {
         for _ in 0..RX_PER_POLL {
-            match self.link.recv::<V>() {
-                Ok(None) => return Ok(()),
-                Ok(Some(m)) => {
-                    self.stats.received = self.stats.received.saturating_add(1);
-                    self.route(m, tick)?;
-                }
+            let frame = match self.link.recv() {
+                Ok(None) => break,
+                Ok(Some(frame)) => frame,
                 Err(e) => {
                     self.stats.bad_frames = self.stats.bad_frames.saturating_add(1);
-                    return Err(VehicleError::Link(e));
+                    self.report(Err(VehicleError::Link(e)));
+                    continue;
                 }
+            };
+            let routed = match self.opener.open(frame) {
+                Ok((m, _)) => {
+                    self.stats.received = self.stats.received.saturating_add(1);
+                    self.route(m, tick)
+                }
+                Err(why) => Err(VehicleError::Rejected(why)),
+            };
+            if let Err(e) = routed {
+                self.report(Err(e));
             }
         }
-        Ok(())
+    }
+
+    /// Counts a rejection of the agent's as the opener's reasons; other agent
+    /// errors pass through.
+    fn refused(&mut self, e: AgentError) -> VehicleError {
+        let why = match e {
+            AgentError::WrongStep => Reject::Step,
+            AgentError::Duplicate => Reject::Duplicate,
+            AgentError::OwnId => Reject::OwnId,
+            AgentError::UnknownVehicle => Reject::UnknownSender,
+            other => return VehicleError::Agent(other),
+        };
+        self.opener.record(why);
+        VehicleError::Rejected(why)
+    }
+
+    fn give(&mut self, m: &Message<V>, tick: u64) -> Result<Option<Message<V>>, VehicleError> {
+        self.agent.receive(m, tick).map_err(|e| self.refused(e))
     }
 
     /// Sends a message to the agent now, holds it for later, or ignores it.
     fn route(&mut self, m: Message<V>, tick: u64) -> Result<(), VehicleError> {
         let from = usize::from(m.sender());
-        if from == self.agent.id() {
-            return Ok(());
-        }
-        if from >= self.config.team {
-            return Err(VehicleError::Agent(AgentError::UnknownVehicle));
-        }
         let step = self.agent.step();
+        if m.step() > step.saturating_add(1) {
+            self.opener.record(Reject::Step);
+            return Err(VehicleError::Rejected(Reject::Step));
+        }
         let before_fusion = matches!(self.state, State::Sense { .. } | State::Collect { .. });
         match &m {
             Message::Measurement(x) => {
                 if x.step <= step && before_fusion {
-                    self.agent.receive(&m, tick).map_err(VehicleError::Agent)?;
+                    self.give(&m, tick)?;
                     if x.step == step {
                         self.heard |= bit(from);
                     }
@@ -81,7 +109,7 @@ where
                     self.stats.stale = self.stats.stale.saturating_add(1);
                     Ok(())
                 } else if m.step() == step && planning {
-                    let out = self.agent.receive(&m, tick).map_err(VehicleError::Agent)?;
+                    let out = self.give(&m, tick)?;
                     self.queue_proposal(out);
                     Ok(())
                 } else {
@@ -124,11 +152,19 @@ where
         }
     }
 
-    /// Sends the queued measurement, then the queued proposal.
+    /// Seals and sends the queued measurement, then the queued proposal.
     pub(super) fn flush(&mut self) -> Result<(), VehicleError> {
+        let floor = self
+            .epoch
+            .saturating_add(self.clock.now_ms().saturating_mul(100));
         for slot in [&mut self.out_measurement, &mut self.out_proposal] {
             if let Some(m) = slot.as_ref() {
-                match self.link.send(m) {
+                let mut buf = [0u8; SEALED_MAX];
+                let frame = self
+                    .sealer
+                    .seal(m, floor, &mut buf)
+                    .map_err(VehicleError::Seal)?;
+                match self.link.send(frame) {
                     Ok(()) => {
                         *slot = None;
                         self.stats.sent = self.stats.sent.saturating_add(1);

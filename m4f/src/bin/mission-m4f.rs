@@ -14,8 +14,9 @@
 //! clocked at the board's 25 MHz, then ticks once per 40 instructions; a
 //! calibration loop of known length checks that ratio (`ICOUNT
 //! calibration_per_mille`). The `ICOUNT` lines give one fast single MI evaluation
-//! (N = 1000, Q = 256) and the dearest interval between two step reports of the
-//! mission. That interval is one full step of the team (sense, exchange, fuse,
+//! (N = 1000, Q = 256), the sealing and the opening of the team's largest frame
+//! (a 4-vehicle proposal), and the dearest interval between two step reports of
+//! the mission. That interval is one full step of the team (sense, exchange, fuse,
 //! plan, act, for all four vehicles on this one core) plus the previous report's
 //! log lines; the first one also holds the mission's setup. Its quarter is one
 //! vehicle's step.
@@ -33,6 +34,8 @@ mod bare {
     use cosearch_config::paper;
     use cosearch_core::agent::{AgentError, Strategy};
     use cosearch_core::capacity::flight;
+    use cosearch_core::msg::{Message, ProposalWire};
+    use cosearch_core::seal::{max_sealed_len, Opener, Sealer};
     use cosearch_core::{Mi, MiMethod, MiScratch, Quadrature, Sensor};
     use cosearch_firmware::mission::{self, MissionAgent, MissionError, TEAM};
     use defmt_semihosting as _;
@@ -119,6 +122,36 @@ mod bare {
         r.map(|_| n).map_err(mi_error)
     }
 
+    /// Sealing by vehicle 1, then opening by vehicle 0, of a 4-vehicle proposal
+    /// with the mission's key and digest: (seal, open) instructions.
+    fn frame_instructions() -> Result<(u32, u32), MissionError> {
+        let seal = mission::seal(TEAM, Strategy::Pairwise, mission::SEED);
+        let mut sealer = Sealer::new(seal.key.clone(), 1, seal.digest);
+        let mut opener = Opener::<TEAM>::new(seal.key, 0, TEAM, seal.digest);
+        let points = heapless::Vec::from_slice(&[[0.5f32, -0.25]; TEAM]).unwrap_or_default();
+        let msg = Message::<TEAM>::Proposal(ProposalWire {
+            from: 1,
+            step: 7,
+            round: 3,
+            beta: 0.125,
+            done: false,
+            controls: points.clone(),
+            reference: points,
+            state: [9.0, 5.0, 0.5, 0.5],
+            stale: 0,
+            lost: 0,
+        });
+        let mut buf = [0u8; max_sealed_len(TEAM)];
+        let t0 = ticks();
+        let sealed = sealer.seal(&msg, 1, &mut buf);
+        let t1 = ticks();
+        let sealed = sealed.map_err(|_| MissionError::Team)?;
+        let opened = opener.open(sealed);
+        let t2 = ticks();
+        opened.map_err(|_| MissionError::Team)?;
+        Ok((instructions(t0, t1), instructions(t1, t2)))
+    }
+
     #[entry]
     fn main() -> ! {
         paint_stack();
@@ -162,6 +195,9 @@ mod bare {
             "ICOUNT single_mi_instructions {=u32}",
             single_mi_instructions(&agents[0])?
         );
+        let (seal, open) = frame_instructions()?;
+        defmt::println!("ICOUNT seal_frame_instructions {=u32}", seal);
+        defmt::println!("ICOUNT open_frame_instructions {=u32}", open);
         let bus = mission::MissionBus::new();
         let (mut last, mut dearest) = (ticks(), 0u32);
         let outcome = mission::fly(&mut agents, &bus, mission::SEED, paper::TARGET, |r| {
