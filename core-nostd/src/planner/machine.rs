@@ -226,7 +226,11 @@ impl<const V: usize> Planner<V> {
         if p.done {
             self.phase = Phase::Done { since: tick };
             self.confirmed = bit(self.id()) | bit(from);
-            return Some(self.rebroadcast(p));
+            // Holding a plan confirms it to the others: only one this vehicle
+            // may fly. A refuser stays silent and brakes, so the plan's maker
+            // never counts it in (it brakes too, rather than fly around a
+            // teammate it presumed failed that others still hear).
+            return self.may_fly(p).then(|| self.rebroadcast(p));
         }
         self.phase = Phase::Waiting { since: tick };
         if usize::from(p.from) == (self.id() + self.n() - 1) % self.n() {
@@ -312,7 +316,7 @@ impl<const V: usize> Planner<V> {
                 if tick.saturating_sub(since) >= self.config.timeout_ticks =>
             {
                 self.phase = Phase::Done { since: tick };
-                Some(self.rebroadcast(&latest))
+                self.may_fly(&latest).then(|| self.rebroadcast(&latest))
             }
             _ => None,
         }
@@ -632,13 +636,17 @@ mod tests {
             stale: 0,
             lost,
         };
-        // Vehicle 0 agreed a plan presuming vehicle 2 failed: confirmed by the two
-        // it names, but vehicle 1 brakes rather than fly around a stale vehicle 2.
+        // Vehicle 0 agreed a plan presuming vehicle 2 failed: vehicle 1 brakes
+        // rather than fly around a stale vehicle 2, and does not confirm it, now
+        // or on any later tick, so vehicle 0 does not fly it either.
         let mut r = receiver.clone();
-        assert!(r.on_proposal(&plan(1 << 2), 1, &mut obj).is_some());
-        assert!(r.is_confirmed() && r.is_settled());
+        assert_eq!(r.on_proposal(&plan(1 << 2), 1, &mut obj), None);
+        assert!(r.is_settled());
         let brake = dynamics().braking_control(&team[1]);
         assert_eq!(r.flight_control(), Some(brake));
+        for tick in 2..40 {
+            assert_eq!(r.poll(tick, &mut obj), None, "tick {tick}");
+        }
         // The same plan presuming nobody failed flies once vehicle 2 holds it too.
         assert!(receiver.on_proposal(&plan(0), 1, &mut obj).is_some());
         assert!(!receiver.is_confirmed() && !receiver.is_settled());
