@@ -164,13 +164,42 @@ pub struct LocalizationSpec {
 }
 
 /// Simulated radio.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct RadioSpec {
     /// Probability that a frame is lost, per receiver.
     pub loss: f32,
     /// Measurement frames arrive this many steps late.
     pub delay_steps: u32,
+    /// One-way links that carry nothing for a while (none by default).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub outages: Vec<Outage>,
+}
+
+/// A one-way link that carries nothing from step `start_step` until before
+/// `end_step` (for good when it is absent): a partition is two of them, one
+/// each way.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Outage {
+    /// Sending vehicle.
+    pub from: usize,
+    /// Receiving vehicle.
+    pub to: usize,
+    /// First step without the link.
+    pub start_step: u32,
+    /// First step with it again.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub end_step: Option<u32>,
+}
+
+impl RadioSpec {
+    /// Whether the link from `from` to `to` is out at step `t`.
+    pub fn is_out(&self, from: usize, to: usize, t: u32) -> bool {
+        self.outages.iter().any(|o| {
+            o.from == from && o.to == to && t >= o.start_step && o.end_step.is_none_or(|e| t < e)
+        })
+    }
 }
 
 /// A vehicle that stops (no sensing, no radio, no motion) from a step on.
@@ -462,13 +491,14 @@ impl Scenario {
         // team's states and measurements: they agree only if all arrive.
         let lossy = self.radio.loss > 0.0
             || self.radio.delay_steps > 0
+            || !self.radio.outages.is_empty()
             || self.sensor_faults.dropout > 0.0
             || !self.failures.is_empty();
         if lossy {
             return Err(bad(
                 "strategy",
                 "joint needs every measurement to reach every vehicle: no radio loss, \
-                 delay, sensor dropout or failures",
+                 delay, outages, sensor dropout or failures",
             ));
         }
         Ok(())
@@ -481,8 +511,23 @@ impl Scenario {
         if !(loss.is_finite() && (0.0..=1.0).contains(&loss)) {
             return Err(bad("radio.loss", "must be in [0, 1]"));
         }
-        if self.radio.delay_steps > 1000 {
-            return Err(bad("radio.delay_steps", "must be in 0..=1000"));
+        for (k, o) in self.radio.outages.iter().enumerate() {
+            let at = |field: &str| format!("radio.outages[{k}].{field}");
+            if o.from >= n {
+                return Err(bad(&at("from"), "must be a vehicle of the team"));
+            }
+            if o.to >= n || o.to == o.from {
+                return Err(bad(&at("to"), "must be another vehicle of the team"));
+            }
+            if o.end_step.is_some_and(|e| e <= o.start_step) {
+                return Err(bad(&at("end_step"), "must be after start_step"));
+            }
+        }
+        if self.radio.delay_steps >= cosearch_core::agent::FUSED_WINDOW {
+            return Err(bad(
+                "radio.delay_steps",
+                "must be in 0..=63: a vehicle refuses measurements 64 steps old",
+            ));
         }
         if let Some((k, fl)) = self
             .failures

@@ -371,7 +371,8 @@ impl<'s> Mission<'s> {
                 .map_err(werr)?
                 .to_vec();
             for to in (0..n).filter(|&j| j != i) {
-                if self.radio.uniform() >= s.radio.loss {
+                // The loss draw comes first, so outages never shift the others.
+                if self.radio.uniform() >= s.radio.loss && !s.radio.is_out(i, to, t) {
                     self.in_flight.push(Frame {
                         due_step: t + s.radio.delay_steps,
                         to,
@@ -525,8 +526,9 @@ fn plan_over_radio(
         let sent = std::mem::take(&mut air);
         for (from, bytes) in &sent {
             let msg = Message::<MAX_TEAM>::decode(bytes).map_err(werr)?;
+            let t = agents[*from].step();
             for to in (0..n).filter(|&j| j != *from && alive[j]) {
-                if radio.uniform() < s.radio.loss {
+                if radio.uniform() < s.radio.loss || s.radio.is_out(*from, to, t) {
                     continue;
                 }
                 let out = agents[to].receive(&msg, *tick).map_err(werr)?;

@@ -560,8 +560,24 @@ fn bad_scenarios(dir: &std::path::Path) -> Vec<(String, String)> {
         ("loss = 0.0", "loss = nan"),
         ("loss = 0.0", "loss = -0.1"),
         ("loss = 0.0", "loss = 1.5"),
-        ("delay_steps = 0", "delay_steps = 1001"),
+        ("delay_steps = 0", "delay_steps = 64"),
         ("delay_steps = 0", "delay_steps = -1"),
+        (
+            "delay_steps = 0",
+            "delay_steps = 0\noutages = [{ from = 5, to = 0, start_step = 1 }]",
+        ),
+        (
+            "delay_steps = 0",
+            "delay_steps = 0\noutages = [{ from = 1, to = 1, start_step = 1 }]",
+        ),
+        (
+            "delay_steps = 0",
+            "delay_steps = 0\noutages = [{ from = 1, to = 0, start_step = 3, end_step = 3 }]",
+        ),
+        (
+            "delay_steps = 0",
+            "delay_steps = 0\noutages = [{ from = 1, to = 0, start_step = 1, both = true }]",
+        ),
         (
             "failures = []",
             "failures = [{ vehicle = 5, at_step = 1 }]",

@@ -5,10 +5,11 @@
 //! Asserted: no run panics or errs; no NaN or infinity appears in any trace's
 //! state, estimate, entropy, error or P(D); every fault kind is injected; and the
 //! smallest separation of live vehicles at the end of every step of every run is
-//! at least d_min - eps.
+//! at least d_min - eps. The same holds for `paper-4-pairwise` (small) with one
+//! one-way link cut from a step on, over 300 runs.
 
 use cosearch_sim::batch::{run_seed, run_target};
-use cosearch_sim::scenario::{Scenario, FAULTS_PRESET};
+use cosearch_sim::scenario::{Outage, Scenario, FAULTS_PRESET};
 use cosearch_sim::world::{run_mission, SensorFault, Trace};
 
 const RUNS: u64 = 8;
@@ -87,4 +88,32 @@ fn half_the_radio_lost_keeps_every_run_apart() {
         let t = run_mission(&s, seed, run_target(&s, seed)).unwrap();
         check(&s, &t);
     }
+}
+
+/// Every frame from vehicle 1 to vehicle 0 lost from step `cut` on, all else
+/// perfect: vehicle 0 presumes 1 failed and plans around its last state; the
+/// others hear 1 and must not confirm that plan, so 0 never flies it.
+#[test]
+fn a_one_way_link_keeps_every_run_apart() {
+    let base = smaller(Scenario::preset("paper-4-pairwise").unwrap());
+    let floor = base.planner.d_min - base.planner.eps;
+    let mut closest = f32::INFINITY;
+    for cut in 2..=6 {
+        let mut s = base.clone();
+        s.radio.outages.push(Outage {
+            from: 1,
+            to: 0,
+            start_step: cut,
+            end_step: None,
+        });
+        for seed in 1..=60 {
+            let t = run_mission(&s, seed, run_target(&s, seed)).unwrap();
+            check(&s, &t);
+            for st in &t.steps {
+                closest = closest.min(st.min_separation_m);
+            }
+        }
+    }
+    eprintln!("one-way link 1 -> 0 from steps 2-6, seeds 1-60: closest {closest:.3} m");
+    assert!(closest >= floor);
 }
