@@ -25,6 +25,8 @@
 //! Invariants: no panic, no allocation, a bounded loop (at most 200 steps of the
 //! division).
 
+use core::num::NonZeroU128;
+
 /// Most significant digits (leading zeros do not count).
 pub const MAX_DIGITS: u32 = 19;
 /// Most decimal places, after the exponent moved the point.
@@ -121,10 +123,14 @@ fn parse_exponent(text: &[u8]) -> Option<i32> {
 
 /// The f32 nearest to `m / 10^k` (m > 0, k <= [`MAX_PLACES`]).
 fn divide(m: u64, k: u32) -> f32 {
-    // m / 10^k = (m / 5^k) * 2^-k.
-    let d = 5u128.pow(k);
-    let q0 = u128::from(m) / d;
-    let mut r = u128::from(m) % d;
+    // m / 10^k = (m / 5^k) * 2^-k; the caller keeps k <= 54, so 5^k fits and a
+    // non-zero divisor needs no check at run time.
+    let Some(divisor) = 5u128.checked_pow(k).and_then(NonZeroU128::new) else {
+        return 0.0;
+    };
+    let d = divisor.get();
+    let q0 = u128::from(m) / divisor;
+    let mut r = u128::from(m) % divisor;
     if q0 >= 1 << 24 {
         // Bit 0 says whether a fraction is left: it sits below the rounding bit
         // of the 26 or more bits, so the one rounding sees it.

@@ -46,11 +46,6 @@
 //! - the `cobs` crate's decoder (`cobs::decode_in_place`, two bounds checks): the
 //!   link's deframer, on every received frame. Its index never passes the frame it
 //!   walks; the well-kept crate is kept rather than a decoder of our own.
-//! - `core` float parsing, `<f32 as FromStr>::from_str` (`num/dec2flt/parse.rs`,
-//!   `num/dec2flt/decimal_seq.rs`: 8 bounds checks): `bearing::parse_reply` reads
-//!   the sensor's bearing. Flight code; the checks guard the slow-path decimal
-//!   buffer, sized for every input. A replacement must round exactly as core does
-//!   for every string, which needs a big-decimal fallback of its own.
 //! - `core` float formatting, `<f32 as Display>::fmt` (`num/flt2dec/*`: Grisu and
 //!   Dragon, `num/bignum.rs`, `num/diy_float.rs`: about 25 asserts and bounds
 //!   checks): `bearing::format_reply` writes the simulated sensor's reply
