@@ -102,11 +102,11 @@ impl fmt::Debug for TeamKey {
 impl TeamKey {
     /// The key of these bytes.
     pub fn new(key: &[u8; KEY_LEN]) -> Self {
-        // HMAC takes keys of any length; the error type exists for other MACs.
-        match HmacSha256::new_from_slice(key) {
-            Ok(mac) => Self(mac),
-            Err(_) => Self(HmacSha256::new(&Default::default())),
-        }
+        // HMAC pads a key shorter than SHA-256's 64-byte block with zeros, so the
+        // padded block is the same key, and taking it cannot fail.
+        let mut block = [0u8; 64];
+        block[..KEY_LEN].copy_from_slice(key);
+        Self(<HmacSha256 as hmac::digest::KeyInit>::new(&block.into()))
     }
 
     /// The key written as `2 * KEY_LEN` hex digits (either case), with any
@@ -634,6 +634,13 @@ mod tests {
         let mut bad = *b"00112233445566778899aabbccddeeff00112233445566778899aabbccddeeff";
         bad[5] = b'g';
         assert_eq!(TeamKey::from_hex(&bad).unwrap_err(), KeyError::NotHex);
+    }
+
+    #[test]
+    fn a_team_key_is_the_hmac_key_of_its_bytes() {
+        let bytes = [0x5au8; KEY_LEN];
+        let direct = TeamKey(HmacSha256::new_from_slice(&bytes).unwrap());
+        assert_eq!(TeamKey::new(&bytes).tag(b"frame"), direct.tag(b"frame"));
     }
 
     #[test]
