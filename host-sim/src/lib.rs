@@ -11,6 +11,8 @@
 //! - [`mi_map`]: `cosearch mi-map`, a heat map of single-vehicle MI over the field.
 //! - [`scenario`]: mission parameters in TOML, and the paper presets.
 //! - [`world`]: the simulated world (target, agents, radio) that runs a mission.
+//! - [`radio`]: its radio: frames sealed and opened as on a vehicle, impairments,
+//!   hostile frames, rejections.
 //! - [`summary`]: mission summaries.
 //! - [`figures`]: the paper's pictures of a mission (PNG and SVG).
 //! - [`batch`]: Monte Carlo over seeds, shards, merge and strategy comparison.
@@ -23,6 +25,7 @@ pub mod filter_demo;
 pub mod input;
 pub mod mi_cmd;
 pub mod mi_map;
+pub mod radio;
 pub mod scenario;
 pub mod summary;
 pub mod world;

@@ -174,6 +174,23 @@ pub struct RadioSpec {
     /// One-way links that carry nothing for a while (none by default).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub outages: Vec<Outage>,
+    /// Probability that a frame that got through arrives twice.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub duplicate: f32,
+    /// Frames forged with another key per step, each to every receiver.
+    #[serde(default, skip_serializing_if = "is_zero_count")]
+    pub forged_per_step: u32,
+    /// Genuine frames of the previous step replayed per step, to every receiver.
+    #[serde(default, skip_serializing_if = "is_zero_count")]
+    pub replayed_per_step: u32,
+}
+
+fn is_zero(x: &f32) -> bool {
+    *x == 0.0
+}
+
+fn is_zero_count(x: &u32) -> bool {
+    *x == 0
 }
 
 /// A one-way link that carries nothing from step `start_step` until before
@@ -522,6 +539,16 @@ impl Scenario {
             if o.end_step.is_some_and(|e| e <= o.start_step) {
                 return Err(bad(&at("end_step"), "must be after start_step"));
             }
+        }
+        let dup = self.radio.duplicate;
+        if !(dup.is_finite() && (0.0..=1.0).contains(&dup)) {
+            return Err(bad("radio.duplicate", "must be in [0, 1]"));
+        }
+        if self.radio.forged_per_step > 1000 {
+            return Err(bad("radio.forged_per_step", "must be in 0..=1000"));
+        }
+        if self.radio.replayed_per_step > 1000 {
+            return Err(bad("radio.replayed_per_step", "must be in 0..=1000"));
         }
         if self.radio.delay_steps >= cosearch_core::agent::FUSED_WINDOW {
             return Err(bad(

@@ -1,7 +1,9 @@
 //! Mission and batch summaries: the numbers a reader compares strategies by.
 
+use crate::radio::rejections_json;
 use crate::world::Trace;
 use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
 
 /// One mission's summary (`summary.json` of `cosearch run`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -26,6 +28,10 @@ pub struct MissionSummary {
     pub min_separation_m: f32,
     /// Algorithm-1 rounds per step.
     pub planner_rounds: Vec<u8>,
+    /// Frames the vehicles rejected over the mission, by reason (every reason,
+    /// zeros included).
+    #[serde(default)]
+    pub rejected_frames: BTreeMap<String, u32>,
 }
 
 impl MissionSummary {
@@ -49,6 +55,13 @@ impl MissionSummary {
                 .map(|s| s.min_separation_m)
                 .fold(f32::MAX, f32::min),
             planner_rounds: steps.iter().map(|s| s.planner_rounds).collect(),
+            rejected_frames: {
+                let mut all = rejections_json(&Default::default());
+                for (why, n) in steps.iter().flat_map(|s| &s.rejected_frames) {
+                    *all.entry(why.clone()).or_default() += n;
+                }
+                all
+            },
         }
     }
 }

@@ -1,6 +1,8 @@
 //! The simulated world: a true target, a team of core
 //! [`Agent`](cosearch_core::agent::Agent)s, and a radio that carries their encoded
-//! messages, with loss, measurement delay, vehicle failure and sensor faults.
+//! messages, sealed as on a vehicle ([`crate::radio`]), with loss, outages,
+//! duplication, hostile frames, measurement delay, vehicle failure and sensor
+//! faults.
 //! Deterministic from the scenario and one seed.
 //!
 //! One time step t follows docs/ARCHITECTURE.md, "Data flow of one time step".
@@ -15,15 +17,18 @@
 //! once they presume it failed (core's `LOST_AFTER`). The separation reported is
 //! among live vehicles.
 
+use crate::radio::{rejections_json, Radio};
 use crate::scenario::{Scenario, SensorFaults, StrategyName, MAX_PARTICLES, MAX_TEAM};
-use cosearch_core::agent::Strategy;
+use cosearch_core::agent::{AgentError, Strategy};
 use cosearch_core::filter::State;
-use cosearch_core::msg::{max_frame_len, Message};
+use cosearch_core::msg::Message;
 use cosearch_core::rng::{stream, stream_seed};
+use cosearch_core::seal::{Reject, Rejections};
 use cosearch_core::vehicle::{Dynamics, Kinematics};
 use cosearch_core::{BearingSensor, Rng, Sensor};
 use nalgebra::Vector2;
 use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
 
 /// The simulator's agent: core's [`sim`](cosearch_core::capacity::sim) capacity set.
 pub type SimAgent = cosearch_core::SimAgent<BearingSensor>;
@@ -140,6 +145,9 @@ pub struct StepRecord {
     pub planner_rounds: u8,
     /// Smallest separation among live vehicles after moving, metres.
     pub min_separation_m: f32,
+    /// Frames the vehicles rejected this step, by reason (absent when none).
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub rejected_frames: BTreeMap<String, u32>,
 }
 
 /// The lead vehicle's particle set at a step, for the snapshot figures.
@@ -186,6 +194,8 @@ struct Frame {
 const RADIO_STREAM: usize = 0x5241_4449;
 /// Stream index of the sensor-fault draws.
 const FAULT_STREAM: usize = 0x4641_554C;
+/// Stream index of the duplication and hostile-frame draws.
+const HOSTILE_STREAM: usize = 0x484F_5354;
 
 /// Seed of stream `i` of the world seed (the agents' and sensors' streams are core's
 /// [`stream`], the ones the flight missions draw).
@@ -206,6 +216,7 @@ pub fn run_mission(s: &Scenario, seed: u64, target: [f32; 2]) -> Result<Trace, W
         snapshots: Vec::new(),
     };
     for t in 0..s.steps {
+        let before = mission.air.rejected();
         let alive = mission.alive(t);
         let kin: Vec<Kinematics> = mission.agents.iter().map(|a| a.kinematics()).collect();
         // 1-2. sense and share; 3. fuse.
@@ -217,6 +228,8 @@ pub fn run_mission(s: &Scenario, seed: u64, target: [f32; 2]) -> Result<Trace, W
         // 4. plan; 5. act.
         let (controls, rounds) = mission.plan(&alive)?;
         let min_sep = mission.act(&alive, &controls);
+        mission.air.end_step();
+        let rejected_frames = step_rejections(&before, &mission.air.rejected());
         trace.steps.push(StepRecord {
             step: t + 1,
             positions: kin.iter().map(|k| [k.position[0], k.position[1]]).collect(),
@@ -234,9 +247,35 @@ pub fn run_mission(s: &Scenario, seed: u64, target: [f32; 2]) -> Result<Trace, W
             } else {
                 f32::MAX
             },
+            rejected_frames,
         });
     }
     Ok(trace)
+}
+
+/// The rejections between two counts, by reason, only the reasons that occurred.
+fn step_rejections(before: &Rejections, after: &Rejections) -> BTreeMap<String, u32> {
+    let mut d = Rejections::default();
+    for (why, n) in after.iter() {
+        for _ in before.get(why)..n {
+            d.record(why);
+        }
+    }
+    rejections_json(&d)
+        .into_iter()
+        .filter(|&(_, n)| n > 0)
+        .collect()
+}
+
+/// What a refusal of an agent's is as a frame rejection, if it is one.
+fn refusal(e: AgentError) -> Option<Reject> {
+    match e {
+        AgentError::WrongStep => Some(Reject::Step),
+        AgentError::Duplicate => Some(Reject::Duplicate),
+        AgentError::OwnId => Some(Reject::OwnId),
+        AgentError::UnknownVehicle => Some(Reject::UnknownSender),
+        _ => None,
+    }
 }
 
 /// A mission under way: the team, the world's random streams and the radio.
@@ -254,12 +293,13 @@ struct Mission<'s> {
     /// Losses draw from their own stream, so that the radio's chatter (how many
     /// frames a plan took) never shifts the sensor noise.
     radio: Rng,
+    /// Frames sealed and opened, impairments and hostile frames.
+    air: Radio,
     fault_draws: Rng,
     last_reading: Vec<Option<f32>>,
     in_flight: Vec<Frame>,
     tick: u64,
     baseline: Baseline,
-    buf: Vec<u8>,
 }
 
 /// What the lead vehicle's filter says after the fusion of a step.
@@ -314,12 +354,17 @@ impl<'s> Mission<'s> {
                 .map(|i| Rng::new(stream_seed(seed, stream::sensor(i as u8))))
                 .collect(),
             radio: Rng::new(vehicle_seed(seed, RADIO_STREAM)),
+            air: Radio::new(
+                &s.radio,
+                n,
+                params.team_digest(n, core_strategy, seed),
+                Rng::new(vehicle_seed(seed, HOSTILE_STREAM)),
+            ),
             fault_draws: Rng::new(vehicle_seed(seed, FAULT_STREAM)),
             last_reading: vec![None; n],
             in_flight: Vec::new(),
             tick: 0,
             baseline: Baseline::new(s, seed),
-            buf: vec![0u8; max_frame_len(MAX_TEAM)],
         })
     }
 
@@ -366,20 +411,29 @@ impl<'s> Mission<'s> {
             // shared like any other, and every filter rejects it at fusion.
             let Some(z) = z else { continue };
             let m = self.agents[i].sense(z).map_err(werr)?;
-            let bytes = Message::<MAX_TEAM>::Measurement(m)
-                .encode(&mut self.buf)
-                .map_err(werr)?
-                .to_vec();
+            let bytes = self
+                .air
+                .seal(&Message::<MAX_TEAM>::Measurement(m))
+                .map_err(werr)?;
             for to in (0..n).filter(|&j| j != i) {
-                // The loss draw comes first, so outages never shift the others.
-                if self.radio.uniform() >= s.radio.loss && !s.radio.is_out(i, to, t) {
-                    self.in_flight.push(Frame {
-                        due_step: t + s.radio.delay_steps,
-                        to,
-                        bytes: bytes.clone(),
-                    });
+                let draw = self.radio.uniform();
+                if self.air.passes(i, to, t, draw) {
+                    for _ in 0..self.air.copies() {
+                        self.in_flight.push(Frame {
+                            due_step: t + s.radio.delay_steps,
+                            to,
+                            bytes: bytes.clone(),
+                        });
+                    }
                 }
             }
+        }
+        for (to, bytes) in self.air.hostile(t).map_err(werr)? {
+            self.in_flight.push(Frame {
+                due_step: t,
+                to,
+                bytes,
+            });
         }
         Ok(measurements)
     }
@@ -391,10 +445,13 @@ impl<'s> Mission<'s> {
             .into_iter()
             .partition(|f| f.due_step <= t);
         self.in_flight = later;
-        for f in due {
-            if alive[f.to] {
-                let msg = Message::<MAX_TEAM>::decode(&f.bytes).map_err(werr)?;
-                self.agents[f.to].receive(&msg, self.tick).map_err(werr)?;
+        for f in due.into_iter().filter(|f| alive[f.to]) {
+            let Some(msg) = self.air.open(f.to, &f.bytes) else {
+                continue;
+            };
+            if let Err(e) = self.agents[f.to].receive(&msg, self.tick) {
+                let why = refusal(e).ok_or_else(|| werr(e))?;
+                self.air.record(f.to, why);
             }
         }
         Ok(())
@@ -441,8 +498,8 @@ impl<'s> Mission<'s> {
                 alive,
                 s,
                 &mut self.radio,
+                &mut self.air,
                 &mut self.tick,
-                &mut self.buf,
             ),
             StrategyName::Joint => {
                 let mut u = vec![Vector2::zeros(); n];
@@ -498,25 +555,25 @@ fn plan_over_radio(
     agents: &mut [Box<SimAgent>],
     alive: &[bool],
     s: &Scenario,
-    radio: &mut Rng,
+    draws: &mut Rng,
+    radio: &mut Radio,
     tick: &mut u64,
-    buf: &mut [u8],
 ) -> Result<(Vec<Vector2<f32>>, u8), WorldError> {
     let n = agents.len();
     let mut air: Vec<(usize, Vec<u8>)> = Vec::new();
     let send = |from: usize,
                 msg: Option<Message<MAX_TEAM>>,
                 air: &mut Vec<(usize, Vec<u8>)>,
-                buf: &mut [u8]|
+                radio: &mut Radio|
      -> Result<(), WorldError> {
         if let Some(m) = msg {
-            air.push((from, m.encode(buf).map_err(werr)?.to_vec()));
+            air.push((from, radio.seal(&m).map_err(werr)?));
         }
         Ok(())
     };
     for i in (0..n).filter(|&i| alive[i]) {
         let out = agents[i].plan(*tick).map_err(werr)?;
-        send(i, out, &mut air, buf)?;
+        send(i, out, &mut air, radio)?;
     }
     // Every round visits n vehicles, each of which may time out once.
     let cap = u64::from(s.planner.round_cap) * (n as u64 + 1) * (s.planner.timeout_ticks + 1) + 16;
@@ -525,19 +582,25 @@ fn plan_over_radio(
         *tick += 1;
         let sent = std::mem::take(&mut air);
         for (from, bytes) in &sent {
-            let msg = Message::<MAX_TEAM>::decode(bytes).map_err(werr)?;
             let t = agents[*from].step();
             for to in (0..n).filter(|&j| j != *from && alive[j]) {
-                if radio.uniform() < s.radio.loss || s.radio.is_out(*from, to, t) {
+                if !radio.passes(*from, to, t, draws.uniform()) {
                     continue;
                 }
-                let out = agents[to].receive(&msg, *tick).map_err(werr)?;
-                send(to, out, &mut air, buf)?;
+                for _ in 0..radio.copies() {
+                    let Some(msg) = radio.open(to, bytes) else {
+                        continue;
+                    };
+                    match agents[to].receive(&msg, *tick) {
+                        Ok(out) => send(to, out, &mut air, radio)?,
+                        Err(e) => radio.record(to, refusal(e).ok_or_else(|| werr(e))?),
+                    }
+                }
             }
         }
         for i in (0..n).filter(|&i| alive[i]) {
             let out = agents[i].poll(*tick).map_err(werr)?;
-            send(i, out, &mut air, buf)?;
+            send(i, out, &mut air, radio)?;
         }
     }
     *tick += 1;

@@ -578,6 +578,10 @@ fn bad_scenarios(dir: &std::path::Path) -> Vec<(String, String)> {
             "delay_steps = 0",
             "delay_steps = 0\noutages = [{ from = 1, to = 0, start_step = 1, both = true }]",
         ),
+        ("delay_steps = 0", "delay_steps = 0\nduplicate = nan"),
+        ("delay_steps = 0", "delay_steps = 0\nduplicate = 1.5"),
+        ("delay_steps = 0", "delay_steps = 0\nforged_per_step = 1001"),
+        ("delay_steps = 0", "delay_steps = 0\nreplayed_per_step = -1"),
         (
             "failures = []",
             "failures = [{ vehicle = 5, at_step = 1 }]",

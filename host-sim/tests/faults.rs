@@ -6,7 +6,9 @@
 //! state, estimate, entropy, error or P(D); every fault kind is injected; and the
 //! smallest separation of live vehicles at the end of every step of every run is
 //! at least d_min - eps. The same holds for `paper-4-pairwise` (small) with one
-//! one-way link cut from a step on, over 300 runs.
+//! one-way link cut from a step on, over 300 runs; and forged, replayed and
+//! duplicated frames on a perfect radio are all rejected, by reason, leaving every
+//! mission bit for bit as without them.
 
 use cosearch_sim::batch::{run_seed, run_target};
 use cosearch_sim::scenario::{Outage, Scenario, FAULTS_PRESET};
@@ -116,4 +118,46 @@ fn a_one_way_link_keeps_every_run_apart() {
     }
     eprintln!("one-way link 1 -> 0 from steps 2-6, seeds 1-60: closest {closest:.3} m");
     assert!(closest >= floor);
+}
+
+/// A perfect radio carrying, every step, 8 frames forged with another key (done
+/// plans flying everyone at full speed, measurements of a past step), 8 genuine
+/// frames of the previous step replayed, and half of all frames twice: every one
+/// is rejected, and the missions fly bit for bit as without them.
+#[test]
+fn forged_replayed_and_duplicated_frames_change_nothing() {
+    let clean = smaller(Scenario::preset("paper-4-pairwise").unwrap());
+    let mut hostile = clean.clone();
+    hostile.radio.forged_per_step = 8;
+    hostile.radio.replayed_per_step = 8;
+    hostile.radio.duplicate = 0.5;
+    for seed in 1..=10 {
+        let target = run_target(&clean, seed);
+        let want = run_mission(&clean, seed, target).unwrap();
+        let mut got = run_mission(&hostile, seed, target).unwrap();
+        let mut rejected = std::collections::BTreeMap::<String, u32>::new();
+        for st in &mut got.steps {
+            for (why, n) in std::mem::take(&mut st.rejected_frames) {
+                *rejected.entry(why).or_default() += n;
+            }
+        }
+        assert!(want.steps.iter().all(|s| s.rejected_frames.is_empty()));
+        assert_eq!(got.steps, want.steps, "seed {seed}");
+        let count = |why: &str| rejected.get(why).copied().unwrap_or(0);
+        // Forged: 8 a step, each to the 3 vehicles it does not claim to be.
+        assert_eq!(
+            count("bad_tag"),
+            8 * 3 * clean.steps,
+            "seed {seed}: {rejected:?}"
+        );
+        assert!(
+            count("replay") > 0 && count("own_id") > 0,
+            "seed {seed}: {rejected:?}"
+        );
+        let known = ["bad_tag", "replay", "own_id", "implausible_step"];
+        assert!(
+            rejected.keys().all(|k| known.contains(&k.as_str())),
+            "{rejected:?}"
+        );
+    }
 }
