@@ -483,3 +483,55 @@ fn configurations_that_do_not_fit_the_agent_are_refused() {
     }
     assert_eq!(build(&mut agent, base), Ok(()));
 }
+
+/// Frames of a far later step (here sealed with the team key, as a faulty
+/// teammate would send them) are rejected as implausible, one by one, and never
+/// fill the hold queue: no `Backlog`, and the next step's frames still get held.
+#[test]
+fn frames_of_far_later_steps_are_rejected_and_never_jam_the_hold_queue() {
+    use crate::setpoint::SerialSetpoint;
+    use crate::testutil::ScriptIo;
+    use crate::time::StepClock;
+    let mut agent = Box::new(TestAgent::new(&agent_config(0), sensor()).unwrap());
+    let mut v = Vehicle::new(
+        &mut *agent,
+        SerialBearing::new(ScriptIo::new()),
+        SerialLink::<_, 128>::new(ScriptIo::new()),
+        SerialSetpoint::new(ScriptIo::new()),
+        StepClock::new(0, 1),
+        runtime_config(),
+        seal(),
+    )
+    .unwrap();
+    let SealConfig { key, digest, .. } = seal();
+    let mut peer = Sealer::new(key, 1, digest);
+    let mut buf = [0u8; 256];
+    let flood = 2 * super::runtime::HOLD;
+    for k in 0..flood {
+        let far = Message::<TEAM>::Heartbeat(Heartbeat {
+            vehicle: 1,
+            step: u32::MAX - k as u32,
+        });
+        let frame = peer.seal(&far, 0, &mut buf).unwrap().to_vec();
+        v.link_mut().io_mut().feed(&wire(&frame));
+    }
+    // The next step's measurement, after the flood: held, not refused.
+    let next = Message::<TEAM>::Measurement(Measurement {
+        vehicle: 1,
+        step: 1,
+        position: STARTS[1],
+        velocity: [0.0, 0.0],
+        z: 0.5,
+    });
+    let frame = peer.seal(&next, 0, &mut buf).unwrap().to_vec();
+    v.link_mut().io_mut().feed(&wire(&frame));
+    let mut errors = Vec::new();
+    for _ in 0..4 * flood {
+        if let Err(e) = v.poll() {
+            errors.push(e);
+        }
+    }
+    assert_eq!(v.rejected().get(Reject::Step), flood as u32, "{errors:?}");
+    assert_eq!(v.rejected().total(), flood as u32, "{errors:?}");
+    assert!(!errors.contains(&VehicleError::Backlog), "{errors:?}");
+}
