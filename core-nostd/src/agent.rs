@@ -182,6 +182,10 @@ pub struct Agent<
     team: [Kinematics; V],
     /// Step of the newest state heard from each vehicle (None: only the start).
     team_step: [Option<u32>; V],
+    /// Last step at which this vehicle held a plan flying each vehicle
+    /// ([`Planner::held_plan`]): how long a teammate not heard since may have
+    /// kept flying.
+    plan_step: [Option<u32>; V],
     inbox: heapless::Vec<Measurement, INBOX>,
     /// Bit d of entry j: sender j's measurement of step `step - d` was fused (or
     /// refused by the filter), so it is never fused again.
@@ -285,6 +289,7 @@ impl<
             own: Kinematics::default(),
             team: [Kinematics::default(); V],
             team_step: [None; V],
+            plan_step: [None; V],
             inbox: heapless::Vec::new(),
             fused: [0; V],
             joint_control: None,
@@ -356,6 +361,7 @@ impl<
         self.own = config.start;
         self.team = [config.start; V];
         self.team_step = [None; V];
+        self.plan_step = [None; V];
         self.inbox.clear();
         self.fused = [0; V];
         self.joint_control = None;
@@ -626,6 +632,13 @@ impl<
         }
         self.joint_control = None;
         let staleness = self.staleness();
+        for j in 0..n {
+            // Heard at step h and held in plans up to step q: it flew at most
+            // the steps h..=q (at least the one it was heard at).
+            let heard = self.team_step[j].unwrap_or(0);
+            let flights = self.plan_step[j].map_or(1, |q| q.saturating_sub(heard) + 1);
+            self.planner.set_flights(j, flights);
+        }
         let (planner, mut objective) = self.planner_and_objective()?;
         let out = planner
             .begin_from(step, &team[..n], staleness, tick, &mut objective)
@@ -714,6 +727,13 @@ impl<
         if self.configured().is_err() {
             return self.own;
         }
+        if let Some(p) = self.planner.held_plan() {
+            for (j, s) in self.plan_step.iter_mut().enumerate() {
+                if (p.lost >> j) & 1 == 0 {
+                    *s = Some(self.step);
+                }
+            }
+        }
         self.own = self.dynamics.step(&self.own, u);
         if let Some(own) = self.team.get_mut(self.id) {
             *own = self.own;
@@ -752,10 +772,10 @@ mod tests {
         assert_eq!(size_of::<MiMemo<256>>(), 5_128);
         assert_eq!(size_of::<Quadrature<256, 32>>(), 320);
         assert_eq!(size_of::<BearingSensor>(), 1_072);
-        assert_eq!(size_of::<Planner<4>>(), 592);
+        assert_eq!(size_of::<Planner<4>>(), 640);
         assert_eq!(
             size_of::<Agent<BearingSensor, 1000, 4, 256, 32, 1344, 256>>(),
-            32_072
+            32_152
         );
     }
 

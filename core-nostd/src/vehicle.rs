@@ -241,6 +241,39 @@ impl Dynamics {
         }
     }
 
+    /// A disc (centre, radius) holding every position a vehicle in state `k` can
+    /// occupy if it flies any feasible controls for `flights` steps (at least
+    /// one) and then brakes to rest and stays: where a teammate last heard in
+    /// state `k` can be, if it flew plans for at most that many steps since.
+    ///
+    /// Per axis, position and velocity only grow with every past control, so
+    /// every such path lies between the paths of full acceleration one way and
+    /// the other (walls ignored, which only widens them), each followed by
+    /// braking; those paths are monotone but for a first reversal, so their ends
+    /// and the start bound them. The disc holds that box, cut to the field.
+    pub fn stopping_disc(&self, k: &Kinematics, flights: u32) -> (Vector2<f32>, f32) {
+        let steps = flights.clamp(1, 64);
+        let a = self.u_max * self.dt;
+        let mut lo = Vector2::zeros();
+        let mut hi = Vector2::zeros();
+        for axis in 0..2 {
+            let rest = |sign: f32| {
+                let (mut x, mut v) = (k.position[axis], k.velocity[axis]);
+                for _ in 0..steps {
+                    v = math::clamp(v + sign * a, -self.v_max, self.v_max);
+                    x += v * self.dt;
+                }
+                let brake = self.braking_distance(v.abs());
+                x + if v < 0.0 { -brake } else { brake }
+            };
+            let (field_lo, field_hi) = (self.field.lo()[axis], self.field.hi()[axis]);
+            let x0 = k.position[axis];
+            lo[axis] = math::clamp(x0.min(rest(-1.0)), field_lo, field_hi);
+            hi[axis] = math::clamp(x0.max(rest(1.0)), field_lo, field_hi);
+        }
+        ((lo + hi) * 0.5, (hi - lo).norm() * 0.5)
+    }
+
     /// Next state under control `u`, first clamped into the feasible box (NaN
     /// components become the box centre).
     pub fn step(&self, k: &Kinematics, u: Vector2<f32>) -> Kinematics {
@@ -493,6 +526,33 @@ mod tests {
             Dynamics::new(0.05, 1.0, 4.0, f),
             Err(VehicleError::InvalidLimits)
         );
+    }
+
+    #[test]
+    fn the_stopping_disc_holds_every_flight_and_its_braking() {
+        let d = paper();
+        let mut rng = Rng::new(17);
+        for _ in 0..2000 {
+            let k = reachable(&d, &mut rng);
+            let flights = 1 + rng.below(4);
+            let (centre, radius) = d.stopping_disc(&k, flights);
+            assert!(radius.is_finite() && radius >= 0.0);
+            // Each segment between samples is straight, so its ends suffice.
+            let inside = |p: Vector2<f32>| (p - centre).norm() <= radius * (1.0 + 1e-5) + 1e-5;
+            assert!(inside(k.position));
+            let mut s = k;
+            for _ in 0..flights {
+                let u = Vector2::new(rng.uniform_in(-1.5, 1.5), rng.uniform_in(-1.5, 1.5));
+                s = d.step(&s, u);
+                assert!(inside(s.position), "{k:?} {u:?} {s:?}");
+            }
+            for _ in 0..MAX_STOPPING_STEPS + 1 {
+                assert!(inside(s.position), "{k:?} {flights} {s:?}");
+                s = d.step(&s, d.braking_control(&s));
+            }
+            assert!(inside(s.position), "{k:?} {flights} {s:?}");
+            assert_eq!(s.velocity, Vector2::zeros(), "{k:?} at rest");
+        }
     }
 
     #[test]

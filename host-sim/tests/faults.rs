@@ -161,3 +161,42 @@ fn forged_replayed_and_duplicated_frames_change_nothing() {
         );
     }
 }
+
+/// The team split in two from step 3 (one side alone, two and two, healing at
+/// step 6): at most one side has a quorum and flies, around the discs the
+/// other side's vehicles can reach when last heard; the other side brakes.
+#[test]
+fn partitions_keep_every_run_apart() {
+    let base = smaller(Scenario::preset("paper-4-pairwise").unwrap());
+    let floor = base.planner.d_min - base.planner.eps;
+    let mut closest = f32::INFINITY;
+    let splits: [(&[usize], Option<u32>); 5] = [
+        (&[0], None),
+        (&[3], None),
+        (&[0, 1], None),
+        (&[1, 2], None),
+        (&[0], Some(6)),
+    ];
+    for (side, end_step) in splits {
+        let mut s = base.clone();
+        for from in 0..4 {
+            for to in (0..4).filter(|&to| side.contains(&from) != side.contains(&to)) {
+                s.radio.outages.push(Outage {
+                    from,
+                    to,
+                    start_step: 3,
+                    end_step,
+                });
+            }
+        }
+        for seed in 1..=40 {
+            let t = run_mission(&s, seed, run_target(&s, seed)).unwrap();
+            check(&s, &t);
+            for st in &t.steps {
+                closest = closest.min(st.min_separation_m);
+            }
+        }
+    }
+    eprintln!("partitions, 5 shapes, seeds 1-40: closest {closest:.3} m");
+    assert!(closest >= floor);
+}

@@ -55,6 +55,7 @@ pub fn centralized<const V: usize>(
                         team,
                         head(&s, n),
                         head(&braked, n),
+                        &[],
                     ) / beta
             },
             head(&boxes, n),
@@ -67,7 +68,8 @@ pub fn centralized<const V: usize>(
             .map(|(c, b)| (c - b).abs().max())
             .fold(0.0f32, f32::max);
         let s = states(head(&controls, n));
-        if Safety::of(config, dynamics, team, head(&s, n), head(&braked, n)).stopping <= config.eps
+        if Safety::of(config, dynamics, team, head(&s, n), head(&braked, n), &[]).stopping
+            <= config.eps
             && moved <= config.settle
         {
             break;
@@ -85,6 +87,7 @@ pub fn centralized<const V: usize>(
             team,
             head(&states(u), n),
             head(&braked, n),
+            &[],
         )
         .key(config.eps)
     };

@@ -37,6 +37,12 @@ pub struct Planner<const V: usize> {
     /// Each vehicle's next state if it brakes instead of flying the plan.
     pub(super) braked: [Kinematics; V],
     pub(super) boxes: [ControlBox; V],
+    /// Per vehicle: the radius of the disc a presumed-failed teammate stands for
+    /// (`presume_failed`), else `None`.
+    pub(super) margins: [Option<f32>; V],
+    /// Per vehicle: the steps it may have flown plans since last heard
+    /// (`set_flights`; 1 unless told).
+    pub(super) flights: [u32; V],
     latest: Option<Proposal<V>>,
     pub(super) copies: [Option<[Vector2<f32>; V]>; V],
     phase: Phase,
@@ -86,6 +92,8 @@ impl<const V: usize> Planner<V> {
             team: [Kinematics::default(); V],
             braked: [Kinematics::default(); V],
             boxes: [zero_box; V],
+            margins: [None; V],
+            flights: [1; V],
             latest: None,
             copies: [None; V],
             phase: Phase::Idle,
@@ -155,6 +163,12 @@ impl<const V: usize> Planner<V> {
         self.braked = braked_states(&self.dynamics, team);
         for (b, k) in self.boxes.iter_mut().zip(team) {
             *b = self.dynamics.control_box(k);
+        }
+        self.margins = [None; V];
+        for (i, k) in team.iter().enumerate() {
+            if lost & bit(i) != 0 {
+                self.presume_failed(i, k);
+            }
         }
         // Everyone builds the same initial solution (round 0: hover, clamped into the
         // boxes), as if vehicle n-1 had sent it.
@@ -264,7 +278,9 @@ impl<const V: usize> Planner<V> {
     /// ([`Proposal::flyable_by`]), and presuming failed no teammate this vehicle
     /// still hears from (one vehicle's view alone must not drop a live teammate).
     fn may_fly(&self, p: &Proposal<V>) -> bool {
-        p.flyable_by(self.id()) && p.lost & !self.staleness.lost == 0
+        p.flyable_by(self.id())
+            && p.lost & !self.staleness.lost == 0
+            && super::has_quorum(self.n(), p.lost)
     }
 
     /// Whether nothing is left to wait for this step: the agreed plan is
@@ -292,6 +308,7 @@ impl<const V: usize> Planner<V> {
             .dynamics
             .step(state, self.dynamics.braking_control(state));
         self.boxes[id] = self.dynamics.control_box(state);
+        self.margins[id] = None;
         self.staleness.stale &= !bit(id);
         self.staleness.lost &= !bit(id);
     }
@@ -361,6 +378,26 @@ impl<const V: usize> Planner<V> {
             Some(p) if self.is_confirmed() && self.may_fly(&p) => bx.clamp(p.controls[self.id()]),
             _ => bx.clamp(self.dynamics.braking_control(&self.team[self.id()])),
         })
+    }
+
+    /// Tells the planner that teammate `id`, if presumed failed at the next
+    /// [`Self::begin_from`], may have flown plans for `steps` steps since it was
+    /// last heard: the steps at which this vehicle held a plan flying it
+    /// ([`Self::held_plan`]), counting the one it was heard at. Ignored outside
+    /// the team.
+    pub fn set_flights(&mut self, id: usize, steps: u32) {
+        if let Some(f) = self.flights.get_mut(id) {
+            *f = steps.max(1);
+        }
+    }
+
+    /// The agreed plan this vehicle holds (has broadcast as its own), if it may
+    /// fly it: its teammates count it in, so each of them not presumed failed by
+    /// it may fly it this step.
+    pub fn held_plan(&self) -> Option<&Proposal<V>> {
+        self.latest
+            .as_ref()
+            .filter(|p| self.is_done() && self.may_fly(p))
     }
 
     /// The newest proposal known.

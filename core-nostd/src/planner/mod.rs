@@ -192,6 +192,16 @@ fn head_mut<T>(s: &mut [T], n: usize) -> &mut [T] {
     &mut s[..n]
 }
 
+/// Whether the teammates a plan does not presume failed may fly it: more than
+/// half of a team of `n`, or exactly half with vehicle 0 among them. At most one
+/// side of a split team has a quorum, so the others never fly around the states
+/// they last heard; they brake, which is what [`Planner::presume_failed`] plans
+/// around.
+pub(super) fn has_quorum(n: usize, lost: u32) -> bool {
+    let live = n.saturating_sub(lost.count_ones() as usize);
+    2 * live > n || (2 * live == n && lost & 1 == 0)
+}
+
 /// The next state of each vehicle of `team` under its entry of `controls`.
 fn next_states<const V: usize>(
     dynamics: &Dynamics,
@@ -222,4 +232,40 @@ fn positions<const V: usize>(states: &[Kinematics]) -> [Vector2<f32>; V] {
         *x = s.position;
     }
     x
+}
+
+#[cfg(test)]
+mod tests {
+    use super::has_quorum;
+
+    #[test]
+    fn only_one_side_of_a_split_team_has_a_quorum() {
+        // (team size, lost mask, quorum)
+        for (n, lost, want) in [
+            (1, 0b0, true),
+            (2, 0b00, true),
+            (2, 0b10, true),
+            (2, 0b01, false),
+            (3, 0b100, true),
+            (3, 0b110, false),
+            (3, 0b001, true),
+            (4, 0b0001, true),
+            (4, 0b1100, true),
+            (4, 0b0011, false),
+            (4, 0b1110, false),
+            (4, 0b0110, true),
+            (4, 0b1001, false),
+        ] {
+            assert_eq!(has_quorum(n, lost), want, "n {n} lost {lost:#b}");
+        }
+        // Every split of a team of up to 6 into two sides: exactly one side.
+        for n in 1..=6usize {
+            let all = (1u32 << n) - 1;
+            for side in 0..=all {
+                let (a, b) = (has_quorum(n, all & !side), has_quorum(n, side));
+                assert!(!(a && b), "n {n} side {side:#b}");
+                assert!(a || b, "n {n} side {side:#b}: neither");
+            }
+        }
+    }
 }

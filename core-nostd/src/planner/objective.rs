@@ -29,11 +29,12 @@ impl<const V: usize> Planner<V> {
                     from: &me,
                     to: &s,
                     brake: brake_i,
+                    margin: None,
                 };
                 let p: f32 = (0..self.n())
                     .filter(|&j| j != i)
                     .filter_map(|j| {
-                        let them = Move::of(&self.team, &others, &self.braked, j)?;
+                        let them = Move::of(&self.team, &others, &self.braked, &self.margins, j)?;
                         Some(pair_penalty(penalty, &self.dynamics, mine, them))
                     })
                     .sum();
@@ -75,6 +76,7 @@ impl<const V: usize> Planner<V> {
                 head(&self.team, n),
                 head(&s, n),
                 head(&self.braked, n),
+                head(&self.margins, n),
             );
             v - (collision + consensus) / beta
         };

@@ -9,6 +9,7 @@
 //! Invariant: the repair is deterministic (every vehicle acting on the same
 //! proposal repairs it alike) and ends within `REPAIR_NODES` candidates.
 
+use super::proposal::bit;
 use super::{head, head_mut, next_states, Planner, PlannerConfig};
 use crate::optimize::{maximize_blocks, OptimizerConfig};
 use crate::penalty::CollisionPenalty;
@@ -26,8 +27,47 @@ const REPAIR_GRID: usize = 5;
 const REPAIR_NODES: usize = 100_000;
 
 impl<const V: usize> Planner<V> {
+    /// The team's next states under `controls`; a teammate presumed failed
+    /// stays where it stands (for the plan: its disc, [`Self::presume_failed`]).
     pub(super) fn next_states(&self, controls: &[Vector2<f32>]) -> [Kinematics; V] {
-        next_states(&self.dynamics, head(&self.team, self.n()), controls)
+        let mut s = next_states(&self.dynamics, head(&self.team, self.n()), controls);
+        for (i, k) in s.iter_mut().enumerate() {
+            if self.staleness.lost & bit(i) != 0 {
+                *k = self.team[i];
+            }
+        }
+        s
+    }
+
+    /// Teammate `i`, presumed failed, last heard in state `last`: if it lives,
+    /// it flies a plan only while this vehicle holds it too (every teammate a plan
+    /// does not presume failed must confirm it, and no minority flies one,
+    /// [`super::has_quorum`]), so it flew at most `flights[i]` steps since
+    /// (`Planner::set_flights`) and then brakes to rest. The plan keeps clear of
+    /// the disc that holds all of that ([`Dynamics::stopping_disc`]): vehicle `i`
+    /// stands still at its centre, its radius a margin on every separation with
+    /// it.
+    pub(super) fn presume_failed(&mut self, i: usize, last: &Kinematics) {
+        let flights = self.flights.get(i).copied().unwrap_or(1);
+        let (centre, radius) = self.dynamics.stopping_disc(last, flights);
+        let rest = Kinematics {
+            position: centre,
+            velocity: Vector2::zeros(),
+        };
+        if let (Some(t), Some(b), Some(bx), Some(m)) = (
+            self.team.get_mut(i),
+            self.braked.get_mut(i),
+            self.boxes.get_mut(i),
+            self.margins.get_mut(i),
+        ) {
+            *t = rest;
+            *b = rest;
+            *bx = crate::vehicle::ControlBox {
+                lo: Vector2::zeros(),
+                hi: Vector2::zeros(),
+            };
+            *m = Some(radius);
+        }
     }
 
     /// Largest violation of Eq. 25 by a team solution, metres: d_min minus the
@@ -41,7 +81,8 @@ impl<const V: usize> Planner<V> {
     /// its stopping paths ([`Dynamics::step_separation`]), with both flying the
     /// plan or either braking instead, or 0. At least [`Self::violation`].
     pub fn stopping_violation(&self, controls: &[Vector2<f32>]) -> f32 {
-        self.safety(controls).stopping
+        let s = self.safety(controls);
+        s.stopping.max(s.lost)
     }
 
     pub(super) fn safety(&self, controls: &[Vector2<f32>]) -> Safety {
@@ -52,6 +93,7 @@ impl<const V: usize> Planner<V> {
             head(&self.team, self.n()),
             head(&next, self.n()),
             head(&self.braked, self.n()),
+            head(&self.margins, self.n()),
         )
     }
 
@@ -93,6 +135,7 @@ impl<const V: usize> Planner<V> {
                     head(&self.team, n),
                     head(&s, n),
                     head(&self.braked, n),
+                    head(&self.margins, n),
                 ) - REPAIR_PULL * pull
             },
             head(&self.boxes, n),
@@ -167,17 +210,23 @@ impl<const V: usize> Planner<V> {
             if *nodes > REPAIR_NODES {
                 return false;
             }
-            let (from_i, brake_i) = (&self.team[i], &self.braked[i]);
-            let si = self.dynamics.step(from_i, c);
+            let (from_i, brake_i, margin_i) = (&self.team[i], &self.braked[i], self.margins[i]);
+            let si = if self.staleness.lost & bit(i) != 0 {
+                *from_i
+            } else {
+                self.dynamics.step(from_i, c)
+            };
             let apart = |(j, sj): (usize, &Kinematics)| {
                 let d = if stopping {
                     let me = Move {
                         from: from_i,
                         to: &si,
                         brake: brake_i,
+                        margin: margin_i,
                     };
                     // j < i < n: always there.
-                    let (Some(from_j), Some(brake_j)) = (self.team.get(j), self.braked.get(j))
+                    let (Some(from_j), Some(brake_j), Some(&margin_j)) =
+                        (self.team.get(j), self.braked.get(j), self.margins.get(j))
                     else {
                         return false;
                     };
@@ -185,10 +234,18 @@ impl<const V: usize> Planner<V> {
                         from: from_j,
                         to: sj,
                         brake: brake_j,
+                        margin: margin_j,
                     };
+                    if margin_i.is_some() || margin_j.is_some() {
+                        return true;
+                    }
                     stopping_separation(&self.dynamics, me, them)
                 } else {
-                    (si.position - sj.position).norm()
+                    let margin_j = self.margins.get(j).copied().flatten();
+                    if margin_i.is_some() || margin_j.is_some() {
+                        return true;
+                    }
+                    next_separation(&si, margin_i, sj, margin_j)
                 };
                 d >= d_min
             };
@@ -205,12 +262,30 @@ impl<const V: usize> Planner<V> {
 }
 
 /// One vehicle's move over a step: from its state, to its planned next state, or
-/// to its braked one instead.
+/// to its braked one instead. A teammate presumed failed stands still, and its
+/// `margin` is the radius of the disc it stands for
+/// ([`Planner::presume_failed`]).
 #[derive(Clone, Copy)]
 pub(super) struct Move<'a> {
     pub(super) from: &'a Kinematics,
     pub(super) to: &'a Kinematics,
     pub(super) brake: &'a Kinematics,
+    pub(super) margin: Option<f32>,
+}
+
+/// Separation less the margins of presumed-failed vehicles; two of those are
+/// nothing the plan can change, so they count as apart.
+fn less_margins(d: f32, a: Option<f32>, b: Option<f32>) -> f32 {
+    match (a, b) {
+        (Some(_), Some(_)) => f32::INFINITY,
+        (Some(m), None) | (None, Some(m)) => d - m,
+        (None, None) => d,
+    }
+}
+
+/// The distance of two next states, less the margins.
+fn next_separation(a: &Kinematics, ma: Option<f32>, b: &Kinematics, mb: Option<f32>) -> f32 {
+    less_margins((a.position - b.position).norm(), ma, mb)
 }
 
 impl<'a> Move<'a> {
@@ -221,12 +296,14 @@ impl<'a> Move<'a> {
         from: &'a [Kinematics],
         to: &'a [Kinematics],
         brake: &'a [Kinematics],
+        margins: &[Option<f32>],
         i: usize,
     ) -> Option<Self> {
         Some(Self {
             from: from.get(i)?,
             to: to.get(i)?,
             brake: brake.get(i)?,
+            margin: margins.get(i).copied().flatten(),
         })
     }
 }
@@ -235,10 +312,14 @@ impl<'a> Move<'a> {
 /// both fly the plan, or either brakes instead: the smallest of the three. Both
 /// braking is the previous plan's stopping path, kept by that plan.
 fn stopping_separation(dynamics: &Dynamics, a: Move<'_>, b: Move<'_>) -> f32 {
+    if a.margin.is_some() && b.margin.is_some() {
+        return f32::INFINITY;
+    }
     let sep = |x: &Kinematics, y: &Kinematics| dynamics.step_separation(a.from, x, b.from, y);
-    sep(a.to, b.to)
+    let d = sep(a.to, b.to)
         .min(sep(a.to, b.brake))
-        .min(sep(a.brake, b.to))
+        .min(sep(a.brake, b.to));
+    less_margins(d, a.margin, b.margin)
 }
 
 /// Eqs. 24-25 for one pair of moves, on both separations the planner keeps: the
@@ -251,7 +332,7 @@ pub(super) fn pair_penalty(
     a: Move<'_>,
     b: Move<'_>,
 ) -> f32 {
-    p.of_separation((a.to.position - b.to.position).norm())
+    p.of_separation(next_separation(a.to, a.margin, b.to, b.margin))
         + p.of_separation(stopping_separation(dynamics, a, b))
 }
 
@@ -275,14 +356,15 @@ pub(super) fn collision_penalty(
     from: &[Kinematics],
     states: &[Kinematics],
     brake: &[Kinematics],
+    margins: &[Option<f32>],
 ) -> f32 {
     let (from, states, brake) = same_len(from, states, brake);
     let mut total = 0.0;
     for i in 0..states.len() {
         for k in i + 1..states.len() {
             if let (Some(a), Some(b)) = (
-                Move::of(from, states, brake, i),
-                Move::of(from, states, brake, k),
+                Move::of(from, states, brake, margins, i),
+                Move::of(from, states, brake, margins, k),
             ) {
                 total += pair_penalty(p, dynamics, a, b);
             }
@@ -291,18 +373,21 @@ pub(super) fn collision_penalty(
     total
 }
 
-/// The two constraint violations of a team's next states, metres.
+/// The constraint violations of a team's next states, metres.
 #[derive(Debug, Clone, Copy)]
 pub(super) struct Safety {
-    /// Eq. 25 on the next positions.
+    /// Eq. 25 on the next positions, among vehicles not presumed failed.
     pub(super) next: f32,
-    /// Eq. 25 on the stopping paths (>= `next`).
+    /// Eq. 25 on the stopping paths (>= `next`), among them.
     pub(super) stopping: f32,
+    /// Both, against the discs of presumed-failed teammates: kept after the
+    /// others, which bind vehicles known to fly.
+    pub(super) lost: f32,
 }
 
 impl Safety {
     /// The key of a plan that meets both constraints within eps.
-    const FEASIBLE: (bool, bool, u32) = (false, false, 0);
+    const FEASIBLE: (bool, bool, bool, u32) = (false, false, false, 0);
 
     /// The violations of the team moving from `from` to `states` (or `brake`).
     pub(super) fn of(
@@ -311,36 +396,49 @@ impl Safety {
         from: &[Kinematics],
         states: &[Kinematics],
         brake: &[Kinematics],
+        margins: &[Option<f32>],
     ) -> Self {
-        let (mut next, mut stopping) = (0.0f32, 0.0f32);
+        let (mut next, mut stopping, mut lost) = (0.0f32, 0.0f32, 0.0f32);
         let violation = |d: f32| config.penalty.violation(d);
         let (from, states, brake) = same_len(from, states, brake);
         for i in 0..states.len() {
             for k in i + 1..states.len() {
                 if let (Some(a), Some(b)) = (
-                    Move::of(from, states, brake, i),
-                    Move::of(from, states, brake, k),
+                    Move::of(from, states, brake, margins, i),
+                    Move::of(from, states, brake, margins, k),
                 ) {
-                    next = next.max(violation((a.to.position - b.to.position).norm()));
-                    stopping = stopping.max(violation(stopping_separation(dynamics, a, b)));
+                    let n = violation(next_separation(a.to, a.margin, b.to, b.margin));
+                    let s = violation(stopping_separation(dynamics, a, b));
+                    if a.margin.is_some() || b.margin.is_some() {
+                        lost = lost.max(n).max(s);
+                    } else {
+                        next = next.max(n);
+                        stopping = stopping.max(s);
+                    }
                 }
             }
         }
-        Self { next, stopping }
+        Self {
+            next,
+            stopping,
+            lost,
+        }
     }
 
     /// Ordering of plans by safety, smaller is safer: meeting the stopping-path
     /// constraint first, then the next step's, then the smaller violation of the
     /// first one missed (the bits of a non-negative f32 order like its value).
-    pub(super) fn key(&self, eps: f32) -> (bool, bool, u32) {
-        let (stop, next) = (self.stopping > eps, self.next > eps);
+    pub(super) fn key(&self, eps: f32) -> (bool, bool, bool, u32) {
+        let (stop, next, lost) = (self.stopping > eps, self.next > eps, self.lost > eps);
         let by = if next {
             self.next.to_bits()
         } else if stop {
             self.stopping.to_bits()
+        } else if lost {
+            self.lost.to_bits()
         } else {
             0
         };
-        (stop, next, by)
+        (stop, next, lost, by)
     }
 }
