@@ -182,9 +182,9 @@ pub struct Agent<
     team: [Kinematics; V],
     /// Step of the newest state heard from each vehicle (None: only the start).
     team_step: [Option<u32>; V],
-    /// Last step at which this vehicle held a plan flying each vehicle
-    /// ([`Planner::held_plan`]): how long a teammate not heard since may have
-    /// kept flying.
+    /// Last step with a plan in flight that flew each vehicle
+    /// ([`Planner::plan_in_flight`]): how long a teammate not heard since may
+    /// have kept flying.
     plan_step: [Option<u32>; V],
     inbox: heapless::Vec<Measurement, INBOX>,
     /// Bit d of entry j: sender j's measurement of step `step - d` was fused (or
@@ -633,8 +633,8 @@ impl<
         self.joint_control = None;
         let staleness = self.staleness();
         for j in 0..n {
-            // Heard at step h and held in plans up to step q: it flew at most
-            // the steps h..=q (at least the one it was heard at).
+            // Heard at step h, with plans in flight up to step q: it flew at
+            // most the steps h..=q (at least the one it was heard at).
             let heard = self.team_step[j].unwrap_or(0);
             let flights = self.plan_step[j].map_or(1, |q| q.saturating_sub(heard) + 1);
             self.planner.set_flights(j, flights);
@@ -727,7 +727,7 @@ impl<
         if self.configured().is_err() {
             return self.own;
         }
-        if let Some(p) = self.planner.held_plan() {
+        if let Some(p) = self.planner.plan_in_flight() {
             for (j, s) in self.plan_step.iter_mut().enumerate() {
                 if (p.lost >> j) & 1 == 0 {
                     *s = Some(self.step);

@@ -13,10 +13,12 @@
 //!
 //! - `version` is [`SEAL_VERSION`]; `sender` the vehicle id; `digest` the
 //!   [`ConfigDigest`] of the team's configuration and mission id.
-//! - `counter` grows strictly with every frame a sender seals, over its whole
-//!   life, restarts included: [`Sealer::seal`] takes a floor from the caller's
-//!   clock (MAVLink's is 10 us units of wall time), so a restarted sender resumes
-//!   above what it sent before.
+//! - `counter` grows by one with every frame a sender seals, over its whole
+//!   life, restarts included: the first frame's counter comes from the caller's
+//!   clock ([`Sealer::seal`]'s floor; MAVLink's is 10 us units of wall time), so
+//!   a restarted sender that sealed fewer frames than clock units resumes above
+//!   what it sent before. Dense counters let the window tell reordered frames
+//!   from replays.
 //! - `message frame` is [`Message::encode`]'s output.
 //! - `tag` is HMAC-SHA256(key, every byte before it), first [`TAG_LEN`] bytes.
 //!
@@ -36,7 +38,8 @@
 //!
 //! Invariants: no panic on any input; a rejected frame changes nothing but the
 //! rejection counts and, for an authenticated frame with another digest, the mask
-//! of teammates whose configuration differs ([`Opener::mismatched`]).
+//! of teammates whose latest authenticated frame had another configuration
+//! ([`Opener::mismatched`]; a teammate's next good frame clears its bit).
 
 use crate::msg::{max_frame_len, Message, MsgError};
 use core::fmt;
@@ -54,7 +57,9 @@ pub const HEADER_LEN: usize = 1 + 1 + 4 + 6;
 /// The largest counter (48 bits).
 pub const COUNTER_MAX: u64 = (1 << 48) - 1;
 /// Counters below a sender's highest that its window still tells apart.
-pub const WINDOW: u64 = 64;
+pub const WINDOW: u64 = 256;
+/// 64-bit words of a window's bitmap.
+const WORDS: usize = (WINDOW / 64) as usize;
 
 /// Largest sealed frame for team capacity V.
 pub const fn max_sealed_len(v: usize) -> usize {
@@ -221,9 +226,9 @@ impl Sealer {
         self.last
     }
 
-    /// Seals `msg` into `out` with a counter above the last one and at least
-    /// `floor` (the caller's clock); returns the sealed frame. On `Err` nothing
-    /// changed.
+    /// Seals `msg` into `out` with the counter after the last one, or, for the
+    /// first frame, `floor` (the caller's clock); returns the sealed frame. On
+    /// `Err` nothing changed.
     pub fn seal<'b, const V: usize>(
         &mut self,
         msg: &Message<V>,
@@ -231,7 +236,7 @@ impl Sealer {
         out: &'b mut [u8],
     ) -> Result<&'b [u8], SealError> {
         let counter = match self.last {
-            Some(last) => last.saturating_add(1).max(floor),
+            Some(last) => last.saturating_add(1),
             None => floor,
         };
         if counter > COUNTER_MAX {
@@ -356,33 +361,62 @@ impl Rejections {
 struct Window {
     /// The highest counter accepted, if any.
     highest: Option<u64>,
-    /// Bit d: counter `highest - d` accepted.
-    seen: u64,
+    /// Bit d (word d / 64, bit d % 64): counter `highest - d` accepted.
+    seen: [u64; WORDS],
 }
 
 impl Window {
+    fn bit(&self, d: u64) -> bool {
+        let (w, b) = ((d / 64) as usize, d % 64);
+        self.seen.get(w).is_some_and(|x| x >> b & 1 == 1)
+    }
+
+    fn set(&mut self, d: u64) {
+        let (w, b) = ((d / 64) as usize, d % 64);
+        if let Some(x) = self.seen.get_mut(w) {
+            *x |= 1 << b;
+        }
+    }
+
+    /// Moves every bit `by` places up (older), dropping those past the window.
+    fn age(&mut self, by: u64) {
+        if by >= WINDOW {
+            self.seen = [0; WORDS];
+            return;
+        }
+        let (words, bits) = ((by / 64) as usize, by % 64);
+        let old = self.seen;
+        let at = |k: Option<usize>| k.and_then(|k| old.get(k).copied()).unwrap_or(0);
+        for (i, x) in self.seen.iter_mut().enumerate() {
+            let lo = at(i.checked_sub(words));
+            let below = at(i.checked_sub(words + 1));
+            *x = if bits == 0 {
+                lo
+            } else {
+                lo << bits | below >> (64 - bits)
+            };
+        }
+    }
+
     fn is_new(&self, c: u64) -> bool {
         match self.highest {
             None => true,
             Some(h) if c > h => true,
-            Some(h) => h - c < WINDOW && self.seen & (1 << (h - c)) == 0,
+            Some(h) => h - c < WINDOW && !self.bit(h - c),
         }
     }
 
     fn accept(&mut self, c: u64) {
         match self.highest {
-            Some(h) if c <= h => self.seen |= 1 << (h - c),
+            Some(h) if c <= h => self.set(h - c),
             Some(h) => {
-                let shift = c - h;
-                self.seen = if shift >= WINDOW {
-                    0
-                } else {
-                    self.seen << shift
-                } | 1;
+                self.age(c - h);
+                self.set(0);
                 self.highest = Some(c);
             }
             None => {
-                self.seen = 1;
+                self.seen = [0; WORDS];
+                self.set(0);
                 self.highest = Some(c);
             }
         }
@@ -427,7 +461,8 @@ impl<const V: usize> Opener<V> {
         self.rejected.record(why);
     }
 
-    /// Bit i: teammate i sent authenticated frames of another configuration.
+    /// Bit i: teammate i's latest authenticated frame had another configuration
+    /// (its next good frame clears the bit).
     pub fn mismatched(&self) -> u32 {
         self.mismatched
     }
@@ -483,6 +518,7 @@ impl<const V: usize> Opener<V> {
             return Err(Reject::Malformed);
         }
         self.windows[from].accept(counter);
+        self.mismatched &= !(1 << from.min(31));
         Ok((msg, counter))
     }
 }
@@ -554,27 +590,43 @@ mod tests {
     #[test]
     fn replays_are_refused_and_reordering_within_the_window_passes_once() {
         let mut s = Sealer::new(key(1), 2, 0);
-        let frames: std::vec::Vec<_> = (0..100)
+        let frames: std::vec::Vec<_> = (0..300)
             .map(|t| seal(&mut s, &heartbeat(2, t), 0))
             .collect();
         let mut o = Opener::<V>::new(key(1), 0, 4, 0);
-        // 99 first, then 98 down to 36 (inside the window of 64), then 35 (outside).
-        assert!(o.open(&frames[99]).is_ok());
-        for t in (36..99).rev() {
+        // The last first, then every earlier one inside the window (each once),
+        // then the first one outside it.
+        let last = frames.len() - 1;
+        let oldest = last - (WINDOW as usize - 1);
+        assert!(o.open(&frames[last]).is_ok());
+        for t in (oldest..last).rev() {
             assert!(o.open(&frames[t]).is_ok(), "{t}");
             assert_eq!(o.open(&frames[t]), Err(Reject::Replay), "{t}");
         }
-        assert_eq!(o.open(&frames[35]), Err(Reject::Replay));
-        assert_eq!(o.open(&frames[99]), Err(Reject::Replay));
-        assert_eq!(o.rejected().get(Reject::Replay), 65);
+        assert_eq!(o.open(&frames[oldest - 1]), Err(Reject::Replay));
+        assert_eq!(o.open(&frames[last]), Err(Reject::Replay));
+        assert_eq!(o.rejected().get(Reject::Replay), WINDOW as u32 + 1);
+        // In order, with gaps of every size up to past the window: each once.
+        let mut o = Opener::<V>::new(key(1), 0, 4, 0);
+        let mut t = 0;
+        for gap in [1, 2, 63, 64, 65, 127, 128, 129, 255, 256, 257] {
+            if t + gap >= frames.len() {
+                break;
+            }
+            assert!(o.open(&frames[t]).is_ok(), "{t}");
+            assert!(o.open(&frames[t + gap]).is_ok(), "{t} + {gap}");
+            assert_eq!(o.open(&frames[t]), Err(Reject::Replay), "{t} after {gap}");
+            t += gap + 1;
+        }
     }
 
     #[test]
-    fn counters_grow_past_the_floor_and_a_restart_resumes_above() {
+    fn counters_start_at_the_floor_and_a_restart_resumes_above() {
         let mut s = Sealer::new(key(1), 1, 0);
         seal(&mut s, &heartbeat(1, 0), 10);
         seal(&mut s, &heartbeat(1, 0), 3);
-        assert_eq!(s.counter(), Some(11));
+        seal(&mut s, &heartbeat(1, 0), 500);
+        assert_eq!(s.counter(), Some(12), "dense after the first frame");
         let mut o = Opener::<V>::new(key(1), 0, 2, 0);
         let before = seal(&mut s, &heartbeat(1, 0), 50);
         assert!(o.open(&before).is_ok());
@@ -598,6 +650,10 @@ mod tests {
         let other = seal(&mut Sealer::new(key(1), 2, 41), &heartbeat(2, 0), 0);
         assert_eq!(o.open(&other), Err(Reject::Config));
         assert_eq!(o.mismatched(), 0b100);
+        // Its next frame of the team's configuration clears the bit.
+        let good = seal(&mut Sealer::new(key(1), 2, 42), &heartbeat(2, 0), 5);
+        assert!(o.open(&good).is_ok());
+        assert_eq!(o.mismatched(), 0);
         let own = seal(&mut Sealer::new(key(1), 0, 42), &heartbeat(0, 0), 0);
         assert_eq!(o.open(&own), Err(Reject::OwnId));
         let far = seal(&mut Sealer::new(key(1), 3, 42), &heartbeat(3, 0), 0);

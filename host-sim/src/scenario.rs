@@ -163,6 +163,11 @@ pub struct LocalizationSpec {
     pub entropy_cell: f32,
 }
 
+/// Most steps a measurement frame may be late: a step carries some tens of a
+/// sender's frames, and a frame overtaken by more than
+/// [`cosearch_core::seal::WINDOW`] of them is refused as a replay.
+pub const MAX_DELAY_STEPS: u32 = 4;
+
 /// Simulated radio.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -550,10 +555,10 @@ impl Scenario {
         if self.radio.replayed_per_step > 1000 {
             return Err(bad("radio.replayed_per_step", "must be in 0..=1000"));
         }
-        if self.radio.delay_steps >= cosearch_core::agent::FUSED_WINDOW {
+        if self.radio.delay_steps > MAX_DELAY_STEPS {
             return Err(bad(
                 "radio.delay_steps",
-                "must be in 0..=63: a vehicle refuses measurements 64 steps old",
+                "must be in 0..=4: a frame later than that falls out of its sender's replay window",
             ));
         }
         if let Some((k, fl)) = self

@@ -560,7 +560,7 @@ fn bad_scenarios(dir: &std::path::Path) -> Vec<(String, String)> {
         ("loss = 0.0", "loss = nan"),
         ("loss = 0.0", "loss = -0.1"),
         ("loss = 0.0", "loss = 1.5"),
-        ("delay_steps = 0", "delay_steps = 64"),
+        ("delay_steps = 0", "delay_steps = 5"),
         ("delay_steps = 0", "delay_steps = -1"),
         (
             "delay_steps = 0",

@@ -200,3 +200,29 @@ fn partitions_keep_every_run_apart() {
     eprintln!("partitions, 5 shapes, seeds 1-40: closest {closest:.3} m");
     assert!(closest >= floor);
 }
+
+/// The scenario files of docs/results.md's radio table load and validate, and
+/// each differs from the perfect radio's in its radio only.
+#[test]
+fn the_documented_radio_scenarios_are_valid() {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../docs/scenarios");
+    let read = |name: &str| {
+        let text = std::fs::read_to_string(dir.join(name)).unwrap();
+        let s = Scenario::from_toml(&text).unwrap_or_else(|e| panic!("{name}: {e}"));
+        s.validate().unwrap_or_else(|e| panic!("{name}: {e}"));
+        s
+    };
+    let perfect = read("radio-perfect.toml");
+    let mut count = 0;
+    for entry in std::fs::read_dir(&dir).unwrap() {
+        let name = entry.unwrap().file_name().into_string().unwrap();
+        if let Some(_row) = name.strip_prefix("radio-") {
+            let mut s = read(&name);
+            s.radio = perfect.radio.clone();
+            s.name = perfect.name.clone();
+            assert_eq!(s, perfect, "{name} differs beyond its radio");
+            count += 1;
+        }
+    }
+    assert_eq!(count, 10);
+}

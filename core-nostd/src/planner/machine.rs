@@ -382,8 +382,8 @@ impl<const V: usize> Planner<V> {
 
     /// Tells the planner that teammate `id`, if presumed failed at the next
     /// [`Self::begin_from`], may have flown plans for `steps` steps since it was
-    /// last heard: the steps at which this vehicle held a plan flying it
-    /// ([`Self::held_plan`]), counting the one it was heard at. Ignored outside
+    /// last heard: the agent counts the steps with a plan in flight that flies it
+    /// ([`Self::plan_in_flight`]), and the one it was heard at. Ignored outside
     /// the team.
     pub fn set_flights(&mut self, id: usize, steps: u32) {
         if let Some(f) = self.flights.get_mut(id) {
@@ -391,13 +391,15 @@ impl<const V: usize> Planner<V> {
         }
     }
 
-    /// The agreed plan this vehicle holds (has broadcast as its own), if it may
-    /// fly it: its teammates count it in, so each of them not presumed failed by
-    /// it may fly it this step.
-    pub fn held_plan(&self) -> Option<&Proposal<V>> {
+    /// The agreed plan teammates may fly this step as far as this vehicle
+    /// knows: one it holds (may fly, so it confirms it), or one presuming it
+    /// failed, which a quorum may fly without it. A plan it refused for dropping
+    /// a teammate it hears is neither: without its confirmation nobody flies it.
+    pub fn plan_in_flight(&self) -> Option<&Proposal<V>> {
+        let me = bit(self.id());
         self.latest
             .as_ref()
-            .filter(|p| self.is_done() && self.may_fly(p))
+            .filter(|p| self.is_done() && (self.may_fly(p) || p.lost & me != 0))
     }
 
     /// The newest proposal known.

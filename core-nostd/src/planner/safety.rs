@@ -40,13 +40,15 @@ impl<const V: usize> Planner<V> {
     }
 
     /// Teammate `i`, presumed failed, last heard in state `last`: if it lives,
-    /// it flies a plan only while this vehicle holds it too (every teammate a plan
-    /// does not presume failed must confirm it, and no minority flies one,
-    /// [`super::has_quorum`]), so it flew at most `flights[i]` steps since
-    /// (`Planner::set_flights`) and then brakes to rest. The plan keeps clear of
-    /// the disc that holds all of that ([`Dynamics::stopping_disc`]): vehicle `i`
-    /// stands still at its centre, its radius a margin on every separation with
-    /// it.
+    /// it flew plans only in steps with a plan in flight as far as this vehicle
+    /// knows (`flights[i]`, `Planner::set_flights`), and none from now on: this
+    /// vehicle's side holds the quorum ([`super::has_quorum`]), and two quorums
+    /// share a vehicle, which holds one plan a step. So it brakes to rest. The plan keeps clear
+    /// of the disc that holds all of that ([`Dynamics::stopping_disc`]): vehicle
+    /// `i` stands still at its centre, its radius a margin on every separation
+    /// with it. These constraints rank after those between vehicles known to fly
+    /// ([`Safety::lost`]): a vehicle already inside a disc flies out of it as
+    /// far as those allow.
     pub(super) fn presume_failed(&mut self, i: usize, last: &Kinematics) {
         let flights = self.flights.get(i).copied().unwrap_or(1);
         let (centre, radius) = self.dynamics.stopping_disc(last, flights);

@@ -226,10 +226,11 @@ pub struct SealConfig {
     pub key: TeamKey,
     /// The team's configuration digest (`cosearch_config::Params::team_digest`).
     pub digest: u32,
-    /// The frame counter at clock 0, in 10 us units; the counter grows with the
-    /// clock (100 per ms) and by one per frame. A vehicle with a wall clock puts
-    /// the wall time at its clock's 0 here, so after a restart its counters
-    /// resume above the old ones; a simulation puts 0.
+    /// The frame counter at clock 0, in 10 us units: the first frame's counter
+    /// is this plus the clock (100 per ms), and every later one the next. A
+    /// vehicle with a wall clock puts the wall time at its clock's 0 here, so
+    /// after a restart its counters resume above the old ones (while it sealed
+    /// fewer than 100 frames a millisecond); a simulation puts 0.
     pub epoch: u64,
 }
 

@@ -167,10 +167,12 @@ where
                         self.report(Err(VehicleError::ConfigMismatch(mismatched)));
                         Some(self.agent.braking_control())
                     };
+                    // No control (no plan begun) or a non-finite one: brake, never coast.
+                    let brake = self.agent.braking_control();
                     let u = control
                         .map(|c| [c[0], c[1]])
                         .filter(|c| c.iter().all(|x| x.is_finite()))
-                        .unwrap_or([0.0; 2]);
+                        .unwrap_or([brake[0], brake[1]]);
                     if polled.is_err() {
                         self.report(polled);
                     }
