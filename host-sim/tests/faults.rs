@@ -92,6 +92,22 @@ fn half_the_radio_lost_keeps_every_run_apart() {
     }
 }
 
+/// Flies `s` on each seed (checking every trace) and returns the smallest
+/// separation of live vehicles seen.
+fn closest_over(s: &Scenario, seeds: std::ops::RangeInclusive<u64>) -> f32 {
+    let mut closest = f32::INFINITY;
+    for seed in seeds {
+        let t = run_mission(s, seed, run_target(s, seed)).unwrap();
+        check(s, &t);
+        closest = t
+            .steps
+            .iter()
+            .map(|st| st.min_separation_m)
+            .fold(closest, f32::min);
+    }
+    closest
+}
+
 /// Every frame from vehicle 1 to vehicle 0 lost from step `cut` on, all else
 /// perfect: vehicle 0 presumes 1 failed and plans around its last state; the
 /// others hear 1 and must not confirm that plan, so 0 never flies it.
@@ -108,13 +124,7 @@ fn a_one_way_link_keeps_every_run_apart() {
             start_step: cut,
             end_step: None,
         });
-        for seed in 1..=60 {
-            let t = run_mission(&s, seed, run_target(&s, seed)).unwrap();
-            check(&s, &t);
-            for st in &t.steps {
-                closest = closest.min(st.min_separation_m);
-            }
-        }
+        closest = closest.min(closest_over(&s, 1..=60));
     }
     eprintln!("one-way link 1 -> 0 from steps 2-6, seeds 1-60: closest {closest:.3} m");
     assert!(closest >= floor);
@@ -189,13 +199,7 @@ fn partitions_keep_every_run_apart() {
                 });
             }
         }
-        for seed in 1..=40 {
-            let t = run_mission(&s, seed, run_target(&s, seed)).unwrap();
-            check(&s, &t);
-            for st in &t.steps {
-                closest = closest.min(st.min_separation_m);
-            }
-        }
+        closest = closest.min(closest_over(&s, 1..=40));
     }
     eprintln!("partitions, 5 shapes, seeds 1-40: closest {closest:.3} m");
     assert!(closest >= floor);
