@@ -6,7 +6,7 @@
 //! positions within a turn (`TermCache`), so moving one block of the team vector
 //! recomputes only the terms that involve it.
 
-use super::safety::{collision_penalty, pair_penalty, Move};
+use super::safety::{pair_penalty, Move};
 use super::{head, head_mut, positions, Planner, TeamObjective};
 use crate::optimize::{maximize_2d, maximize_blocks};
 use nalgebra::Vector2;
@@ -70,15 +70,7 @@ impl<const V: usize> Planner<V> {
                     .filter(|&j| j != i)
                     .filter_map(|j| copies.get(j)?.as_ref().map(|c| head(c, n))),
             );
-            let collision = collision_penalty(
-                penalty,
-                &self.dynamics,
-                head(&self.team, n),
-                head(&s, n),
-                head(&self.braked, n),
-                head(&self.margins, n),
-            );
-            v - (collision + consensus) / beta
+            v - (self.team_collision(&s) + consensus) / beta
         };
         maximize_blocks(
             f,

@@ -87,6 +87,20 @@ impl<const V: usize> Planner<V> {
         s.stopping.max(s.lost)
     }
 
+    /// The team's collision penalty ([`collision_penalty`]) when it moves to
+    /// `next` (or brakes), presumed-failed teammates by their discs.
+    pub(super) fn team_collision(&self, next: &[Kinematics; V]) -> f32 {
+        let n = self.n();
+        collision_penalty(
+            &self.config.penalty,
+            &self.dynamics,
+            head(&self.team, n),
+            head(next, n),
+            head(&self.braked, n),
+            head(&self.margins, n),
+        )
+    }
+
     pub(super) fn safety(&self, controls: &[Vector2<f32>]) -> Safety {
         let next = self.next_states(controls);
         Safety::of(
@@ -110,7 +124,6 @@ impl<const V: usize> Planner<V> {
     pub(super) fn repair(&self, controls: &mut [Vector2<f32>; V]) {
         let n = self.n();
         let agreed = *controls;
-        let penalty = &self.config.penalty;
         let eps = self.config.eps;
         let keep = |c: &[Vector2<f32>; V], best: &mut [Vector2<f32>; V]| {
             if self.safety(head(c, n)).key(eps) < self.safety(head(&best[..], n)).key(eps) {
@@ -131,14 +144,7 @@ impl<const V: usize> Planner<V> {
                     .zip(&agreed)
                     .map(|(a, b)| (a - b).norm_squared())
                     .sum();
-                -collision_penalty(
-                    penalty,
-                    &self.dynamics,
-                    head(&self.team, n),
-                    head(&s, n),
-                    head(&self.braked, n),
-                    head(&self.margins, n),
-                ) - REPAIR_PULL * pull
+                -self.team_collision(&s) - REPAIR_PULL * pull
             },
             head(&self.boxes, n),
             head_mut(&mut trial, n),
