@@ -26,6 +26,7 @@ use crate::planner::{
     LOST_AFTER,
 };
 use crate::rng::Rng;
+use crate::seal::Reject;
 use crate::sensor::Sensor;
 use crate::vehicle::{Dynamics, Kinematics, VehicleError};
 use core::fmt;
@@ -99,6 +100,21 @@ impl fmt::Display for AgentError {
 }
 
 impl core::error::Error for AgentError {}
+
+impl AgentError {
+    /// The frame rejection this refusal of a peer's message is, if it is one
+    /// (a step it cannot take, a measurement already fused, its own id, a
+    /// sender outside the team): what a receiver counts next to the opener's.
+    pub fn rejection(self) -> Option<Reject> {
+        match self {
+            Self::WrongStep => Some(Reject::Step),
+            Self::Duplicate => Some(Reject::Duplicate),
+            Self::OwnId => Some(Reject::OwnId),
+            Self::UnknownVehicle => Some(Reject::UnknownSender),
+            _ => None,
+        }
+    }
+}
 
 /// Everything an agent is built from.
 #[derive(Debug, Clone)]

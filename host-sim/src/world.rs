@@ -19,11 +19,11 @@
 
 use crate::radio::{rejections_json, Radio};
 use crate::scenario::{Scenario, SensorFaults, StrategyName, MAX_PARTICLES, MAX_TEAM};
-use cosearch_core::agent::{AgentError, Strategy};
+use cosearch_core::agent::Strategy;
 use cosearch_core::filter::State;
 use cosearch_core::msg::Message;
 use cosearch_core::rng::{stream, stream_seed};
-use cosearch_core::seal::{Reject, Rejections};
+use cosearch_core::seal::Rejections;
 use cosearch_core::vehicle::{Dynamics, Kinematics};
 use cosearch_core::{BearingSensor, Rng, Sensor};
 use nalgebra::Vector2;
@@ -267,17 +267,6 @@ fn step_rejections(before: &Rejections, after: &Rejections) -> BTreeMap<String, 
         .collect()
 }
 
-/// What a refusal of an agent's is as a frame rejection, if it is one.
-fn refusal(e: AgentError) -> Option<Reject> {
-    match e {
-        AgentError::WrongStep => Some(Reject::Step),
-        AgentError::Duplicate => Some(Reject::Duplicate),
-        AgentError::OwnId => Some(Reject::OwnId),
-        AgentError::UnknownVehicle => Some(Reject::UnknownSender),
-        _ => None,
-    }
-}
-
 /// A mission under way: the team, the world's random streams and the radio.
 struct Mission<'s> {
     s: &'s Scenario,
@@ -450,7 +439,7 @@ impl<'s> Mission<'s> {
                 continue;
             };
             if let Err(e) = self.agents[f.to].receive(&msg, self.tick) {
-                let why = refusal(e).ok_or_else(|| werr(e))?;
+                let why = e.rejection().ok_or_else(|| werr(e))?;
                 self.air.record(f.to, why);
             }
         }
@@ -593,7 +582,7 @@ fn plan_over_radio(
                     };
                     match agents[to].receive(&msg, *tick) {
                         Ok(out) => send(to, out, &mut air, radio)?,
-                        Err(e) => radio.record(to, refusal(e).ok_or_else(|| werr(e))?),
+                        Err(e) => radio.record(to, e.rejection().ok_or_else(|| werr(e))?),
                     }
                 }
             }

@@ -56,12 +56,8 @@ where
     /// Counts a rejection of the agent's as the opener's reasons; other agent
     /// errors pass through.
     fn refused(&mut self, e: AgentError) -> VehicleError {
-        let why = match e {
-            AgentError::WrongStep => Reject::Step,
-            AgentError::Duplicate => Reject::Duplicate,
-            AgentError::OwnId => Reject::OwnId,
-            AgentError::UnknownVehicle => Reject::UnknownSender,
-            other => return VehicleError::Agent(other),
+        let Some(why) = e.rejection() else {
+            return VehicleError::Agent(e);
         };
         self.opener.record(why);
         VehicleError::Rejected(why)
