@@ -15,6 +15,9 @@
 //! 5. **act**: [`Agent::advance`] applies the control to the own state and moves to
 //!    step t + 1.
 //!
+//! A vehicle that restarted, or fell two or more steps behind its team, jumps to
+//! the team's step with [`Agent::rejoin`].
+//!
 //! Invariants: the same configuration, seed and inputs give the same bits; a
 //! rejected call returns an [`AgentError`] and changes nothing it has not reported.
 
@@ -762,7 +765,46 @@ impl<
         self.joint_control = None;
         self.own
     }
+
+    /// Jumps to the later step `step` that the team is at (a vehicle that
+    /// restarted, or fell behind): the own state brakes through the skipped
+    /// steps (what an autopilot does without setpoints), the queued
+    /// measurements are dropped, the fused record moves with the steps, and the
+    /// filter keeps what it knows (the target does not move). Teammates not heard
+    /// since count as silent for the steps skipped, so they are presumed failed
+    /// until heard again. `Err(WrongStep)` unless `step` is after the current one,
+    /// by at most [`MAX_REJOIN_STEPS`]; nothing changes on `Err`.
+    pub fn rejoin(&mut self, step: u32) -> Result<Kinematics, AgentError> {
+        self.configured()?;
+        let skipped = step.wrapping_sub(self.step);
+        if step <= self.step || skipped > MAX_REJOIN_STEPS {
+            return Err(AgentError::WrongStep);
+        }
+        // Braking reaches rest in v_max / u_max steps; more change nothing.
+        for _ in 0..skipped.min(REJOIN_BRAKE_STEPS) {
+            let u = self.braking_control();
+            self.own = self.dynamics.step(&self.own, u);
+        }
+        if let Some(own) = self.team.get_mut(self.id) {
+            *own = self.own;
+        }
+        self.step = step;
+        self.inbox.clear();
+        for f in &mut self.fused {
+            *f = f.checked_shl(skipped).unwrap_or(0);
+        }
+        self.joint_control = None;
+        Ok(self.own)
+    }
 }
+
+/// The largest jump [`Agent::rejoin`] takes: 65 536 steps (18 hours at the
+/// paper's 1 s); a frame claiming more is implausible.
+pub const MAX_REJOIN_STEPS: u32 = 1 << 16;
+
+/// Braking steps [`Agent::rejoin`] applies at most (beyond v_max / u_max for
+/// every configuration flown; the state is at rest by then).
+const REJOIN_BRAKE_STEPS: u32 = 64;
 
 #[cfg(test)]
 mod tests {
@@ -1099,5 +1141,45 @@ mod tests {
         assert_eq!(a.receive(&m(2, 1, 0.1), 0), Err(AgentError::Duplicate));
         a.receive(&m(2, FUSED_WINDOW, 0.1), 0).unwrap();
         assert!(same_bits(a.filter(), &fused));
+    }
+    #[test]
+    fn rejoin_jumps_forward_braking_and_keeps_the_fused_record() {
+        let sensor = BearingSensor::bounded(0.1).unwrap();
+        let mut a = Box::new(TestAgent::new(&config(0, 3, Strategy::Single, 1), sensor).unwrap());
+        let m = |step| {
+            Message::Measurement(Measurement {
+                vehicle: 1,
+                step,
+                position: [9.0, 5.0],
+                velocity: [0.0, 0.0],
+                z: 0.4,
+            })
+        };
+        a.receive(&m(0), 0).unwrap();
+        a.fuse();
+        let moving = Kinematics {
+            position: Vector2::new(20.0, 20.0),
+            velocity: Vector2::new(3.0, -2.0),
+        };
+        a.set_kinematics(moving).unwrap();
+        let filter = a.filter().clone();
+        // Not forward, or implausibly far: refused, nothing changes.
+        for bad in [0, u32::MAX, MAX_REJOIN_STEPS + 1] {
+            assert_eq!(a.rejoin(bad), Err(AgentError::WrongStep));
+            assert_eq!((a.step(), a.kinematics()), (0, moving));
+        }
+        let k = a.rejoin(10).unwrap();
+        assert_eq!(a.step(), 10);
+        // Braked to rest along the way, never past the field's bounds.
+        assert_eq!(k.velocity, Vector2::zeros());
+        assert!((k.position - moving.position).norm() < 5.0);
+        assert!(same_bits(a.filter(), &filter));
+        // Teammates not heard since are presumed failed until heard again.
+        assert_eq!(a.staleness().lost, 0b110);
+        // Step 0's measurement stays fused; step 10's is new and brings vehicle 1 back.
+        assert_eq!(a.receive(&m(0), 0), Err(AgentError::Duplicate));
+        a.receive(&m(10), 0).unwrap();
+        assert_eq!(a.staleness().lost, 0b100);
+        assert_eq!(a.rejoin(10), Err(AgentError::WrongStep));
     }
 }

@@ -535,3 +535,117 @@ fn frames_of_far_later_steps_are_rejected_and_never_jam_the_hold_queue() {
     assert_eq!(v.rejected().total(), flood as u32, "{errors:?}");
     assert!(!errors.contains(&VehicleError::Backlog), "{errors:?}");
 }
+
+/// Vehicle `i` of the restart test, its plant `truth[i]`.
+fn restartable<'a>(
+    a: &'a mut TestAgent,
+    i: usize,
+    port: Port<'a>,
+    runtime: RuntimeConfig,
+    truth: &'a [Cell<Kinematics>; TEAM],
+    full: &'a [Cell<bool>; TEAM],
+    clock: &'a Cell<u64>,
+) -> TestVehicle<'a> {
+    Vehicle::new(
+        a,
+        SerialBearing::new(SimBearing::new(sensor(), TARGET, &truth[i], 300 + i as u64)),
+        SerialLink::new(Throttle {
+            io: port,
+            full: &full[i],
+        }),
+        SimPlant::new(&truth[i], dynamics()),
+        CellClock::new(clock),
+        runtime,
+        seal(),
+    )
+    .unwrap()
+}
+
+/// A vehicle whose flight computer restarts mid-mission (a fresh agent at step 0,
+/// its state from the plant) hears its teammate's step while it listens
+/// (`join_ms`), rejoins it instead of starting at 0, and flies agreed plans with
+/// it again: it is no longer presumed failed. The team stays apart throughout.
+#[test]
+fn a_restarted_vehicle_rejoins_its_teams_step() {
+    const DOWN_AT: u32 = 3;
+    const UP_AT: u32 = 7;
+    const END: u32 = 12;
+    let clock = Cell::new(0u64);
+    let bus = Bus::<3, BUS_CAP>::new();
+    let truth = STARTS.map(|p| Cell::new(at_rest(p)));
+    let full = [Cell::new(false), Cell::new(false)];
+    let mut a0 = Box::new(TestAgent::new(&agent_config(0), sensor()).unwrap());
+    let mut a1 = Box::new(TestAgent::new(&agent_config(1), sensor()).unwrap());
+    // The restarted computer's memory: nothing of the first run's agent.
+    let mut rebooted = Box::new(TestAgent::empty(sensor()));
+    let mut spare = Some(&mut *rebooted);
+    let make = |a, i, runtime| {
+        let port = bus.port(i).unwrap();
+        restartable(a, i, port, runtime, &truth, &full, &clock)
+    };
+    let mut v0 = make(&mut a0, 0, runtime_config());
+    let mut v1 = Some(make(&mut a1, 1, runtime_config()));
+    // The radio survives the computer's restart.
+    let mut radio1 = None;
+    let mut events1 = Vec::new();
+    let mut flown0 = Vec::new();
+    let mut closest = f32::INFINITY;
+    let mut rounds = 0;
+    while v0.step() < END || v1.as_ref().is_some_and(|v| v.step() < END) {
+        rounds += 1;
+        assert!(rounds < 4 * ROUND_CAP, "mission hung: {v0:?} {v1:?}");
+        if let Ok(Event::Advanced { step, agreed, .. }) = v0.poll() {
+            flown0.push((step, agreed));
+        }
+        if let Some(v) = v1.as_mut() {
+            if let Ok(e @ (Event::Advanced { .. } | Event::Rejoined { .. })) = v.poll() {
+                events1.push(e);
+            }
+        }
+        if let Some(v) = v1.take_if(|v| v.step() == DOWN_AT && radio1.is_none() && spare.is_some())
+        {
+            // Killed: its agent's memory is gone with it.
+            radio1 = Some(v.release().1.release().io);
+        }
+        if let Some(a1) = spare.take_if(|_| v1.is_none() && v0.step() == UP_AT) {
+            // Rebooted: configured afresh, its own state from the plant.
+            a1.init(&agent_config(1)).unwrap();
+            a1.set_kinematics(truth[1].get()).unwrap();
+            let listen = RuntimeConfig {
+                join_ms: clock.get() + 200,
+                ..runtime_config()
+            };
+            let port = radio1.take().unwrap();
+            v1 = Some(restartable(a1, 1, port, listen, &truth, &full, &clock));
+        }
+        let d = (truth[0].get().position - truth[1].get().position).norm();
+        closest = closest.min(d);
+        clock.set(clock.get() + 1);
+    }
+    assert!(closest >= D_MIN - EPS, "closest approach {closest} m");
+    let rejoined: Vec<_> = events1
+        .iter()
+        .filter_map(|e| match *e {
+            Event::Rejoined { from, to } => Some((from, to)),
+            _ => None,
+        })
+        .collect();
+    // Straight from step 0 to the team's step, or through a step the radio
+    // still held from before the restart.
+    assert!(matches!(rejoined[..], [(0, _), ..]), "{events1:?}");
+    assert!(
+        rejoined.last().is_some_and(|r| r.1 >= UP_AT),
+        "{rejoined:?}"
+    );
+    // Back in the team: the last steps are agreed by both (vehicle 0 needs 1's
+    // confirmation, so 1 is not presumed failed).
+    let last1: Vec<_> = advanced(&events1)
+        .iter()
+        .rev()
+        .take(2)
+        .map(|s| s.1)
+        .collect();
+    assert_eq!(last1, vec![true, true], "{events1:?}");
+    let last0: Vec<_> = flown0.iter().rev().take(2).map(|s| s.1).collect();
+    assert_eq!(last0, vec![true, true], "{flown0:?}");
+}

@@ -35,6 +35,8 @@ pub trait TeamAgent<const V: usize> {
     fn braking_control(&self) -> Vector2<f32>;
     /// Applies `u` and moves to the next step ([`Agent::advance`]).
     fn advance(&mut self, u: Vector2<f32>) -> Kinematics;
+    /// Jumps to the team's later step ([`Agent::rejoin`]).
+    fn rejoin(&mut self, step: u32) -> Result<Kinematics, AgentError>;
 }
 
 impl<
@@ -79,5 +81,8 @@ impl<
     }
     fn advance(&mut self, u: Vector2<f32>) -> Kinematics {
         Agent::advance(self, u)
+    }
+    fn rejoin(&mut self, step: u32) -> Result<Kinematics, AgentError> {
+        Agent::rejoin(self, step)
     }
 }

@@ -90,7 +90,7 @@
 //! let now = Cell::new(0u64);
 //! let bus = Bus::<2, 1024>::new();
 //! let truth = [Cell::new(start(0)), Cell::new(start(1))];
-//! let runtime = RuntimeConfig { tick_ms: 1, step_period_ms: 0, ..RuntimeConfig::paper(2) };
+//! let runtime = RuntimeConfig { tick_ms: 1, step_period_ms: 0, join_ms: 0, ..RuntimeConfig::paper(2) };
 //! let [a0, a1] = &mut agents;
 //! let mut vehicles = [(0, &mut **a0), (1, &mut **a1)].map(|(i, agent)| {
 //!     Vehicle::new(
@@ -173,12 +173,15 @@ pub struct RuntimeConfig {
     pub plan_timeout_ms: u64,
     /// Setpoint writes per step before advancing regardless (>= 1).
     pub setpoint_attempts: u8,
+    /// Listening before the first step, ms: a vehicle that restarts mid-mission
+    /// hears its team's step first and rejoins it instead of starting at 0.
+    pub join_ms: u64,
 }
 
 impl RuntimeConfig {
     /// The defaults for the paper's dt = 1 s: ticks of 10 ms, 50 ms per bearing
     /// request and three requests, 150 ms to collect, 600 ms to plan, three
-    /// setpoint writes.
+    /// setpoint writes, two seconds of listening before the first step.
     pub const fn paper(team: usize) -> Self {
         Self {
             team,
@@ -189,6 +192,7 @@ impl RuntimeConfig {
             collect_timeout_ms: 150,
             plan_timeout_ms: 600,
             setpoint_attempts: 3,
+            join_ms: 2000,
         }
     }
 
@@ -206,6 +210,7 @@ impl RuntimeConfig {
             collect_timeout_ms: 50,
             plan_timeout_ms: 5_000,
             setpoint_attempts: 3,
+            join_ms: 0,
         }
     }
 
@@ -302,6 +307,14 @@ pub enum Event {
         /// Own position after the step (the agent's model).
         position: [f32; 2],
     },
+    /// Teammates were heard two or more steps ahead: the vehicle jumped to
+    /// their step ([`Agent::rejoin`]).
+    Rejoined {
+        /// The step it left.
+        from: u32,
+        /// The team's step, now its own.
+        to: u32,
+    },
 }
 
 /// Why a poll reports a problem (the vehicle keeps going).
@@ -373,6 +386,8 @@ pub struct Stats {
     pub backlog: u32,
     /// Steps flown without an agreed plan.
     pub plan_timeouts: u32,
+    /// Jumps to the team's step ([`Event::Rejoined`]).
+    pub rejoins: u32,
 }
 
 /// One vehicle: an agent and its drivers (see the module docs).
@@ -391,6 +406,11 @@ pub struct Vehicle<'a, A, B, L, C, T, const V: usize> {
     next_step_at: u64,
     /// Teammates heard this step (bit per id).
     heard: u32,
+    /// The latest step each teammate was heard at when two or more steps
+    /// ahead of this vehicle (0: not ahead).
+    ahead: [u32; V],
+    /// Whether the first step has begun (after [`RuntimeConfig::join_ms`]).
+    started: bool,
     held: heapless::Deque<Message<V>, HOLD>,
     out_measurement: Option<Message<V>>,
     out_proposal: Option<Message<V>>,
@@ -452,6 +472,8 @@ where
             },
             next_step_at: 0,
             heard: 0,
+            ahead: [0; V],
+            started: false,
             held: heapless::Deque::new(),
             out_measurement: None,
             out_proposal: None,

@@ -62,6 +62,13 @@ where
                 attempts,
             } => {
                 if attempts == 0 {
+                    if let Some(to) = self.rejoin_target() {
+                        return self.rejoin(to);
+                    }
+                    if !self.started && now < self.config.join_ms {
+                        return Ok(Event::Waiting);
+                    }
+                    self.started = true;
                     if now < self.next_step_at {
                         return Ok(Event::Waiting);
                     }
@@ -187,6 +194,21 @@ where
                 attempts,
             } => self.act(u, agreed, attempts, tick),
         }
+    }
+
+    /// Jumps to the team's step `to` between steps; what was held for the old
+    /// step is dropped (the agent would refuse it now).
+    fn rejoin(&mut self, to: u32) -> Result<Event, VehicleError> {
+        let from = self.agent.step();
+        self.ahead = [0; V];
+        self.agent.rejoin(to).map_err(VehicleError::Agent)?;
+        self.started = true;
+        self.heard = 0;
+        self.held.clear();
+        self.out_measurement = None;
+        self.out_proposal = None;
+        self.stats.rejoins = self.stats.rejoins.saturating_add(1);
+        Ok(Event::Rejoined { from, to })
     }
 
     fn bearing_error(&mut self, e: BearingError) -> VehicleError {

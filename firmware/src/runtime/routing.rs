@@ -15,7 +15,7 @@ use crate::bearing::BearingSource;
 use crate::link::Link;
 use crate::setpoint::SetpointSink;
 use crate::time::TimeBase;
-use cosearch_core::agent::AgentError;
+use cosearch_core::agent::{AgentError, MAX_REJOIN_STEPS};
 use cosearch_core::msg::{Heartbeat, Message};
 use cosearch_core::seal::Reject;
 
@@ -72,6 +72,12 @@ where
         let from = usize::from(m.sender());
         let step = self.agent.step();
         if m.step() > step.saturating_add(1) {
+            // Not used at this step, but a teammate this far ahead may be the
+            // team's step to rejoin (`rejoin_target`).
+            let plausible = m.step() - step <= MAX_REJOIN_STEPS;
+            if let Some(a) = self.ahead.get_mut(from).filter(|_| plausible) {
+                *a = (*a).max(m.step());
+            }
             self.opener.record(Reject::Step);
             return Err(VehicleError::Rejected(Reject::Step));
         }
@@ -173,6 +179,20 @@ where
             }
         }
         Ok(())
+    }
+
+    /// The step to rejoin, if a quorum of teammates (half of them, rounded up)
+    /// were heard at it or later, two or more steps ahead of this vehicle.
+    pub(super) fn rejoin_target(&self) -> Option<u32> {
+        let quorum = self.config.team.saturating_sub(1).div_ceil(2).max(1);
+        // The latest step at least `quorum` teammates are at (V is small).
+        let target = self
+            .ahead
+            .iter()
+            .copied()
+            .filter(|&c| self.ahead.iter().filter(|&&a| a >= c).count() >= quorum)
+            .max()?;
+        (target > self.agent.step().saturating_add(1)).then_some(target)
     }
 
     pub(super) fn all_heard(&self) -> bool {
