@@ -14,6 +14,7 @@
 //!   CRC-16 and COBS framing.
 //! - [`bus`]: an in-memory broadcast medium, so one MCU can run several vehicles.
 //! - [`setpoint`]: where each step's control goes: a `$CTL` line, or two PWM channels.
+//! - [`nav`]: the navigation solution as a `$NAV` line (the simulated world's).
 //! - [`time`]: the millisecond time base, with two clocks for tests and simulations.
 //! - [`runtime`]: [`Vehicle`], one agent and its drivers as a non-blocking state
 //!   machine; it seals what it sends and opens what it receives.
@@ -41,6 +42,7 @@ pub mod decimal;
 pub mod line;
 pub mod link;
 pub mod mission;
+pub mod nav;
 pub mod runtime;
 pub mod setpoint;
 pub mod sim;

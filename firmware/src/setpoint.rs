@@ -5,8 +5,11 @@
 //!
 //! - [`SerialSetpoint`]: one NMEA-style line per step on a serial port (to an
 //!   autopilot or a logger), `$CTL,<step>,<ux>,<uy>*hh\r\n` with the framing of
-//!   [`crate::line`]: `step` decimal u32, `ux` `uy` the control in m/s^2 with four
-//!   decimals (`$CTL,3,0.5000,-1.0000*6D\r\n`; -0 is written as 0);
+//!   [`crate::line`]: `step` decimal u32, `ux` `uy` the control in m/s^2, each
+//!   the shortest decimal that reads back as the same f32 (plain between 1e-4 and
+//!   1e7, with an exponent outside), so the far end flies exactly the control the
+//!   vehicle's model applies (`$CTL,3,0.5,-1*73\r\n`; -0 is written as 0);
+//!   [`parse_setpoint`] reads one, for the autopilot's side and simulators;
 //! - [`PwmSetpoint`]: two embedded-hal PWM channels, duty
 //!   `round((u / u_max + 1) / 2 * max_duty)` per axis, saturating at the ends
 //!   (zero control is the middle duty).
@@ -16,8 +19,9 @@
 //! [`SetpointError::TxFull`]; no allocation, no blocking (the line is written only
 //! if the port is ready, and never flushed).
 
+use crate::decimal::parse_f32;
 use crate::io::{write_whole, TxError};
-use crate::line::{self, LINE_MAX};
+use crate::line::{self, Shortest, LINE_MAX};
 use core::fmt;
 use embedded_hal::pwm::{Error as _, SetDutyCycle};
 use embedded_io::{ErrorKind, Write, WriteReady};
@@ -31,7 +35,8 @@ pub const SETPOINT: &str = "CTL";
 pub enum SetpointError {
     /// A control component is NaN or infinite.
     NotFinite,
-    /// A control too large to write in a line (|u| beyond about 1e25).
+    /// The line does not fit its buffer (not for a finite control in a
+    /// [`LINE_MAX`] line).
     OutOfRange,
     /// The serial port failed.
     Io(ErrorKind),
@@ -41,6 +46,8 @@ pub enum SetpointError {
     Pwm(embedded_hal::pwm::ErrorKind),
     /// The sink's configuration is invalid (e.g. a non-positive `u_max`).
     Config,
+    /// A line read is not a setpoint ([`parse_setpoint`]).
+    Malformed,
 }
 
 impl fmt::Display for SetpointError {
@@ -52,6 +59,7 @@ impl fmt::Display for SetpointError {
             Self::TxFull => f.write_str("setpoint port cannot take the line"),
             Self::Pwm(k) => write!(f, "setpoint pwm: {k:?}"),
             Self::Config => f.write_str("setpoint sink misconfigured"),
+            Self::Malformed => f.write_str("not a setpoint line"),
         }
     }
 }
@@ -86,9 +94,25 @@ pub fn format_setpoint<const C: usize>(
     u: [f32; 2],
 ) -> Result<(), SetpointError> {
     let [x, y] = check(u)?;
-    // Finite f32 with four decimals fit LINE_MAX only up to ~1e25; larger is refused.
-    line::sentence(out, format_args!("{SETPOINT},{step},{x:.4},{y:.4}"))
-        .map_err(|_| SetpointError::OutOfRange)
+    line::sentence(
+        out,
+        format_args!("{SETPOINT},{step},{},{}", Shortest(x), Shortest(y)),
+    )
+    .map_err(|_| SetpointError::OutOfRange)
+}
+
+/// Reads a setpoint line (without CR LF): its step and control. `Err(Malformed)`
+/// for anything else, `Err(NotFinite)` for a non-finite control.
+pub fn parse_setpoint(line: &[u8]) -> Result<(u32, [f32; 2]), SetpointError> {
+    let body = line::verify(line).map_err(|_| SetpointError::Malformed)?;
+    let [name, step, x, y] = line::fields::<4>(body).ok_or(SetpointError::Malformed)?;
+    if name != SETPOINT {
+        return Err(SetpointError::Malformed);
+    }
+    let step = step.parse().map_err(|_| SetpointError::Malformed)?;
+    let num = |t: &str| parse_f32(t.as_bytes()).ok_or(SetpointError::Malformed);
+    let u = [num(x)?, num(y)?];
+    check(u).map(|u| (step, u))
 }
 
 /// Setpoint lines on a serial port (see the module docs).
@@ -184,10 +208,46 @@ mod tests {
         s.apply(0, [-0.0, 0.0]).unwrap();
         let tx = s.release().tx;
         let text = String::from_utf8(tx).unwrap();
-        assert_eq!(
-            text,
-            "$CTL,3,0.5000,-1.0000*6D\r\n$CTL,0,0.0000,0.0000*47\r\n"
-        );
+        assert_eq!(text, "$CTL,3,0.5,-1*73\r\n$CTL,0,0,0*47\r\n");
+    }
+
+    #[test]
+    fn every_finite_control_reads_back_bit_for_bit() {
+        let mut bits = 0x9E37_79B9u32;
+        let mut tried = 0;
+        let mut out = heapless::String::<LINE_MAX>::new();
+        for k in 0..20_000u32 {
+            // Every exponent, random mantissas; extremes and subnormals included.
+            bits = bits.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+            let x = match k {
+                0 => f32::MAX,
+                1 => -f32::MIN_POSITIVE,
+                2 => f32::from_bits(1),
+                _ => f32::from_bits(bits),
+            };
+            if !x.is_finite() {
+                continue;
+            }
+            tried += 1;
+            format_setpoint(&mut out, u32::MAX, [x, -x]).unwrap();
+            let line = out.trim_end().as_bytes();
+            let (step, u) = parse_setpoint(line).unwrap();
+            assert_eq!(step, u32::MAX);
+            assert_eq!(
+                [u[0].to_bits(), u[1].to_bits()],
+                [x + 0.0, -x + 0.0].map(f32::to_bits),
+                "{out}"
+            );
+        }
+        assert!(tried > 19_000);
+        for bad in [
+            &b"$CTL,1,0.5*00"[..],
+            b"$CTL,1,nan,0*00",
+            b"$BRQ,1*5C",
+            b"garbage",
+        ] {
+            assert!(parse_setpoint(bad).is_err(), "{bad:?}");
+        }
     }
 
     #[test]
@@ -198,7 +258,6 @@ mod tests {
             s.apply(1, [0.0, f32::INFINITY]),
             Err(SetpointError::NotFinite)
         );
-        assert_eq!(s.apply(1, [3e38, -3e38]), Err(SetpointError::OutOfRange));
         s.io_mut().tx_room = Some(4);
         assert_eq!(s.apply(1, [0.0, 0.0]), Err(SetpointError::TxFull));
         s.io_mut().tx_room = None;
