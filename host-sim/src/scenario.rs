@@ -169,10 +169,15 @@ pub struct LocalizationSpec {
 pub const MAX_DELAY_STEPS: u32 = 4;
 
 /// Simulated radio.
+///
+/// Steps here (outages, phases) are the frames' own steps, counted from 0 as the
+/// agents count them. Every impairment past `loss`, `delay_steps` and `outages`
+/// is optional, and its default leaves the radio as it was without it.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct RadioSpec {
-    /// Probability that a frame is lost, per receiver.
+    /// Probability that a frame is lost, per receiver (in the good state of a
+    /// link, when `burst` is on).
     pub loss: f32,
     /// Measurement frames arrive this many steps late.
     pub delay_steps: u32,
@@ -188,6 +193,52 @@ pub struct RadioSpec {
     /// Genuine frames of the previous step replayed per step, to every receiver.
     #[serde(default, skip_serializing_if = "is_zero_count")]
     pub replayed_per_step: u32,
+    /// Bursts of loss: a Gilbert-Elliott chain per directed link (off by
+    /// default).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub burst: Option<Burst>,
+    /// Every frame through the multi-process team's relay
+    /// ([`crate::relay`]) arrives this many milliseconds late. The in-process
+    /// simulator has no milliseconds and ignores it (its planning frames have
+    /// `plan_delay_ticks`).
+    #[serde(default, skip_serializing_if = "is_zero_count")]
+    pub delay_ms: u32,
+    /// Each frame through the relay is late by a further uniform draw in
+    /// `0..=jitter_ms` milliseconds, so frames reorder. Ignored in process.
+    #[serde(default, skip_serializing_if = "is_zero_count")]
+    pub jitter_ms: u32,
+    /// In process, every planning frame arrives this many planner ticks later
+    /// than the tick after it was sent.
+    #[serde(default, skip_serializing_if = "is_zero_count")]
+    pub plan_delay_ticks: u32,
+    /// In process, each planning frame is late by a further uniform draw in
+    /// `0..=plan_jitter_ticks` ticks, so planning frames reorder.
+    #[serde(default, skip_serializing_if = "is_zero_count")]
+    pub plan_jitter_ticks: u32,
+    /// Spans of steps with other values of the impairments above (none by
+    /// default).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub phases: Vec<Phase>,
+}
+
+impl Default for RadioSpec {
+    /// A perfect radio.
+    fn default() -> Self {
+        Self {
+            loss: 0.0,
+            delay_steps: 0,
+            outages: Vec::new(),
+            duplicate: 0.0,
+            forged_per_step: 0,
+            replayed_per_step: 0,
+            burst: None,
+            delay_ms: 0,
+            jitter_ms: 0,
+            plan_delay_ticks: 0,
+            plan_jitter_ticks: 0,
+            phases: Vec::new(),
+        }
+    }
 }
 
 fn is_zero(x: &f32) -> bool {
@@ -196,6 +247,95 @@ fn is_zero(x: &f32) -> bool {
 
 fn is_zero_count(x: &u32) -> bool {
     *x == 0
+}
+
+fn certain() -> f32 {
+    1.0
+}
+
+/// Most milliseconds of `delay_ms` and of `jitter_ms`.
+pub const MAX_DELAY_MS: u32 = 60_000;
+/// Most ticks of `plan_delay_ticks` and of `plan_jitter_ticks`.
+pub const MAX_PLAN_DELAY_TICKS: u32 = 100;
+
+/// Bursts of loss on every directed link: a Gilbert-Elliott chain of a good
+/// and a bad state, advanced once per frame offered on the link (before that
+/// frame's fate is drawn). A frame is lost with `loss` in the good state and
+/// `loss_bad` in the bad one. A chain starts good, and is put back to good
+/// at every step without bursts. Bad spells last `1 / leave` frames on
+/// average, good ones `1 / enter`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Burst {
+    /// Probability that a good link turns bad, per frame.
+    pub enter: f32,
+    /// Probability that a bad link turns good, per frame.
+    pub leave: f32,
+    /// Probability that a frame is lost while the link is bad (1 by default).
+    #[serde(default = "certain")]
+    pub loss_bad: f32,
+}
+
+/// Other values of the radio's impairments over the steps from `start_step`
+/// until before `end_step` (to the end when it is absent). Each value given
+/// replaces the base one; where phases overlap, the last one that gives a
+/// value wins. A phase turns bursts off with `burst = { enter = 0.0, leave =
+/// 1.0 }`.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Phase {
+    /// First step of the phase.
+    pub start_step: u32,
+    /// First step after it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub end_step: Option<u32>,
+    /// Loss (in the good state, with bursts).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub loss: Option<f32>,
+    /// Bursts.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub burst: Option<Burst>,
+    /// Duplication.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub duplicate: Option<f32>,
+    /// The relay's delay (ignored in process).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub delay_ms: Option<u32>,
+    /// The relay's jitter (ignored in process).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub jitter_ms: Option<u32>,
+    /// The in-process planning frames' delay.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub plan_delay_ticks: Option<u32>,
+    /// The in-process planning frames' jitter.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub plan_jitter_ticks: Option<u32>,
+}
+
+impl Phase {
+    /// Whether step `t` is in the phase.
+    pub fn covers(&self, t: u32) -> bool {
+        t >= self.start_step && self.end_step.is_none_or(|e| t < e)
+    }
+}
+
+/// The impairments in force at one step: [`RadioSpec::at`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Impairments {
+    /// Loss (in the good state, with bursts).
+    pub loss: f32,
+    /// Bursts, if on.
+    pub burst: Option<Burst>,
+    /// Duplication.
+    pub duplicate: f32,
+    /// The relay's delay, ms.
+    pub delay_ms: u32,
+    /// The relay's jitter, ms.
+    pub jitter_ms: u32,
+    /// The in-process planning frames' delay, ticks.
+    pub plan_delay_ticks: u32,
+    /// The in-process planning frames' jitter, ticks.
+    pub plan_jitter_ticks: u32,
 }
 
 /// A one-way link that carries nothing from step `start_step` until before
@@ -222,6 +362,138 @@ impl RadioSpec {
             o.from == from && o.to == to && t >= o.start_step && o.end_step.is_none_or(|e| t < e)
         })
     }
+
+    /// The impairments at step `t`: the base values, each replaced by the last
+    /// phase covering `t` that gives one.
+    pub fn at(&self, t: u32) -> Impairments {
+        let mut now = Impairments {
+            loss: self.loss,
+            burst: self.burst,
+            duplicate: self.duplicate,
+            delay_ms: self.delay_ms,
+            jitter_ms: self.jitter_ms,
+            plan_delay_ticks: self.plan_delay_ticks,
+            plan_jitter_ticks: self.plan_jitter_ticks,
+        };
+        for p in self.phases.iter().filter(|p| p.covers(t)) {
+            now.loss = p.loss.unwrap_or(now.loss);
+            now.burst = p.burst.or(now.burst);
+            now.duplicate = p.duplicate.unwrap_or(now.duplicate);
+            now.delay_ms = p.delay_ms.unwrap_or(now.delay_ms);
+            now.jitter_ms = p.jitter_ms.unwrap_or(now.jitter_ms);
+            now.plan_delay_ticks = p.plan_delay_ticks.unwrap_or(now.plan_delay_ticks);
+            now.plan_jitter_ticks = p.plan_jitter_ticks.unwrap_or(now.plan_jitter_ticks);
+        }
+        now
+    }
+
+    /// Whether any frame may be lost: loss, bursts or outages at some step.
+    pub fn may_lose(&self) -> bool {
+        let lossy = |loss: Option<f32>, burst: Option<Burst>| {
+            loss.is_some_and(|l| l > 0.0)
+                || burst.is_some_and(|b| b.enter > 0.0 && b.loss_bad > 0.0)
+        };
+        lossy(Some(self.loss), self.burst)
+            || !self.outages.is_empty()
+            || self.phases.iter().any(|p| lossy(p.loss, p.burst))
+    }
+
+    /// Checks every value for a team of `n`; the message names the field.
+    fn check(&self, n: usize) -> Result<(), InputError> {
+        probability("radio.loss", self.loss)?;
+        for (k, o) in self.outages.iter().enumerate() {
+            let at = |field: &str| format!("radio.outages[{k}].{field}");
+            if o.from >= n {
+                return Err(bad(&at("from"), "must be a vehicle of the team"));
+            }
+            if o.to >= n || o.to == o.from {
+                return Err(bad(&at("to"), "must be another vehicle of the team"));
+            }
+            if o.end_step.is_some_and(|e| e <= o.start_step) {
+                return Err(bad(&at("end_step"), "must be after start_step"));
+            }
+        }
+        probability("radio.duplicate", self.duplicate)?;
+        if self.forged_per_step > 1000 {
+            return Err(bad("radio.forged_per_step", "must be in 0..=1000"));
+        }
+        if self.replayed_per_step > 1000 {
+            return Err(bad("radio.replayed_per_step", "must be in 0..=1000"));
+        }
+        if self.delay_steps > MAX_DELAY_STEPS {
+            return Err(bad(
+                "radio.delay_steps",
+                "must be in 0..=4: a frame later than that falls out of its sender's replay window",
+            ));
+        }
+        check_burst("radio.burst", self.burst)?;
+        check_delays(
+            "radio",
+            [
+                self.delay_ms,
+                self.jitter_ms,
+                self.plan_delay_ticks,
+                self.plan_jitter_ticks,
+            ],
+        )?;
+        for (k, p) in self.phases.iter().enumerate() {
+            let at = format!("radio.phases[{k}]");
+            if p.end_step.is_some_and(|e| e <= p.start_step) {
+                return Err(bad(&format!("{at}.end_step"), "must be after start_step"));
+            }
+            if let Some(l) = p.loss {
+                probability(&format!("{at}.loss"), l)?;
+            }
+            if let Some(d) = p.duplicate {
+                probability(&format!("{at}.duplicate"), d)?;
+            }
+            check_burst(&format!("{at}.burst"), p.burst)?;
+            check_delays(
+                &at,
+                [
+                    p.delay_ms.unwrap_or(0),
+                    p.jitter_ms.unwrap_or(0),
+                    p.plan_delay_ticks.unwrap_or(0),
+                    p.plan_jitter_ticks.unwrap_or(0),
+                ],
+            )?;
+        }
+        Ok(())
+    }
+}
+
+fn probability(field: &str, p: f32) -> Result<(), InputError> {
+    if p.is_finite() && (0.0..=1.0).contains(&p) {
+        Ok(())
+    } else {
+        Err(bad(field, format!("must be in [0, 1], got {p}")))
+    }
+}
+
+fn check_burst(field: &str, burst: Option<Burst>) -> Result<(), InputError> {
+    let Some(b) = burst else { return Ok(()) };
+    probability(&format!("{field}.enter"), b.enter)?;
+    probability(&format!("{field}.leave"), b.leave)?;
+    probability(&format!("{field}.loss_bad"), b.loss_bad)
+}
+
+/// `[delay_ms, jitter_ms, plan_delay_ticks, plan_jitter_ticks]` of `section`.
+fn check_delays(section: &str, values: [u32; 4]) -> Result<(), InputError> {
+    let names = [
+        ("delay_ms", MAX_DELAY_MS),
+        ("jitter_ms", MAX_DELAY_MS),
+        ("plan_delay_ticks", MAX_PLAN_DELAY_TICKS),
+        ("plan_jitter_ticks", MAX_PLAN_DELAY_TICKS),
+    ];
+    for ((name, max), v) in names.into_iter().zip(values) {
+        if v > max {
+            return Err(bad(
+                &format!("{section}.{name}"),
+                format!("must be in 0..={max}, got {v}"),
+            ));
+        }
+    }
+    Ok(())
 }
 
 /// A vehicle that stops (no sensing, no radio, no motion) from a step on.
@@ -511,16 +783,15 @@ impl Scenario {
         }
         // Every vehicle solves the joint problem alone, from its own copy of the
         // team's states and measurements: they agree only if all arrive.
-        let lossy = self.radio.loss > 0.0
+        let lossy = self.radio.may_lose()
             || self.radio.delay_steps > 0
-            || !self.radio.outages.is_empty()
             || self.sensor_faults.dropout > 0.0
             || !self.failures.is_empty();
         if lossy {
             return Err(bad(
                 "strategy",
                 "joint needs every measurement to reach every vehicle: no radio loss, \
-                 delay, outages, sensor dropout or failures",
+                 bursts, delay, outages, sensor dropout or failures",
             ));
         }
         Ok(())
@@ -529,38 +800,7 @@ impl Scenario {
     /// The radio, the failures and the sensor faults.
     fn check_faults(&self) -> Result<(), InputError> {
         let n = self.team.starts.len();
-        let loss = self.radio.loss;
-        if !(loss.is_finite() && (0.0..=1.0).contains(&loss)) {
-            return Err(bad("radio.loss", "must be in [0, 1]"));
-        }
-        for (k, o) in self.radio.outages.iter().enumerate() {
-            let at = |field: &str| format!("radio.outages[{k}].{field}");
-            if o.from >= n {
-                return Err(bad(&at("from"), "must be a vehicle of the team"));
-            }
-            if o.to >= n || o.to == o.from {
-                return Err(bad(&at("to"), "must be another vehicle of the team"));
-            }
-            if o.end_step.is_some_and(|e| e <= o.start_step) {
-                return Err(bad(&at("end_step"), "must be after start_step"));
-            }
-        }
-        let dup = self.radio.duplicate;
-        if !(dup.is_finite() && (0.0..=1.0).contains(&dup)) {
-            return Err(bad("radio.duplicate", "must be in [0, 1]"));
-        }
-        if self.radio.forged_per_step > 1000 {
-            return Err(bad("radio.forged_per_step", "must be in 0..=1000"));
-        }
-        if self.radio.replayed_per_step > 1000 {
-            return Err(bad("radio.replayed_per_step", "must be in 0..=1000"));
-        }
-        if self.radio.delay_steps > MAX_DELAY_STEPS {
-            return Err(bad(
-                "radio.delay_steps",
-                "must be in 0..=4: a frame later than that falls out of its sender's replay window",
-            ));
-        }
+        self.radio.check(n)?;
         if let Some((k, fl)) = self
             .failures
             .iter()

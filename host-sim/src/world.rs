@@ -1,8 +1,8 @@
 //! The simulated world: a true target, a team of core
 //! [`Agent`](cosearch_core::agent::Agent)s, and a radio that carries their encoded
-//! messages, sealed as on a vehicle ([`crate::radio`]), with loss, outages,
-//! duplication, hostile frames, measurement delay, vehicle failure and sensor
-//! faults.
+//! messages, sealed as on a vehicle ([`crate::radio`]), with loss, bursts of
+//! loss, outages, duplication, hostile frames, measurement delay, delay and
+//! reordering of planning frames, vehicle failure and sensor faults.
 //! Deterministic from the scenario and one seed.
 //!
 //! One time step t follows docs/ARCHITECTURE.md, "Data flow of one time step".
@@ -17,7 +17,7 @@
 //! once they presume it failed (core's `LOST_AFTER`). The separation reported is
 //! among live vehicles.
 
-use crate::radio::{rejections_json, Radio};
+use crate::radio::{rejections_json, DelayQueue, Radio};
 use crate::scenario::{Scenario, SensorFaults, StrategyName, MAX_PARTICLES, MAX_TEAM};
 use cosearch_core::agent::Strategy;
 use cosearch_core::filter::State;
@@ -183,19 +183,14 @@ pub struct Trace {
 /// Steps whose particle set is kept for the Fig. 7-8 snapshots.
 pub const SNAPSHOT_STEPS: [u32; 4] = [1, 3, 5, 10];
 
-/// A frame in flight.
+/// A frame in flight to a receiver.
 struct Frame {
-    due_step: u32,
     to: usize,
     bytes: Vec<u8>,
 }
 
-/// Stream index of the radio's loss draws (far from any vehicle's).
-const RADIO_STREAM: usize = 0x5241_4449;
-/// Stream index of the sensor-fault draws.
+/// Stream index of the sensor-fault draws (the radio's are in [`crate::radio`]).
 const FAULT_STREAM: usize = 0x4641_554C;
-/// Stream index of the duplication and hostile-frame draws.
-const HOSTILE_STREAM: usize = 0x484F_5354;
 
 /// Seed of stream `i` of the world seed (the agents' and sensors' streams are core's
 /// [`stream`], the ones the flight missions draw).
@@ -279,14 +274,14 @@ struct Mission<'s> {
     /// One noise stream per sensor, as on the flight missions: a vehicle's
     /// readings do not depend on its teammates.
     sensors: Vec<Rng>,
-    /// Losses draw from their own stream, so that the radio's chatter (how many
-    /// frames a plan took) never shifts the sensor noise.
-    radio: Rng,
-    /// Frames sealed and opened, impairments and hostile frames.
+    /// Frames sealed and opened, impairments and hostile frames. Its draws
+    /// have streams of their own, so that the radio's chatter (how many frames
+    /// a plan took) never shifts the sensor noise.
     air: Radio,
     fault_draws: Rng,
     last_reading: Vec<Option<f32>>,
-    in_flight: Vec<Frame>,
+    /// Measurement and hostile frames, due by step.
+    in_flight: DelayQueue<Frame>,
     tick: u64,
     baseline: Baseline,
 }
@@ -342,16 +337,15 @@ impl<'s> Mission<'s> {
             sensors: (0..n)
                 .map(|i| Rng::new(stream_seed(seed, stream::sensor(i as u8))))
                 .collect(),
-            radio: Rng::new(vehicle_seed(seed, RADIO_STREAM)),
             air: Radio::new(
                 &s.radio,
                 n,
                 params.team_digest(n, core_strategy, seed),
-                Rng::new(vehicle_seed(seed, HOSTILE_STREAM)),
+                seed,
             ),
             fault_draws: Rng::new(vehicle_seed(seed, FAULT_STREAM)),
             last_reading: vec![None; n],
-            in_flight: Vec::new(),
+            in_flight: DelayQueue::new(),
             tick: 0,
             baseline: Baseline::new(s, seed),
         })
@@ -405,35 +399,28 @@ impl<'s> Mission<'s> {
                 .seal(&Message::<MAX_TEAM>::Measurement(m))
                 .map_err(werr)?;
             for to in (0..n).filter(|&j| j != i) {
-                let draw = self.radio.uniform();
-                if self.air.passes(i, to, t, draw) {
-                    for _ in 0..self.air.copies() {
-                        self.in_flight.push(Frame {
-                            due_step: t + s.radio.delay_steps,
+                for _ in 0..self.air.offer(i, to, t) {
+                    let due = u64::from(t + s.radio.delay_steps);
+                    self.in_flight.push(
+                        due,
+                        Frame {
                             to,
                             bytes: bytes.clone(),
-                        });
-                    }
+                        },
+                    );
                 }
             }
         }
         for (to, bytes) in self.air.hostile(t).map_err(werr)? {
-            self.in_flight.push(Frame {
-                due_step: t,
-                to,
-                bytes,
-            });
+            self.in_flight.push(u64::from(t), Frame { to, bytes });
         }
         Ok(measurements)
     }
 
-    /// Delivers the frames due at step `t` to live vehicles (in send order) and
-    /// keeps the rest in flight.
+    /// Delivers the frames due at step `t` to live vehicles (in send order: all
+    /// earlier ones went at their steps) and keeps the rest in flight.
     fn deliver(&mut self, t: u32, alive: &[bool]) -> Result<(), WorldError> {
-        let (due, later): (Vec<Frame>, Vec<Frame>) = core::mem::take(&mut self.in_flight)
-            .into_iter()
-            .partition(|f| f.due_step <= t);
-        self.in_flight = later;
+        let due = self.in_flight.pop_due(u64::from(t));
         for f in due.into_iter().filter(|f| alive[f.to]) {
             let Some(msg) = self.air.open(f.to, &f.bytes) else {
                 continue;
@@ -482,14 +469,9 @@ impl<'s> Mission<'s> {
     fn plan(&mut self, alive: &[bool]) -> Result<(Vec<Vector2<f32>>, u8), WorldError> {
         let (s, n) = (self.s, self.agents.len());
         match s.strategy {
-            StrategyName::Single | StrategyName::Pairwise => plan_over_radio(
-                &mut self.agents,
-                alive,
-                s,
-                &mut self.radio,
-                &mut self.air,
-                &mut self.tick,
-            ),
+            StrategyName::Single | StrategyName::Pairwise => {
+                plan_over_radio(&mut self.agents, alive, s, &mut self.air, &mut self.tick)
+            }
             StrategyName::Joint => {
                 let mut u = vec![Vector2::zeros(); n];
                 for i in (0..n).filter(|&i| alive[i]) {
@@ -540,16 +522,22 @@ impl<'s> Mission<'s> {
 /// confirmed plan (or a tick cap); each then flies its
 /// [`Agent::control`](cosearch_core::agent::Agent::control): the agreed plan if
 /// it is flyable, else braking.
+///
+/// A frame sent in a tick is offered to each live receiver in the next tick
+/// (loss, bursts, outages, duplication) and each copy is delivered then, or
+/// `plan_delay_ticks` plus a jitter draw later; frames due at one tick arrive in
+/// due order, ties in the order offered. Frames still in flight when the step's
+/// planning ends are dropped, as the ones sent in its last tick always were.
 fn plan_over_radio(
     agents: &mut [Box<SimAgent>],
     alive: &[bool],
     s: &Scenario,
-    draws: &mut Rng,
     radio: &mut Radio,
     tick: &mut u64,
 ) -> Result<(Vec<Vector2<f32>>, u8), WorldError> {
     let n = agents.len();
     let mut air: Vec<(usize, Vec<u8>)> = Vec::new();
+    let mut in_flight = DelayQueue::<Frame>::new();
     let send = |from: usize,
                 msg: Option<Message<MAX_TEAM>>,
                 air: &mut Vec<(usize, Vec<u8>)>,
@@ -564,27 +552,33 @@ fn plan_over_radio(
         let out = agents[i].plan(*tick).map_err(werr)?;
         send(i, out, &mut air, radio)?;
     }
-    // Every round visits n vehicles, each of which may time out once.
-    let cap = u64::from(s.planner.round_cap) * (n as u64 + 1) * (s.planner.timeout_ticks + 1) + 16;
+    // Every round visits n vehicles, each of which may time out once, and each
+    // hop may be late by the most the radio delays a planning frame.
+    let step = (0..n).find(|&i| alive[i]).map_or(0, |i| agents[i].step());
+    let now = s.radio.at(step);
+    let late = u64::from(now.plan_delay_ticks) + u64::from(now.plan_jitter_ticks);
+    let cap =
+        u64::from(s.planner.round_cap) * (n as u64 + 1) * (s.planner.timeout_ticks + 1 + late) + 16;
     let start = *tick;
     while !(0..n).filter(|&i| alive[i]).all(|i| agents[i].is_planned()) && *tick - start < cap {
         *tick += 1;
-        let sent = std::mem::take(&mut air);
-        for (from, bytes) in &sent {
-            let t = agents[*from].step();
-            for to in (0..n).filter(|&j| j != *from && alive[j]) {
-                if !radio.passes(*from, to, t, draws.uniform()) {
-                    continue;
+        for (from, bytes) in std::mem::take(&mut air) {
+            let t = agents[from].step();
+            for to in (0..n).filter(|&j| j != from && alive[j]) {
+                for _ in 0..radio.offer(from, to, t) {
+                    let due = *tick + radio.plan_delay_ticks(t);
+                    let bytes = bytes.clone();
+                    in_flight.push(due, Frame { to, bytes });
                 }
-                for _ in 0..radio.copies() {
-                    let Some(msg) = radio.open(to, bytes) else {
-                        continue;
-                    };
-                    match agents[to].receive(&msg, *tick) {
-                        Ok(out) => send(to, out, &mut air, radio)?,
-                        Err(e) => radio.record(to, e.rejection().ok_or_else(|| werr(e))?),
-                    }
-                }
+            }
+        }
+        for Frame { to, bytes } in in_flight.pop_due(*tick) {
+            let Some(msg) = radio.open(to, &bytes) else {
+                continue;
+            };
+            match agents[to].receive(&msg, *tick) {
+                Ok(out) => send(to, out, &mut air, radio)?,
+                Err(e) => radio.record(to, e.rejection().ok_or_else(|| werr(e))?),
             }
         }
         for i in (0..n).filter(|&i| alive[i]) {
