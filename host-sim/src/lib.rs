@@ -26,6 +26,7 @@ pub mod input;
 pub mod mi_cmd;
 pub mod mi_map;
 pub mod radio;
+pub mod relay;
 pub mod scenario;
 pub mod summary;
 pub mod world;
