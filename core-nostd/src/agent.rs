@@ -560,6 +560,12 @@ impl<
         }
     }
 
+    /// The teammates presumed failed (bit per id): silent for [`LOST_AFTER`]
+    /// steps. A vehicle need not wait for their measurements.
+    pub fn presumed_lost(&self) -> u32 {
+        self.staleness().lost
+    }
+
     /// Which peers' states are older than this step ([`Staleness`]): not heard
     /// this step, and presumed failed once silent for [`LOST_AFTER`] steps.
     fn staleness(&self) -> Staleness {

@@ -37,6 +37,8 @@ pub trait TeamAgent<const V: usize> {
     fn advance(&mut self, u: Vector2<f32>) -> Kinematics;
     /// Jumps to the team's later step ([`Agent::rejoin`]).
     fn rejoin(&mut self, step: u32) -> Result<Kinematics, AgentError>;
+    /// Teammates presumed failed, bit per id ([`Agent::presumed_lost`]).
+    fn presumed_lost(&self) -> u32;
 }
 
 impl<
@@ -84,5 +86,8 @@ impl<
     }
     fn rejoin(&mut self, step: u32) -> Result<Kinematics, AgentError> {
         Agent::rejoin(self, step)
+    }
+    fn presumed_lost(&self) -> u32 {
+        Agent::presumed_lost(self)
     }
 }

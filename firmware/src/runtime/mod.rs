@@ -13,7 +13,8 @@
 //!    broadcast; with no valid reading at all the vehicle broadcasts a heartbeat
 //!    instead ("alive, no measurement"), so peers need not wait for it.
 //! 2. [`Phase::Collect`]: take peers' measurements of step t until every teammate
-//!    has been heard (a measurement or heartbeat of step t) or `collect_timeout_ms`
+//!    but those the agent presumes failed ([`Agent::presumed_lost`]) has been
+//!    heard (a measurement or heartbeat of step t) or `collect_timeout_ms`
 //!    passed; then [`Agent::fuse`].
 //! 3. [`Phase::Plan`]: [`Agent::plan`], then proposals in through
 //!    [`Agent::receive`] and clock ticks through [`Agent::poll`] (tick =
@@ -37,6 +38,14 @@
 //! that arrives before planning began is held, and so is anything of a later step
 //! (a faster peer): at most [`HOLD`] messages, replayed when their phase comes.
 //! Stale proposals and the vehicle's own echoes are ignored.
+//!
+//! **Rejoining.** A frame two or more steps ahead is refused (counted as an
+//! implausible step) but its sender's step is noted. When half the teammates
+//! (rounded up) are noted two or more steps ahead, the vehicle jumps to the
+//! latest step they share ([`Agent::rejoin`], [`Event::Rejoined`]): at a step's
+//! start, and also while collecting or planning, abandoning a step of which
+//! nothing was flown. Before its first step it listens `join_ms`, so a vehicle
+//! restarted mid-mission joins its team's step instead of flying step 0.
 //!
 //! # Errors and events
 //!

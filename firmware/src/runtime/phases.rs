@@ -126,6 +126,11 @@ where
                     Err(self.bearing_error(e))
                 }
             },
+            State::Collect { .. } | State::Planning { .. } if self.rejoin_target().is_some() => {
+                // The team is two or more steps ahead: this step is moot.
+                let to = self.rejoin_target().unwrap_or(step);
+                self.rejoin(to)
+            }
             State::Collect { since } => {
                 let timed_out = now.saturating_sub(since) >= self.config.collect_timeout_ms;
                 if !(self.all_heard() || timed_out) {
@@ -196,12 +201,17 @@ where
         }
     }
 
-    /// Jumps to the team's step `to` between steps; what was held for the old
-    /// step is dropped (the agent would refuse it now).
+    /// Jumps to the team's step `to`, between steps or abandoning the step under
+    /// way (nothing of it was flown); what was held for the old step is dropped
+    /// (the agent would refuse it now).
     fn rejoin(&mut self, to: u32) -> Result<Event, VehicleError> {
         let from = self.agent.step();
         self.ahead = [0; V];
         self.agent.rejoin(to).map_err(VehicleError::Agent)?;
+        self.state = State::Sense {
+            request: None,
+            attempts: 0,
+        };
         self.started = true;
         self.heard = 0;
         self.held.clear();

@@ -197,7 +197,9 @@ where
 
     pub(super) fn all_heard(&self) -> bool {
         let team = (0..self.config.team).fold(0u32, |acc, i| acc | bit(i));
-        let need = team & !bit(self.agent.id());
+        // Teammates presumed failed are not waited for: a dead vehicle would
+        // cost every step its whole collection timeout.
+        let need = team & !bit(self.agent.id()) & !self.agent.presumed_lost();
         self.heard & need == need
     }
 
