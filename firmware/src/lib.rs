@@ -19,6 +19,8 @@
 //! - [`runtime`]: [`Vehicle`], one agent and its drivers as a non-blocking state
 //!   machine; it seals what it sends and opens what it receives.
 //! - [`sim`]: a simulated bearing sensor (core's sensor model) and plant.
+//! - `process` (feature `std`): the vehicle as a Linux process, its radio on UDP
+//!   and its devices on TCP (the `cosearch-vehicle` program).
 //! - [`mission`]: the paper's mission flown by a team of [`Vehicle`]s on one
 //!   [`Bus`]: the same code in the Cortex-M4F image (crate `cosearch-m4f`, under
 //!   QEMU), the ARM Linux builds and on the host (the `mission` binary of this
@@ -28,7 +30,7 @@
 //! defmt, and the public types implement `defmt::Format`; without it nothing of
 //! defmt is compiled. The transport is the binary's choice.
 
-#![cfg_attr(not(test), no_std)]
+#![cfg_attr(not(any(test, feature = "std")), no_std)]
 #![forbid(unsafe_code)]
 #![deny(missing_docs)]
 
@@ -43,6 +45,8 @@ pub mod line;
 pub mod link;
 pub mod mission;
 pub mod nav;
+#[cfg(feature = "std")]
+pub mod process;
 pub mod runtime;
 pub mod setpoint;
 pub mod sim;
