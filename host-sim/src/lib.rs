@@ -13,6 +13,9 @@
 //! - [`world`]: the simulated world (target, agents, radio) that runs a mission.
 //! - [`radio`]: its radio: frames sealed and opened as on a vehicle, impairments,
 //!   hostile frames, rejections.
+//! - [`relay`]: the same impairments on a team of processes' UDP radio.
+//! - [`server`]: the world as a server for vehicle processes (`cosearch world`).
+//! - [`team`]: `cosearch team`, a mission flown by one process per vehicle.
 //! - [`summary`]: mission summaries.
 //! - [`figures`]: the paper's pictures of a mission (PNG and SVG).
 //! - [`batch`]: Monte Carlo over seeds, shards, merge and strategy comparison.
@@ -28,5 +31,7 @@ pub mod mi_map;
 pub mod radio;
 pub mod relay;
 pub mod scenario;
+pub mod server;
 pub mod summary;
+pub mod team;
 pub mod world;

@@ -3,12 +3,13 @@
 
 use clap::{Parser, Subcommand, ValueEnum};
 use cosearch_core::MiMethod;
+use cosearch_firmware::process;
 use cosearch_sim::batch::{self, CompareRow, Shard};
 use cosearch_sim::input::{parse_pair, parse_point, InputError, SensorKind};
 use cosearch_sim::mi_cmd::{self, Evaluator, SensorOptions};
 use cosearch_sim::scenario::{self, Scenario};
 use cosearch_sim::summary::MissionSummary;
-use cosearch_sim::{figures, filter_demo, mi_map, world};
+use cosearch_sim::{figures, filter_demo, mi_map, server, team, world};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
@@ -201,6 +202,51 @@ enum Command {
         #[arg(long)]
         plot: Option<PathBuf>,
     },
+    /// Fly a mission as a team of processes on loopback: the world server here,
+    /// one `cosearch vehicle` process per vehicle; writes run's outputs and team.json.
+    Team {
+        #[command(flatten)]
+        scenario: ScenarioArgs,
+        /// World seed (default: the scenario's).
+        #[arg(long)]
+        seed: Option<u64>,
+        /// Steps are dt / TIME_SCALE of wall time (10: a 1 s step takes 100 ms).
+        #[arg(long, default_value_t = 10.0)]
+        time_scale: f32,
+        /// SIGKILL vehicle V's process once it reported step K (repeatable).
+        #[arg(long = "kill", value_parser = team::At::parse)]
+        kills: Vec<team::At>,
+        /// Start vehicle V again once a teammate reported step K (repeatable).
+        #[arg(long = "restart", value_parser = team::At::parse)]
+        restarts: Vec<team::At>,
+        /// The vehicle program with its arguments, split at spaces (default: this
+        /// program's `vehicle` command), e.g. an ARM build under qemu-arm.
+        #[arg(long)]
+        vehicle_cmd: Option<String>,
+        /// Output directory (created); the vehicles' files go to OUT/team/.
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// Serve the world to vehicle processes started by hand: writes DIR/team.key
+    /// and DIR/vehicle-<id>.toml, then serves until every vehicle has left.
+    World {
+        #[command(flatten)]
+        scenario: ScenarioArgs,
+        /// World seed (default: the scenario's).
+        #[arg(long)]
+        seed: Option<u64>,
+        /// Steps are dt / TIME_SCALE of wall time.
+        #[arg(long, default_value_t = 1.0)]
+        time_scale: f32,
+        /// Where the key and the vehicles' configurations go (created).
+        #[arg(long)]
+        dir: PathBuf,
+    },
+    /// Fly one vehicle of a team (as `cosearch-vehicle CONFIG` does).
+    Vehicle {
+        /// The vehicle's configuration file (see docs/usage.md).
+        config: PathBuf,
+    },
     /// Heat map of single-vehicle MI over the field, particles drawn on it (PNG or SVG).
     MiMap {
         #[command(flatten)]
@@ -387,6 +433,56 @@ fn run(cli: Cli) -> Result<String, InputError> {
             };
             bench(&options, budget_ms, &out)
         }
+        Command::Team {
+            scenario,
+            seed,
+            time_scale,
+            kills,
+            restarts,
+            vehicle_cmd,
+            out,
+        } => {
+            let vehicle = match vehicle_cmd {
+                Some(cmd) => cmd.split_whitespace().map(Into::into).collect(),
+                None => {
+                    let exe = std::env::current_exe()
+                        .map_err(|e| InputError(format!("this program's path: {e}")))?;
+                    vec![exe.into_os_string(), "vehicle".into()]
+                }
+            };
+            let options = team::TeamOptions {
+                time_scale,
+                kills,
+                restarts,
+                vehicle,
+            };
+            team_mission(&scenario.load()?, seed, &options, &out)
+        }
+        Command::World {
+            scenario,
+            seed,
+            time_scale,
+            dir,
+        } => {
+            let s = scenario.load()?;
+            let seed = seed.unwrap_or(s.seed);
+            let setup = server::WorldSetup::new(&s, seed, server::TeamTiming { time_scale })
+                .map_err(InputError)?;
+            let files = setup.write(&dir).map_err(InputError)?;
+            eprintln!(
+                "cosearch world: serving {}; start each vehicle with",
+                s.name
+            );
+            for f in &files {
+                eprintln!("  cosearch-vehicle {}", f.display());
+            }
+            let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+            let report = setup
+                .serve(&s, seed, s.target.position, stop, true)
+                .map_err(InputError)?;
+            Ok(serde_json::to_string_pretty(&report).expect("serializes") + "\n")
+        }
+        Command::Vehicle { .. } => unreachable!("main runs the vehicle command"),
         Command::MiMap {
             sensor,
             out,
@@ -478,6 +574,51 @@ fn mission(s: &Scenario, seed: Option<u64>, out: &Path) -> Result<String, InputE
         summary.min_separation_m
     );
     for f in ["trace.json", "summary.json"]
+        .iter()
+        .map(|f| out.join(f))
+        .chain(files)
+    {
+        text += &format!("wrote {}\n", f.display());
+    }
+    Ok(text)
+}
+
+/// `cosearch team`: the mission as a team of processes, `run`'s outputs and
+/// team.json.
+fn team_mission(
+    s: &Scenario,
+    seed: Option<u64>,
+    options: &team::TeamOptions,
+    out: &Path,
+) -> Result<String, InputError> {
+    let seed = seed.unwrap_or(s.seed);
+    let flown =
+        team::fly(s, seed, s.target.position, options, &out.join("team")).map_err(InputError)?;
+    let summary = MissionSummary::of(&flown.trace, s.localization.p_threshold);
+    write_json(&out.join("trace.json"), &flown.trace)?;
+    write_json(&out.join("summary.json"), &summary)?;
+    write_json(&out.join("team.json"), &flown.team)?;
+    let files = figures::write_all(
+        &flown.trace,
+        [s.field.lo, s.field.hi],
+        s.localization.d_side,
+        out,
+    )
+    .map_err(|e| InputError(format!("figures: {e}")))?;
+    let mut text =
+        format!(
+        "{} as {} processes ({:.1} s): final error {:.2} m, P(D) {:.3}, min separation {:.2} m \
+         ({:.2} m with dead vehicles), {} restarts\n",
+        s.name,
+        s.team.starts.len(),
+        flown.team.wall_s,
+        summary.final_error_m,
+        summary.p_in_d.last().copied().unwrap_or(0.0),
+        summary.min_separation_m,
+        flown.team.min_separation_all_m,
+        flown.team.vehicles.iter().map(|v| v.processes - 1).sum::<u32>(),
+    );
+    for f in ["trace.json", "summary.json", "team.json"]
         .iter()
         .map(|f| out.join(f))
         .chain(files)
@@ -584,7 +725,18 @@ fn cores() -> usize {
 }
 
 fn main() -> ExitCode {
-    match run(Cli::parse()) {
+    let cli = Cli::parse();
+    if let Command::Vehicle { config } = &cli.command {
+        let code = match process::run(config, &mut std::io::stdout().lock()) {
+            Ok(()) => 0,
+            Err(e) => {
+                eprintln!("cosearch vehicle: {e}");
+                e.exit_code()
+            }
+        };
+        return ExitCode::from(u8::try_from(code).unwrap_or(1));
+    }
+    match run(cli) {
         Ok(text) => {
             print!("{text}");
             ExitCode::SUCCESS

@@ -1,0 +1,431 @@
+//! The world as a server for a team of vehicle processes (`cosearch world`,
+//! and inside `cosearch team`): each vehicle's plant, its bearing sensor and
+//! the target, behind one TCP listener per vehicle, and the team's radio as a
+//! UDP relay that applies the scenario's impairments ([`crate::relay`]).
+//!
+//! On a vehicle's stream the world sends one `$NAV` line when it connects (the
+//! plant's state, so a restarted process starts where its plant is), answers
+//! each `$BRQ` with a `$BRG` drawn from core's sensor model with the vehicle's
+//! own noise stream (`stream::sensor(i)`, the one `cosearch run` and the flight
+//! missions draw), and moves the plant by each `$CTL` with the scenario's
+//! dynamics. While a vehicle's stream is closed (its process died) its plant
+//! brakes, one step per step period, as an autopilot holding position would.
+//!
+//! Every datagram to the relay's socket from a vehicle's radio address is that
+//! vehicle's frame; the relay decides which teammates get it and when, and the
+//! world sends each copy from the relay's socket to the teammate's address.
+//!
+//! Invariants: nothing blocks but the 1 ms sleep of an idle loop; a line that is
+//! not a request or a setpoint is ignored; a non-finite setpoint moves nothing;
+//! the plant's states after each of its steps are kept, so separation is read
+//! per step, not from vehicles at different steps.
+
+use crate::relay::{Relay, RelayStats};
+use crate::scenario::Scenario;
+use cosearch_core::rng::{stream, stream_seed};
+use cosearch_core::vehicle::{Dynamics, Kinematics};
+use cosearch_core::BearingSensor;
+use cosearch_firmware::bearing::REQUEST;
+use cosearch_firmware::line::{Feed, LineBuffer, LINE_MAX};
+use cosearch_firmware::nav::format_nav;
+use cosearch_firmware::process::config::{
+    DevicesSpec, MissionSpec, RadioSpec as VehicleRadio, ReportSpec, TimingSpec, VehicleConfig,
+};
+use cosearch_firmware::setpoint::{parse_setpoint, SETPOINT};
+use cosearch_firmware::sim::{SimBearing, SimPlant};
+use cosearch_firmware::SetpointSink;
+use embedded_io::{Read as _, Write as _};
+use serde::Serialize;
+use std::cell::Cell;
+use std::collections::BTreeMap;
+use std::io::{self, Read, Write};
+use std::net::{SocketAddr, TcpListener, TcpStream, UdpSocket};
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+/// How a team's processes are timed.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TeamTiming {
+    /// The step period is `dt / time_scale`.
+    pub time_scale: f32,
+}
+
+/// The world's sockets and the vehicles' configurations, before it serves.
+pub struct WorldSetup {
+    listeners: Vec<TcpListener>,
+    relay_socket: UdpSocket,
+    radios: Vec<SocketAddr>,
+    /// Each vehicle's configuration, by id.
+    pub configs: Vec<VehicleConfig>,
+    /// The step period, ms.
+    pub step_ms: u64,
+}
+
+/// What the world saw of a mission.
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct WorldReport {
+    /// Each plant's position after each step (from 0) it flew or braked
+    /// through while its process was down.
+    pub after: Vec<BTreeMap<u32, [f32; 2]>>,
+    /// Connections accepted per vehicle (a restart is a second one).
+    pub connections: Vec<u32>,
+    /// Bearing requests answered per vehicle.
+    pub answered: Vec<u32>,
+    /// The relay's counts.
+    pub relay: RelayStats,
+}
+
+fn io_err(what: &str) -> impl Fn(io::Error) -> String + '_ {
+    move |e| format!("{what}: {e}")
+}
+
+/// A free UDP port on loopback (bound and released: the vehicle binds it).
+fn free_udp() -> Result<SocketAddr, String> {
+    UdpSocket::bind("127.0.0.1:0")
+        .and_then(|s| s.local_addr())
+        .map_err(io_err("udp port"))
+}
+
+/// The team key file's text: 64 hex digits from the system's random source.
+pub fn new_key_hex() -> Result<String, String> {
+    let mut key = [0u8; 32];
+    std::fs::File::open("/dev/urandom")
+        .and_then(|mut f| f.read_exact(&mut key))
+        .map_err(io_err("/dev/urandom"))?;
+    Ok(key.iter().map(|b| format!("{b:02x}")).collect::<String>() + "\n")
+}
+
+impl WorldSetup {
+    /// Binds the world's sockets on loopback and writes the vehicles'
+    /// configurations for scenario `s` flown from seed `seed`.
+    pub fn new(s: &Scenario, seed: u64, timing: TeamTiming) -> Result<Self, String> {
+        s.validate().map_err(|e| e.to_string())?;
+        let strategy = match s.strategy.name() {
+            name @ ("single" | "pairwise" | "joint") => name.to_string(),
+            other => {
+                return Err(format!(
+                    "strategy {other}: a team of processes flies single, pairwise or joint"
+                ))
+            }
+        };
+        if s.sensor_faults != Default::default() || !s.failures.is_empty() {
+            return Err(
+                "a team of processes simulates no sensor faults or failures: use --kill".into(),
+            );
+        }
+        if !(timing.time_scale.is_finite() && timing.time_scale > 0.0) {
+            return Err("--time-scale: must be finite and positive".into());
+        }
+        let n = s.team.starts.len();
+        let listeners = (0..n)
+            .map(|_| {
+                let l = TcpListener::bind("127.0.0.1:0")?;
+                l.set_nonblocking(true)?;
+                Ok(l)
+            })
+            .collect::<io::Result<Vec<_>>>()
+            .map_err(io_err("device listener"))?;
+        let relay_socket = UdpSocket::bind("127.0.0.1:0").map_err(io_err("relay"))?;
+        relay_socket
+            .set_nonblocking(true)
+            .map_err(io_err("relay"))?;
+        let relay = relay_socket.local_addr().map_err(io_err("relay"))?;
+        let radios = (0..n).map(|_| free_udp()).collect::<Result<Vec<_>, _>>()?;
+        let step_ms = (f64::from(s.dt) * 1000.0 / f64::from(timing.time_scale))
+            .round()
+            .max(1.0) as u64;
+        let mut configs = Vec::new();
+        for (id, (l, radio)) in listeners.iter().zip(&radios).enumerate() {
+            let device = l.local_addr().map_err(io_err("device listener"))?;
+            configs.push(VehicleConfig {
+                id,
+                key_file: PathBuf::from("team.key"),
+                mission: MissionSpec {
+                    team: n,
+                    strategy: strategy.clone(),
+                    seed,
+                    steps: s.steps,
+                    starts: s.team.starts.clone(),
+                },
+                params: s.params(),
+                radio: VehicleRadio {
+                    bind: *radio,
+                    peers: vec![relay],
+                },
+                devices: DevicesSpec {
+                    sensor: device,
+                    setpoint: device,
+                    nav_at_start: true,
+                },
+                timing: team_timing(timing.time_scale, step_ms),
+                report: ReportSpec {
+                    d_side: s.localization.d_side,
+                    entropy_cell: s.localization.entropy_cell,
+                    snapshot_steps: crate::world::SNAPSHOT_STEPS.to_vec(),
+                },
+            });
+        }
+        Ok(Self {
+            listeners,
+            relay_socket,
+            radios,
+            configs,
+            step_ms,
+        })
+    }
+
+    /// Writes `team.key` (a fresh random key) and `vehicle-<id>.toml` into
+    /// `dir`; returns the configuration files.
+    pub fn write(&self, dir: &Path) -> Result<Vec<PathBuf>, String> {
+        std::fs::create_dir_all(dir).map_err(io_err(&dir.display().to_string()))?;
+        let key = dir.join("team.key");
+        std::fs::write(&key, new_key_hex()?).map_err(io_err("team.key"))?;
+        let mut files = Vec::new();
+        for c in &self.configs {
+            let path = dir.join(format!("vehicle-{}.toml", c.id));
+            let text = toml::to_string(c).map_err(|e| format!("vehicle-{}.toml: {e}", c.id))?;
+            std::fs::write(&path, text).map_err(io_err(&path.display().to_string()))?;
+            files.push(path);
+        }
+        Ok(files)
+    }
+}
+
+/// A team vehicle's wait for its teammates' measurements, ms.
+const COLLECT_MS: u64 = 1_000;
+
+/// The runtime timing of a team's vehicles: the paper's waits, made generous
+/// so that on a loaded host a clean step still ends by agreement (planner
+/// ticks of 50 ms: a teammate computing its proposal is not skipped as
+/// silent), and a join longer than a collection and three step periods, so a
+/// restarted vehicle hears its team before it would fly step 0.
+fn team_timing(time_scale: f32, step_ms: u64) -> TimingSpec {
+    TimingSpec {
+        time_scale,
+        tick_ms: 50,
+        sensor_timeout_ms: 500,
+        sensor_attempts: 3,
+        collect_timeout_ms: COLLECT_MS,
+        plan_timeout_ms: 10_000,
+        join_ms: COLLECT_MS + 3 * step_ms,
+        linger_ms: (4 * step_ms).max(500),
+    }
+}
+
+/// One vehicle's end of the world.
+struct Station<'a> {
+    listener: TcpListener,
+    stream: Option<TcpStream>,
+    line: LineBuffer<LINE_MAX>,
+    sensor: SimBearing<'a, BearingSensor>,
+    plant: SimPlant<'a>,
+    truth: &'a Cell<Kinematics>,
+    /// Positions after each step flown (by the step of its setpoint) or
+    /// braked through.
+    after: BTreeMap<u32, [f32; 2]>,
+    connections: u32,
+    /// When the plant last braked on its own.
+    braked_at: u64,
+}
+
+impl Station<'_> {
+    fn position(&self) -> [f32; 2] {
+        let p = self.truth.get().position;
+        [p[0], p[1]]
+    }
+
+    /// Accepts a (new) connection: the old one is dropped, `$NAV` sent.
+    fn accept(&mut self) {
+        let Ok((stream, _)) = self.listener.accept() else {
+            return;
+        };
+        let k = self.truth.get();
+        let mut nav = heapless::String::<LINE_MAX>::new();
+        let p = [k.position[0], k.position[1]];
+        let v = [k.velocity[0], k.velocity[1]];
+        if format_nav(&mut nav, p, v).is_err()
+            || stream.set_nodelay(true).is_err()
+            || (&stream).write_all(nav.as_bytes()).is_err()
+            || stream.set_nonblocking(true).is_err()
+        {
+            return;
+        }
+        self.stream = Some(stream);
+        self.line.clear();
+        self.connections += 1;
+    }
+
+    /// Serves what the vehicle sent; `now` is the world's clock (ms).
+    fn serve(&mut self, now: u64) {
+        let mut buf = [0u8; 512];
+        let Some(stream) = self.stream.as_mut() else {
+            return;
+        };
+        let n = match stream.read(&mut buf) {
+            Ok(0) => {
+                self.stream = None;
+                self.braked_at = now;
+                return;
+            }
+            Ok(n) => n,
+            Err(e) if e.kind() == io::ErrorKind::WouldBlock => return,
+            Err(_) => {
+                self.stream = None;
+                self.braked_at = now;
+                return;
+            }
+        };
+        for &b in &buf[..n] {
+            if self.line.push(b) != Feed::Line {
+                continue;
+            }
+            let line = self.line.line();
+            if line.starts_with(b"$") && line[1..].starts_with(REQUEST.as_bytes()) {
+                let _ = self.sensor.write(line);
+                let _ = self.sensor.write(b"\r\n");
+                let mut reply = [0u8; LINE_MAX];
+                let k = self.sensor.read(&mut reply).unwrap_or(0);
+                if let Some(s) = self.stream.as_mut() {
+                    if s.write_all(&reply[..k]).is_err() {
+                        self.stream = None;
+                        self.braked_at = now;
+                        return;
+                    }
+                }
+            } else if line[1..].starts_with(SETPOINT.as_bytes()) {
+                if let Ok((step, u)) = parse_setpoint(line) {
+                    if self.plant.apply(step, u).is_ok() {
+                        self.after.insert(step, self.position());
+                    }
+                }
+            }
+        }
+    }
+
+    /// Brakes the plant one step per period while no process flies it.
+    fn hold(&mut self, now: u64, step_ms: u64, dynamics: &Dynamics) {
+        if self.stream.is_some() || self.connections == 0 {
+            return;
+        }
+        while now.saturating_sub(self.braked_at) >= step_ms {
+            self.braked_at += step_ms;
+            let k = self.truth.get();
+            let u = dynamics.braking_control(&k);
+            self.truth.set(dynamics.step(&k, u));
+            let next = self
+                .after
+                .keys()
+                .next_back()
+                .map_or(0, |&k| k.saturating_add(1));
+            self.after.insert(next, self.position());
+        }
+    }
+}
+
+impl WorldSetup {
+    /// Serves the mission until `stop` is set (or, with `until_all_left`, until
+    /// every vehicle has connected and every stream is closed): target at
+    /// `target`, plants from the starts, the radio of `s` seeded from `seed`.
+    pub fn serve(
+        self,
+        s: &Scenario,
+        seed: u64,
+        target: [f32; 2],
+        stop: Arc<AtomicBool>,
+        until_all_left: bool,
+    ) -> Result<WorldReport, String> {
+        let n = self.configs.len();
+        let params = s.params();
+        let sensor = params.sensor().map_err(|e| e.to_string())?;
+        let dynamics = params.dynamics().map_err(|e| e.to_string())?;
+        let digest = self
+            .configs
+            .first()
+            .map_or(0, |c| params.team_digest(n, c.strategy(), seed));
+        let truth: Vec<Cell<Kinematics>> = s
+            .team
+            .starts
+            .iter()
+            .map(|p| {
+                Cell::new(Kinematics {
+                    position: (*p).into(),
+                    velocity: [0.0, 0.0].into(),
+                })
+            })
+            .collect();
+        let mut stations: Vec<Station<'_>> = self
+            .listeners
+            .into_iter()
+            .zip(&truth)
+            .enumerate()
+            .map(|(i, (listener, t))| Station {
+                listener,
+                stream: None,
+                line: LineBuffer::new(),
+                sensor: SimBearing::new(
+                    sensor.clone(),
+                    target,
+                    t,
+                    stream_seed(seed, stream::sensor(i as u8)),
+                ),
+                plant: SimPlant::new(t, dynamics),
+                truth: t,
+                after: BTreeMap::new(),
+                connections: 0,
+                braked_at: 0,
+            })
+            .collect();
+        let mut relay = Relay::new(&s.radio, n, seed, digest, self.step_ms);
+        let socket = self.relay_socket;
+        let start = Instant::now();
+        let mut datagram = vec![0u8; 4096];
+        while !stop.load(Ordering::Relaxed) {
+            let now = u64::try_from(start.elapsed().as_millis()).unwrap_or(u64::MAX);
+            let mut busy = false;
+            for st in stations.iter_mut() {
+                st.accept();
+                st.serve(now);
+                st.hold(now, self.step_ms, &dynamics);
+            }
+            loop {
+                match socket.recv_from(&mut datagram) {
+                    Ok((len, from)) => {
+                        busy = true;
+                        match self.radios.iter().position(|&a| a == from) {
+                            Some(i) => relay.offer(i, &datagram[..len], now),
+                            None => relay.offer(usize::MAX, &datagram[..len], now),
+                        }
+                    }
+                    Err(e) if e.kind() == io::ErrorKind::WouldBlock => break,
+                    // A vehicle that is down (ICMP unreachable): its loss.
+                    Err(e) if e.kind() == io::ErrorKind::ConnectionRefused => continue,
+                    Err(e) => return Err(format!("relay: {e}")),
+                }
+            }
+            for (to, frame) in relay.due(now) {
+                busy = true;
+                if let Some(addr) = self.radios.get(to) {
+                    // A receiver that is down loses the frame, as on the air.
+                    let _ = socket.send_to(&frame, addr);
+                }
+            }
+            let all_left = stations
+                .iter()
+                .all(|st| st.connections > 0 && st.stream.is_none());
+            if until_all_left && all_left {
+                break;
+            }
+            if !busy {
+                std::thread::sleep(Duration::from_millis(1));
+            }
+        }
+        Ok(WorldReport {
+            after: stations.iter().map(|s| s.after.clone()).collect(),
+            connections: stations.iter().map(|s| s.connections).collect(),
+            answered: stations.iter().map(|s| s.sensor.answered()).collect(),
+            relay: relay.stats(),
+        })
+    }
+}
