@@ -228,5 +228,5 @@ fn the_documented_radio_scenarios_are_valid() {
             count += 1;
         }
     }
-    assert_eq!(count, 10);
+    assert_eq!(count, 13);
 }
