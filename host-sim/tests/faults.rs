@@ -8,10 +8,13 @@
 //! at least d_min - eps. The same holds for `paper-4-pairwise` (small) with one
 //! one-way link cut from a step on, over 300 runs; and forged, replayed and
 //! duplicated frames on a perfect radio are all rejected, by reason, leaving every
-//! mission bit for bit as without them.
+//! mission bit for bit as without them. The separation also holds under bursts
+//! of loss, late and reordered planning frames, and impairments on a schedule
+//! of phases (the documented `radio-bursts`, `radio-plan-delay` and
+//! `radio-scheduled` scenarios, small, and harsher variants of each).
 
 use cosearch_sim::batch::{run_seed, run_target};
-use cosearch_sim::scenario::{Outage, Scenario, FAULTS_PRESET};
+use cosearch_sim::scenario::{Burst, Outage, Phase, RadioSpec, Scenario, FAULTS_PRESET};
 use cosearch_sim::world::{run_mission, SensorFault, Trace};
 
 const RUNS: u64 = 8;
@@ -229,4 +232,119 @@ fn the_documented_radio_scenarios_are_valid() {
         }
     }
     assert_eq!(count, 13);
+}
+
+/// A documented radio scenario, smaller.
+fn documented(name: &str) -> Scenario {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../docs/scenarios")
+        .join(name);
+    let text = std::fs::read_to_string(&path).unwrap();
+    smaller(Scenario::from_toml(&text).unwrap_or_else(|e| panic!("{name}: {e}")))
+}
+
+/// Flies each scenario on `seeds`, checking every trace, and asserts the
+/// smallest separation seen; prints it with `what`. Each scenario's radio must
+/// change its first seed's mission, so the impairment is really flown.
+fn all_apart(what: &str, scenarios: &[Scenario], seeds: std::ops::RangeInclusive<u64>) {
+    let mut closest = f32::INFINITY;
+    for (k, s) in scenarios.iter().enumerate() {
+        let mut perfect = s.clone();
+        perfect.radio = RadioSpec::default();
+        let seed = *seeds.start();
+        let fly = |s: &Scenario| run_mission(s, seed, run_target(s, seed)).unwrap().steps;
+        assert_ne!(
+            fly(s),
+            fly(&perfect),
+            "{what} [{k}]: flies as a perfect radio"
+        );
+        closest = closest.min(closest_over(s, seeds.clone()));
+    }
+    let floor = scenarios[0].planner.d_min - scenarios[0].planner.eps;
+    eprintln!(
+        "{what}, {} scenarios, seeds {}-{}: closest {closest:.3} m",
+        scenarios.len(),
+        seeds.start(),
+        seeds.end()
+    );
+    assert!(closest >= floor, "{what}: {closest} m");
+}
+
+/// Bursts of loss on every directed link (Gilbert-Elliott): the documented
+/// spells (enter 0.05, leave 0.3), long ones that lose most frames, and
+/// partial ones over a lossy good state.
+#[test]
+fn bursts_of_loss_keep_every_run_apart() {
+    let base = documented("radio-bursts.toml");
+    let bursts = [
+        (0.0, 0.05, 0.3, 1.0),
+        (0.0, 0.2, 0.1, 1.0),
+        (0.1, 0.1, 0.5, 0.8),
+    ];
+    let scenarios: Vec<Scenario> = bursts
+        .into_iter()
+        .map(|(loss, enter, leave, loss_bad)| {
+            let mut s = base.clone();
+            s.radio.loss = loss;
+            s.radio.burst = Some(Burst {
+                enter,
+                leave,
+                loss_bad,
+            });
+            s
+        })
+        .collect();
+    all_apart("bursts", &scenarios, 1..=30);
+}
+
+/// Planning frames late and reordered: the documented 2 ticks + 0-4 ticks,
+/// jitter alone, a fixed delay, and both far past the planner's timeouts.
+/// (A frame at most 5 ticks late, with timeout_ticks 3, arrives before a
+/// successor gives up on its sender, and missions fly as on a perfect radio;
+/// these all go past that.)
+#[test]
+fn late_and_reordered_planning_frames_keep_every_run_apart() {
+    let base = documented("radio-plan-delay.toml");
+    let delays = [(2, 4), (0, 8), (6, 0), (5, 5)];
+    let scenarios: Vec<Scenario> = delays
+        .into_iter()
+        .map(|(delay, jitter)| {
+            let mut s = base.clone();
+            s.radio.plan_delay_ticks = delay;
+            s.radio.plan_jitter_ticks = jitter;
+            s
+        })
+        .collect();
+    all_apart("late planning frames", &scenarios, 1..=25);
+}
+
+/// Impairments on a schedule: the documented one (clean, then loss, bursts
+/// and duplication over steps 3-5, then vehicle 0 cut off over steps 6-7),
+/// and everything at once: late planning frames in the lossy span and a
+/// 2-2 split that heals.
+#[test]
+fn a_schedule_of_phases_keeps_every_run_apart() {
+    let documented = documented("radio-scheduled.toml");
+    let mut harsh = documented.clone();
+    harsh.radio.outages.clear();
+    for from in 0..4 {
+        for to in (0..4).filter(|&to| (from < 2) != (to < 2)) {
+            harsh.radio.outages.push(Outage {
+                from,
+                to,
+                start_step: 5,
+                end_step: Some(8),
+            });
+        }
+    }
+    harsh.radio.phases.push(Phase {
+        start_step: 2,
+        end_step: Some(7),
+        plan_delay_ticks: Some(2),
+        plan_jitter_ticks: Some(4),
+        ..Phase::default()
+    });
+    harsh.radio.forged_per_step = 4;
+    harsh.radio.replayed_per_step = 4;
+    all_apart("scheduled", &[documented, harsh], 1..=40);
 }
