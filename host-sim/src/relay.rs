@@ -10,13 +10,16 @@
 //! genuine ones replayed a step later), all on the scenario's schedule
 //! ([`RadioSpec::at`], [`RadioSpec::is_out`]).
 //!
-//! Time: `now_ms` is the relay's own millisecond clock, counted from its
-//! start; its step is `t = now_ms / step_ms`, the step the schedule is read at.
-//! The relay enters a step at the first call ([`Relay::offer`] or
-//! [`Relay::due`]) whose time lies in it: it ends the step before on the
-//! channel (that step's genuine frames become the ones replays pick from) and
-//! queues step t's hostile frames, due at once. Steps no call fell in are
-//! skipped: they have no hostile frames.
+//! Steps: the schedule (outages, phases) is read at each frame's own step,
+//! as in the in-process radio. The relay reads it from the message inside the
+//! sealed frame, which is authenticated but not encrypted: anyone on the air
+//! can read it. A frame whose message does not decode is read at the relay's
+//! step, the latest step of a genuine frame so far. The relay enters a step
+//! when a genuine frame of a later step is offered: it ends the step before on
+//! the channel (that step's genuine frames become the ones replays pick from)
+//! and queues the new step's hostile frames, due at once. Steps no frame
+//! named are skipped: they have no hostile frames. `now_ms`, the caller's
+//! millisecond clock, only times the delays.
 //!
 //! Invariants:
 //! - The relay sees bytes and never opens them; it hands out only frames a
@@ -28,16 +31,17 @@
 //! - `delivered` plus the genuine copies still queued is `offered - lost +
 //!   duplicated` ([`RelayStats`]); every frame [`Relay::due`] returns is
 //!   counted once in `delivered`, `forged` or `replayed`.
-//! - The relay's step never goes back: a time earlier than one already seen
-//!   is read at the latest step entered.
+//! - The relay's step never goes back: a frame of an earlier step is read at
+//!   its own step but enters none.
 //! - Deterministic: the same spec, seed and sequence of calls give the same
 //!   frames, in the same order.
 //! - An offer from outside the team counts in `dropped_unknown` and changes
 //!   nothing else: no draw, no step, no frame.
 
 use crate::radio::{Channel, DelayQueue};
-use crate::scenario::RadioSpec;
-use cosearch_core::seal::HEADER_LEN;
+use crate::scenario::{RadioSpec, MAX_TEAM};
+use cosearch_core::msg::Message;
+use cosearch_core::seal::{HEADER_LEN, TAG_LEN};
 
 /// The sender a sealed frame names in clear (its byte 1), if the frame is at
 /// least a sealed header long. Unauthenticated: the relay routes by it, and
@@ -48,6 +52,14 @@ pub fn sender_of(frame: &[u8]) -> Option<usize> {
     } else {
         None
     }
+}
+
+/// The step of the message inside a sealed frame, if it decodes (read in
+/// clear: the relay holds no key).
+pub fn step_of(frame: &[u8]) -> Option<u32> {
+    let end = frame.len().checked_sub(TAG_LEN)?;
+    let message = frame.get(HEADER_LEN..end)?;
+    Message::<MAX_TEAM>::decode(message).ok().map(|m| m.step())
 }
 
 /// What the relay has done so far.
@@ -89,7 +101,6 @@ struct Queued {
 pub struct Relay {
     channel: Channel,
     n: usize,
-    step_ms: u64,
     /// The step entered last; `None` before the first call.
     step: Option<u32>,
     queue: DelayQueue<Queued>,
@@ -100,18 +111,12 @@ impl Relay {
     /// The relay of `spec` for a team of `n` (at most
     /// [`MAX_TEAM`](crate::scenario::MAX_TEAM); past that, forged frames
     /// cannot be sealed and no hostile frames are made), its draws seeded from
-    /// `seed` as the in-process radio's are from the world seed.
-    ///
-    /// `digest` is the team's configuration digest (forged frames carry it),
-    /// `step_ms` the mission's step period in the relay's milliseconds (0 is
-    /// read as 1); the relay's step t is `now_ms / step_ms` (its own clock,
-    /// counted from its start), which is the step the schedule (outages,
-    /// phases) is read at.
-    pub fn new(spec: &RadioSpec, n: usize, seed: u64, digest: u32, step_ms: u64) -> Self {
+    /// `seed` as the in-process radio's are from the world seed; `digest` is
+    /// the team's configuration digest (forged frames carry it).
+    pub fn new(spec: &RadioSpec, n: usize, seed: u64, digest: u32) -> Self {
         Self {
             channel: Channel::new(spec, n, seed, digest),
             n,
-            step_ms: step_ms.max(1),
             step: None,
             queue: DelayQueue::new(),
             stats: RelayStats::default(),
@@ -121,16 +126,23 @@ impl Relay {
     /// A datagram from vehicle `from` (the relay learns `from` from the sealed
     /// frame's clear sender byte, byte 1 ([`sender_of`]); the caller passes
     /// it) at `now_ms`: offered to every other vehicle through the
-    /// [`Channel`], each copy queued for `now_ms` plus the channel's delay and
-    /// jitter at the relay's step. Genuine frames are remembered for the next
-    /// step's replays. `from >= n` is counted in `dropped_unknown` and changes
-    /// nothing else.
+    /// [`Channel`] at the frame's step ([`step_of`]; the relay's when it does
+    /// not decode), each copy queued for `now_ms` plus the channel's delay and
+    /// jitter at that step. A frame of a later step than the relay's enters
+    /// it first. Genuine frames are remembered for the next step's replays.
+    /// `from >= n` is counted in `dropped_unknown` and changes nothing else.
     pub fn offer(&mut self, from: usize, frame: &[u8], now_ms: u64) {
         if from >= self.n {
             self.stats.dropped_unknown += 1;
             return;
         }
-        let t = self.enter(now_ms);
+        let t = match step_of(frame) {
+            Some(t) => {
+                self.enter(t, now_ms);
+                t
+            }
+            None => self.step.unwrap_or(0),
+        };
         self.channel.remember(frame);
         for to in (0..self.n).filter(|&to| to != from) {
             let copies = self.channel.offer(from, to, t);
@@ -154,11 +166,8 @@ impl Relay {
     }
 
     /// Every (receiver, frame) due at or before `now_ms`, in due order, ties
-    /// in offer order. When `now_ms` enters a new step (possibly skipping
-    /// steps), the relay first ends the previous step on the [`Channel`] and
-    /// queues step t's hostile frames (forged, then replayed) due at once.
+    /// in offer order (a step's hostile frames: forged, then replayed).
     pub fn due(&mut self, now_ms: u64) -> Vec<(usize, Vec<u8>)> {
-        self.enter(now_ms);
         let out = self.queue.pop_due(now_ms);
         for q in &out {
             let count = match q.kind {
@@ -172,8 +181,7 @@ impl Relay {
     }
 
     /// When the next queued frame is due, if any. A step's hostile frames are
-    /// queued only once a call's time lies in that step, so they are not
-    /// announced here ahead of it.
+    /// queued only once a frame of that step is offered.
     pub fn next_due_ms(&self) -> Option<u64> {
         self.queue.next_due()
     }
@@ -183,26 +191,22 @@ impl Relay {
         self.stats
     }
 
-    /// The step of `now_ms`, entered if it is past the current one: the step
-    /// before is ended and this one's hostile frames queued, due at `now_ms`.
-    fn enter(&mut self, now_ms: u64) -> u32 {
-        let t = u32::try_from(now_ms / self.step_ms).unwrap_or(u32::MAX);
-        match self.step {
-            Some(current) if t <= current => current,
-            before => {
-                if before.is_some() {
-                    self.channel.end_step();
-                }
-                self.step = Some(t);
-                // Only a team past MAX_TEAM fails here: it has no hostile frames.
-                if let Ok(h) = self.channel.hostile(t) {
-                    let forged = h.forged.into_iter().map(|f| (f, Kind::Forged));
-                    let replayed = h.replayed.into_iter().map(|f| (f, Kind::Replayed));
-                    for ((to, frame), kind) in forged.chain(replayed) {
-                        self.queue.push(now_ms, Queued { to, frame, kind });
-                    }
-                }
-                t
+    /// Enters step `t` if it is past the current one: the step before is
+    /// ended and this one's hostile frames queued, due at `now_ms`.
+    fn enter(&mut self, t: u32, now_ms: u64) {
+        if self.step.is_some_and(|current| t <= current) {
+            return;
+        }
+        if self.step.is_some() {
+            self.channel.end_step();
+        }
+        self.step = Some(t);
+        // Only a team past MAX_TEAM fails here: it has no hostile frames.
+        if let Ok(h) = self.channel.hostile(t) {
+            let forged = h.forged.into_iter().map(|f| (f, Kind::Forged));
+            let replayed = h.replayed.into_iter().map(|f| (f, Kind::Replayed));
+            for ((to, frame), kind) in forged.chain(replayed) {
+                self.queue.push(now_ms, Queued { to, frame, kind });
             }
         }
     }
@@ -212,7 +216,8 @@ impl Relay {
 mod tests {
     use super::*;
     use crate::radio::SIM_KEY;
-    use crate::scenario::{Burst, Outage, Phase, MAX_TEAM};
+    use crate::scenario::{Burst, Outage, Phase};
+    use cosearch_core::msg::Heartbeat;
     use cosearch_core::seal::{Opener, Reject, TeamKey, SEAL_VERSION};
     use std::collections::{BTreeMap, BTreeSet};
 
@@ -220,16 +225,29 @@ mod tests {
     const DIGEST: u32 = 0xC0FF_EE00;
     const STEP_MS: u64 = 100;
 
-    /// A frame of `from` that no other (from, k) shares.
-    fn frame(from: usize, k: u32) -> Vec<u8> {
+    /// A frame of `from` at `step` that no other (from, k) shares: `k` in the
+    /// digest field, a heartbeat of `step` as its message, a dummy tag.
+    fn frame_at(from: usize, k: u32, step: u32) -> Vec<u8> {
         let mut f = vec![SEAL_VERSION, from as u8];
         f.extend_from_slice(&k.to_le_bytes());
-        f.resize(HEADER_LEN + 4, 0xEE);
+        f.extend_from_slice(&[0; 6]);
+        let msg = Message::<MAX_TEAM>::Heartbeat(Heartbeat {
+            vehicle: from as u8,
+            step,
+        });
+        let mut buf = [0u8; 64];
+        f.extend_from_slice(msg.encode(&mut buf).unwrap());
+        f.extend_from_slice(&[0xEE; TAG_LEN]);
         f
     }
 
+    /// [`frame_at`] step 0.
+    fn frame(from: usize, k: u32) -> Vec<u8> {
+        frame_at(from, k, 0)
+    }
+
     fn relay(spec: &RadioSpec) -> Relay {
-        Relay::new(spec, N, 7, DIGEST, STEP_MS)
+        Relay::new(spec, N, 7, DIGEST)
     }
 
     /// `0.99` two-sided binomial interval of `trials` draws at `p`, as
@@ -246,6 +264,15 @@ mod tests {
             *m.entry(g.clone()).or_insert(0) += 1;
         }
         m
+    }
+
+    #[test]
+    fn step_of_reads_the_message_in_clear() {
+        assert_eq!(step_of(&frame_at(2, 5, 17)), Some(17));
+        let f = frame_at(2, 5, 17);
+        assert_eq!(step_of(&f[..f.len() - 1]), None);
+        assert_eq!(step_of(&f[..HEADER_LEN]), None);
+        assert_eq!(step_of(&[]), None);
     }
 
     #[test]
@@ -333,7 +360,7 @@ mod tests {
         for t in 0..6u64 {
             for ms in [0, 40, 99] {
                 for from in 0..N {
-                    let f = frame(from, k);
+                    let f = frame_at(from, k, t as u32);
                     k += 1;
                     r.offer(from, &f, t * STEP_MS + ms);
                     for to in (0..N).filter(|&to| to != from) {
@@ -351,7 +378,7 @@ mod tests {
     }
 
     #[test]
-    fn a_phase_is_read_at_the_relays_step() {
+    fn a_phase_is_read_at_the_frames_step() {
         let mut r = relay(&RadioSpec {
             phases: vec![Phase {
                 start_step: 2,
@@ -363,7 +390,8 @@ mod tests {
         });
         let mut lost_at = BTreeSet::new();
         for now in (0..500u64).step_by(10) {
-            r.offer(0, &frame(0, now as u32), now);
+            let step = (now / STEP_MS) as u32;
+            r.offer(0, &frame_at(0, now as u32, step), now);
             if r.due(now).is_empty() {
                 lost_at.insert(now);
             }
@@ -405,6 +433,7 @@ mod tests {
             }
             for (to, f) in r.due(now) {
                 let sent = u64::from(u32::from_le_bytes([f[2], f[3], f[4], f[5]]));
+                assert_eq!(step_of(&f), Some(0));
                 assert!(
                     (sent + delay..=sent + delay + jitter).contains(&now),
                     "sent {sent}, due {now}"
@@ -521,39 +550,50 @@ mod tests {
             ..RadioSpec::default()
         };
         let mut r = relay(&spec);
-        // Step 0: forged frames only (no step before to replay).
-        let first = r.due(0);
-        assert_eq!(first.len(), 2 * (N - 1));
-        for (to, f) in &first {
-            let mut opener = Opener::<MAX_TEAM>::new(TeamKey::new(&SIM_KEY), *to as u8, N, DIGEST);
-            assert_eq!(opener.open(f).err(), Some(Reject::Tag));
-        }
-        let step0: Vec<Vec<u8>> = (0..5).map(|k| frame(k % N, k as u32)).collect();
+        let (forged_n, replayed_n) = (2 * (N - 1), 3 * N);
+        assert!(r.due(0).is_empty(), "no step before a frame names one");
+        // Step 0: forged frames only (no step before to replay), ahead of the
+        // genuine ones.
+        let step0: Vec<Vec<u8>> = (0..5).map(|k| frame_at(k % N, k as u32, 0)).collect();
         for (k, f) in step0.iter().enumerate() {
             r.offer(k % N, f, 10 + k as u64);
         }
-        assert_eq!(
-            r.due(99).len(),
-            step0.len() * (N - 1),
-            "no hostile mid-step"
-        );
+        let first = r.due(99);
+        assert_eq!(first.len(), forged_n + step0.len() * (N - 1));
+        for (to, f) in &first[..forged_n] {
+            let mut opener = Opener::<MAX_TEAM>::new(TeamKey::new(&SIM_KEY), *to as u8, N, DIGEST);
+            assert_eq!(opener.open(f).err(), Some(Reject::Tag));
+        }
         // Step 1: forged, then replays of step 0's frames, each to everyone.
+        let one = frame_at(0, 100, 1);
+        r.offer(0, &one, 100);
         let second = r.due(100);
-        assert_eq!(second.len(), 2 * (N - 1) + 3 * N);
-        let (forged, replayed) = second.split_at(2 * (N - 1));
-        assert!(forged.iter().all(|(_, f)| !step0.contains(f)));
+        assert_eq!(second.len(), forged_n + replayed_n + (N - 1));
+        let (forged, rest) = second.split_at(forged_n);
+        let (replayed, genuine) = rest.split_at(replayed_n);
+        assert!(forged.iter().all(|(_, f)| !step0.contains(f) && *f != one));
         for each in replayed.chunks(N) {
             assert!(step0.contains(&each[0].1));
             let to: Vec<usize> = each.iter().map(|g| g.0).collect();
             assert_eq!(to, (0..N).collect::<Vec<_>>());
             assert!(each.iter().all(|g| g.1 == each[0].1));
         }
-        // Skipping to step 4: step 1 offered nothing, so nothing to replay.
-        assert_eq!(r.due(450).len(), 2 * (N - 1));
-        // Time going back enters no step.
-        assert!(r.due(120).is_empty());
+        assert!(genuine.iter().all(|(_, f)| *f == one));
+        // Skipping to step 4: the replays pick from step 1's one frame.
+        r.offer(1, &frame_at(1, 200, 4), 450);
+        let fourth = r.due(450);
+        assert_eq!(fourth.len(), forged_n + replayed_n + (N - 1));
+        assert!(fourth[forged_n..forged_n + replayed_n]
+            .iter()
+            .all(|(_, f)| *f == one));
+        // A frame of an earlier step enters none.
+        r.offer(2, &frame_at(2, 300, 2), 460);
+        assert_eq!(r.due(460).len(), N - 1);
         let s = r.stats();
-        assert_eq!((s.forged, s.replayed), (6 * (N as u64 - 1), 3 * N as u64));
+        assert_eq!(
+            (s.forged, s.replayed),
+            (3 * forged_n as u64, 2 * replayed_n as u64)
+        );
     }
 
     #[test]
@@ -566,14 +606,15 @@ mod tests {
             ..RadioSpec::default()
         };
         let (mut a, mut b) = (relay(&spec), relay(&spec));
-        a.offer(N, &frame(N, 0), 350);
+        a.offer(N, &frame_at(N, 0, 3), 350);
         a.offer(N + 7, &frame(1, 0), 0);
         assert_eq!(a.next_due_ms(), None);
         for k in 0..300u32 {
             let now = u64::from(k) * 3;
             let from = k as usize % N;
-            a.offer(from, &frame(from, k), now);
-            b.offer(from, &frame(from, k), now);
+            let f = frame_at(from, k, k / 40);
+            a.offer(from, &f, now);
+            b.offer(from, &f, now);
             assert_eq!(a.due(now), b.due(now), "at {now} ms");
         }
         assert_eq!(a.due(u64::MAX), b.due(u64::MAX));

@@ -14,6 +14,7 @@
 //! Every datagram to the relay's socket from a vehicle's radio address is that
 //! vehicle's frame; the relay decides which teammates get it and when, and the
 //! world sends each copy from the relay's socket to the teammate's address.
+//! The relay reads the scenario's radio schedule at each frame's own step.
 //!
 //! Invariants: nothing blocks but the 1 ms sleep of an idle loop; a line that is
 //! not a request or a setpoint is ignored; a non-finite setpoint moves nothing;
@@ -377,7 +378,7 @@ impl WorldSetup {
                 braked_at: 0,
             })
             .collect();
-        let mut relay = Relay::new(&s.radio, n, seed, digest, self.step_ms);
+        let mut relay = Relay::new(&s.radio, n, seed, digest);
         let socket = self.relay_socket;
         let start = Instant::now();
         let mut datagram = vec![0u8; 4096];

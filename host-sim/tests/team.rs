@@ -6,6 +6,10 @@
 //! - A vehicle killed with SIGKILL mid-mission is flown around (the rest keep
 //!   flying every step, at least d_min - eps apart, and from its braking plant),
 //!   and once restarted it rejoins its team's step and reports the steps after.
+//! - Through the relay, forged and replayed frames are all rejected and counted,
+//!   and the mission is `run`'s bit for bit; a radio scheduled to lose, burst,
+//!   duplicate and partition keeps the vehicles at least d_min - eps apart,
+//!   and every one flies its last step.
 //! - A missing or short key stops a vehicle at start with exit status 2 and a
 //!   message naming the key file.
 
@@ -44,9 +48,23 @@ fn json(path: &Path) -> Value {
     serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
 }
 
+fn scenario(name: &str) -> String {
+    format!(
+        "{}/../docs/scenarios/{name}.toml",
+        env!("CARGO_MANIFEST_DIR")
+    )
+}
+
+/// Flies `cosearch team` on a preset, or on a scenario file when `preset`
+/// ends in `.toml`.
 fn team(preset: &str, extra: &[&str], dir: &Path) -> (Value, Value) {
     let out = dir.to_str().unwrap();
-    let mut args = vec!["team", "--preset", preset, "--out", out];
+    let kind = if preset.ends_with(".toml") {
+        "--scenario"
+    } else {
+        "--preset"
+    };
+    let mut args = vec!["team", kind, preset, "--out", out];
     args.extend_from_slice(extra);
     cosearch_ok(&args);
     (json(&dir.join("trace.json")), json(&dir.join("team.json")))
@@ -127,6 +145,62 @@ fn a_killed_vehicle_is_flown_around_and_rejoins_when_restarted() {
     }
     let all = team["min_separation_all_m"].as_f64().unwrap();
     assert!(all >= SAFE_M, "the dead vehicle's plant too: {all} m");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn hostile_frames_through_the_relay_are_rejected_and_change_nothing() {
+    let dir = temp_dir("hostile");
+    let file = scenario("radio-hostile");
+    let (trace, team) = team(&file, &[], &dir.join("team"));
+    let run = dir.join("run");
+    cosearch_ok(&["run", "--scenario", &file, "--out", run.to_str().unwrap()]);
+    let reference = json(&run.join("trace.json"));
+    for v in team["vehicles"].as_array().unwrap() {
+        assert_eq!(v["plan_timeouts"], 0, "a deadline fired: {v}");
+    }
+    for (x, y) in trace["steps"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .zip(reference["steps"].as_array().unwrap())
+    {
+        assert_eq!(x["estimate"], y["estimate"], "step {}", x["step"]);
+        assert_eq!(x["controls"], y["controls"], "step {}", x["step"]);
+    }
+    let summary = json(&dir.join("team/summary.json"));
+    for why in ["bad_tag", "replay"] {
+        let n = summary["rejected_frames"][why].as_u64().unwrap();
+        assert!(n > 0, "{why}: {summary}");
+    }
+    let relay = &team["world"]["relay"];
+    assert!(relay["forged"].as_u64().unwrap() > 0, "{relay}");
+    assert!(relay["replayed"].as_u64().unwrap() > 0, "{relay}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn a_scheduled_lossy_radio_keeps_the_processes_apart() {
+    let dir = temp_dir("scheduled");
+    let (trace, team) = team(&scenario("radio-scheduled"), &[], &dir);
+    let steps = trace["steps"].as_array().unwrap();
+    assert_eq!(steps.len(), 10);
+    // A vehicle that waits out a deadline can fall two steps behind and
+    // rejoin its team, skipping steps; every one flies the last step.
+    for s in steps {
+        let sep = s["min_separation_m"].as_f64().unwrap();
+        assert!(sep >= SAFE_M, "step {}: {sep} m", s["step"]);
+    }
+    let last = &steps[9]["alive"];
+    assert!(last.as_array().unwrap().iter().all(|a| a == true), "{last}");
+    let all = team["min_separation_all_m"].as_f64().unwrap();
+    assert!(all >= SAFE_M, "{all} m");
+    let relay = &team["world"]["relay"];
+    assert!(relay["lost"].as_u64().unwrap() > 0, "{relay}");
+    assert!(relay["duplicated"].as_u64().unwrap() > 0, "{relay}");
+    for v in team["vehicles"].as_array().unwrap() {
+        assert_eq!(v["exit_codes"], serde_json::json!([0]), "{v}");
+    }
     let _ = std::fs::remove_dir_all(&dir);
 }
 
