@@ -17,7 +17,8 @@
 #   qemu    the mission on x86_64, Cortex-M4F, armv7 and PXA255 under QEMU, bit for
 #           bit, and the M4F footprint (scripts/firmware-missions.sh); the PXA255 and
 #           armv7 instruction counts (scripts/pxa255-icount.sh), both against the
-#           committed figures
+#           committed figures; a team of armv7 and of PXA255 cosearch-vehicle
+#           processes under qemu-arm (scripts/vehicle-arm.sh)
 #   fuzz    20 s of each fuzz target from its seed corpus (scripts/fuzz.sh)
 #
 # Each stage ends with its time; an unknown stage is a usage error (exit 2).
@@ -66,6 +67,9 @@ stage_qemu() {
 
     step "instruction counts of the PXA255 (soft-float) and armv7 builds under qemu-arm, against firmware/footprint-pxa255.txt"
     bash scripts/pxa255-icount.sh
+
+    step "a team of armv7 and of PXA255 vehicle processes under qemu-arm around the host's world"
+    bash scripts/vehicle-arm.sh
 }
 
 stage_fuzz() {
