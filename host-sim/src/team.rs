@@ -433,15 +433,7 @@ fn build_trace(
             before = st.rejected.clone();
         }
     }
-    let mut trace = Trace {
-        scenario: s.name.clone(),
-        strategy: s.strategy,
-        seed,
-        target,
-        starts: s.team.starts.clone(),
-        steps: Vec::new(),
-        snapshots: Vec::new(),
-    };
+    let mut trace = Trace::empty(s, seed, target);
     for k in 1..=s.steps {
         let here: Vec<Option<&StepLine>> = (0..n).map(|i| by_step[i].get(&k).copied()).collect();
         let alive: Vec<bool> = here.iter().map(Option::is_some).collect();

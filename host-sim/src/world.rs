@@ -180,6 +180,22 @@ pub struct Trace {
     pub snapshots: Vec<Snapshot>,
 }
 
+impl Trace {
+    /// A trace of `s` from seed `seed` with the target at `target`, no step
+    /// flown yet.
+    pub fn empty(s: &Scenario, seed: u64, target: [f32; 2]) -> Self {
+        Self {
+            scenario: s.name.clone(),
+            strategy: s.strategy,
+            seed,
+            target,
+            starts: s.team.starts.clone(),
+            steps: Vec::new(),
+            snapshots: Vec::new(),
+        }
+    }
+}
+
 /// Steps whose particle set is kept for the Fig. 7-8 snapshots.
 pub const SNAPSHOT_STEPS: [u32; 4] = [1, 3, 5, 10];
 
@@ -201,15 +217,7 @@ fn vehicle_seed(seed: u64, i: usize) -> u64 {
 /// Runs one mission of `s` with world seed `seed` and the target at `target`.
 pub fn run_mission(s: &Scenario, seed: u64, target: [f32; 2]) -> Result<Trace, WorldError> {
     let mut mission = Mission::new(s, seed, target)?;
-    let mut trace = Trace {
-        scenario: s.name.clone(),
-        strategy: s.strategy,
-        seed,
-        target,
-        starts: s.team.starts.clone(),
-        steps: Vec::new(),
-        snapshots: Vec::new(),
-    };
+    let mut trace = Trace::empty(s, seed, target);
     for t in 0..s.steps {
         let before = mission.air.rejected();
         let alive = mission.alive(t);

@@ -2,30 +2,13 @@
 //! message on stderr, exit code 2 and nothing on stdout.
 
 use std::path::PathBuf;
-use std::process::{Command, Output};
+use std::process::Output;
 
-fn cosearch(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_cosearch"))
-        .args(args)
-        .output()
-        .expect("binary runs")
-}
-
-/// [`cosearch`], which must succeed (its stderr is the failure message).
-fn cosearch_ok(args: &[&str]) -> Output {
-    let out = cosearch(args);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    out
-}
+mod common;
+use common::{cosearch, cosearch_ok};
 
 fn temp_dir(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("cosearch-cli-{name}-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
+    common::temp_dir("cli", name)
 }
 
 fn particles(dir: &std::path::Path) -> String {

@@ -15,33 +15,15 @@
 
 use serde_json::Value;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
 
 /// The paper's d_min - eps.
 const SAFE_M: f64 = 2.0 - 0.05;
 
-fn cosearch(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_cosearch"))
-        .args(args)
-        .output()
-        .expect("binary runs")
-}
-
-fn cosearch_ok(args: &[&str]) -> Output {
-    let out = cosearch(args);
-    assert!(
-        out.status.success(),
-        "cosearch {args:?}: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    out
-}
+mod common;
+use common::{cosearch, cosearch_ok};
 
 fn temp_dir(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("cosearch-team-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
+    common::temp_dir("team", name)
 }
 
 fn json(path: &Path) -> Value {
