@@ -26,6 +26,14 @@ fn temp_dir(name: &str) -> PathBuf {
     common::temp_dir("team", name)
 }
 
+/// One team at a time: the identity holds while no deadline fires, and a
+/// loaded host (several teams of processes on two cores) makes one likelier.
+static ONE_TEAM: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+fn one_team() -> std::sync::MutexGuard<'static, ()> {
+    ONE_TEAM.lock().unwrap_or_else(|e| e.into_inner())
+}
+
 fn json(path: &Path) -> Value {
     serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
 }
@@ -54,6 +62,7 @@ fn team(preset: &str, extra: &[&str], dir: &Path) -> (Value, Value) {
 
 #[test]
 fn a_team_of_processes_flies_runs_mission_bit_for_bit() {
+    let _one = one_team();
     for preset in ["paper-2-pairwise", "paper-4-pairwise"] {
         let dir = temp_dir(preset);
         let (trace, team) = team(preset, &[], &dir.join("team"));
@@ -93,6 +102,7 @@ fn a_team_of_processes_flies_runs_mission_bit_for_bit() {
 
 #[test]
 fn a_killed_vehicle_is_flown_around_and_rejoins_when_restarted() {
+    let _one = one_team();
     let dir = temp_dir("kill");
     let (trace, team) = team(
         "paper-4-pairwise",
@@ -132,6 +142,7 @@ fn a_killed_vehicle_is_flown_around_and_rejoins_when_restarted() {
 
 #[test]
 fn hostile_frames_through_the_relay_are_rejected_and_change_nothing() {
+    let _one = one_team();
     let dir = temp_dir("hostile");
     let file = scenario("radio-hostile");
     let (trace, team) = team(&file, &[], &dir.join("team"));
@@ -163,6 +174,7 @@ fn hostile_frames_through_the_relay_are_rejected_and_change_nothing() {
 
 #[test]
 fn a_scheduled_lossy_radio_keeps_the_processes_apart() {
+    let _one = one_team();
     let dir = temp_dir("scheduled");
     let (trace, team) = team(&scenario("radio-scheduled"), &[], &dir);
     let steps = trace["steps"].as_array().unwrap();
@@ -188,6 +200,7 @@ fn a_scheduled_lossy_radio_keeps_the_processes_apart() {
 
 #[test]
 fn a_missing_or_short_key_stops_a_vehicle_at_start() {
+    let _one = one_team();
     let dir = temp_dir("key");
     team("paper-2-single", &[], &dir);
     let config = dir.join("team/vehicle-0.toml");
