@@ -37,9 +37,11 @@
 //! up to [`WINDOW`] places pass once, and duplicates never.
 //!
 //! Invariants: no panic on any input; a rejected frame changes nothing but the
-//! rejection counts and, for an authenticated frame with another digest, the mask
-//! of teammates whose latest authenticated frame had another configuration
-//! ([`Opener::mismatched`]; a teammate's next good frame clears its bit).
+//! rejection counts and, for an authenticated frame with another digest and a
+//! counter above every one accepted from its sender, the mask of teammates whose
+//! latest authenticated frame had another configuration
+//! ([`Opener::mismatched`]; a teammate's next good frame clears its bit). A
+//! replayed frame of an earlier flight carries older counters and sets no bit.
 
 use crate::msg::{max_frame_len, Message, MsgError};
 use core::fmt;
@@ -462,7 +464,8 @@ impl<const V: usize> Opener<V> {
     }
 
     /// Bit i: teammate i's latest authenticated frame had another configuration
-    /// (its next good frame clears the bit).
+    /// and a counter above all accepted from it (its next good frame clears the
+    /// bit).
     pub fn mismatched(&self) -> u32 {
         self.mismatched
     }
@@ -506,7 +509,16 @@ impl<const V: usize> Opener<V> {
             return Err(Reject::UnknownSender);
         }
         if digest != self.digest {
-            self.mismatched |= 1 << from.min(31);
+            // Only a frame newer than all its sender's accepted ones says what
+            // the sender flies now: a replay of an earlier flight (another
+            // digest, older counters, no key needed) must not ground us.
+            let newer = self
+                .windows
+                .get(from)
+                .is_some_and(|w| w.highest.is_none_or(|h| counter > h));
+            if newer {
+                self.mismatched |= 1 << from.min(31);
+            }
             return Err(Reject::Config);
         }
         let window = self.windows.get(from).ok_or(Reject::UnknownSender)?;
@@ -654,6 +666,13 @@ mod tests {
         let good = seal(&mut Sealer::new(key(1), 2, 42), &heartbeat(2, 0), 5);
         assert!(o.open(&good).is_ok());
         assert_eq!(o.mismatched(), 0);
+        // A replay of an earlier flight's frame (older counter) sets no bit;
+        // a newer frame of another configuration does.
+        assert_eq!(o.open(&other), Err(Reject::Config));
+        assert_eq!(o.mismatched(), 0);
+        let newer = seal(&mut Sealer::new(key(1), 2, 41), &heartbeat(2, 1), 9);
+        assert_eq!(o.open(&newer), Err(Reject::Config));
+        assert_eq!(o.mismatched(), 0b100);
         let own = seal(&mut Sealer::new(key(1), 0, 42), &heartbeat(0, 0), 0);
         assert_eq!(o.open(&own), Err(Reject::OwnId));
         let far = seal(&mut Sealer::new(key(1), 3, 42), &heartbeat(3, 0), 0);
@@ -668,9 +687,9 @@ mod tests {
                 r.get(Reject::OwnId),
                 r.get(Reject::UnknownSender)
             ),
-            (1, 1, 1)
+            (3, 1, 1)
         );
-        assert_eq!(r.total(), 4);
+        assert_eq!(r.total(), 6);
     }
 
     #[test]

@@ -87,7 +87,8 @@
 //!   rejects, the opener's key, digest and replay windows are as before (its
 //!   `Debug`, rejection counts aside), its counts grew by that one reason, and
 //!   its mismatch mask changed only for an authenticated frame of another
-//!   digest, by the sender's bit (seal.rs's documented exception). For every
+//!   digest, by the sender's bit (seal.rs's documented exception: a frame newer
+//!   than all accepted from that sender). For every
 //!   message an agent refuses (`Err` with `AgentError::rejection`), the agent is
 //!   bit for bit as before: its whole `Debug` (step, own and team states,
 //!   particles and weights, the random stream, inbox, fused record, planner,
@@ -104,10 +105,12 @@
 //! (per strategy), `COSEARCH_FUZZ_BASE=<n>` another series of seeds, and
 //! `COSEARCH_FUZZ_SEED=<seed>` replays one case (decimal or 0x hex), with
 //! `COSEARCH_FUZZ_TRACE=1` printing every step of the shrunk case. Run with
-//! `--nocapture` to see the tallies. Three known issues, reported, are held
-//! behind the constants `EXEMPT_CONFIG_MISMATCH_FROM_LIVENESS`,
-//! `NAV_FIX_AFTER_REJOIN` and `SHIELD_RESTARTED_VEHICLES_FROM_SILENT_TEAMMATES`
-//! (each names the seeds that fail without it); everything else fails the test.
+//! `--nocapture` to see the tallies. Two known issues are held behind the
+//! constants `NAV_FIX_AFTER_REJOIN` and
+//! `SHIELD_RESTARTED_VEHICLES_FROM_SILENT_TEAMMATES` (each names the seeds that
+//! fail without it); everything else fails the test
+//! (`EXEMPT_CONFIG_MISMATCH_FROM_LIVENESS`, false, names the seeds of a fixed
+//! one).
 //! `the_checks_catch_planted_faults` shows that each check can fail.
 
 use cosearch_config::{paper, paper_agent_config};
@@ -162,20 +165,20 @@ const FLIGHT_EPOCH_TICK: u64 = 1 << 24;
 /// runtime does (`firmware/src/runtime/phases.rs`: `ConfigMismatch`).
 const RUNTIME_BRAKES_ON_CONFIG_MISMATCH: bool = true;
 
-/// Known issue, reported: an authenticated frame of another configuration
-/// (a replayed frame of an earlier flight needs no key) sets the receiver's
-/// mismatch bit for the sender it names until that sender's next good frame
-/// (`Opener::open`, core-nostd/src/seal.rs), and the runtime brakes while a bit
-/// is set; a bit naming a dead teammate is never cleared. While this is true, a
-/// vehicle of the clean set that holds a flyable confirmed plan and brakes only
-/// for its mismatch mask is not counted against liveness (it is tallied as
-/// exempt); false holds it to liveness, and the fuzzer finds such cases at once
-/// (e.g. `COSEARCH_FUZZ_SEED=0xcb5dcaa68a97e7ac`, Pairwise: one replayed frame
-/// of an earlier flight, no key needed, and vehicle 0 brakes in a clean step;
-/// `0xdb80fa93bf56237`, Single: one such frame naming a dead teammate, and the
-/// receiver brakes for the rest of the flight). Only the `EarlierFlight` and
-/// `OtherDigest` hostile frames set the mask.
-const EXEMPT_CONFIG_MISMATCH_FROM_LIVENESS: bool = true;
+/// Fixed: an authenticated frame of another configuration (a replayed frame of
+/// an earlier flight needs no key) set the receiver's mismatch bit for the
+/// sender it names, and the runtime brakes while a bit is set; now only a frame
+/// newer than all accepted from that sender sets it (core-nostd/src/seal.rs).
+/// A vehicle braking only for `OtherDigest` frames (the team key, another
+/// configuration: a misconfigured teammate, whose frames must ground it) or
+/// for senders its opener never accepted a frame from (an earlier flight's
+/// frame cannot be told from a misconfigured teammate's first ones without a
+/// clock: a known limit, `0xe2025a9b3d3abb3`) is always exempt; false holds
+/// every other mismatch braking to liveness, as
+/// the seeds that found the replay case show
+/// (`COSEARCH_FUZZ_SEED=0xcb5dcaa68a97e7ac`, Pairwise; `0xdb80fa93bf56237`,
+/// Single); true would exempt every vehicle that brakes for its mask.
+const EXEMPT_CONFIG_MISMATCH_FROM_LIVENESS: bool = false;
 
 /// Known issue, reported: `Agent::rejoin` brakes the own state through every
 /// step skipped since the agent's step (0 for a restarted computer), whereas the
@@ -536,6 +539,12 @@ struct Vehicle {
     /// Whether it held a flyable confirmed plan but braked for its opener's
     /// mismatch mask.
     braked_for_mismatch: bool,
+    /// Senders (bit per id) of the `OtherDigest` frames sent to it: frames with
+    /// the team key of another configuration, a misconfigured teammate, for
+    /// which braking is the runtime's designed answer.
+    keyed_mismatch: u32,
+    /// Senders (bit per id) its current opener has accepted a frame from.
+    accepted: u32,
 }
 
 /// A genuine frame of this flight, as sealed.
@@ -692,6 +701,8 @@ impl<'c> Team<'c> {
                     unheard: 0,
                     flew_plan: false,
                     braked_for_mismatch: false,
+                    keyed_mismatch: 0,
+                    accepted: 0,
                 }
             })
             .collect();
@@ -969,7 +980,10 @@ impl<'c> Team<'c> {
         let o = &mut self.vehicles[to].opener;
         let before = o.clone();
         match o.open(bytes) {
-            Ok(x) => Ok(Some(x)),
+            Ok(x) => {
+                self.vehicles[to].accepted |= bit(usize::from(x.0.sender()));
+                Ok(Some(x))
+            }
             Err(why) => {
                 self.tally.rejections.record(why);
                 if self.sabotage == Sabotage::ChangeOnOpenerReject && self.step >= 1 {
@@ -978,13 +992,18 @@ impl<'c> Team<'c> {
                 let after = &self.vehicles[to].opener;
                 let mut counts = *before.rejected();
                 counts.record(why);
-                let mut mask = before.mismatched();
-                if why == Reject::Config {
-                    mask |= bit(usize::from(bytes[1]).min(31));
-                }
+                // Another digest may set its sender's bit (only when newer than
+                // all accepted from it, which liveness holds it to); nothing
+                // else moves the mask.
+                let mask = before.mismatched();
+                let may = if why == Reject::Config {
+                    mask | bit(usize::from(bytes[1]).min(31))
+                } else {
+                    mask
+                };
                 if opener_core(&before) != opener_core(after)
                     || *after.rejected() != counts
-                    || after.mismatched() != mask
+                    || (after.mismatched() != mask && after.mismatched() != may)
                 {
                     return Err(self.fail(
                         Kind::RejectedChanged,
@@ -1281,6 +1300,11 @@ impl<'c> Team<'c> {
                     }
                 }
                 Event::Hostile { to, at, what } => {
+                    if let (Hostile::OtherDigest { from }, Some(v)) =
+                        (what, self.vehicles.get_mut(usize::from(to)))
+                    {
+                        v.keyed_mismatch |= bit(usize::from(from));
+                    }
                     if let Some(f) = self.hostile(usize::from(to), what) {
                         self.tally.hostile += 1;
                         hostile.push((u64::from(at), f));
@@ -1304,6 +1328,7 @@ impl<'c> Team<'c> {
         v.agent.set_kinematics(v.truth).unwrap();
         v.sealer = Sealer::new(self.key.clone(), i as u8, self.digest);
         v.opener = Opener::new(self.key.clone(), i as u8, self.n, self.digest);
+        v.accepted = 0;
         v.taken.clear();
         v.held.clear();
         v.unheard = ((1u32 << self.n) - 1) & !bit(i);
@@ -1637,7 +1662,13 @@ impl<'c> Team<'c> {
         }
         self.tally.liveness_checked += 1;
         for i in (0..self.n).filter(|&i| s & bit(i) != 0) {
-            if EXEMPT_CONFIG_MISMATCH_FROM_LIVENESS && self.vehicles[i].braked_for_mismatch {
+            let v = &mut self.vehicles[i];
+            // A bit no longer set needs no exemption later.
+            v.keyed_mismatch &= v.opener.mismatched();
+            // A sender never accepted: its first frames of another digest
+            // cannot be told from an earlier flight's without a clock.
+            let keyed = v.opener.mismatched() & !(v.keyed_mismatch | !v.accepted) == 0;
+            if v.braked_for_mismatch && (keyed || EXEMPT_CONFIG_MISMATCH_FROM_LIVENESS) {
                 self.tally.exempt += 1;
                 continue;
             }
