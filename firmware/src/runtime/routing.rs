@@ -8,7 +8,9 @@
 //! it plans that step; only the next step's messages are held, and none is dropped
 //! unless [`HOLD`](super::HOLD) are already held (then [`VehicleError::Backlog`]);
 //! a frame the opener or the agent rejects (a later step than the next, a
-//! measurement already fused, ...) is counted by reason and changes nothing.
+//! measurement already fused, ...) is counted by reason and changes nothing of
+//! the agent; an authenticated frame two or more steps ahead (within
+//! `MAX_REJOIN_STEPS`) also notes its sender's step, for the rejoin.
 
 use super::{bit, phases::State, TeamAgent, Vehicle, VehicleError, RX_PER_POLL, SEALED_MAX};
 use crate::bearing::BearingSource;
