@@ -18,8 +18,9 @@ preset=paper-2-pairwise
 out="$(mktemp -d)"
 trap 'rm -rf "$out"' EXIT
 
-cargo build -q --release -p cosearch-sim --bin cosearch
-cosearch=target/release/cosearch
+# The vehicle profile: release code without the fat-LTO link (Cargo.toml).
+cargo build -q --profile vehicle -p cosearch-sim --bin cosearch
+cosearch=target/vehicle/cosearch
 "$cosearch" run --preset "$preset" --out "$out/host" >/dev/null
 
 for t in "${targets[@]}"; do
@@ -28,14 +29,14 @@ for t in "${targets[@]}"; do
     armv7)
         CARGO_TARGET_ARMV7_UNKNOWN_LINUX_GNUEABIHF_LINKER=arm-linux-gnueabihf-gcc \
             cargo build -q -p cosearch-firmware --features std --bin cosearch-vehicle \
-            --release --target armv7-unknown-linux-gnueabihf
-        cmd="qemu-arm -L /usr/arm-linux-gnueabihf target/armv7-unknown-linux-gnueabihf/release/cosearch-vehicle"
+            --profile vehicle --target armv7-unknown-linux-gnueabihf
+        cmd="qemu-arm -L /usr/arm-linux-gnueabihf target/armv7-unknown-linux-gnueabihf/vehicle/cosearch-vehicle"
         ;;
     pxa255)
         RUSTC_BOOTSTRAP=1 CARGO_TARGET_ARMV5TE_UNKNOWN_LINUX_GNUEABI_LINKER=arm-linux-gnueabi-gcc \
             cargo build -q -Zbuild-std=std,panic_abort -p cosearch-firmware --features std \
-            --bin cosearch-vehicle --release --target armv5te-unknown-linux-gnueabi
-        cmd="qemu-arm -cpu pxa255 -L /usr/arm-linux-gnueabi target/armv5te-unknown-linux-gnueabi/release/cosearch-vehicle"
+            --bin cosearch-vehicle --profile vehicle --target armv5te-unknown-linux-gnueabi
+        cmd="qemu-arm -cpu pxa255 -L /usr/arm-linux-gnueabi target/armv5te-unknown-linux-gnueabi/vehicle/cosearch-vehicle"
         ;;
     *)
         echo "vehicle-arm.sh: unknown target '$t' (armv7 or pxa255)" >&2
