@@ -25,7 +25,7 @@ use cosearch_core::rng::stream_seed;
 use cosearch_core::seal::{max_sealed_len, Opener, Reject, Rejections, Sealer, TeamKey};
 use cosearch_core::Rng;
 use std::cmp::Ordering;
-use std::collections::{BTreeMap, BinaryHeap};
+use std::collections::BinaryHeap;
 
 /// The simulated team's key: the radio is inside one program, so it guards
 /// nothing; a real team reads its own from a file.
@@ -48,12 +48,9 @@ pub const DELAY_STREAM: u64 = 0x4A49_5454;
 /// Genuine frames a step's replays pick from, at most.
 const MAX_REMEMBERED: usize = 1 << 16;
 
-/// Rejections as JSON: every reason by name, zeros included.
-pub fn rejections_json(r: &Rejections) -> BTreeMap<String, u32> {
-    r.iter()
-        .map(|(why, n)| (why.name().to_owned(), n))
-        .collect()
-}
+/// Rejections as JSON: every reason by name, zeros included (the vehicle
+/// process reports them alike).
+pub use cosearch_firmware::process::report::rejections_by_name as rejections_json;
 
 /// A step's hostile frames, each with its receiver.
 #[derive(Debug, Clone, Default, PartialEq)]

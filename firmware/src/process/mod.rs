@@ -316,11 +316,7 @@ pub fn run(path: &Path, out: &mut impl io::Write) -> Result<(), ProcessError> {
                         p_in_d: seen.p_in_d,
                         heard: so_far.heard,
                         rounds: vehicle.agent().planner().rounds(),
-                        rejected: vehicle
-                            .rejected()
-                            .iter()
-                            .map(|(why, n)| (why.name().to_string(), n))
-                            .collect(),
+                        rejected: report::rejections_by_name(vehicle.rejected()),
                         plan_timeouts: vehicle.stats().plan_timeouts,
                         particles,
                         weights,

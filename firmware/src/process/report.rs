@@ -6,8 +6,17 @@
 //! estimate's bits are carried exactly (`estimate_bits`), so a reader compares
 //! them without a decimal round trip; the rejection counts only grow.
 
+use cosearch_core::seal::Rejections;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
+
+/// Rejections by reason name, every reason, zeros included: the shape of
+/// `rejected` here and of `rejected_frames` in the simulator's outputs.
+pub fn rejections_by_name(r: &Rejections) -> BTreeMap<String, u32> {
+    r.iter()
+        .map(|(why, n)| (why.name().to_owned(), n))
+        .collect()
+}
 
 /// One step as this vehicle saw and flew it.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

@@ -56,6 +56,12 @@ where
     /// One step of the phase machine.
     pub(super) fn step_phase(&mut self, now: u64, tick: u64) -> Result<Event, VehicleError> {
         let step = self.agent.step();
+        if matches!(self.state, State::Collect { .. } | State::Planning { .. }) {
+            // The team is two or more steps ahead: this step is moot.
+            if let Some(to) = self.rejoin_target() {
+                return self.rejoin(to);
+            }
+        }
         match self.state {
             State::Sense {
                 request: None,
@@ -126,11 +132,6 @@ where
                     Err(self.bearing_error(e))
                 }
             },
-            State::Collect { .. } | State::Planning { .. } if self.rejoin_target().is_some() => {
-                // The team is two or more steps ahead: this step is moot.
-                let to = self.rejoin_target().unwrap_or(step);
-                self.rejoin(to)
-            }
             State::Collect { since } => {
                 let timed_out = now.saturating_sub(since) >= self.config.collect_timeout_ms;
                 if !(self.all_heard() || timed_out) {
