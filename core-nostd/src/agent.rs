@@ -16,14 +16,20 @@
 //!    step t + 1.
 //!
 //! A vehicle that restarted, or fell two or more steps behind its team, jumps to
-//! the team's step with [`Agent::rejoin`].
+//! the team's step with [`Agent::rejoin`]. What it knew of its teammates is then
+//! from before the jump: it counts each as possibly flying every skipped step,
+//! and while it presumes failed a teammate it has not heard since, it asks its
+//! team ([`Agent::query`]); a teammate that witnessed the silent one answers
+//! with its last state ([`Message::Sightings`]). Still blind when it plans, it
+//! stands down (plans nothing and brakes: it cannot tell where that teammate
+//! may be) and says so.
 //!
 //! Invariants: the same configuration, seed and inputs give the same bits; a
 //! rejected call returns an [`AgentError`] and changes nothing it has not reported.
 
 use crate::filter::{FilterConfig, FilterError, ParticleFilter, Prior};
 use crate::info::{Mi, MiError, MiMemo, MiMethod, MiScratch, MiSession, Quadrature, DEFAULT_WORK};
-use crate::msg::{Measurement, Message, ProposalWire};
+use crate::msg::{Measurement, Message, ProposalWire, Query, Sighting, Sightings};
 use crate::planner::{
     centralized, Mode, PlanError, Planner, PlannerConfig, Proposal, Staleness, TeamObjective,
     LOST_AFTER,
@@ -205,6 +211,15 @@ pub struct Agent<
     /// ([`Planner::plan_in_flight`]): how long a teammate not heard since may
     /// have kept flying.
     plan_step: [Option<u32>; V],
+    /// Teammates whose last state this agent holds only from before its last
+    /// [`Agent::rejoin`] (bit per id): neither heard since nor learned from a
+    /// teammate that witnessed them.
+    unwitnessed: u32,
+    /// Whether this step's plan was refused for a silent teammate in
+    /// `unwitnessed` ([`Agent::plan`]): no plan is made, held or flown.
+    standing_down: bool,
+    /// Teammates that asked a [`Query`] this step, so stand down (bit per id).
+    stood_down: u32,
     inbox: heapless::Vec<Measurement, INBOX>,
     /// Bit d of entry j: sender j's measurement of step `step - d` was fused (or
     /// refused by the filter), so it is never fused again.
@@ -309,6 +324,9 @@ impl<
             team: [Kinematics::default(); V],
             team_step: [None; V],
             plan_step: [None; V],
+            unwitnessed: 0,
+            standing_down: false,
+            stood_down: 0,
             inbox: heapless::Vec::new(),
             fused: [0; V],
             joint_control: None,
@@ -381,6 +399,9 @@ impl<
         self.team = [config.start; V];
         self.team_step = [None; V];
         self.plan_step = [None; V];
+        self.unwitnessed = 0;
+        self.standing_down = false;
+        self.stood_down = 0;
         self.inbox.clear();
         self.fused = [0; V];
         self.joint_control = None;
@@ -492,7 +513,13 @@ impl<
     /// stationary, so a late measurement is still valid; a repeat from the same
     /// sender and step replaces the first; one already fused is
     /// [`AgentError::Duplicate`]); a proposal of this step goes to the planner and
-    /// may return this vehicle's proposal to broadcast; a heartbeat is accepted.
+    /// may return this vehicle's proposal to broadcast; a heartbeat is accepted;
+    /// a query of this step returns the sightings to answer it with (and one
+    /// standing down tells this vehicle that no plan it could fly is confirmed
+    /// this step);
+    /// sightings of this step teach a vehicle that rejoined where the teammates
+    /// it asked about were last heard (one claiming a later step than this one is
+    /// [`AgentError::WrongStep`]).
     /// The own id is [`AgentError::OwnId`]: the own messages never come back.
     /// Every `Err` leaves the agent as it was.
     pub fn receive(
@@ -542,7 +569,77 @@ impl<
                     .map(|out| Message::Proposal(ProposalWire::from(&out))))
             }
             Message::Heartbeat(_) => Ok(None),
+            Message::Query(q) => {
+                if q.standing_down {
+                    self.stood_down |= bit(from);
+                }
+                Ok(self.sightings(q.about).map(Message::Sightings))
+            }
+            Message::Sightings(s) => {
+                self.learn(s)?;
+                Ok(None)
+            }
         }
+    }
+
+    /// What this vehicle witnessed of the teammates in `about`: its own state,
+    /// and the last state heard of each it is not itself blind to.
+    fn sightings(&self, about: u32) -> Option<Sightings<V>> {
+        let mut seen = heapless::Vec::new();
+        for j in 0..self.n.min(V) {
+            if about & bit(j) == 0 || (j != self.id && self.unwitnessed & bit(j) != 0) {
+                continue;
+            }
+            let (k, heard) = if j == self.id {
+                (self.own, Some(self.step))
+            } else {
+                (self.team[j], self.team_step[j])
+            };
+            let Some(heard) = heard else { continue };
+            let x = Sighting {
+                about: j as u8,
+                heard,
+                state: [k.position[0], k.position[1], k.velocity[0], k.velocity[1]],
+                flown_until: self.plan_step[j],
+            };
+            // V slots, one per teammate: never full.
+            let _ = seen.push(x);
+        }
+        (!seen.is_empty()).then_some(Sightings {
+            vehicle: self.id as u8,
+            step: self.step,
+            seen,
+        })
+    }
+
+    /// Takes a teammate's sightings: each teammate this agent is blind to gets
+    /// the newer of the two last states, and the witness's record of the plans
+    /// that flew it. Sightings of later steps than this one refuse the whole
+    /// message (nothing changes); ones with an invalid state are ignored.
+    fn learn(&mut self, s: &Sightings<V>) -> Result<(), AgentError> {
+        let later =
+            |x: &Sighting| x.heard > self.step || x.flown_until.is_some_and(|f| f > self.step);
+        if s.seen.iter().any(later) {
+            return Err(AgentError::WrongStep);
+        }
+        for x in &s.seen {
+            let j = usize::from(x.about);
+            let k = Kinematics {
+                position: Vector2::new(x.state[0], x.state[1]),
+                velocity: Vector2::new(x.state[2], x.state[3]),
+            };
+            if j >= self.n || self.unwitnessed & bit(j) == 0 || self.dynamics.check(&k).is_err() {
+                continue;
+            }
+            if self.team_step[j].is_none_or(|h| x.heard >= h) {
+                self.team[j] = k;
+                self.team_step[j] = Some(x.heard);
+                self.planner.observe(j, x.heard, &k);
+            }
+            self.plan_step[j] = x.flown_until;
+            self.unwitnessed &= !bit(j);
+        }
+        Ok(())
     }
 
     /// Records peer `from`'s state at `step` if it is the newest heard and valid;
@@ -556,6 +653,7 @@ impl<
         if newest && from != self.id && self.dynamics.check(k).is_ok() {
             self.team[from] = *k;
             self.team_step[from] = Some(step);
+            self.unwitnessed &= !bit(from);
             self.planner.observe(from, step, k);
         }
     }
@@ -564,6 +662,44 @@ impl<
     /// steps. A vehicle need not wait for their measurements.
     pub fn presumed_lost(&self) -> u32 {
         self.staleness().lost
+    }
+
+    /// The teammates presumed failed that this agent has not witnessed since
+    /// its last [`Agent::rejoin`] (bit per id): while any is left at planning
+    /// time it stands down ([`Agent::plan`]), since it cannot tell where they
+    /// may be. A caller collecting measurements waits for their answers.
+    pub fn blind_to(&self) -> u32 {
+        self.unwitnessed & self.staleness().lost
+    }
+
+    /// The teammates whose last state this agent holds only from before its
+    /// last [`Agent::rejoin`] (bit per id): neither heard since nor learned of
+    /// from a teammate that witnessed them. It answers no query about them.
+    pub fn unwitnessed(&self) -> u32 {
+        self.unwitnessed
+    }
+
+    /// Whether this step's plan was refused for a silent teammate it is blind
+    /// to ([`Agent::plan`]): it brakes and confirms nothing.
+    pub fn is_standing_down(&self) -> bool {
+        self.standing_down
+    }
+
+    /// The query to broadcast this step while [`Agent::blind_to`] is not empty:
+    /// teammates that witnessed those vehicles answer with their last states.
+    pub fn query(&self) -> Option<Message<V>> {
+        self.configured().ok()?;
+        let about = self.blind_to();
+        (about != 0).then_some(self.query_of(about, false))
+    }
+
+    fn query_of(&self, about: u32, standing_down: bool) -> Message<V> {
+        Message::Query(Query {
+            vehicle: self.id as u8,
+            step: self.step,
+            about,
+            standing_down,
+        })
     }
 
     /// Which peers' states are older than this step ([`Staleness`]): not heard
@@ -638,7 +774,9 @@ impl<
     }
 
     /// Starts planning this step from the team states last heard (own state exact).
-    /// Returns the proposal to broadcast, if this vehicle moves first.
+    /// Returns the proposal to broadcast, if this vehicle moves first; while
+    /// [`Agent::blind_to`] is not empty, stands down instead (plans nothing,
+    /// [`Agent::control`] brakes) and returns the query that says so.
     pub fn plan(&mut self, tick: u64) -> Result<Option<Message<V>>, AgentError> {
         self.configured()?;
         if let Some(own) = self.team.get_mut(self.id) {
@@ -657,6 +795,13 @@ impl<
         }
         self.joint_control = None;
         let staleness = self.staleness();
+        let blind = self.unwitnessed & staleness.lost;
+        if blind != 0 {
+            // Where a silent teammate may be is unknown: no plan is safe.
+            self.standing_down = true;
+            self.planner.stand_down(step);
+            return Ok(Some(self.query_of(blind, true)));
+        }
         for j in 0..n {
             // Heard at step h, with plans in flight up to step q: it flew at
             // most the steps h..=q (at least the one it was heard at).
@@ -720,9 +865,11 @@ impl<
     /// ([`Planner::is_settled`]); until then [`Agent::control`] brakes, and a
     /// caller out of time flies that.
     pub fn is_planned(&self) -> bool {
+        // A teammate that stands down confirms nothing: no plan flies this step.
+        let standing = self.stood_down & !self.staleness().lost != 0;
         match self.strategy {
             Strategy::Joint => self.joint_control.is_some(),
-            _ => self.planner.is_settled(),
+            _ => self.standing_down || standing || self.planner.is_settled(),
         }
     }
 
@@ -734,6 +881,7 @@ impl<
     pub fn control(&self) -> Option<Vector2<f32>> {
         match self.strategy {
             Strategy::Joint => self.joint_control,
+            _ if self.standing_down => Some(self.braking_control()),
             _ => self.planner.flight_control(),
         }
     }
@@ -752,13 +900,19 @@ impl<
         if self.configured().is_err() {
             return self.own;
         }
-        if let Some(p) = self.planner.plan_in_flight() {
+        if self.standing_down {
+            // Teammates that do not hear this vehicle may have flown a plan
+            // it never saw.
+            self.plan_step = [Some(self.step); V];
+        } else if let Some(p) = self.planner.plan_in_flight() {
             for (j, s) in self.plan_step.iter_mut().enumerate() {
                 if (p.lost >> j) & 1 == 0 {
                     *s = Some(self.step);
                 }
             }
         }
+        self.standing_down = false;
+        self.stood_down = 0;
         self.own = self.dynamics.step(&self.own, u);
         if let Some(own) = self.team.get_mut(self.id) {
             *own = self.own;
@@ -774,12 +928,15 @@ impl<
 
     /// Jumps to the later step `step` that the team is at (a vehicle that
     /// restarted, or fell behind): the own state brakes through the skipped
-    /// steps (what an autopilot does without setpoints), the queued
+    /// steps (what an autopilot does without setpoints; a caller with a
+    /// navigation fix sets it after, [`Agent::set_kinematics`]), the queued
     /// measurements are dropped, the fused record moves with the steps, and the
     /// filter keeps what it knows (the target does not move). Teammates not heard
     /// since count as silent for the steps skipped, so they are presumed failed
-    /// until heard again. `Err(WrongStep)` unless `step` is after the current one,
-    /// by at most [`MAX_REJOIN_STEPS`]; nothing changes on `Err`.
+    /// until heard again, and as flying a plan in each skipped step; until heard
+    /// or learned of ([`Message::Sightings`]) they are unwitnessed
+    /// ([`Agent::blind_to`]). `Err(WrongStep)` unless `step` is after the
+    /// current one, by at most [`MAX_REJOIN_STEPS`]; nothing changes on `Err`.
     pub fn rejoin(&mut self, step: u32) -> Result<Kinematics, AgentError> {
         self.configured()?;
         let skipped = step.wrapping_sub(self.step);
@@ -799,9 +956,28 @@ impl<
         for f in &mut self.fused {
             *f = f.checked_shl(skipped).unwrap_or(0);
         }
+        // Every state held is older than the jump (none is heard ahead of the
+        // agent's step), and a plan may have flown its vehicle in every step skipped.
+        self.plan_step = [Some(step - 1); V];
+        self.unwitnessed = team_mask(self.n) & !bit(self.id);
+        self.standing_down = false;
+        self.stood_down = 0;
         self.joint_control = None;
         Ok(self.own)
     }
+}
+
+/// Bit of vehicle `i` in a team mask (0 from `i` = 32 on).
+fn bit(i: usize) -> u32 {
+    u32::try_from(i)
+        .ok()
+        .and_then(|i| 1u32.checked_shl(i))
+        .unwrap_or(0)
+}
+
+/// The bits of a team of `n`.
+fn team_mask(n: usize) -> u32 {
+    (0..n).fold(0, |m, i| m | bit(i))
 }
 
 /// The largest jump [`Agent::rejoin`] takes: 65 536 steps (18 hours at the
@@ -839,7 +1015,7 @@ mod tests {
         assert_eq!(size_of::<Planner<4>>(), 640);
         assert_eq!(
             size_of::<Agent<BearingSensor, 1000, 4, 256, 32, 1344, 256>>(),
-            32_152
+            32_160
         );
     }
 
@@ -1187,5 +1363,90 @@ mod tests {
         a.receive(&m(10), 0).unwrap();
         assert_eq!(a.staleness().lost, 0b100);
         assert_eq!(a.rejoin(10), Err(AgentError::WrongStep));
+    }
+
+    /// A vehicle that rejoined presumes failed a teammate it has not heard since:
+    /// it stands down (plans nothing, brakes, and says so), asks, and plans again
+    /// once a witness has told it where that teammate was last heard.
+    #[test]
+    fn a_vehicle_blind_to_a_silent_teammate_stands_down_until_a_witness_answers() {
+        let sensor = BearingSensor::bounded(0.1).unwrap();
+        let c = |id| config(id, 3, Strategy::Single, 1);
+        let mut r = Box::new(TestAgent::new(&c(0), sensor.clone()).unwrap());
+        let mut w = Box::new(TestAgent::new(&c(1), sensor).unwrap());
+        // The witness heard vehicle 2 at step 3, then nothing; both are at step 9.
+        let k2 = Kinematics {
+            position: Vector2::new(30.0, 12.0),
+            velocity: Vector2::new(1.0, 0.0),
+        };
+        for _ in 0..3 {
+            w.advance(Vector2::zeros());
+        }
+        let m2 = Message::Measurement(Measurement {
+            vehicle: 2,
+            step: 3,
+            position: [30.0, 12.0],
+            velocity: [1.0, 0.0],
+            z: 0.0,
+        });
+        w.receive(&m2, 0).unwrap();
+        w.fuse();
+        for _ in 3..9 {
+            w.advance(Vector2::zeros());
+        }
+        r.rejoin(9).unwrap();
+        assert_eq!(r.blind_to(), 0b110);
+        let mine = Message::Measurement(r.sense(0.2).unwrap());
+        w.receive(&mine, 0).unwrap();
+        let own = Message::Measurement(w.sense(0.1).unwrap());
+        r.receive(&own, 0).unwrap();
+        assert_eq!(r.blind_to(), 0b100, "vehicle 1 is heard again");
+        r.fuse();
+        let asking = Query {
+            vehicle: 0,
+            step: 9,
+            about: 0b100,
+            standing_down: false,
+        };
+        assert_eq!(r.query(), Some(Message::Query(asking)));
+        let q = r.plan(0).unwrap().unwrap();
+        let standing = Query {
+            standing_down: true,
+            ..asking
+        };
+        assert_eq!(q, Message::Query(standing));
+        assert!(r.is_planned());
+        assert_eq!(r.control(), Some(r.braking_control()));
+        // The witness answers either query; only the second one settles its
+        // step (no plan it could fly is confirmed).
+        let Some(Message::Sightings(answer)) = w.receive(&Message::Query(asking), 0).unwrap()
+        else {
+            panic!("no answer");
+        };
+        assert!(!w.is_planned());
+        assert_eq!(
+            w.receive(&q, 0).unwrap(),
+            Some(Message::Sightings(answer.clone()))
+        );
+        assert!(w.is_planned());
+        assert_eq!(answer.seen.len(), 1);
+        assert_eq!((answer.seen[0].about, answer.seen[0].heard), (2, 3));
+        // Sightings claiming a later step change nothing.
+        let mut later = answer.clone();
+        later.seen[0].heard = 10;
+        let before = std::format!("{r:?}");
+        assert_eq!(
+            r.receive(&Message::Sightings(later), 0),
+            Err(AgentError::WrongStep)
+        );
+        assert_eq!(std::format!("{r:?}"), before);
+        r.receive(&Message::Sightings(answer), 0).unwrap();
+        assert_eq!((r.blind_to(), r.query()), (0, None));
+        assert_eq!(r.team[2], k2);
+        r.advance(r.control().unwrap());
+        w.advance(Vector2::zeros());
+        // Planning again, around vehicle 2's stopping disc.
+        assert!(matches!(r.plan(0).unwrap(), Some(Message::Proposal(_))));
+        assert!(!r.standing_down);
     }
 }

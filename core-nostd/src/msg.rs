@@ -2,9 +2,10 @@
 //!
 //! A frame is one version byte ([`WIRE_VERSION`]) followed by the postcard encoding
 //! (varint integers, little-endian f32) of a [`Message`]: a measurement, a planner
-//! proposal or a heartbeat, each carrying its sender and time step. A frame is at
-//! most [`max_frame_len`] bytes for a team capacity V (the 4-vehicle proposal is
-//! 106 bytes at most).
+//! proposal, a heartbeat, or a query and its answer about teammates' last known
+//! states (what a vehicle that rejoined asks, [`Query`], [`Sightings`]), each
+//! carrying its sender and time step. A frame is at most [`max_frame_len`] bytes
+//! for a team capacity V (the 4-vehicle proposal is 106 bytes at most).
 //!
 //! The decoder is total: empty, truncated, oversized, trailing-garbage, wrong-version
 //! and structurally invalid input (a sender id outside the team, a team size above
@@ -20,12 +21,20 @@ use heapless::Vec;
 use serde::{Deserialize, Serialize};
 
 /// Version byte of the current encoding; bump on any change of the layout.
-pub const WIRE_VERSION: u8 = 2;
+pub const WIRE_VERSION: u8 = 3;
 
-/// Largest frame for team capacity V: version, tag, proposal header, two vectors
-/// of V points, the sender's state and two masks (varints at their widest).
+/// Largest frame for team capacity V, varints at their widest: the proposal
+/// (version, tag, header, two vectors of V points, the sender's state and two
+/// masks) or the sightings (version, tag, sender, step, V entries of an id, a
+/// step, a state and an optional step), whichever is longer.
 pub const fn max_frame_len(v: usize) -> usize {
-    1 + 1 + (1 + 5 + 1 + 4 + 1 + 1) + 2 * (1 + 8 * v) + 16 + 2 * 5 + 16
+    let proposal = 1 + 1 + (1 + 5 + 1 + 4 + 1 + 1) + 2 * (1 + 8 * v) + 16 + 2 * 5 + 16;
+    let sightings = 1 + 1 + 1 + 5 + 1 + v * (1 + 5 + 16 + 1 + 5);
+    if proposal > sightings {
+        proposal
+    } else {
+        sightings
+    }
 }
 
 /// Why a frame was not decoded (or not encoded).
@@ -88,6 +97,50 @@ pub struct Heartbeat {
     pub step: u32,
 }
 
+/// "Where were these teammates last heard?": sent each step by a vehicle that
+/// jumped to its team's step ([`crate::agent::Agent::rejoin`]) while it presumes
+/// failed a teammate it has not heard since the jump; sent again, standing
+/// down, when it still is at planning time.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Query {
+    /// Sender id.
+    pub vehicle: u8,
+    /// Time step.
+    pub step: u32,
+    /// The teammates asked about (bit per id).
+    pub about: u32,
+    /// The sender plans nothing this step and confirms no plan: teammates
+    /// that hear it need not wait for it.
+    pub standing_down: bool,
+}
+
+/// One teammate's last known state, as the sender holds it.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Sighting {
+    /// The teammate's id.
+    pub about: u8,
+    /// The step its state was heard at.
+    pub heard: u32,
+    /// Its position and velocity then.
+    pub state: [f32; 4],
+    /// The last step the sender knows a plan in flight that flew it, if any:
+    /// what the stopping disc of a silent vehicle is grown by.
+    pub flown_until: Option<u32>,
+}
+
+/// The answer to a [`Query`]: the sender's sightings of the teammates asked
+/// about whose states it has witnessed (heard since its own last jump, or
+/// learned from a witness).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Sightings<const V: usize> {
+    /// Sender id.
+    pub vehicle: u8,
+    /// Time step.
+    pub step: u32,
+    /// At most one sighting per teammate.
+    pub seen: Vec<Sighting, V>,
+}
+
 /// A planner proposal on the wire: the fields of `planner::Proposal`, its
 /// per-vehicle arrays cut to the team's size (which the planner converts from and
 /// to, `Proposal::from_wire`).
@@ -124,6 +177,10 @@ pub enum Message<const V: usize> {
     Proposal(ProposalWire<V>),
     /// A liveness beacon.
     Heartbeat(Heartbeat),
+    /// A question about teammates' last known states.
+    Query(Query),
+    /// The answer to a query.
+    Sightings(Sightings<V>),
 }
 
 impl<const V: usize> ProposalWire<V> {
@@ -142,6 +199,8 @@ impl<const V: usize> Message<V> {
             Self::Measurement(m) => m.vehicle,
             Self::Proposal(p) => p.from,
             Self::Heartbeat(h) => h.vehicle,
+            Self::Query(q) => q.vehicle,
+            Self::Sightings(s) => s.vehicle,
         }
     }
 
@@ -151,14 +210,28 @@ impl<const V: usize> Message<V> {
             Self::Measurement(m) => m.step,
             Self::Proposal(p) => p.step,
             Self::Heartbeat(h) => h.step,
+            Self::Query(q) => q.step,
+            Self::Sightings(s) => s.step,
         }
     }
 
     fn valid(&self) -> bool {
         let v = V.min(usize::from(u8::MAX));
+        let sender = usize::from(self.sender()) < v;
         match self {
             Self::Proposal(p) => p.is_well_formed(),
-            _ => usize::from(self.sender()) < v,
+            // Teammates within the capacity, each at most once.
+            Self::Sightings(s) => {
+                let mut ids = 0u32;
+                sender
+                    && s.seen.iter().all(|x| {
+                        let b = 1u32.checked_shl(u32::from(x.about)).unwrap_or(0);
+                        let fresh = usize::from(x.about) < v && ids & b == 0;
+                        ids |= b;
+                        fresh
+                    })
+            }
+            _ => sender,
         }
     }
 
@@ -232,6 +305,13 @@ mod tests {
                 vehicle: 3,
                 step: 0,
             }),
+            Message::Query(Query {
+                vehicle: 2,
+                step: 9,
+                about: 0b1010,
+                standing_down: true,
+            }),
+            Message::Sightings(sightings(&[0, 1, 3])),
         ];
         for m in &msgs {
             let frame = m.encode(&mut buf).unwrap().to_vec_free();
@@ -256,6 +336,44 @@ mod tests {
             Message::<4>::decode(&buf[..frame_len]).unwrap(),
             Message::Proposal(proposal())
         );
+        // Sightings of all four at their widest fit the bound.
+        let widest = Message::<4>::Sightings(sightings(&[0, 1, 2, 3]));
+        assert!(widest.encode(&mut buf).unwrap().len() <= max_frame_len(4));
+    }
+
+    /// Sightings from vehicle 2 of `ids`, every varint at its widest.
+    fn sightings(ids: &[u8]) -> Sightings<4> {
+        let mut seen = Vec::new();
+        for &about in ids {
+            let x = Sighting {
+                about,
+                heard: u32::MAX,
+                state: [1.5, -2.0, 0.25, 0.0],
+                flown_until: Some(u32::MAX),
+            };
+            seen.push(x).unwrap();
+        }
+        Sightings {
+            vehicle: 2,
+            step: u32::MAX,
+            seen,
+        }
+    }
+
+    #[test]
+    fn sightings_name_each_teammate_once_within_the_team() {
+        let mut buf = [0u8; max_frame_len(4)];
+        for (ids, ok) in [(&[0u8, 3][..], true), (&[1, 1], false), (&[4], false)] {
+            let len = Message::<4>::Sightings(sightings(ids))
+                .encode(&mut buf)
+                .unwrap()
+                .len();
+            let decoded = Message::<4>::decode(&buf[..len]);
+            assert_eq!(decoded.is_ok(), ok, "{ids:?}: {decoded:?}");
+            if !ok {
+                assert_eq!(decoded, Err(MsgError::Invalid));
+            }
+        }
     }
 
     #[test]

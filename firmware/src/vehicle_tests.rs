@@ -562,9 +562,11 @@ fn restartable<'a>(
 }
 
 /// A vehicle whose flight computer restarts mid-mission (a fresh agent at step 0,
-/// its state from the plant) hears its teammate's step while it listens
-/// (`join_ms`), rejoins it instead of starting at 0, and flies agreed plans with
-/// it again: it is no longer presumed failed. The team stays apart throughout.
+/// its state from the plant, given as its navigation fix too) hears its
+/// teammate's step while it listens (`join_ms`), rejoins it from the fix
+/// instead of starting at 0 (it asks where its teammate is, and is told), and
+/// flies agreed plans with it again: it is no longer presumed failed. The team
+/// stays apart throughout.
 #[test]
 fn a_restarted_vehicle_rejoins_its_teams_step() {
     const DOWN_AT: u32 = 3;
@@ -599,6 +601,13 @@ fn a_restarted_vehicle_rejoins_its_teams_step() {
         }
         if let Some(v) = v1.as_mut() {
             if let Ok(e @ (Event::Advanced { .. } | Event::Rejoined { .. })) = v.poll() {
+                if matches!(e, Event::Rejoined { .. }) {
+                    assert_eq!(
+                        v.agent().kinematics(),
+                        truth[1].get(),
+                        "rejoined off the plant"
+                    );
+                }
                 events1.push(e);
             }
         }
@@ -616,7 +625,9 @@ fn a_restarted_vehicle_rejoins_its_teams_step() {
                 ..runtime_config()
             };
             let port = radio1.take().unwrap();
-            v1 = Some(restartable(a1, 1, port, listen, &truth, &full, &clock));
+            let mut v = restartable(a1, 1, port, listen, &truth, &full, &clock);
+            v.set_navigation_fix(truth[1].get());
+            v1 = Some(v);
         }
         let d = (truth[0].get().position - truth[1].get().position).norm();
         closest = closest.min(d);

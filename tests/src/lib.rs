@@ -42,6 +42,19 @@ pub fn message_bits<const V: usize>(m: &Message<V>) -> Vec<u32> {
             v.extend(proposal_bits(&p, usize::from(p.n)));
             v
         }
+        Message::Query(q) => vec![3, u32::from(q.vehicle), q.step, q.about],
+        Message::Sightings(s) => {
+            let mut v = vec![4, u32::from(s.vehicle), s.step];
+            for x in &s.seen {
+                v.extend([u32::from(x.about), x.heard]);
+                v.extend(x.state.map(f32::to_bits));
+                v.extend([
+                    u32::from(x.flown_until.is_some()),
+                    x.flown_until.unwrap_or(0),
+                ]);
+            }
+            v
+        }
     }
 }
 

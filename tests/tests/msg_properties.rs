@@ -26,7 +26,10 @@
 //! checked to be current: `COSEARCH_WRITE_CORPUS=1 cargo test -p cosearch-tests
 //! --test msg_properties seed_corpus` rewrites it.
 
-use cosearch_core::msg::{max_frame_len, Heartbeat, Measurement, Message, MsgError, WIRE_VERSION};
+use cosearch_core::msg::{
+    max_frame_len, Heartbeat, Measurement, Message, MsgError, Query, Sighting, Sightings,
+    WIRE_VERSION,
+};
 use cosearch_core::planner::Proposal;
 use cosearch_core::vehicle::Kinematics;
 use nalgebra::Vector2;
@@ -75,6 +78,52 @@ fn measurement<const V: usize>() -> impl Strategy<Value = Message<V>> {
 fn heartbeat<const V: usize>() -> impl Strategy<Value = Message<V>> {
     (0..V as u8, any::<u32>())
         .prop_map(|(vehicle, step)| Message::Heartbeat(Heartbeat { vehicle, step }))
+}
+
+fn query<const V: usize>() -> impl Strategy<Value = Message<V>> {
+    (0..V as u8, any::<u32>(), any::<u32>(), any::<bool>()).prop_map(
+        |(vehicle, step, about, standing_down)| {
+            Message::Query(Query {
+                vehicle,
+                step,
+                about,
+                standing_down,
+            })
+        },
+    )
+}
+
+/// Sightings of distinct teammates, in any order.
+fn sightings<const V: usize>() -> impl Strategy<Value = Message<V>> {
+    let seen = (
+        any::<u32>(),
+        [any_f32(), any_f32(), any_f32(), any_f32()],
+        proptest::option::of(any::<u32>()),
+    );
+    (
+        0..V as u8,
+        any::<u32>(),
+        Just((0..V as u8).collect::<Vec<u8>>()).prop_shuffle(),
+        0..=V,
+        proptest::collection::vec(seen, V),
+    )
+        .prop_map(|(vehicle, step, ids, k, xs)| {
+            let seen = ids[..k]
+                .iter()
+                .zip(xs)
+                .map(|(&about, (heard, state, flown_until))| Sighting {
+                    about,
+                    heard,
+                    state,
+                    flown_until,
+                })
+                .collect();
+            Message::Sightings(Sightings {
+                vehicle,
+                step,
+                seen,
+            })
+        })
 }
 
 /// A proposal of a team of n in 1..=V, from any member.
@@ -131,7 +180,13 @@ fn proposal<const V: usize>() -> impl Strategy<Value = Message<V>> {
 }
 
 fn message<const V: usize>() -> impl Strategy<Value = Message<V>> {
-    prop_oneof![measurement::<V>(), heartbeat::<V>(), proposal::<V>()]
+    prop_oneof![
+        measurement::<V>(),
+        heartbeat::<V>(),
+        proposal::<V>(),
+        query::<V>(),
+        sightings::<V>()
+    ]
 }
 
 fn encode<const V: usize>(m: &Message<V>) -> Vec<u8> {
@@ -431,7 +486,21 @@ fn seeds() -> Vec<(&'static str, Vec<u8>)> {
         vehicle: 0,
         step: 0,
     }));
-    bad_tag[1] = 3;
+    // One past the last variant (Sightings).
+    bad_tag[1] = 5;
+    let sighting = |about| Sighting {
+        about,
+        heard: 7,
+        state: [12.0, 30.5, -1.0, 0.25],
+        flown_until: Some(8),
+    };
+    let sightings_of = |ids: &[u8]| {
+        Message::<4>::Sightings(Sightings {
+            vehicle: 2,
+            step: 9,
+            seen: ids.iter().map(|&i| sighting(i)).collect(),
+        })
+    };
     vec![
         ("valid-measurement", encode(&measurement(0.75, 3))),
         (
@@ -452,6 +521,18 @@ fn seeds() -> Vec<(&'static str, Vec<u8>)> {
             "valid-proposal-n4-done",
             encode(&team_proposal(4, 0, 10, true)),
         ),
+        (
+            "valid-query",
+            encode(&Message::<4>::Query(Query {
+                vehicle: 0,
+                step: 9,
+                about: 0b1010,
+                standing_down: true,
+            })),
+        ),
+        ("valid-sightings", encode(&sightings_of(&[3, 0, 1]))),
+        ("bad-sightings-repeated", encode(&sightings_of(&[1, 1]))),
+        ("bad-sightings-outside", encode(&sightings_of(&[4]))),
         ("bad-empty", Vec::new()),
         ("bad-version", wrong_version),
         ("bad-truncated", four[..four.len() / 2].to_vec()),

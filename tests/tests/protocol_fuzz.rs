@@ -17,6 +17,9 @@
 //! step heard before planning is held until the plan begins, a measurement heard
 //! after fusion is held for the next step; everything else goes to the agent,
 //! which must refuse it if it is not of use (its refusals are checked below).
+//! A vehicle blind to a silent teammate (`Agent::query`) broadcasts its query
+//! with its measurement; the sightings that answer it, and any they prompt, go
+//! out at once, before fusion (the runtime's collection waits for them).
 //!
 //! Counters come from a clock as on a vehicle (`SealConfig::epoch` plus the
 //! clock): the first frame of a sealer is `COUNTS_PER_TICK` times the tick, so a
@@ -82,7 +85,11 @@
 //!   before `LOST_AFTER` is held to it);
 //!   members of S hear each other's measurements of every step of the stretch,
 //!   so no plan lacks a state; a restarted vehicle joining S starts a new
-//!   stretch.
+//!   stretch. One exemption: a member that stood down for a silent teammate
+//!   (`Agent::is_standing_down`, `Agent::blind_to`) that no member of S has
+//!   witnessed since its restart (`Agent::unwitnessed`): nobody in S can tell
+//!   where that teammate may be, so S brakes (a witness in S that fails to
+//!   answer still fails the case).
 //! - **No state changed by a rejected frame**: for every frame an opener
 //!   rejects, the opener's key, digest and replay windows are as before (its
 //!   `Debug`, rejection counts aside), its counts grew by that one reason, and
@@ -105,12 +112,10 @@
 //! (per strategy), `COSEARCH_FUZZ_BASE=<n>` another series of seeds, and
 //! `COSEARCH_FUZZ_SEED=<seed>` replays one case (decimal or 0x hex), with
 //! `COSEARCH_FUZZ_TRACE=1` printing every step of the shrunk case. Run with
-//! `--nocapture` to see the tallies. Two known issues are held behind the
-//! constants `NAV_FIX_AFTER_REJOIN` and
-//! `SHIELD_RESTARTED_VEHICLES_FROM_SILENT_TEAMMATES` (each names the seeds that
-//! fail without it); everything else fails the test
-//! (`EXEMPT_CONFIG_MISMATCH_FROM_LIVENESS`, false, names the seeds of a fixed
-//! one).
+//! `--nocapture` to see the tallies. Every case must pass: the constants
+//! `NAV_FIX_AFTER_REJOIN` (true: the runtime's behaviour) and
+//! `EXEMPT_CONFIG_MISMATCH_FROM_LIVENESS` (false) name the seeds that fail
+//! without what they model.
 //! `the_checks_catch_planted_faults` shows that each check can fail.
 
 use cosearch_config::{paper, paper_agent_config};
@@ -180,32 +185,16 @@ const RUNTIME_BRAKES_ON_CONFIG_MISMATCH: bool = true;
 /// Single); true would exempt every vehicle that brakes for its mask.
 const EXEMPT_CONFIG_MISMATCH_FROM_LIVENESS: bool = false;
 
-/// Known issue, reported: `Agent::rejoin` brakes the own state through every
-/// step skipped since the agent's step (0 for a restarted computer), whereas the
-/// state set at boot (`set_kinematics`, the plant's) is only as old as the
-/// restart; the runtime gives no navigation fix after the jump. A vehicle that
-/// restarts while moving then plans from a state at rest while its plant still
-/// moves (drifts up to 17 m seen), and it collides (e.g.
-/// `COSEARCH_FUZZ_SEED=0x580c4c39da73e0f`, Pairwise: one restart, vehicles 1.39
-/// m apart; `0xae0bc5b875f239db`, Single). While this is true, the harness gives a rejoined agent its plant's
-/// state (`set_kinematics`) right after `rejoin`, as a runtime would have to;
-/// false flies it as the runtime does now.
+/// Whether a rejoining vehicle takes its navigation fix, as the runtime does
+/// (`Vehicle::set_navigation_fix`: the latest fix replaces the model's state at
+/// a rejoin); the harness's fix is the plant's state. False flies a vehicle
+/// without one: `Agent::rejoin` then brakes the model through every step
+/// skipped since the agent's step (0 for a restarted computer), whereas the
+/// state set at boot is only as old as the restart, so a vehicle that restarts
+/// while moving plans from a state at rest while its plant still moves, and
+/// collides (e.g. `COSEARCH_FUZZ_SEED=0x580c4c39da73e0f`, Pairwise: one
+/// restart, vehicles 1.39 m apart; `0xae0bc5b875f239db`, Single).
 const NAV_FIX_AFTER_REJOIN: bool = true;
-
-/// Known issue, reported: a restarted agent holds every teammate at its own
-/// configured start until it hears it (`Agent::init`: `team = [start; V]`,
-/// `team_step = None`), and once it has rejoined a later step it presumes a
-/// teammate it has not heard failed *there* (`Agent::staleness` counts `None` as
-/// heard at step 0), so the plans it makes, and its teammates confirm, keep
-/// clear of a disc at the wrong place and fly into the silent teammate (e.g.
-/// `COSEARCH_FUZZ_SEED=0x1ce68a224297ffc`, Single). While this is true, events
-/// that would leave a restarted vehicle blind to a silent teammate are not
-/// applied (they are tallied as suppressed): a vehicle does not restart while
-/// a teammate is dead, restarting or cut off from it, and until it has heard a
-/// teammate again that teammate neither dies nor restarts, nor is its link to
-/// the restarted vehicle cut (loss, bursts and delays still apply). False
-/// applies every event as drawn.
-const SHIELD_RESTARTED_VEHICLES_FROM_SILENT_TEAMMATES: bool = true;
 
 /// The team key.
 const KEY: [u8; 32] = *b"cosearch protocol fuzzer key...!";
@@ -530,8 +519,6 @@ struct Vehicle {
     truth: Kinematics,
     /// Sensor noise.
     noise: Rng,
-    /// Teammates not heard (a measurement or proposal taken) since a restart.
-    unheard: u32,
     /// Messages held for a later phase (the runtime's hold queue).
     held: Vec<Message<V>>,
     /// Whether it flew an agreed plan this step.
@@ -539,6 +526,11 @@ struct Vehicle {
     /// Whether it held a flyable confirmed plan but braked for its opener's
     /// mismatch mask.
     braked_for_mismatch: bool,
+    /// This step: the teammates it stood down for (`Agent::is_standing_down`,
+    /// `Agent::blind_to`), and those it had not witnessed since its restart
+    /// (`Agent::unwitnessed`).
+    blind: u32,
+    unwitnessed: u32,
     /// Senders (bit per id) of the `OtherDigest` frames sent to it: frames with
     /// the team key of another configuration, a misconfigured teammate, for
     /// which braking is the runtime's designed answer.
@@ -597,8 +589,11 @@ struct Tally {
     steps: u64,
     liveness_checked: u64,
     /// Vehicle-steps of clean sets exempt from liveness
-    /// ([`EXEMPT_CONFIG_MISMATCH_FROM_LIVENESS`]).
+    /// ([`EXEMPT_CONFIG_MISMATCH_FROM_LIVENESS`], and the steps below).
     exempt: u64,
+    /// Clean steps braked because no member of S had witnessed a silent
+    /// teammate since its restart.
+    unknowable: u64,
     flew_plan: u64,
     vehicle_steps: u64,
     rejections: Rejections,
@@ -606,9 +601,10 @@ struct Tally {
     resets: u64,
     rejoins: u64,
     deaths: u64,
-    /// Events the shield suppressed
-    /// ([`SHIELD_RESTARTED_VEHICLES_FROM_SILENT_TEAMMATES`]).
-    suppressed: u64,
+    /// Queries a blind vehicle broadcast with its measurement, and the
+    /// vehicle-steps it stood down.
+    queries: u64,
+    stand_downs: u64,
     hostile: u64,
     closest: f32,
     model_drift: f32,
@@ -698,9 +694,10 @@ impl<'c> Team<'c> {
                     incarnation: 0,
                     noise: Rng::new(stream_seed(case.seed, 0x5E00 + i as u64)),
                     held: Vec::new(),
-                    unheard: 0,
                     flew_plan: false,
                     braked_for_mismatch: false,
+                    blind: 0,
+                    unwitnessed: 0,
                     keyed_mismatch: 0,
                     accepted: 0,
                 }
@@ -809,32 +806,6 @@ impl<'c> Team<'c> {
             bytes: bytes.clone(),
         });
         bytes
-    }
-
-    /// Whether the shield suppresses `e`
-    /// ([`SHIELD_RESTARTED_VEHICLES_FROM_SILENT_TEAMMATES`]): it would leave a
-    /// restarted vehicle blind to a silent teammate.
-    fn suppressed(&self, e: &Event) -> bool {
-        if !SHIELD_RESTARTED_VEHICLES_FROM_SILENT_TEAMMATES {
-            return false;
-        }
-        let n = self.n;
-        // `r` restarted and has not heard `k` since.
-        let blind = |r: usize, k: usize| self.vehicles[r].unheard & bit(k) != 0;
-        let unheard_by_someone = |k: usize| (0..n).any(|r| blind(r, k));
-        match *e {
-            Event::Die(k) => unheard_by_someone(usize::from(k)),
-            Event::Reset(r) => {
-                let r = usize::from(r);
-                unheard_by_someone(r)
-                    || (0..n).any(|k| k != r && (!self.is_live(k) || self.cut[k][r]))
-            }
-            Event::Cut { from, to } => blind(usize::from(to), usize::from(from)),
-            Event::Partition { side } => {
-                (0..n).any(|a| (0..n).any(|b| (side >> a & 1) != (side >> b & 1) && blind(b, a)))
-            }
-            _ => false,
-        }
     }
 
     /// Whether link `from -> to` loses everything at `tick` of this step (0: the
@@ -960,7 +931,7 @@ impl<'c> Team<'c> {
             && match &msg {
                 Message::Proposal(p) => p.step == agent_step && !planning,
                 Message::Measurement(m) => m.step <= agent_step && planning,
-                Message::Heartbeat(_) => false,
+                Message::Heartbeat(_) | Message::Query(_) | Message::Sightings(_) => false,
             };
         if hold {
             self.vehicles[to].held.push(msg);
@@ -1029,9 +1000,6 @@ impl<'c> Team<'c> {
         let before = self.vehicles[to].agent.clone();
         match self.vehicles[to].agent.receive(msg, tick) {
             Ok(out) => {
-                if matches!(msg, Message::Measurement(_) | Message::Proposal(_)) {
-                    self.vehicles[to].unheard &= !bit(usize::from(msg.sender()));
-                }
                 if must_reject {
                     return Err(self.fail(
                         Kind::Accepted,
@@ -1255,11 +1223,6 @@ impl<'c> Team<'c> {
         let n = self.n;
         let mut hostile = Vec::new();
         for &e in events {
-            if self.suppressed(&e) {
-                self.tally.suppressed += 1;
-                self.log(|| format!("suppressed {e:?}"));
-                continue;
-            }
             match e {
                 Event::Loss(p) => self.radio.loss = p,
                 Event::Burst {
@@ -1295,7 +1258,6 @@ impl<'c> Team<'c> {
                         self.tally.deaths += 1;
                         self.vehicles[i].status = Status::Dead;
                         self.vehicles[i].held.clear();
-                        self.vehicles[i].unheard = 0;
                         self.log(|| format!("vehicle {i} dies"));
                     }
                 }
@@ -1331,7 +1293,6 @@ impl<'c> Team<'c> {
         v.accepted = 0;
         v.taken.clear();
         v.held.clear();
-        v.unheard = ((1u32 << self.n) - 1) & !bit(i);
         v.status = Status::Down { ahead: [0; V] };
         v.incarnation += 1;
         self.log(|| format!("vehicle {i} restarts"));
@@ -1352,7 +1313,8 @@ impl<'c> Team<'c> {
         (target > self.vehicles[i].agent.step().saturating_add(1)).then_some(target)
     }
 
-    /// Senses with vehicle `i` and broadcasts its measurement at tick 0.
+    /// Senses with vehicle `i` and broadcasts its measurement, and its query
+    /// while it is blind to a silent teammate, at tick 0.
     fn sense_and_send(&mut self, i: usize) -> Result<Vec<Frame>, Failure> {
         let target = State::<2>::from(self.case.target);
         let v = &mut self.vehicles[i];
@@ -1364,13 +1326,25 @@ impl<'c> Team<'c> {
             .agent
             .sense(z)
             .map_err(|e| self.fail(Kind::Error, format!("vehicle {i} sense: {e:?}")))?;
-        let bytes = self.seal(i, &Message::Measurement(m));
+        let query = self.vehicles[i].agent.query();
+        self.tally.queries += u64::from(query.is_some());
+        let mut now = Vec::new();
+        for msg in std::iter::once(Message::Measurement(m)).chain(query) {
+            let bytes = self.seal(i, &msg);
+            now.extend(self.broadcast_now(i, &bytes));
+        }
+        Ok(now)
+    }
+
+    /// Vehicle `i`'s frame offered to every teammate at tick 0: the copies due
+    /// now (the later ones carried).
+    fn broadcast_now(&mut self, i: usize, bytes: &[u8]) -> Vec<Frame> {
         let mut now = Vec::new();
         for to in (0..self.n).filter(|&j| j != i) {
             for copy in self.offer(i, to, 0) {
                 let f = Frame {
                     to,
-                    bytes: bytes.clone(),
+                    bytes: bytes.to_vec(),
                     expect: Expect::Any,
                 };
                 match copy {
@@ -1379,7 +1353,7 @@ impl<'c> Team<'c> {
                 }
             }
         }
-        Ok(now)
+        now
     }
 
     fn run_step(&mut self, events: &[Event]) -> Result<(), Failure> {
@@ -1408,8 +1382,13 @@ impl<'c> Team<'c> {
         while hostile.front().is_some_and(|h| h.0 == 0) {
             now.push(hostile.pop_front().unwrap().1);
         }
+        // Answers to queries go out with the first planning tick.
+        let mut answers: Vec<(usize, Vec<u8>)> = Vec::new();
         for f in now {
-            self.deliver(f, false)?;
+            let to = f.to;
+            for out in self.deliver(f, false)? {
+                answers.push((to, self.seal(to, &out)));
+            }
         }
         // A restarted vehicle that heard its team's step from a quorum jumps to it.
         for i in 0..n {
@@ -1434,16 +1413,33 @@ impl<'c> Team<'c> {
                     )
                 });
                 for f in self.sense_and_send(i)? {
-                    self.deliver(f, false)?;
+                    let to = f.to;
+                    for out in self.deliver(f, false)? {
+                        answers.push((to, self.seal(to, &out)));
+                    }
                 }
             }
+        }
+        // Collection waits for the answers to queries (the runtime's
+        // `all_heard`): answers, and the answers they prompt, go out at once.
+        for _ in 0..2 {
+            let mut next = Vec::new();
+            for (from, bytes) in std::mem::take(&mut answers) {
+                for f in self.broadcast_now(from, &bytes) {
+                    let to = f.to;
+                    for out in self.deliver(f, false)? {
+                        next.push((to, self.seal(to, &out)));
+                    }
+                }
+            }
+            answers = next;
         }
         // 3. Fuse.
         for i in self.live() {
             self.vehicles[i].agent.fuse();
         }
         // 4. Plan.
-        self.plan(&mut hostile)?;
+        self.plan(&mut hostile, answers)?;
         // 5. Act.
         let brake = |d: &Dynamics, k: &Kinematics| d.control_box(k).clamp(d.braking_control(k));
         let centre = self
@@ -1477,6 +1473,13 @@ impl<'c> Team<'c> {
                 }
                 v.flew_plan = !mismatch && agreed;
                 v.braked_for_mismatch = mismatch && agreed;
+                self.tally.stand_downs += u64::from(v.agent.is_standing_down());
+                v.blind = if v.agent.is_standing_down() {
+                    v.agent.blind_to()
+                } else {
+                    0
+                };
+                v.unwitnessed = v.agent.unwitnessed();
                 if self.trace {
                     let pl = v.agent.planner();
                     eprintln!(
@@ -1505,11 +1508,12 @@ impl<'c> Team<'c> {
     fn plan(
         &mut self,
         hostile: &mut std::collections::VecDeque<(u64, Frame)>,
+        answers: Vec<(usize, Vec<u8>)>,
     ) -> Result<(), Failure> {
         let n = self.n;
         let live = self.live();
         // Frames sent this tick, by sender.
-        let mut air: Vec<(usize, Vec<u8>)> = Vec::new();
+        let mut air: Vec<(usize, Vec<u8>)> = answers;
         // (due tick, seq, frame)
         let mut in_flight: Vec<(u64, u64, Frame)> = Vec::new();
         let mut seq = 0u64;
@@ -1661,6 +1665,22 @@ impl<'c> Team<'c> {
             return Ok(());
         }
         self.tally.liveness_checked += 1;
+        // A member that stood down for a silent teammate no member of S has
+        // witnessed since its restart: nobody in S knows where that one may be,
+        // so S brakes (and the others wait for the member standing down).
+        let members = || (0..self.n).filter(move |&i| s & bit(i) != 0);
+        let unknowable = members().any(|i| {
+            let blind = self.vehicles[i].blind;
+            (0..self.n).any(|k| {
+                blind & bit(k) != 0
+                    && members().all(|j| j == i || self.vehicles[j].unwitnessed & bit(k) != 0)
+            })
+        });
+        if unknowable {
+            self.tally.exempt += s.count_ones() as u64;
+            self.tally.unknowable += 1;
+            return Ok(());
+        }
         for i in (0..self.n).filter(|&i| s & bit(i) != 0) {
             let v = &mut self.vehicles[i];
             // A bit no longer set needs no exemption later.
@@ -1845,6 +1865,7 @@ fn fuzz(strategy: Strategy, salt: u64) {
                 total.steps += t.steps;
                 total.liveness_checked += t.liveness_checked;
                 total.exempt += t.exempt;
+                total.unknowable += t.unknowable;
                 total.flew_plan += t.flew_plan;
                 total.vehicle_steps += t.vehicle_steps;
                 total.rejections.add(&t.rejections);
@@ -1852,7 +1873,8 @@ fn fuzz(strategy: Strategy, salt: u64) {
                 total.resets += t.resets;
                 total.rejoins += t.rejoins;
                 total.deaths += t.deaths;
-                total.suppressed += t.suppressed;
+                total.queries += t.queries;
+                total.stand_downs += t.stand_downs;
                 total.hostile += t.hostile;
                 total.closest = total.closest.min(t.closest);
                 total.model_drift = total.model_drift.max(t.model_drift);
@@ -1894,8 +1916,9 @@ fn fuzz(strategy: Strategy, salt: u64) {
         .collect();
     eprintln!(
         "protocol_fuzz {strategy:?}: {} cases, {} steps in {:.1} s; closest pass {:.3} m; \
-         liveness checked on {} steps ({} vehicle-steps exempt); {} of {} vehicle-steps flew an agreed plan; \
-         {} hostile frames; rejected: {} ({} by agents); {} resets, {} rejoins, {} deaths, {} events suppressed; \
+         liveness checked on {} steps ({} vehicle-steps exempt; {} steps blind to a teammate no one in S witnessed); \
+         {} of {} vehicle-steps flew an agreed plan; \
+         {} hostile frames; rejected: {} ({} by agents); {} resets, {} rejoins, {} deaths, {} queries, {} stand-downs; \
          largest model drift {:.3} m",
         total.cases,
         total.steps,
@@ -1903,6 +1926,7 @@ fn fuzz(strategy: Strategy, salt: u64) {
         total.closest,
         total.liveness_checked,
         total.exempt,
+        total.unknowable,
         total.flew_plan,
         total.vehicle_steps,
         total.hostile,
@@ -1911,7 +1935,8 @@ fn fuzz(strategy: Strategy, salt: u64) {
         total.resets,
         total.rejoins,
         total.deaths,
-        total.suppressed,
+        total.queries,
+        total.stand_downs,
         total.model_drift,
     );
 }

@@ -202,6 +202,19 @@ impl<const V: usize> Planner<V> {
         })
     }
 
+    /// Takes no part in planning step `step`: idle until the next
+    /// [`Self::begin_from`], so it makes, holds and confirms no plan, and
+    /// [`Self::flight_control`] is `None` (the caller brakes). Without this
+    /// vehicle's confirmation no teammate that hears it flies a plan this step.
+    pub fn stand_down(&mut self, step: u32) {
+        self.step = step;
+        self.phase = Phase::Idle;
+        self.latest = None;
+        self.copies = [None; V];
+        self.confirmed = 0;
+        self.rounds_acted = 0;
+    }
+
     /// Takes a proposal heard on the radio; returns this vehicle's proposal when it
     /// is its turn. Proposals for another step, from outside the team, malformed
     /// (non-finite, controls beyond u_max, an invalid sender state) or older than

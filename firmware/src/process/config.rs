@@ -22,7 +22,7 @@
 //! [devices]
 //! sensor = "127.0.0.1:41001"     # bearing line protocol ($BRQ / $BRG), TCP
 //! setpoint = "127.0.0.1:41001"   # $CTL lines, TCP; the same address shares one stream
-//! nav_at_start = true            # read the plant's $NAV line before flying
+//! nav_at_start = true            # read the plant's $NAV line before flying (a rejoin starts there too)
 //!
 //! [timing]                       # every field optional (defaults below)
 //! time_scale = 1.0               # the step period is dt / time_scale

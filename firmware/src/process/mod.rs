@@ -211,11 +211,13 @@ pub fn run(path: &Path, out: &mut impl io::Write) -> Result<(), ProcessError> {
     let id = c.id;
     let mut agent = build_agent(&c)?;
     let mut stream = connect(c.devices.sensor)?;
+    let mut fix = None;
     if c.devices.nav_at_start {
         let k = read_nav(&mut stream)?;
         agent
             .set_kinematics(k)
             .map_err(|e| ProcessError::Io(format!("$NAV refused: {e}")))?;
+        fix = Some(k);
     }
     let sensor = TcpPort::new(stream).map_err(io_error("sensor stream"))?;
     let setpoint = if c.devices.setpoint == c.devices.sensor {
@@ -242,6 +244,11 @@ pub fn run(path: &Path, out: &mut impl io::Write) -> Result<(), ProcessError> {
         seal,
     )
     .map_err(|e| config_error(format!("runtime: {e}")))?;
+    // The world moves a connected vehicle's plant only by its setpoints, so the
+    // state read at start is where a rejoin before the first one begins.
+    if let Some(k) = fix {
+        vehicle.set_navigation_fix(k);
+    }
     eprintln!(
         "cosearch-vehicle {id}: team of {}, {} steps, radio {}",
         m.team,

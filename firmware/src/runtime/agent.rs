@@ -39,6 +39,12 @@ pub trait TeamAgent<const V: usize> {
     fn rejoin(&mut self, step: u32) -> Result<Kinematics, AgentError>;
     /// Teammates presumed failed, bit per id ([`Agent::presumed_lost`]).
     fn presumed_lost(&self) -> u32;
+    /// Silent teammates not witnessed since a rejoin ([`Agent::blind_to`]).
+    fn blind_to(&self) -> u32;
+    /// The query to broadcast this step, if any ([`Agent::query`]).
+    fn query(&self) -> Option<Message<V>>;
+    /// Overrides the own state with a navigation fix ([`Agent::set_kinematics`]).
+    fn set_kinematics(&mut self, k: Kinematics) -> Result<(), AgentError>;
 }
 
 impl<
@@ -89,5 +95,14 @@ impl<
     }
     fn presumed_lost(&self) -> u32 {
         Agent::presumed_lost(self)
+    }
+    fn blind_to(&self) -> u32 {
+        Agent::blind_to(self)
+    }
+    fn query(&self) -> Option<Message<V>> {
+        Agent::query(self)
+    }
+    fn set_kinematics(&mut self, k: Kinematics) -> Result<(), AgentError> {
+        Agent::set_kinematics(self, k)
     }
 }

@@ -27,8 +27,8 @@
 //!    says so in [`Event::Advanced`].
 //!
 //! Every poll also drains the link (at most [`RX_PER_POLL`] messages) and sends
-//! what is queued: this step's measurement (or heartbeat) and the newest own
-//! proposal, one slot each. A message the link refuses ([`LinkError::TxFull`])
+//! what is queued: this step's measurement (or heartbeat), a query or the
+//! sightings answering one, and the newest own proposal, one slot each. A message the link refuses ([`LinkError::TxFull`])
 //! stays queued and is retried on the next poll; a newer proposal replaces an
 //! unsent older one (peers would ignore the older one anyway).
 //!
@@ -37,7 +37,9 @@
 //! (core fuses late measurements; the target does not move). A proposal of step t
 //! that arrives before planning began is held, and so is anything of a later step
 //! (a faster peer): at most [`HOLD`] messages, replayed when their phase comes.
-//! Stale proposals and the vehicle's own echoes are ignored.
+//! Stale proposals and the vehicle's own echoes are ignored. A query or
+//! sightings of step t goes to the agent at once, in any phase (its answer out
+//! in the answer slot), and marks its sender heard.
 //!
 //! **Rejoining.** A frame two or more steps ahead is refused (counted as an
 //! implausible step) but its sender's step is noted. When half the teammates
@@ -45,7 +47,11 @@
 //! latest step they share ([`Agent::rejoin`], [`Event::Rejoined`]): at a step's
 //! start, and also while collecting or planning, abandoning a step of which
 //! nothing was flown. Before its first step it listens `join_ms`, so a vehicle
-//! restarted mid-mission joins its team's step instead of flying step 0.
+//! restarted mid-mission joins its team's step instead of flying step 0. It
+//! rejoins from its navigation fix if it holds one not yet flown from
+//! ([`Vehicle::set_navigation_fix`]). While the agent is blind to a silent
+//! teammate ([`Agent::blind_to`]) it queries with its measurement, and its
+//! collection also waits for the answers.
 //!
 //! # Errors and events
 //!
@@ -146,6 +152,7 @@ use cosearch_core::agent::Agent;
 use cosearch_core::agent::{AgentError, FuseReport};
 use cosearch_core::msg::Message;
 use cosearch_core::seal::{Opener, Reject, Rejections, SealError, Sealer, TeamKey};
+use cosearch_core::vehicle::Kinematics;
 use phases::State;
 
 /// Peer messages held for a later phase or step.
@@ -422,7 +429,11 @@ pub struct Vehicle<'a, A, B, L, C, T, const V: usize> {
     started: bool,
     held: heapless::Deque<Message<V>, HOLD>,
     out_measurement: Option<Message<V>>,
+    /// A query, or the sightings that answer one.
+    out_answer: Option<Message<V>>,
     out_proposal: Option<Message<V>>,
+    /// The latest navigation fix not yet flown from: the own state at a rejoin.
+    nav_fix: Option<Kinematics>,
     outcomes: heapless::Deque<Result<Event, VehicleError>, OUTCOMES>,
     stats: Stats,
     sealer: Sealer,
@@ -485,7 +496,9 @@ where
             started: false,
             held: heapless::Deque::new(),
             out_measurement: None,
+            out_answer: None,
             out_proposal: None,
+            nav_fix: None,
             outcomes: heapless::Deque::new(),
             stats: Stats::default(),
         })
@@ -550,6 +563,16 @@ where
     /// ([`Agent::set_kinematics`]) between steps.
     pub fn agent_mut(&mut self) -> &mut A {
         &mut *self.agent
+    }
+
+    /// Gives the vehicle where its plant is now (a navigation solution, e.g.
+    /// read when its computer booted). Until the vehicle flies a step, the
+    /// latest fix replaces the model's state at a rejoin, which otherwise
+    /// brakes through the skipped steps ([`Agent::rejoin`]): a computer that
+    /// restarts while its plant still moves plans from where the plant is. A
+    /// fix the agent refuses then is reported, and the braked model kept.
+    pub fn set_navigation_fix(&mut self, k: Kinematics) {
+        self.nav_fix = Some(k);
     }
 
     /// The configuration.

@@ -203,12 +203,18 @@ where
     }
 
     /// Jumps to the team's step `to`, between steps or abandoning the step under
-    /// way (nothing of it was flown); what was held for the old step is dropped
-    /// (the agent would refuse it now).
+    /// way (nothing of it was flown), from the navigation fix if one is held
+    /// ([`Vehicle::set_navigation_fix`]); what was held for the old step is
+    /// dropped (the agent would refuse it now).
     fn rejoin(&mut self, to: u32) -> Result<Event, VehicleError> {
         let from = self.agent.step();
         self.ahead = [0; V];
         self.agent.rejoin(to).map_err(VehicleError::Agent)?;
+        if let Some(k) = self.nav_fix {
+            if let Err(e) = self.agent.set_kinematics(k) {
+                self.report(Err(VehicleError::Agent(e)));
+            }
+        }
         self.state = State::Sense {
             request: None,
             attempts: 0,
@@ -217,6 +223,7 @@ where
         self.heard = 0;
         self.held.clear();
         self.out_measurement = None;
+        self.out_answer = None;
         self.out_proposal = None;
         self.stats.rejoins = self.stats.rejoins.saturating_add(1);
         Ok(Event::Rejoined { from, to })
@@ -253,6 +260,7 @@ where
             }
         };
         let k = self.agent.advance(u.into());
+        self.nav_fix = None;
         self.heard = 0;
         self.state = State::Sense {
             request: None,

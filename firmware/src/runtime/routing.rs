@@ -5,7 +5,7 @@
 //!
 //! Invariants: a peer's measurement of step t or earlier reaches the agent before
 //! its fusion of step t or is held for step t + 1; a proposal reaches it only while
-//! it plans that step; only the next step's messages are held, and none is dropped
+//! it plans that step; a query or sightings of step t reaches it at once; only the next step's messages are held, and none is dropped
 //! unless [`HOLD`](super::HOLD) are already held (then [`VehicleError::Backlog`]);
 //! a frame the opener or the agent rejects (a later step than the next, a
 //! measurement already fused, ...) is counted by reason and changes nothing of
@@ -106,6 +106,21 @@ where
                     Ok(())
                 }
             }
+            // Answered or learned from at once, in any phase of their step; the
+            // sender is heard (a vehicle that rejoined refused its measurement).
+            Message::Query(_) | Message::Sightings(_) => {
+                if m.step() == step {
+                    let out = self.give(&m, tick)?;
+                    self.heard |= bit(from);
+                    self.queue_answer(out);
+                    Ok(())
+                } else if m.step() > step {
+                    self.hold(m)
+                } else {
+                    self.stats.stale = self.stats.stale.saturating_add(1);
+                    Ok(())
+                }
+            }
             Message::Proposal(_) => {
                 let planning = matches!(self.state, State::Planning { .. });
                 let acted = matches!(self.state, State::Act { .. });
@@ -150,18 +165,35 @@ where
         }
     }
 
+    /// Queues the step's measurement (or heartbeat) and, while the agent is
+    /// blind to a silent teammate, its query ([`cosearch_core::agent::Agent::query`]).
     pub(super) fn queue_measurement(&mut self, m: Message<V>) {
         if self.out_measurement.replace(m).is_some() {
             self.stats.superseded = self.stats.superseded.saturating_add(1);
         }
+        let q = self.agent.query();
+        self.queue_answer(q);
     }
 
-    /// Seals and sends the queued measurement, then the queued proposal.
+    fn queue_answer(&mut self, a: Option<Message<V>>) {
+        if let Some(a) = a {
+            if self.out_answer.replace(a).is_some() {
+                self.stats.superseded = self.stats.superseded.saturating_add(1);
+            }
+        }
+    }
+
+    /// Seals and sends the queued measurement, then the queued query or
+    /// sightings, then the queued proposal.
     pub(super) fn flush(&mut self) -> Result<(), VehicleError> {
         let floor = self
             .epoch
             .saturating_add(self.clock.now_ms().saturating_mul(100));
-        for slot in [&mut self.out_measurement, &mut self.out_proposal] {
+        for slot in [
+            &mut self.out_measurement,
+            &mut self.out_answer,
+            &mut self.out_proposal,
+        ] {
             if let Some(m) = slot.as_ref() {
                 let mut buf = [0u8; SEALED_MAX];
                 let frame = self
@@ -202,7 +234,9 @@ where
         // Teammates presumed failed are not waited for: a dead vehicle would
         // cost every step its whole collection timeout.
         let need = team & !bit(self.agent.id()) & !self.agent.presumed_lost();
-        self.heard & need == need
+        // A vehicle blind to a silent teammate also waits for the answers to
+        // its query, which would spare it standing down.
+        self.heard & need == need && self.agent.blind_to() == 0
     }
 
     pub(super) fn heartbeat(&self) -> Message<V> {
