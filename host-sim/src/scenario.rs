@@ -75,6 +75,9 @@ pub struct Scenario {
     /// Vehicles that fail mid-mission.
     #[serde(default)]
     pub failures: Vec<Failure>,
+    /// Vehicles whose flight computer restarts mid-mission.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub restarts: Vec<Restart>,
     /// Faulty sensor readings.
     #[serde(default)]
     pub sensor_faults: SensorFaults,
@@ -506,6 +509,24 @@ pub struct Failure {
     pub at_step: u32,
 }
 
+/// A vehicle whose flight computer restarts: down over the `down_steps` steps
+/// from `at_step` (no sensing and no radio; its plant brakes to rest, as an
+/// autopilot without setpoints does), then a fresh agent, configured afresh
+/// with its own state from the plant and knowing nothing of its team, which
+/// rejoins the team's step (`Agent::rejoin`, having heard it while listening)
+/// and flies on.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Restart {
+    /// Vehicle id.
+    pub vehicle: usize,
+    /// The step the restart happens before (2 or later).
+    pub at_step: u32,
+    /// Steps it is down (0: back for the same step).
+    #[serde(default)]
+    pub down_steps: u32,
+}
+
 /// Faulty bearing readings, drawn per vehicle and step from their own random
 /// stream (so turning faults on never shifts the measurement noise).
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
@@ -786,12 +807,13 @@ impl Scenario {
         let lossy = self.radio.may_lose()
             || self.radio.delay_steps > 0
             || self.sensor_faults.dropout > 0.0
-            || !self.failures.is_empty();
+            || !self.failures.is_empty()
+            || !self.restarts.is_empty();
         if lossy {
             return Err(bad(
                 "strategy",
                 "joint needs every measurement to reach every vehicle: no radio loss, \
-                 bursts, delay, outages, sensor dropout or failures",
+                 bursts, delay, outages, sensor dropout, failures or restarts",
             ));
         }
         Ok(())
@@ -811,6 +833,26 @@ impl Scenario {
                 &format!("failures[{k}].vehicle"),
                 format!("no vehicle {} in a team of {n}", fl.vehicle),
             ));
+        }
+        for (k, r) in self.restarts.iter().enumerate() {
+            if r.vehicle >= n {
+                return Err(bad(
+                    &format!("restarts[{k}].vehicle"),
+                    format!("no vehicle {} in a team of {n}", r.vehicle),
+                ));
+            }
+            if r.at_step < 2 {
+                return Err(bad(
+                    &format!("restarts[{k}].at_step"),
+                    "must be 2 or later (a restart before step 1 is a late start)",
+                ));
+            }
+            if r.down_steps > self.steps {
+                return Err(bad(
+                    &format!("restarts[{k}].down_steps"),
+                    "must be at most the mission's steps",
+                ));
+            }
         }
         let f = &self.sensor_faults;
         for (name, p) in [("dropout", f.dropout), ("nan", f.nan), ("inf", f.inf)] {

@@ -111,9 +111,12 @@ impl WorldSetup {
                 ))
             }
         };
-        if s.sensor_faults != Default::default() || !s.failures.is_empty() {
+        if s.sensor_faults != Default::default() || !s.failures.is_empty() || !s.restarts.is_empty()
+        {
             return Err(
-                "a team of processes simulates no sensor faults or failures: use --kill".into(),
+                "a team of processes simulates no sensor faults, failures or restarts: \
+                 use --kill and --restart"
+                    .into(),
             );
         }
         if !(timing.time_scale.is_finite() && timing.time_scale > 0.0) {

@@ -14,12 +14,17 @@
 //!
 //! A failed vehicle stops sensing, talking and moving. The others skip it by
 //! timeout, brake while they still expect it, and plan around its last known state
-//! once they presume it failed (core's `LOST_AFTER`). The separation reported is
-//! among live vehicles.
+//! once they presume it failed (core's `LOST_AFTER`). A vehicle whose computer
+//! restarts ([`crate::scenario::Restart`]) is a fresh agent from then on; while
+//! it is down it neither senses nor talks and its plant brakes to rest; when it
+//! is back it rejoins the team's step from its plant's state (its navigation
+//! fix), asks about teammates it cannot place, and answers to such queries go
+//! out before fusion, as the runtime's collection waits for them. The
+//! separation reported is among live and restarting vehicles.
 
 use crate::radio::{rejections_json, DelayQueue, Radio};
 use crate::scenario::{Scenario, SensorFaults, StrategyName, MAX_PARTICLES, MAX_TEAM};
-use cosearch_core::agent::Strategy;
+use cosearch_core::agent::{AgentConfig, Strategy};
 use cosearch_core::filter::State;
 use cosearch_core::msg::Message;
 use cosearch_core::rng::{stream, stream_seed};
@@ -216,10 +221,20 @@ fn vehicle_seed(seed: u64, i: usize) -> u64 {
 
 /// Runs one mission of `s` with world seed `seed` and the target at `target`.
 pub fn run_mission(s: &Scenario, seed: u64, target: [f32; 2]) -> Result<Trace, WorldError> {
+    fly(s, seed, target).map(|(trace, _)| trace)
+}
+
+/// [`run_mission`], with the team as it ends.
+fn fly<'s>(
+    s: &'s Scenario,
+    seed: u64,
+    target: [f32; 2],
+) -> Result<(Trace, Mission<'s>), WorldError> {
     let mut mission = Mission::new(s, seed, target)?;
     let mut trace = Trace::empty(s, seed, target);
     for t in 0..s.steps {
         let before = mission.air.rejected();
+        mission.restart(t)?;
         let alive = mission.alive(t);
         let kin: Vec<Kinematics> = mission.agents.iter().map(|a| a.kinematics()).collect();
         // 1-2. sense and share; 3. fuse.
@@ -230,7 +245,7 @@ pub fn run_mission(s: &Scenario, seed: u64, target: [f32; 2]) -> Result<Trace, W
         trace.snapshots.extend(seen.snapshot);
         // 4. plan; 5. act.
         let (controls, rounds) = mission.plan(&alive)?;
-        let min_sep = mission.act(&alive, &controls);
+        let min_sep = mission.act(t, &alive, &controls);
         mission.air.end_step();
         let rejected_frames = step_rejections(&before, &mission.air.rejected());
         trace.steps.push(StepRecord {
@@ -253,7 +268,7 @@ pub fn run_mission(s: &Scenario, seed: u64, target: [f32; 2]) -> Result<Trace, W
             rejected_frames,
         });
     }
-    Ok(trace)
+    Ok((trace, mission))
 }
 
 /// The rejections between two counts, by reason, only the reasons that occurred.
@@ -277,6 +292,8 @@ struct Mission<'s> {
     dynamics: Dynamics,
     target: State<2>,
     agents: Vec<Box<SimAgent>>,
+    /// Each agent's configuration, for a restart.
+    configs: Vec<AgentConfig>,
     /// The baselines' draws.
     world: Rng,
     /// One noise stream per sensor, as on the flight missions: a vehicle's
@@ -317,6 +334,7 @@ impl<'s> Mission<'s> {
             _ => Strategy::Single,
         };
         let mut agents: Vec<Box<SimAgent>> = Vec::with_capacity(n);
+        let mut configs = Vec::with_capacity(n);
         for (i, start) in s.team.starts.iter().enumerate() {
             let config = params
                 .agent_config(i, n, core_strategy, seed, *start)
@@ -325,6 +343,7 @@ impl<'s> Mission<'s> {
             let mut agent = Box::new(SimAgent::empty(sensor.clone()));
             agent.init(&config).map_err(werr)?;
             agents.push(agent);
+            configs.push(config);
         }
         for (i, a) in agents.iter_mut().enumerate() {
             for (j, start) in s.team.starts.iter().enumerate().filter(|&(j, _)| j != i) {
@@ -341,6 +360,7 @@ impl<'s> Mission<'s> {
             dynamics,
             target: State::<2>::from(target),
             agents,
+            configs,
             world: Rng::new(seed),
             sensors: (0..n)
                 .map(|i| Rng::new(stream_seed(seed, stream::sensor(i as u8))))
@@ -359,17 +379,50 @@ impl<'s> Mission<'s> {
         })
     }
 
-    /// Which vehicles fly step `t` (0-based): those not failed by its end.
+    /// Which vehicles fly step `t` (0-based): those not failed by its end and
+    /// not down for a restart.
     fn alive(&self, t: u32) -> Vec<bool> {
+        let down = self.down(t);
         (0..self.agents.len())
             .map(|i| {
-                !self
-                    .s
-                    .failures
-                    .iter()
-                    .any(|f| f.vehicle == i && t + 1 >= f.at_step)
+                !down[i]
+                    && !self
+                        .s
+                        .failures
+                        .iter()
+                        .any(|f| f.vehicle == i && t + 1 >= f.at_step)
             })
             .collect()
+    }
+
+    /// Which vehicles are down for a restart over step `t` (0-based).
+    fn down(&self, t: u32) -> Vec<bool> {
+        (0..self.agents.len())
+            .map(|i| {
+                self.s.restarts.iter().any(|r| {
+                    r.vehicle == i && (r.at_step..r.at_step + r.down_steps).contains(&(t + 1))
+                })
+            })
+            .collect()
+    }
+
+    /// Before step `t` (0-based): a restarting computer comes up as a fresh
+    /// agent, its own state the plant's; one coming back rejoins the team's
+    /// step from its plant's state (its navigation fix).
+    fn restart(&mut self, t: u32) -> Result<(), WorldError> {
+        for r in &self.s.restarts {
+            let a = &mut self.agents[r.vehicle];
+            let plant = a.kinematics();
+            if r.at_step == t + 1 {
+                a.init(&self.configs[r.vehicle]).map_err(werr)?;
+                a.set_kinematics(plant).map_err(werr)?;
+            }
+            if r.at_step + r.down_steps == t + 1 && a.step() < t {
+                a.rejoin(t).map_err(werr)?;
+                a.set_kinematics(plant).map_err(werr)?;
+            }
+        }
+        Ok(())
     }
 
     /// Every live vehicle measures from `kin` (truth plus noise, then the injected
@@ -402,20 +455,21 @@ impl<'s> Mission<'s> {
             // shared like any other, and every filter rejects it at fusion.
             let Some(z) = z else { continue };
             let m = self.agents[i].sense(z).map_err(werr)?;
-            let bytes = self
-                .air
-                .seal(&Message::<MAX_TEAM>::Measurement(m))
-                .map_err(werr)?;
-            for to in (0..n).filter(|&j| j != i) {
-                for _ in 0..self.air.offer(i, to, t) {
-                    let due = u64::from(t + s.radio.delay_steps);
-                    self.in_flight.push(
-                        due,
-                        Frame {
-                            to,
-                            bytes: bytes.clone(),
-                        },
-                    );
+            // A vehicle blind to a silent teammate asks with its measurement.
+            let query = self.agents[i].query();
+            for msg in std::iter::once(Message::<MAX_TEAM>::Measurement(m)).chain(query) {
+                let bytes = self.air.seal(&msg).map_err(werr)?;
+                for to in (0..n).filter(|&j| j != i) {
+                    for _ in 0..self.air.offer(i, to, t) {
+                        let due = u64::from(t + s.radio.delay_steps);
+                        self.in_flight.push(
+                            due,
+                            Frame {
+                                to,
+                                bytes: bytes.clone(),
+                            },
+                        );
+                    }
                 }
             }
         }
@@ -426,16 +480,38 @@ impl<'s> Mission<'s> {
     }
 
     /// Delivers the frames due at step `t` to live vehicles (in send order: all
-    /// earlier ones went at their steps) and keeps the rest in flight.
+    /// earlier ones went at their steps) and keeps the rest in flight. The
+    /// sightings answering a query go out at once, and so do those they prompt,
+    /// twice over: a collection waits for them.
     fn deliver(&mut self, t: u32, alive: &[bool]) -> Result<(), WorldError> {
-        let due = self.in_flight.pop_due(u64::from(t));
-        for f in due.into_iter().filter(|f| alive[f.to]) {
-            let Some(msg) = self.air.open(f.to, &f.bytes) else {
-                continue;
-            };
-            if let Err(e) = self.agents[f.to].receive(&msg, self.tick) {
-                let why = e.rejection().ok_or_else(|| werr(e))?;
-                self.air.record(f.to, why);
+        let n = self.agents.len();
+        let mut due = self.in_flight.pop_due(u64::from(t));
+        for _ in 0..3 {
+            let mut answers = Vec::new();
+            for f in due.into_iter().filter(|f| alive[f.to]) {
+                let Some(msg) = self.air.open(f.to, &f.bytes) else {
+                    continue;
+                };
+                match self.agents[f.to].receive(&msg, self.tick) {
+                    Ok(Some(a @ Message::Sightings(_))) => answers.push((f.to, a)),
+                    Ok(_) => {}
+                    Err(e) => {
+                        let why = e.rejection().ok_or_else(|| werr(e))?;
+                        self.air.record(f.to, why);
+                    }
+                }
+            }
+            due = Vec::new();
+            for (from, a) in answers {
+                let bytes = self.air.seal(&a).map_err(werr)?;
+                for to in (0..n).filter(|&j| j != from && alive[j]) {
+                    for _ in 0..self.air.offer(from, to, t) {
+                        due.push(Frame {
+                            to,
+                            bytes: bytes.clone(),
+                        });
+                    }
+                }
             }
         }
         Ok(())
@@ -505,20 +581,30 @@ impl<'s> Mission<'s> {
     }
 
     /// Every live vehicle flies its control (a failed one stays where it
-    /// stopped); returns the smallest separation among the live ones.
-    fn act(&mut self, alive: &[bool], controls: &[Vector2<f32>]) -> f32 {
+    /// stopped, one down for a restart brakes); returns the smallest separation
+    /// among the live and restarting ones.
+    fn act(&mut self, t: u32, alive: &[bool], controls: &[Vector2<f32>]) -> f32 {
         let n = self.agents.len();
-        for i in (0..n).filter(|&i| alive[i]) {
-            self.agents[i].advance(controls[i]);
+        let down = self.down(t);
+        for i in 0..n {
+            let a = &mut self.agents[i];
+            if alive[i] {
+                a.advance(controls[i]);
+            } else if down[i] {
+                let braked = self.dynamics.step(&a.kinematics(), a.braking_control());
+                // The plant's state, where the model comes from after the restart.
+                let _ = a.set_kinematics(braked);
+            }
         }
         let after: Vec<Vector2<f32>> = self
             .agents
             .iter()
             .map(|a| a.kinematics().position)
             .collect();
+        let present = |i: usize| alive[i] || down[i];
         let mut min_sep = f32::INFINITY;
-        for i in (0..n).filter(|&i| alive[i]) {
-            for j in (i + 1..n).filter(|&j| alive[j]) {
+        for i in (0..n).filter(|&i| present(i)) {
+            for j in (i + 1..n).filter(|&j| present(j)) {
                 min_sep = min_sep.min((after[i] - after[j]).norm());
             }
         }
@@ -728,6 +814,49 @@ mod tests {
                 assert!(st.error_m.is_finite() && st.entropy_nats.is_finite());
             }
         }
+    }
+
+    /// A vehicle restarts after a teammate died: while down its plant brakes;
+    /// back, it rejoins, learns where the dead one was from the others, and
+    /// flies plans again. The team keeps its separation throughout.
+    #[test]
+    fn a_restarted_vehicle_rejoins_and_flies_around_a_dead_teammate() {
+        let mut s = crate::scenario::small_preset("paper-4-pairwise", 300, 9);
+        s.failures.push(crate::scenario::Failure {
+            vehicle: 3,
+            at_step: 3,
+        });
+        s.restarts.push(crate::scenario::Restart {
+            vehicle: 1,
+            at_step: 5,
+            down_steps: 2,
+        });
+        s.validate().unwrap();
+        let t = run_mission(&s, 4, [30.0, 30.0]).unwrap();
+        let alive1: Vec<bool> = t.steps.iter().map(|st| st.alive[1]).collect();
+        assert_eq!(
+            alive1,
+            [true, true, true, true, false, false, true, true, true]
+        );
+        for st in &t.steps {
+            assert!(
+                st.min_separation_m >= s.planner.d_min - s.planner.eps,
+                "{st:?}"
+            );
+        }
+        // Back at step 7 at its team's step, it never heard vehicle 3 again,
+        // yet knows where it was last heard: its teammates told it.
+        let (_, m) = fly(&s, 4, [30.0, 30.0]).unwrap();
+        let a1 = &m.agents[1];
+        assert_eq!((a1.step(), a1.presumed_lost()), (9, 0b1000));
+        assert_eq!((a1.unwitnessed(), a1.blind_to()), (0, 0));
+        let mut bad = s.clone();
+        bad.restarts[0].at_step = 1;
+        assert!(bad
+            .validate()
+            .unwrap_err()
+            .0
+            .starts_with("restarts[0].at_step"));
     }
 
     #[test]

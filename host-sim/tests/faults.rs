@@ -14,7 +14,9 @@
 //! `radio-scheduled` scenarios, small, and harsher variants of each).
 
 use cosearch_sim::batch::{run_seed, run_target};
-use cosearch_sim::scenario::{Burst, Outage, Phase, RadioSpec, Scenario, FAULTS_PRESET};
+use cosearch_sim::scenario::{
+    Burst, Failure, Outage, Phase, RadioSpec, Restart, Scenario, FAULTS_PRESET,
+};
 use cosearch_sim::world::{run_mission, SensorFault, Trace};
 
 const RUNS: u64 = 8;
@@ -209,7 +211,8 @@ fn partitions_keep_every_run_apart() {
 }
 
 /// The scenario files of docs/results.md's radio table load and validate, and
-/// each differs from the perfect radio's in its radio only.
+/// each differs from the perfect radio's in its radio, failures and restarts
+/// only.
 #[test]
 fn the_documented_radio_scenarios_are_valid() {
     let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../docs/scenarios");
@@ -227,11 +230,13 @@ fn the_documented_radio_scenarios_are_valid() {
             let mut s = read(&name);
             s.radio = perfect.radio.clone();
             s.name = perfect.name.clone();
-            assert_eq!(s, perfect, "{name} differs beyond its radio");
+            s.failures.clear();
+            s.restarts.clear();
+            assert_eq!(s, perfect, "{name} differs beyond its radio and vehicles");
             count += 1;
         }
     }
-    assert_eq!(count, 13);
+    assert_eq!(count, 15);
 }
 
 /// A documented radio scenario, smaller.
@@ -316,6 +321,56 @@ fn late_and_reordered_planning_frames_keep_every_run_apart() {
         })
         .collect();
     all_apart("late planning frames", &scenarios, 1..=25);
+}
+
+/// Flight-computer restarts: the two documented rows (vehicle 1 down two
+/// steps; vehicle 1 down a step after vehicle 3 died), the lead vehicle
+/// restarting in place while vehicle 2 is cut off from it, two vehicles
+/// restarting at once under 20% loss, and a restart after a death with the
+/// link from the dead one's last witness lossy. Each restart must change its
+/// first seed's mission, so it is really flown.
+#[test]
+fn restarts_keep_every_run_apart() {
+    let restart = |vehicle, at_step, down_steps| Restart {
+        vehicle,
+        at_step,
+        down_steps,
+    };
+    let mut lead = documented("radio-restart.toml");
+    lead.restarts = vec![restart(0, 4, 0)];
+    lead.radio.outages = vec![Outage {
+        from: 2,
+        to: 0,
+        start_step: 3,
+        end_step: None,
+    }];
+    let mut two = documented("radio-restart.toml");
+    two.restarts = vec![restart(1, 4, 1), restart(2, 4, 1)];
+    two.radio.loss = 0.2;
+    let mut lossy = documented("radio-restart-after-death.toml");
+    lossy.radio.loss = 0.3;
+    lossy.failures = vec![Failure {
+        vehicle: 2,
+        at_step: 2,
+    }];
+    let scenarios = [
+        documented("radio-restart.toml"),
+        documented("radio-restart-after-death.toml"),
+        lead,
+        two,
+        lossy,
+    ];
+    let mut closest = f32::INFINITY;
+    for (k, s) in scenarios.iter().enumerate() {
+        s.validate().unwrap();
+        let mut plain = s.clone();
+        plain.restarts.clear();
+        let fly = |s: &Scenario| run_mission(s, 1, run_target(s, 1)).unwrap().steps;
+        assert_ne!(fly(s), fly(&plain), "restarts [{k}]: flies as without one");
+        closest = closest.min(closest_over(s, 1..=30));
+    }
+    eprintln!("restarts, 5 scenarios, seeds 1-30: closest {closest:.3} m");
+    assert!(closest >= scenarios[0].planner.d_min - scenarios[0].planner.eps);
 }
 
 /// Impairments on a schedule: the documented one (clean, then loss, bursts
