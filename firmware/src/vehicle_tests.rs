@@ -111,6 +111,8 @@ enum Scenario {
     LinkGarbage,
     /// Vehicle 1's transmitter is full for 30 ms once it starts planning step 1.
     TxFull,
+    /// Vehicle 1 seals with another configuration digest.
+    Misconfigured,
 }
 
 /// What each vehicle reported, and where the vehicles ended.
@@ -145,7 +147,14 @@ fn fly(scenario: Scenario) -> Flight {
                 SimPlant::new(&truth[i], dynamics()),
                 CellClock::new(&clock),
                 runtime_config(),
-                seal(),
+                if scenario == Scenario::Misconfigured && i == 1 {
+                    SealConfig {
+                        digest: seal().digest ^ 1,
+                        ..seal()
+                    }
+                } else {
+                    seal()
+                },
             )
             .unwrap()
         })
@@ -439,6 +448,30 @@ fn a_full_transmitter_is_a_typed_error_and_every_step_still_completes() {
     assert_finished(&f);
     assert!(f.errors[1].contains(&VehicleError::Link(LinkError::TxFull)));
     assert!(f.errors[0].is_empty(), "{:?}", f.errors[0]);
+}
+
+/// A teammate of another configuration: each vehicle drops the other's frames
+/// (counted as `wrong_config`), says so (`ConfigMismatch`, naming the other)
+/// and never flies: every step it advances braking, so neither leaves its start.
+#[test]
+fn a_teammate_of_another_configuration_grounds_the_vehicle() {
+    let f = fly(Scenario::Misconfigured);
+    for (i, other) in [(0usize, 0b10u32), (1, 0b01)] {
+        // The last step's event may wait behind its error in the outcome queue.
+        assert!(advanced(&f.events[i]).len() >= STEPS as usize - 1);
+        assert_eq!(f.truth[i], f.model[i]);
+        assert!(
+            f.errors[i].contains(&VehicleError::ConfigMismatch(other)),
+            "vehicle {i}: {:?}",
+            f.errors[i]
+        );
+        assert!(
+            advanced(&f.events[i]).iter().all(|a| !a.1),
+            "{:?}",
+            f.events[i]
+        );
+        assert_eq!(f.truth[i], at_rest(STARTS[i]));
+    }
 }
 
 #[test]

@@ -340,17 +340,33 @@ impl Radio {
     /// The radio of `spec` for a team of `n` whose configuration digest is
     /// `digest`, its draws seeded from the world seed `seed`.
     pub fn new(spec: &RadioSpec, n: usize, digest: u32, seed: u64) -> Self {
+        Self::with_digests(spec, &vec![digest; n], seed)
+    }
+
+    /// The radio of `spec` for a team whose vehicle i seals and opens with
+    /// configuration digest `digests[i]` (a misconfigured vehicle's differs);
+    /// forged frames carry vehicle 0's.
+    pub fn with_digests(spec: &RadioSpec, digests: &[u32], seed: u64) -> Self {
         let key = TeamKey::new(&SIM_KEY);
+        let n = digests.len();
+        let first = digests.first().copied().unwrap_or(0);
         Self {
-            channel: Channel::new(spec, n, seed, digest),
+            channel: Channel::new(spec, n, seed, first),
             sealers: (0..n)
-                .map(|i| Sealer::new(key.clone(), i as u8, digest))
+                .map(|i| Sealer::new(key.clone(), i as u8, digests[i]))
                 .collect(),
             openers: (0..n)
-                .map(|i| Opener::new(key.clone(), i as u8, n, digest))
+                .map(|i| Opener::new(key.clone(), i as u8, n, digests[i]))
                 .collect(),
             buf: vec![0u8; max_sealed_len(MAX_TEAM)],
         }
+    }
+
+    /// The teammates whose latest authenticated frame at receiver `to` had
+    /// another configuration (`Opener::mismatched`): while any is set, the
+    /// runtime brakes instead of flying.
+    pub fn mismatched(&self, to: usize) -> u32 {
+        self.openers.get(to).map_or(0, |o| o.mismatched())
     }
 
     /// `msg` sealed by its sender.

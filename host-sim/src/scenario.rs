@@ -78,6 +78,9 @@ pub struct Scenario {
     /// Vehicles whose flight computer restarts mid-mission.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub restarts: Vec<Restart>,
+    /// Vehicles configured unlike their team.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub misconfigured: Vec<Misconfigured>,
     /// Faulty sensor readings.
     #[serde(default)]
     pub sensor_faults: SensorFaults,
@@ -527,6 +530,19 @@ pub struct Restart {
     pub down_steps: u32,
 }
 
+/// A vehicle flown with another `d_min` than its team's: its configuration
+/// digest differs, so its frames and its teammates' are dropped both ways and
+/// counted (`wrong_config`), and every vehicle that holds such a frame as a
+/// teammate's latest brakes instead of flying, as the runtime does.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Misconfigured {
+    /// Vehicle id.
+    pub vehicle: usize,
+    /// Its separation distance, m.
+    pub d_min: f32,
+}
+
 /// Faulty bearing readings, drawn per vehicle and step from their own random
 /// stream (so turning faults on never shifts the measurement noise).
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
@@ -674,6 +690,16 @@ impl Scenario {
         Ok(s)
     }
 
+    /// Vehicle `i`'s parameters: the scenario's, with its own `d_min` if it
+    /// is misconfigured.
+    pub fn vehicle_params(&self, i: usize) -> Params {
+        let mut p = self.params();
+        if let Some(m) = self.misconfigured.iter().rev().find(|m| m.vehicle == i) {
+            p.planner.d_min = m.d_min;
+        }
+        p
+    }
+
     /// The vehicle parameters (`cosearch-config`'s schema).
     pub fn params(&self) -> Params {
         Params {
@@ -808,12 +834,14 @@ impl Scenario {
             || self.radio.delay_steps > 0
             || self.sensor_faults.dropout > 0.0
             || !self.failures.is_empty()
-            || !self.restarts.is_empty();
+            || !self.restarts.is_empty()
+            || !self.misconfigured.is_empty();
         if lossy {
             return Err(bad(
                 "strategy",
                 "joint needs every measurement to reach every vehicle: no radio loss, \
-                 bursts, delay, outages, sensor dropout, failures or restarts",
+                 bursts, delay, outages, sensor dropout, failures, restarts or \
+                 misconfigured vehicles",
             ));
         }
         Ok(())
@@ -833,6 +861,18 @@ impl Scenario {
                 &format!("failures[{k}].vehicle"),
                 format!("no vehicle {} in a team of {n}", fl.vehicle),
             ));
+        }
+        for (k, m) in self.misconfigured.iter().enumerate() {
+            if m.vehicle >= n {
+                return Err(bad(
+                    &format!("misconfigured[{k}].vehicle"),
+                    format!("no vehicle {} in a team of {n}", m.vehicle),
+                ));
+            }
+            let mut p = self.params();
+            p.planner.d_min = m.d_min;
+            p.validate()
+                .map_err(|e| bad(&format!("misconfigured[{k}].d_min"), e.to_string()))?;
         }
         for (k, r) in self.restarts.iter().enumerate() {
             if r.vehicle >= n {

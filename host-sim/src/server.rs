@@ -153,7 +153,7 @@ impl WorldSetup {
                     steps: s.steps,
                     starts: s.team.starts.clone(),
                 },
-                params: s.params(),
+                params: s.vehicle_params(id),
                 radio: VehicleRadio {
                     bind: *radio,
                     peers: vec![relay],

@@ -19,8 +19,11 @@
 //! it is down it neither senses nor talks and its plant brakes to rest; when it
 //! is back it rejoins the team's step from its plant's state (its navigation
 //! fix), asks about teammates it cannot place, and answers to such queries go
-//! out before fusion, as the runtime's collection waits for them. The
-//! separation reported is among live and restarting vehicles.
+//! out before fusion, as the runtime's collection waits for them. A
+//! misconfigured vehicle ([`crate::scenario::Misconfigured`]) seals with its own
+//! configuration digest; every vehicle that holds a teammate's latest frame of
+//! another digest brakes, as the runtime does. The separation reported is among
+//! live and restarting vehicles.
 
 use crate::radio::{rejections_json, DelayQueue, Radio};
 use crate::scenario::{Scenario, SensorFaults, StrategyName, MAX_PARTICLES, MAX_TEAM};
@@ -335,10 +338,13 @@ impl<'s> Mission<'s> {
         };
         let mut agents: Vec<Box<SimAgent>> = Vec::with_capacity(n);
         let mut configs = Vec::with_capacity(n);
+        let mut digests = Vec::with_capacity(n);
         for (i, start) in s.team.starts.iter().enumerate() {
-            let config = params
+            let own = s.vehicle_params(i);
+            let config = own
                 .agent_config(i, n, core_strategy, seed, *start)
                 .map_err(werr)?;
+            digests.push(own.team_digest(n, core_strategy, seed));
             // Configured where it lives: a sim agent is too large for the stack.
             let mut agent = Box::new(SimAgent::empty(sensor.clone()));
             agent.init(&config).map_err(werr)?;
@@ -365,12 +371,7 @@ impl<'s> Mission<'s> {
             sensors: (0..n)
                 .map(|i| Rng::new(stream_seed(seed, stream::sensor(i as u8))))
                 .collect(),
-            air: Radio::new(
-                &s.radio,
-                n,
-                params.team_digest(n, core_strategy, seed),
-                seed,
-            ),
+            air: Radio::with_digests(&s.radio, &digests, seed),
             fault_draws: Rng::new(vehicle_seed(seed, FAULT_STREAM)),
             last_reading: vec![None; n],
             in_flight: DelayQueue::new(),
@@ -686,13 +687,13 @@ fn plan_over_radio(
         .map(|i| agents[i].planner().rounds())
         .max()
         .unwrap_or(0);
+    // A vehicle holding a teammate's latest frame of another configuration
+    // brakes, as the runtime does (`ConfigMismatch`).
     let u = (0..n)
-        .map(|i| {
-            if alive[i] {
-                agents[i].control().unwrap_or_else(Vector2::zeros)
-            } else {
-                Vector2::zeros()
-            }
+        .map(|i| match (alive[i], radio.mismatched(i)) {
+            (false, _) => Vector2::zeros(),
+            (true, 0) => agents[i].control().unwrap_or_else(Vector2::zeros),
+            (true, _) => agents[i].braking_control(),
         })
         .collect();
     Ok((u, rounds))
@@ -857,6 +858,35 @@ mod tests {
             .unwrap_err()
             .0
             .starts_with("restarts[0].at_step"));
+    }
+
+    /// One vehicle flown with another d_min: its frames and its teammates'
+    /// are dropped both ways and counted, and every vehicle brakes (none flies
+    /// with a teammate it cannot check), so nobody leaves its start.
+    #[test]
+    fn a_misconfigured_teammate_grounds_the_team() {
+        let mut s = small("paper-3-pairwise");
+        s.misconfigured.push(crate::scenario::Misconfigured {
+            vehicle: 1,
+            d_min: 0.3,
+        });
+        s.validate().unwrap();
+        let t = run_mission(&s, 2, [30.0, 30.0]).unwrap();
+        let last = t.steps.last().unwrap();
+        assert_eq!(last.positions, t.steps[0].positions);
+        let wrong: u32 = t
+            .steps
+            .iter()
+            .filter_map(|st| st.rejected_frames.get("wrong_config"))
+            .sum();
+        assert!(wrong > 0);
+        let mut bad = s.clone();
+        bad.misconfigured[0].d_min = -1.0;
+        assert!(bad
+            .validate()
+            .unwrap_err()
+            .0
+            .starts_with("misconfigured[0].d_min"));
     }
 
     #[test]

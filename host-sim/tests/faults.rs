@@ -211,8 +211,8 @@ fn partitions_keep_every_run_apart() {
 }
 
 /// The scenario files of docs/results.md's radio table load and validate, and
-/// each differs from the perfect radio's in its radio, failures and restarts
-/// only.
+/// each differs from the perfect radio's in its radio, failures, restarts and
+/// misconfigured vehicles only.
 #[test]
 fn the_documented_radio_scenarios_are_valid() {
     let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../docs/scenarios");
@@ -232,11 +232,12 @@ fn the_documented_radio_scenarios_are_valid() {
             s.name = perfect.name.clone();
             s.failures.clear();
             s.restarts.clear();
+            s.misconfigured.clear();
             assert_eq!(s, perfect, "{name} differs beyond its radio and vehicles");
             count += 1;
         }
     }
-    assert_eq!(count, 15);
+    assert_eq!(count, 16);
 }
 
 /// A documented radio scenario, smaller.
