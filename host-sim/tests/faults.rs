@@ -237,7 +237,7 @@ fn the_documented_radio_scenarios_are_valid() {
             count += 1;
         }
     }
-    assert_eq!(count, 16);
+    assert_eq!(count, 17);
 }
 
 /// A documented radio scenario, smaller.
