@@ -170,6 +170,7 @@ impl<const V: usize> Planner<V> {
                 self.presume_failed(i, k);
             }
         }
+        self.pin_inside_discs();
         // Everyone builds the same initial solution (round 0: hover, clamped into the
         // boxes), as if vehicle n-1 had sent it.
         let mut controls = [Vector2::zeros(); V];
@@ -320,10 +321,16 @@ impl<const V: usize> Planner<V> {
         self.braked[id] = self
             .dynamics
             .step(state, self.dynamics.braking_control(state));
-        self.boxes[id] = self.dynamics.control_box(state);
         self.margins[id] = None;
         self.staleness.stale &= !bit(id);
         self.staleness.lost &= !bit(id);
+        // Its disc is gone: every box is as built, then pinned again.
+        for i in 0..self.n() {
+            if self.staleness.lost & bit(i) == 0 {
+                self.boxes[i] = self.dynamics.control_box(&self.team[i]);
+            }
+        }
+        self.pin_inside_discs();
     }
 
     /// The teammates whose states this step the plan still lacks.
@@ -664,6 +671,47 @@ mod tests {
             p.on_proposal(&evil, 1, &mut obj).is_some(),
             "its predecessor's proposal: its turn"
         );
+    }
+
+    /// A vehicle whose braking path is already inside a presumed-failed
+    /// teammate's disc brakes, whatever the agreed plan says: that teammate may
+    /// stand anywhere in the disc. Outside the disc it flies the plan.
+    #[test]
+    fn a_vehicle_inside_a_presumed_failed_teammates_disc_brakes() {
+        let team = &square_team()[..3];
+        let mut obj = Crowd(Vector2::new(8.0, 8.0));
+        let mut controls = [Vector2::zeros(); 4];
+        controls[1] = Vector2::new(0.5, 0.5);
+        let plan = Proposal {
+            from: 0,
+            step: 0,
+            round: 1,
+            beta: 0.5,
+            done: true,
+            n: 3,
+            controls,
+            reference: controls,
+            state: team[0],
+            stale: 0,
+            lost: 1 << 2,
+        };
+        let lost = Staleness {
+            stale: 0,
+            lost: 1 << 2,
+        };
+        // One flight from rest: a disc of radius 1.41 m around (5, 9), 5.66 m
+        // from vehicle 1. Five: a disc over most of the field.
+        for (flights, flown) in [(1, controls[1]), (5, Vector2::zeros())] {
+            let mut p = Planner::<4>::new(1, 3, config(Mode::Single), dynamics()).unwrap();
+            p.set_flights(2, flights);
+            p.begin_from(0, team, lost, 0, &mut obj).unwrap();
+            assert_eq!(
+                p.on_proposal(&plan, 1, &mut obj).map(|q| q.done),
+                Some(true)
+            );
+            assert!(p.is_confirmed(), "{flights} flights");
+            assert_eq!(p.flight_control(), Some(flown), "{flights} flights");
+        }
     }
 
     #[test]
