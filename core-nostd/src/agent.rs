@@ -215,6 +215,11 @@ pub struct Agent<
     /// [`Agent::rejoin`] (bit per id): neither heard since nor learned from a
     /// teammate that witnessed them.
     unwitnessed: u32,
+    /// Teammates last learned of from witnesses since that rejoin, not heard
+    /// since: later sightings of them are merged too.
+    learned: u32,
+    /// The step of the last rejoin (0: none).
+    jumped_to: u32,
     /// Whether this step's plan was refused for a silent teammate in
     /// `unwitnessed` ([`Agent::plan`]): no plan is made, held or flown.
     standing_down: bool,
@@ -325,6 +330,8 @@ impl<
             team_step: [None; V],
             plan_step: [None; V],
             unwitnessed: 0,
+            learned: 0,
+            jumped_to: 0,
             standing_down: false,
             stood_down: 0,
             inbox: heapless::Vec::new(),
@@ -400,6 +407,8 @@ impl<
         self.team_step = [None; V];
         self.plan_step = [None; V];
         self.unwitnessed = 0;
+        self.learned = 0;
+        self.jumped_to = 0;
         self.standing_down = false;
         self.stood_down = 0;
         self.inbox.clear();
@@ -573,7 +582,7 @@ impl<
                 if q.standing_down {
                     self.stood_down |= bit(from);
                 }
-                Ok(self.sightings(q.about).map(Message::Sightings))
+                Ok(self.sightings(q.about))
             }
             Message::Sightings(s) => {
                 self.learn(s)?;
@@ -582,9 +591,17 @@ impl<
         }
     }
 
-    /// What this vehicle witnessed of the teammates in `about`: its own state,
-    /// and the last state heard of each it is not itself blind to.
-    fn sightings(&self, about: u32) -> Option<Sightings<V>> {
+    /// What this vehicle witnessed of the teammates in `about` (bit per id), as
+    /// the message answering a query: its own state, and the last state it
+    /// holds of each teammate it has witnessed (heard since its last rejoin, or
+    /// learned of from a witness). `None` if it has nothing to say (or is not
+    /// configured).
+    pub fn sightings(&self, about: u32) -> Option<Message<V>> {
+        self.configured().ok()?;
+        self.sightings_of(about).map(Message::Sightings)
+    }
+
+    fn sightings_of(&self, about: u32) -> Option<Sightings<V>> {
         let mut seen = heapless::Vec::new();
         for j in 0..self.n.min(V) {
             if about & bit(j) == 0 || (j != self.id && self.unwitnessed & bit(j) != 0) {
@@ -612,10 +629,12 @@ impl<
         })
     }
 
-    /// Takes a teammate's sightings: each teammate this agent is blind to gets
-    /// the newer of the two last states, and the witness's record of the plans
-    /// that flew it. Sightings of later steps than this one refuse the whole
-    /// message (nothing changes); ones with an invalid state are ignored.
+    /// Takes a teammate's sightings: each teammate this agent has not heard
+    /// since its last rejoin gets the newer of the two last states, and the
+    /// later of its own and the witness's last step a plan flew it (so what
+    /// either knows flew it grows its disc; every witness's answer is merged).
+    /// Sightings of later steps than this one refuse the whole message
+    /// (nothing changes); ones with an invalid state are ignored.
     fn learn(&mut self, s: &Sightings<V>) -> Result<(), AgentError> {
         let later =
             |x: &Sighting| x.heard > self.step || x.flown_until.is_some_and(|f| f > self.step);
@@ -628,7 +647,9 @@ impl<
                 position: Vector2::new(x.state[0], x.state[1]),
                 velocity: Vector2::new(x.state[2], x.state[3]),
             };
-            if j >= self.n || self.unwitnessed & bit(j) == 0 || self.dynamics.check(&k).is_err() {
+            let b = bit(j);
+            let open = (self.unwitnessed | self.learned) & b != 0;
+            if j >= self.n || !open || self.dynamics.check(&k).is_err() {
                 continue;
             }
             if self.team_step[j].is_none_or(|h| x.heard >= h) {
@@ -636,8 +657,9 @@ impl<
                 self.team_step[j] = Some(x.heard);
                 self.planner.observe(j, x.heard, &k);
             }
-            self.plan_step[j] = x.flown_until;
-            self.unwitnessed &= !bit(j);
+            self.plan_step[j] = self.plan_step[j].max(x.flown_until);
+            self.unwitnessed &= !b;
+            self.learned |= b;
         }
         Ok(())
     }
@@ -653,7 +675,16 @@ impl<
         if newest && from != self.id && self.dynamics.check(k).is_ok() {
             self.team[from] = *k;
             self.team_step[from] = Some(step);
-            self.unwitnessed &= !bit(from);
+            let b = bit(from);
+            if self.unwitnessed & b != 0 {
+                // Not seen through the steps skipped: it may have flown each.
+                let skipped = Some(self.jumped_to.saturating_sub(1));
+                if let Some(p) = self.plan_step.get_mut(from) {
+                    *p = (*p).max(skipped);
+                }
+            }
+            self.unwitnessed &= !b;
+            self.learned &= !b;
             self.planner.observe(from, step, k);
         }
     }
@@ -669,6 +700,10 @@ impl<
     /// time it stands down ([`Agent::plan`]), since it cannot tell where they
     /// may be. A caller collecting measurements waits for their answers.
     pub fn blind_to(&self) -> u32 {
+        // The joint strategy plans around no one (it needs a perfect radio).
+        if self.strategy == Strategy::Joint {
+            return 0;
+        }
         self.unwitnessed & self.staleness().lost
     }
 
@@ -873,6 +908,21 @@ impl<
         }
     }
 
+    /// Whether [`Agent::control`] is the own entry of a confirmed agreed plan
+    /// this vehicle may fly (for the joint strategy: whether it has solved the
+    /// step), not braking for want of one.
+    pub fn flies_agreed_plan(&self) -> bool {
+        match self.strategy {
+            Strategy::Joint => self.joint_control.is_some(),
+            _ => {
+                let pl = &self.planner;
+                !self.standing_down
+                    && pl.is_confirmed()
+                    && pl.plan_in_flight().is_some_and(|p| p.flyable_by(self.id))
+            }
+        }
+    }
+
     /// The control to apply: for Algorithm 1, the own entry of a flyable agreed
     /// plan, else braking ([`Planner::flight_control`]: safe whatever the radio
     /// lost); for the joint strategy, the centralized solution. `None` before the
@@ -933,8 +983,8 @@ impl<
     /// measurements are dropped, the fused record moves with the steps, and the
     /// filter keeps what it knows (the target does not move). Teammates not heard
     /// since count as silent for the steps skipped, so they are presumed failed
-    /// until heard again, and as flying a plan in each skipped step; until heard
-    /// or learned of ([`Message::Sightings`]) they are unwitnessed
+    /// until heard again; until heard (then counted as flying a plan in each
+    /// skipped step) or learned of ([`Message::Sightings`]) they are unwitnessed
     /// ([`Agent::blind_to`]). `Err(WrongStep)` unless `step` is after the
     /// current one, by at most [`MAX_REJOIN_STEPS`]; nothing changes on `Err`.
     pub fn rejoin(&mut self, step: u32) -> Result<Kinematics, AgentError> {
@@ -957,9 +1007,12 @@ impl<
             *f = f.checked_shl(skipped).unwrap_or(0);
         }
         // Every state held is older than the jump (none is heard ahead of the
-        // agent's step), and a plan may have flown its vehicle in every step skipped.
-        self.plan_step = [Some(step - 1); V];
+        // agent's step): until heard again (a plan may then have flown its
+        // vehicle in every step skipped) or learned of from a witness, no
+        // teammate is planned around.
+        self.jumped_to = step;
         self.unwitnessed = team_mask(self.n) & !bit(self.id);
+        self.learned = 0;
         self.standing_down = false;
         self.stood_down = 0;
         self.joint_control = None;
@@ -1015,7 +1068,7 @@ mod tests {
         assert_eq!(size_of::<Planner<4>>(), 640);
         assert_eq!(
             size_of::<Agent<BearingSensor, 1000, 4, 256, 32, 1344, 256>>(),
-            32_160
+            32_168
         );
     }
 
@@ -1363,6 +1416,65 @@ mod tests {
         a.receive(&m(10), 0).unwrap();
         assert_eq!(a.staleness().lost, 0b100);
         assert_eq!(a.rejoin(10), Err(AgentError::WrongStep));
+    }
+
+    /// After a rejoin, what the vehicle knew and what every witness says are
+    /// merged: the newest state, and the latest step a plan flew the teammate,
+    /// so its disc never shrinks below what either knew. A teammate heard again
+    /// with an old state counts as flying every step skipped.
+    #[test]
+    fn sightings_merge_with_what_the_vehicle_knew_and_with_each_other() {
+        let sensor = BearingSensor::bounded(0.1).unwrap();
+        let mut r = Box::new(TestAgent::new(&config(0, 4, Strategy::Single, 1), sensor).unwrap());
+        for _ in 0..8 {
+            r.advance(Vector2::zeros());
+        }
+        let at = |x: f32| Kinematics {
+            position: Vector2::new(x, 20.0),
+            velocity: Vector2::zeros(),
+        };
+        r.team[2] = at(20.0);
+        r.team_step[2] = Some(5);
+        r.plan_step[2] = Some(7);
+        r.rejoin(10).unwrap();
+        assert_eq!(r.blind_to() & 0b100, 0b100);
+        let answer = |from: u8, heard, flown_until, x| {
+            Message::Sightings(Sightings {
+                vehicle: from,
+                step: 10,
+                seen: heapless::Vec::from_slice(&[Sighting {
+                    about: 2,
+                    heard,
+                    state: [x, 20.0, 0.0, 0.0],
+                    flown_until,
+                }])
+                .unwrap(),
+            })
+        };
+        // An older sighting: its state is not taken, its record does not shrink r's.
+        r.receive(&answer(1, 3, Some(4), 30.0), 0).unwrap();
+        assert_eq!(
+            (r.team_step[2], r.plan_step[2], r.team[2]),
+            (Some(5), Some(7), at(20.0))
+        );
+        assert_eq!(r.blind_to() & 0b100, 0);
+        // A second witness's newer one is merged in.
+        r.receive(&answer(3, 6, Some(9), 25.0), 0).unwrap();
+        assert_eq!(
+            (r.team_step[2], r.plan_step[2], r.team[2]),
+            (Some(6), Some(9), at(25.0))
+        );
+        // Vehicle 1, heard again with a state of step 4 (a late frame), may have
+        // flown every step up to the jump.
+        let late = Message::Measurement(Measurement {
+            vehicle: 1,
+            step: 4,
+            position: [9.0, 5.0],
+            velocity: [0.0, 0.0],
+            z: 0.1,
+        });
+        r.receive(&late, 0).unwrap();
+        assert_eq!((r.team_step[1], r.plan_step[1]), (Some(4), Some(9)));
     }
 
     /// A vehicle that rejoined presumes failed a teammate it has not heard since:

@@ -1458,7 +1458,7 @@ impl<'c> Team<'c> {
                     .control()
                     .filter(|u| !mismatch && u.iter().all(|c| c.is_finite()))
                     .unwrap_or_else(|| v.agent.braking_control());
-                let mut agreed = flies_agreed_plan(&v.agent);
+                let mut agreed = v.agent.flies_agreed_plan();
                 match self.sabotage {
                     Sabotage::AlwaysBrake => {
                         u = v.agent.braking_control();
@@ -1710,13 +1710,6 @@ impl<'c> Team<'c> {
         }
         Ok(())
     }
-}
-
-/// Whether `a` flies its entry of a confirmed agreed plan (not braking for want
-/// of one).
-fn flies_agreed_plan(a: &FuzzAgent) -> bool {
-    let pl = a.planner();
-    pl.is_confirmed() && pl.plan_in_flight().is_some_and(|p| p.flyable_by(a.id()))
 }
 
 fn measurement(vehicle: u8, step: u32) -> Message<V> {
