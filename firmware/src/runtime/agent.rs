@@ -41,6 +41,10 @@ pub trait TeamAgent<const V: usize> {
     fn presumed_lost(&self) -> u32;
     /// Silent teammates not witnessed since a rejoin ([`Agent::blind_to`]).
     fn blind_to(&self) -> u32;
+    /// The sightings answering a query about `about` ([`Agent::sightings`]).
+    fn sightings(&self, about: u32) -> Option<Message<V>>;
+    /// Whether the control is a confirmed agreed plan's ([`Agent::flies_agreed_plan`]).
+    fn flies_agreed_plan(&self) -> bool;
     /// The query to broadcast this step, if any ([`Agent::query`]).
     fn query(&self) -> Option<Message<V>>;
     /// Overrides the own state with a navigation fix ([`Agent::set_kinematics`]).
@@ -98,6 +102,12 @@ impl<
     }
     fn blind_to(&self) -> u32 {
         Agent::blind_to(self)
+    }
+    fn sightings(&self, about: u32) -> Option<Message<V>> {
+        Agent::sightings(self, about)
+    }
+    fn flies_agreed_plan(&self) -> bool {
+        Agent::flies_agreed_plan(self)
     }
     fn query(&self) -> Option<Message<V>> {
         Agent::query(self)

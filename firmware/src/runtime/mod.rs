@@ -27,8 +27,9 @@
 //!    says so in [`Event::Advanced`].
 //!
 //! Every poll also drains the link (at most [`RX_PER_POLL`] messages) and sends
-//! what is queued: this step's measurement (or heartbeat), a query or the
-//! sightings answering one, and the newest own proposal, one slot each. A message the link refuses ([`LinkError::TxFull`])
+//! what is queued: this step's measurement (or heartbeat), the agent's query,
+//! the sightings answering every query heard this step, and the newest own
+//! proposal, one slot each. A message the link refuses ([`LinkError::TxFull`])
 //! stays queued and is retried on the next poll; a newer proposal replaces an
 //! unsent older one (peers would ignore the older one anyway).
 //!
@@ -38,8 +39,8 @@
 //! that arrives before planning began is held, and so is anything of a later step
 //! (a faster peer): at most [`HOLD`] messages, replayed when their phase comes.
 //! Stale proposals and the vehicle's own echoes are ignored. A query or
-//! sightings of step t goes to the agent at once, in any phase (its answer out
-//! in the answer slot), and marks its sender heard.
+//! sightings of step t goes to the agent at once, in any phase (a query's
+//! teammates join the answer), and marks its sender heard.
 //!
 //! **Rejoining.** A frame two or more steps ahead is refused (counted as an
 //! implausible step) but its sender's step is noted. When half the teammates
@@ -429,8 +430,11 @@ pub struct Vehicle<'a, A, B, L, C, T, const V: usize> {
     started: bool,
     held: heapless::Deque<Message<V>, HOLD>,
     out_measurement: Option<Message<V>>,
-    /// A query, or the sightings that answer one.
-    out_answer: Option<Message<V>>,
+    /// The agent's query of this step.
+    out_query: Option<Message<V>>,
+    /// The teammates asked about this step (bit per id): one answer, built
+    /// when sent, covers every query heard.
+    answer_about: u32,
     out_proposal: Option<Message<V>>,
     /// The latest navigation fix not yet flown from: the own state at a rejoin.
     nav_fix: Option<Kinematics>,
@@ -496,7 +500,8 @@ where
             started: false,
             held: heapless::Deque::new(),
             out_measurement: None,
-            out_answer: None,
+            out_query: None,
+            answer_about: 0,
             out_proposal: None,
             nav_fix: None,
             outcomes: heapless::Deque::new(),

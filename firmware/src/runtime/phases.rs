@@ -168,11 +168,14 @@ where
                     }
                     Err(e) => Err(VehicleError::Agent(e)),
                 };
-                let agreed = self.agent.is_planned();
-                if agreed || now.saturating_sub(since) >= self.config.plan_timeout_ms {
-                    if !agreed {
+                let settled = self.agent.is_planned();
+                if settled || now.saturating_sub(since) >= self.config.plan_timeout_ms {
+                    if !settled {
                         self.stats.plan_timeouts = self.stats.plan_timeouts.saturating_add(1);
                     }
+                    // Settled is not flown: a vehicle standing down, or one a
+                    // teammate's stand-down settled, brakes.
+                    let agreed = self.agent.flies_agreed_plan();
                     let mismatched = self.opener.mismatched();
                     let control = if mismatched == 0 {
                         self.agent.control()
@@ -223,7 +226,8 @@ where
         self.heard = 0;
         self.held.clear();
         self.out_measurement = None;
-        self.out_answer = None;
+        self.out_query = None;
+        self.answer_about = 0;
         self.out_proposal = None;
         self.stats.rejoins = self.stats.rejoins.saturating_add(1);
         Ok(Event::Rejoined { from, to })
@@ -261,6 +265,7 @@ where
         };
         let k = self.agent.advance(u.into());
         self.nav_fix = None;
+        self.answer_about = 0;
         self.heard = 0;
         self.state = State::Sense {
             request: None,

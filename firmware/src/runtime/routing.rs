@@ -110,9 +110,11 @@ where
             // sender is heard (a vehicle that rejoined refused its measurement).
             Message::Query(_) | Message::Sightings(_) => {
                 if m.step() == step {
-                    let out = self.give(&m, tick)?;
+                    self.give(&m, tick)?;
                     self.heard |= bit(from);
-                    self.queue_answer(out);
+                    if let Message::Query(q) = &m {
+                        self.answer_about |= q.about;
+                    }
                     Ok(())
                 } else if m.step() > step {
                     self.hold(m)
@@ -171,27 +173,24 @@ where
         if self.out_measurement.replace(m).is_some() {
             self.stats.superseded = self.stats.superseded.saturating_add(1);
         }
-        let q = self.agent.query();
-        self.queue_answer(q);
+        self.out_query = self.agent.query();
     }
 
-    fn queue_answer(&mut self, a: Option<Message<V>>) {
-        if let Some(a) = a {
-            if self.out_answer.replace(a).is_some() {
-                self.stats.superseded = self.stats.superseded.saturating_add(1);
-            }
-        }
-    }
-
-    /// Seals and sends the queued measurement, then the queued query or
-    /// sightings, then the queued proposal.
+    /// Seals and sends the queued measurement, the query, the sightings
+    /// answering this step's queries, then the proposal.
     pub(super) fn flush(&mut self) -> Result<(), VehicleError> {
         let floor = self
             .epoch
             .saturating_add(self.clock.now_ms().saturating_mul(100));
+        // Built when sent, so it holds what this vehicle knows now.
+        let mut answer = match self.answer_about {
+            0 => None,
+            about => self.agent.sightings(about),
+        };
         for slot in [
             &mut self.out_measurement,
-            &mut self.out_answer,
+            &mut self.out_query,
+            &mut answer,
             &mut self.out_proposal,
         ] {
             if let Some(m) = slot.as_ref() {
@@ -212,6 +211,8 @@ where
                 }
             }
         }
+        // Everything went out (an answer refused above is built again).
+        self.answer_about = 0;
         Ok(())
     }
 
