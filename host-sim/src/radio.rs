@@ -333,6 +333,7 @@ pub struct Radio {
     channel: Channel,
     sealers: Vec<Sealer>,
     openers: Vec<Opener<MAX_TEAM>>,
+    digests: Vec<u32>,
     buf: Vec<u8>,
 }
 
@@ -358,7 +359,18 @@ impl Radio {
             openers: (0..n)
                 .map(|i| Opener::new(key.clone(), i as u8, n, digests[i]))
                 .collect(),
+            digests: digests.to_vec(),
             buf: vec![0u8; max_sealed_len(MAX_TEAM)],
+        }
+    }
+
+    /// Vehicle `i`'s computer restarted: its receiver forgets every sender's
+    /// replay window and its mismatch record (its rejection counts stay, for
+    /// the mission's report); its sender's counter goes on, as a vehicle's
+    /// clock-based counter does.
+    pub fn restart(&mut self, i: usize) {
+        if let (Some(o), Some(&d)) = (self.openers.get_mut(i), self.digests.get(i)) {
+            o.reset(d);
         }
     }
 

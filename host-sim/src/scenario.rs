@@ -881,10 +881,19 @@ impl Scenario {
                     format!("no vehicle {} in a team of {n}", r.vehicle),
                 ));
             }
-            if r.at_step < 2 {
+            if !(2..=self.steps).contains(&r.at_step) {
                 return Err(bad(
                     &format!("restarts[{k}].at_step"),
-                    "must be 2 or later (a restart before step 1 is a late start)",
+                    "must be from 2 (a restart before step 1 is a late start) to the mission's steps",
+                ));
+            }
+            if self.failures.iter().any(|f| f.vehicle == r.vehicle) {
+                return Err(bad(
+                    &format!("restarts[{k}].vehicle"),
+                    format!(
+                        "vehicle {} also fails: a failed vehicle does not restart",
+                        r.vehicle
+                    ),
                 ));
             }
             if r.down_steps > self.steps {

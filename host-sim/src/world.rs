@@ -401,7 +401,8 @@ impl<'s> Mission<'s> {
         (0..self.agents.len())
             .map(|i| {
                 self.s.restarts.iter().any(|r| {
-                    r.vehicle == i && (r.at_step..r.at_step + r.down_steps).contains(&(t + 1))
+                    let back = r.at_step.saturating_add(r.down_steps);
+                    r.vehicle == i && (r.at_step..back).contains(&(t + 1))
                 })
             })
             .collect()
@@ -417,8 +418,10 @@ impl<'s> Mission<'s> {
             if r.at_step == t + 1 {
                 a.init(&self.configs[r.vehicle]).map_err(werr)?;
                 a.set_kinematics(plant).map_err(werr)?;
+                // Its receiver's replay windows and mismatch record go too.
+                self.air.restart(r.vehicle);
             }
-            if r.at_step + r.down_steps == t + 1 && a.step() < t {
+            if r.at_step.saturating_add(r.down_steps) == t + 1 && a.step() < t {
                 a.rejoin(t).map_err(werr)?;
                 a.set_kinematics(plant).map_err(werr)?;
             }
