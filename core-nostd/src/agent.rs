@@ -1074,6 +1074,17 @@ mod tests {
 
     type TestAgent = Agent<BearingSensor, 300, 4, 64>;
 
+    /// Vehicle `vehicle`'s measurement `z` of step `step`, from state `(x, v)`.
+    fn heard(vehicle: u8, step: u32, x: [f32; 2], v: [f32; 2], z: f32) -> Message<4> {
+        Message::Measurement(Measurement {
+            vehicle,
+            step,
+            position: x,
+            velocity: v,
+            z,
+        })
+    }
+
     fn config(id: u8, team: usize, strategy: Strategy, seed: u64) -> AgentConfig {
         AgentConfig {
             id,
@@ -1328,15 +1339,7 @@ mod tests {
         let sensor = BearingSensor::bounded(0.1).unwrap();
         let mut a = Box::new(TestAgent::new(&config(0, 3, Strategy::Single, 1), sensor).unwrap());
         let before = a.filter().clone();
-        let m = |vehicle, step, z| {
-            Message::Measurement(Measurement {
-                vehicle,
-                step,
-                position: [9.0, 5.0],
-                velocity: [0.0, 0.0],
-                z,
-            })
-        };
+        let m = |vehicle, step, z| heard(vehicle, step, [9.0, 5.0], [0.0, 0.0], z);
         assert_eq!(a.receive(&m(5, 0, 0.1), 0), Err(AgentError::UnknownVehicle));
         assert_eq!(a.receive(&m(1, 3, 0.1), 0), Err(AgentError::WrongStep));
         assert_eq!(a.receive(&m(0, 0, 0.1), 0), Err(AgentError::OwnId));
@@ -1381,15 +1384,7 @@ mod tests {
     fn rejoin_jumps_forward_braking_and_keeps_the_fused_record() {
         let sensor = BearingSensor::bounded(0.1).unwrap();
         let mut a = Box::new(TestAgent::new(&config(0, 3, Strategy::Single, 1), sensor).unwrap());
-        let m = |step| {
-            Message::Measurement(Measurement {
-                vehicle: 1,
-                step,
-                position: [9.0, 5.0],
-                velocity: [0.0, 0.0],
-                z: 0.4,
-            })
-        };
+        let m = |step| heard(1, step, [9.0, 5.0], [0.0, 0.0], 0.4);
         a.receive(&m(0), 0).unwrap();
         a.fuse();
         let moving = Kinematics {
@@ -1466,13 +1461,7 @@ mod tests {
         );
         // Vehicle 1, heard again with a state of step 4 (a late frame), may have
         // flown every step up to the jump.
-        let late = Message::Measurement(Measurement {
-            vehicle: 1,
-            step: 4,
-            position: [9.0, 5.0],
-            velocity: [0.0, 0.0],
-            z: 0.1,
-        });
+        let late = heard(1, 4, [9.0, 5.0], [0.0, 0.0], 0.1);
         r.receive(&late, 0).unwrap();
         assert_eq!((r.team_step[1], r.plan_step[1]), (Some(4), Some(9)));
     }
@@ -1494,13 +1483,7 @@ mod tests {
         for _ in 0..3 {
             w.advance(Vector2::zeros());
         }
-        let m2 = Message::Measurement(Measurement {
-            vehicle: 2,
-            step: 3,
-            position: [30.0, 12.0],
-            velocity: [1.0, 0.0],
-            z: 0.0,
-        });
+        let m2 = heard(2, 3, [30.0, 12.0], [1.0, 0.0], 0.0);
         w.receive(&m2, 0).unwrap();
         w.fuse();
         for _ in 3..9 {

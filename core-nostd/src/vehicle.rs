@@ -252,6 +252,14 @@ impl Dynamics {
     /// braking; those paths are monotone but for a first reversal, so their ends
     /// and the start bound them. The disc holds that box, cut to the field.
     pub fn stopping_disc(&self, k: &Kinematics, flights: u32) -> (Vector2<f32>, f32) {
+        let (lo, hi) = self.reach_box(k, flights);
+        ((lo + hi) * 0.5, (hi - lo).norm() * 0.5)
+    }
+
+    /// The box (lower and upper corners) that [`Self::stopping_disc`] holds:
+    /// per axis, every position reachable by flying `flights` steps (at least
+    /// one) and braking to rest, cut to the field.
+    pub fn reach_box(&self, k: &Kinematics, flights: u32) -> (Vector2<f32>, Vector2<f32>) {
         let steps = flights.clamp(1, 64);
         let a = self.u_max * self.dt;
         let mut lo = Vector2::zeros();
@@ -271,7 +279,30 @@ impl Dynamics {
             lo[axis] = math::clamp(x0.min(rest(-1.0)), field_lo, field_hi);
             hi[axis] = math::clamp(x0.max(rest(1.0)), field_lo, field_hi);
         }
-        ((lo + hi) * 0.5, (hi - lo).norm() * 0.5)
+        (lo, hi)
+    }
+
+    /// Whether a vehicle in state `k`, braking from now on, passes through the
+    /// closed box `lo..=hi` (at its start, or on any segment of its path to rest).
+    pub fn braking_path_enters(&self, k: &Kinematics, lo: Vector2<f32>, hi: Vector2<f32>) -> bool {
+        let a_max = self.u_max * self.dt;
+        let steps = crate::math::ceil_to_usize(self.v_max / a_max).min(MAX_STOPPING_STEPS);
+        let (mut p, mut v) = (k.position, k.velocity);
+        if segment_meets_box(p, p, lo, hi) {
+            return true;
+        }
+        for _ in 0..steps {
+            if v == Vector2::zeros() {
+                break;
+            }
+            v -= v.map(|c| math::clamp(c, -a_max, a_max));
+            let q = p + v * self.dt;
+            if segment_meets_box(p, q, lo, hi) {
+                return true;
+            }
+            p = q;
+        }
+        false
     }
 
     /// Next state under control `u`, first clamped into the feasible box (NaN
@@ -367,6 +398,29 @@ pub fn segment_separation(
         0.0
     };
     (r0 + d * s).norm()
+}
+
+/// Whether the segment from `a` to `b` meets the closed box `lo..=hi`
+/// (slab clipping; NaN never meets).
+fn segment_meets_box(a: Vector2<f32>, b: Vector2<f32>, lo: Vector2<f32>, hi: Vector2<f32>) -> bool {
+    let (mut t0, mut t1) = (0.0f32, 1.0f32);
+    for axis in 0..2 {
+        let (x, d) = (a[axis], b[axis] - a[axis]);
+        if d == 0.0 {
+            if !(x >= lo[axis] && x <= hi[axis]) {
+                return false;
+            }
+        } else {
+            let (u, w) = ((lo[axis] - x) / d, (hi[axis] - x) / d);
+            let (u, w) = if u <= w { (u, w) } else { (w, u) };
+            t0 = t0.max(u);
+            t1 = t1.min(w);
+            if !(t0 <= t1) {
+                return false;
+            }
+        }
+    }
+    true
 }
 
 /// On [a, b], the boundary of the set where `ok` holds, for `ok` monotone: if
@@ -529,6 +583,62 @@ mod tests {
     }
 
     #[test]
+    fn a_braking_path_enters_a_box_where_its_samples_do() {
+        let d = paper();
+        let mut rng = Rng::new(29);
+        let (mut entered, mut missed) = (0, 0);
+        for _ in 0..2000 {
+            let k = reachable(&d, &mut rng);
+            let c = k.position + Vector2::new(rng.uniform_in(-6.0, 6.0), rng.uniform_in(-6.0, 6.0));
+            let h = Vector2::new(rng.uniform_in(0.0, 4.0), rng.uniform_in(0.0, 4.0));
+            let (lo, hi) = (c - h, c + h);
+            let enters = d.braking_path_enters(&k, lo, hi);
+            // Dense samples of the straight segments between braking steps.
+            let mut sampled = false;
+            let mut s = k;
+            for _ in 0..MAX_STOPPING_STEPS + 1 {
+                let t = d.step(&s, d.braking_control(&s));
+                for q in 0..=64 {
+                    let p = s.position + (t.position - s.position) * (q as f32 / 64.0);
+                    sampled |= (0..2).all(|a| p[a] >= lo[a] && p[a] <= hi[a]);
+                }
+                s = t;
+            }
+            // Sampling can only miss a corner graze, never invent an entry.
+            if sampled {
+                assert!(enters, "{k:?} {lo:?} {hi:?}");
+            }
+            entered += usize::from(enters);
+            missed += usize::from(enters && !sampled);
+        }
+        assert!(entered > 100, "{entered} entries");
+        assert!(missed <= entered / 50, "{missed} of {entered} not sampled");
+        let at = |x: f32, vx: f32| Kinematics {
+            position: Vector2::new(x, 10.0),
+            velocity: Vector2::new(vx, 0.0),
+        };
+        let (lo, hi) = (Vector2::new(14.0, 9.0), Vector2::new(16.0, 11.0));
+        assert!(
+            d.braking_path_enters(&at(15.0, 0.0), lo, hi),
+            "at rest inside"
+        );
+        assert!(
+            !d.braking_path_enters(&at(10.0, 0.0), lo, hi),
+            "at rest outside"
+        );
+        assert!(
+            d.braking_path_enters(&at(12.0, 4.0), lo, hi),
+            "braking into it"
+        );
+        assert!(
+            !d.braking_path_enters(&at(12.0, -4.0), lo, hi),
+            "braking away"
+        );
+        let nan = Vector2::new(f32::NAN, 0.0);
+        assert!(!d.braking_path_enters(&at(15.0, 0.0), nan, hi));
+    }
+
+    #[test]
     fn the_stopping_disc_holds_every_flight_and_its_braking() {
         let d = paper();
         let mut rng = Rng::new(17);
@@ -538,7 +648,13 @@ mod tests {
             let (centre, radius) = d.stopping_disc(&k, flights);
             assert!(radius.is_finite() && radius >= 0.0);
             // Each segment between samples is straight, so its ends suffice.
-            let inside = |p: Vector2<f32>| (p - centre).norm() <= radius * (1.0 + 1e-5) + 1e-5;
+            // The reach box the pin of a vehicle inside a disc relies on holds
+            // it all too.
+            let (lo, hi) = d.reach_box(&k, flights);
+            let in_disc = |p: Vector2<f32>| (p - centre).norm() <= radius * (1.0 + 1e-5) + 1e-5;
+            let in_box =
+                |p: Vector2<f32>| (0..2).all(|a| p[a] >= lo[a] - 1e-4 && p[a] <= hi[a] + 1e-4);
+            let inside = |p: Vector2<f32>| in_disc(p) && in_box(p);
             assert!(inside(k.position));
             let mut s = k;
             for _ in 0..flights {

@@ -170,7 +170,7 @@ impl<const V: usize> Planner<V> {
                 self.presume_failed(i, k);
             }
         }
-        self.pin_inside_discs();
+        self.pin_inside_discs(team);
         // Everyone builds the same initial solution (round 0: hover, clamped into the
         // boxes), as if vehicle n-1 had sent it.
         let mut controls = [Vector2::zeros(); V];
@@ -321,16 +321,11 @@ impl<const V: usize> Planner<V> {
         self.braked[id] = self
             .dynamics
             .step(state, self.dynamics.braking_control(state));
+        // Pins for its disc, if it had one, stay: braking is never unsafe.
+        self.boxes[id] = self.dynamics.control_box(state);
         self.margins[id] = None;
         self.staleness.stale &= !bit(id);
         self.staleness.lost &= !bit(id);
-        // Its disc is gone: every box is as built, then pinned again.
-        for i in 0..self.n() {
-            if self.staleness.lost & bit(i) == 0 {
-                self.boxes[i] = self.dynamics.control_box(&self.team[i]);
-            }
-        }
-        self.pin_inside_discs();
     }
 
     /// The teammates whose states this step the plan still lacks.
@@ -673,16 +668,9 @@ mod tests {
         );
     }
 
-    /// A vehicle whose braking path is already inside a presumed-failed
-    /// teammate's disc brakes, whatever the agreed plan says: that teammate may
-    /// stand anywhere in the disc. Outside the disc it flies the plan.
-    #[test]
-    fn a_vehicle_inside_a_presumed_failed_teammates_disc_brakes() {
-        let team = &square_team()[..3];
-        let mut obj = Crowd(Vector2::new(8.0, 8.0));
-        let mut controls = [Vector2::zeros(); 4];
-        controls[1] = Vector2::new(0.5, 0.5);
-        let plan = Proposal {
+    /// Vehicle 0's agreed plan of step 0 for the three vehicles of `team`.
+    fn agreed_by_0(team: &[Kinematics], controls: [Vector2<f32>; 4], lost: u32) -> Proposal<4> {
+        Proposal {
             from: 0,
             step: 0,
             round: 1,
@@ -693,8 +681,20 @@ mod tests {
             reference: controls,
             state: team[0],
             stale: 0,
-            lost: 1 << 2,
-        };
+            lost,
+        }
+    }
+
+    /// A vehicle whose braking path is already inside a presumed-failed
+    /// teammate's disc brakes, whatever the agreed plan says: that teammate may
+    /// stand anywhere in the disc. Outside the disc it flies the plan.
+    #[test]
+    fn a_vehicle_inside_a_presumed_failed_teammates_disc_brakes() {
+        let team = &square_team()[..3];
+        let mut obj = Crowd(Vector2::new(8.0, 8.0));
+        let mut controls = [Vector2::zeros(); 4];
+        controls[1] = Vector2::new(0.5, 0.5);
+        let plan = agreed_by_0(team, controls, 1 << 2);
         let lost = Staleness {
             stale: 0,
             lost: 1 << 2,
@@ -723,19 +723,7 @@ mod tests {
         assert_eq!(receiver.begin(0, team, 0, &mut obj).unwrap(), None);
         let mut controls = [Vector2::zeros(); 4];
         controls[1] = Vector2::new(0.5, 0.5);
-        let plan = |lost: u32| Proposal {
-            from: 0,
-            step: 0,
-            round: 1,
-            beta: 0.5,
-            done: true,
-            n: 3,
-            controls,
-            reference: controls,
-            state: team[0],
-            stale: 0,
-            lost,
-        };
+        let plan = |lost: u32| agreed_by_0(team, controls, lost);
         // Vehicle 0 agreed a plan presuming vehicle 2 failed: vehicle 1 brakes
         // rather than fly around a stale vehicle 2, and does not confirm it, now
         // or on any later tick, so vehicle 0 does not fly it either.

@@ -53,7 +53,10 @@
 //! holding that same plan ([`Planner::is_confirmed`]); otherwise it brakes
 //! ([`Planner::flight_control`]). Every plan is checked with any of its vehicles
 //! braking instead, so whoever flies and whoever brakes, the team keeps its
-//! separation. Outside the guarantee: a live vehicle presumed failed.
+//! separation. A presumed-failed teammate is planned around by the disc it can
+//! reach ([`Dynamics::stopping_disc`]); a vehicle whose braking path already
+//! passes through the region the disc holds brakes, whatever the plan says.
+//! Outside the guarantee: a live vehicle presumed failed.
 //!
 //! Invariants: controls in every proposal lie in their vehicle's feasible box; all
 //! calls are total (bad input gets a [`PlanError`], unknown or stale proposals are

@@ -47,8 +47,8 @@ impl<const V: usize> Planner<V> {
     /// of the disc that holds all of that ([`Dynamics::stopping_disc`]): vehicle
     /// `i` stands still at its centre, its radius a margin on every separation
     /// with it. These constraints rank after those between vehicles known to fly
-    /// ([`Safety::lost`]). A vehicle whose braking path already comes within
-    /// d_min of a disc brakes ([`Self::pin_inside_discs`]).
+    /// ([`Safety::lost`]). A vehicle whose braking path already passes through
+    /// the region the disc holds brakes ([`Self::pin_inside_discs`]).
     pub(super) fn presume_failed(&mut self, i: usize, last: &Kinematics) {
         let flights = self.flights.get(i).copied().unwrap_or(1);
         let (centre, radius) = self.dynamics.stopping_disc(last, flights);
@@ -73,28 +73,27 @@ impl<const V: usize> Planner<V> {
     }
 
     /// Pins to braking the box of every vehicle not presumed failed whose
-    /// braking path already comes within d_min (less eps) of a presumed-failed
-    /// teammate's disc. That teammate may stand anywhere in its disc, at rest;
-    /// no move of this vehicle is known to keep clear of it, and "flying out"
-    /// towards the rim may fly towards it. Braking is the least motion, and
-    /// the one the previous step's plan checked. Call after the discs are set.
-    pub(super) fn pin_inside_discs(&mut self) {
-        let n = self.n();
+    /// braking path already passes through a presumed-failed teammate's reach
+    /// box (the box its disc holds, [`Dynamics::reach_box`], from its state last
+    /// heard in `heard`). That teammate may stand anywhere in the box, at rest,
+    /// so every move from inside it may approach it, and "flying out" of the
+    /// disc may fly towards it. Braking is the least motion, and the one the
+    /// previous step's plan checked. Call after the discs are set.
+    pub(super) fn pin_inside_discs(&mut self, heard: &[Kinematics]) {
+        let n = self.n().min(heard.len());
         let lost = self.staleness.lost;
-        let d_min = self.config.penalty.d_min();
-        let eps = self.config.eps;
         for i in 0..n {
             if lost & bit(i) != 0 {
                 continue;
             }
-            let (from, braked) = (self.team[i], self.braked[i]);
-            let inside = (0..n).any(|j| match self.margins[j] {
-                Some(r) if lost & bit(j) != 0 => {
-                    let c = &self.team[j];
-                    let d = self.dynamics.step_separation(&from, &braked, c, c) - r;
-                    !(d >= d_min - eps)
+            let from = self.team[i];
+            let inside = (0..n).any(|j| {
+                let flights = self.flights.get(j).copied().unwrap_or(1);
+                if lost & bit(j) == 0 {
+                    return false;
                 }
-                _ => false,
+                let (lo, hi) = self.dynamics.reach_box(&heard[j], flights);
+                self.dynamics.braking_path_enters(&from, lo, hi)
             });
             if inside {
                 let u = self.dynamics.braking_control(&from);
