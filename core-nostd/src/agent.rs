@@ -910,13 +910,15 @@ impl<
 
     /// Whether [`Agent::control`] is the own entry of a confirmed agreed plan
     /// this vehicle may fly (for the joint strategy: whether it has solved the
-    /// step), not braking for want of one.
+    /// step), not braking for want of one, nor pinned to braking inside a
+    /// presumed-failed teammate's reach ([`Planner::is_pinned`]).
     pub fn flies_agreed_plan(&self) -> bool {
         match self.strategy {
             Strategy::Joint => self.joint_control.is_some(),
             _ => {
                 let pl = &self.planner;
                 !self.standing_down
+                    && !pl.is_pinned()
                     && pl.is_confirmed()
                     && pl.plan_in_flight().is_some_and(|p| p.flyable_by(self.id))
             }

@@ -283,7 +283,8 @@ impl Dynamics {
     }
 
     /// Whether a vehicle in state `k`, braking from now on, passes through the
-    /// closed box `lo..=hi` (at its start, or on any segment of its path to rest).
+    /// closed box `lo..=hi` (at its start, or on any segment of its path to
+    /// rest); true for non-finite input.
     pub fn braking_path_enters(&self, k: &Kinematics, lo: Vector2<f32>, hi: Vector2<f32>) -> bool {
         let a_max = self.u_max * self.dt;
         let steps = crate::math::ceil_to_usize(self.v_max / a_max).min(MAX_STOPPING_STEPS);
@@ -401,8 +402,15 @@ pub fn segment_separation(
 }
 
 /// Whether the segment from `a` to `b` meets the closed box `lo..=hi`
-/// (slab clipping; NaN never meets).
+/// (slab clipping). Any NaN or infinite input meets: the answer that makes a
+/// caller keep clear.
 fn segment_meets_box(a: Vector2<f32>, b: Vector2<f32>, lo: Vector2<f32>, hi: Vector2<f32>) -> bool {
+    if [a, b, lo, hi]
+        .iter()
+        .any(|p| !(p[0].is_finite() && p[1].is_finite()))
+    {
+        return true;
+    }
     let (mut t0, mut t1) = (0.0f32, 1.0f32);
     for axis in 0..2 {
         let (x, d) = (a[axis], b[axis] - a[axis]);
@@ -635,7 +643,8 @@ mod tests {
             "braking away"
         );
         let nan = Vector2::new(f32::NAN, 0.0);
-        assert!(!d.braking_path_enters(&at(15.0, 0.0), nan, hi));
+        assert!(d.braking_path_enters(&at(10.0, 0.0), nan, hi));
+        assert!(d.braking_path_enters(&at(12.0, -4.0), lo, nan));
     }
 
     #[test]

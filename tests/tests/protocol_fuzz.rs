@@ -85,11 +85,13 @@
 //!   before `LOST_AFTER` is held to it);
 //!   members of S hear each other's measurements of every step of the stretch,
 //!   so no plan lacks a state; a restarted vehicle joining S starts a new
-//!   stretch. One exemption: a member that stood down for a silent teammate
+//!   stretch. Two exemptions: a member that stood down for a silent teammate
 //!   (`Agent::is_standing_down`, `Agent::blind_to`) that no member of S has
 //!   witnessed since its restart (`Agent::unwitnessed`): nobody in S can tell
 //!   where that teammate may be, so S brakes (a witness in S that fails to
-//!   answer still fails the case).
+//!   answer still fails the case); and a member whose braking path passes
+//!   through a silent teammate's reach box (`Planner::is_pinned`), which
+//!   brakes alone while the rest of S flies.
 //! - **No state changed by a rejected frame**: for every frame an opener
 //!   rejects, the opener's key, digest and replay windows are as before (its
 //!   `Debug`, rejection counts aside), its counts grew by that one reason, and
@@ -526,6 +528,9 @@ struct Vehicle {
     /// Whether it held a flyable confirmed plan but braked for its opener's
     /// mismatch mask.
     braked_for_mismatch: bool,
+    /// Whether its planner pinned it to braking this step
+    /// (`Planner::is_pinned`).
+    pinned: bool,
     /// This step: the teammates it stood down for (`Agent::is_standing_down`,
     /// `Agent::blind_to`), and those it had not witnessed since its restart
     /// (`Agent::unwitnessed`).
@@ -594,6 +599,9 @@ struct Tally {
     /// Clean steps braked because no member of S had witnessed a silent
     /// teammate since its restart.
     unknowable: u64,
+    /// Vehicle-steps of clean sets exempt for a pin
+    /// (`Planner::is_pinned`).
+    pinned: u64,
     flew_plan: u64,
     vehicle_steps: u64,
     rejections: Rejections,
@@ -696,6 +704,7 @@ impl<'c> Team<'c> {
                     held: Vec::new(),
                     flew_plan: false,
                     braked_for_mismatch: false,
+                    pinned: false,
                     blind: 0,
                     unwitnessed: 0,
                     keyed_mismatch: 0,
@@ -1364,6 +1373,7 @@ impl<'c> Team<'c> {
         for v in &mut self.vehicles {
             v.flew_plan = false;
             v.braked_for_mismatch = false;
+            v.pinned = false;
         }
         let before: Vec<Kinematics> = self.vehicles.iter().map(|v| v.truth).collect();
 
@@ -1473,6 +1483,7 @@ impl<'c> Team<'c> {
                 }
                 v.flew_plan = !mismatch && agreed;
                 v.braked_for_mismatch = mismatch && agreed;
+                v.pinned = v.agent.planner().is_pinned();
                 self.tally.stand_downs += u64::from(v.agent.is_standing_down());
                 v.blind = if v.agent.is_standing_down() {
                     v.agent.blind_to()
@@ -1692,6 +1703,11 @@ impl<'c> Team<'c> {
                 self.tally.exempt += 1;
                 continue;
             }
+            if v.pinned {
+                self.tally.exempt += 1;
+                self.tally.pinned += 1;
+                continue;
+            }
             if !self.vehicles[i].flew_plan {
                 let a = &self.vehicles[i].agent;
                 return Err(self.fail(
@@ -1859,6 +1875,7 @@ fn fuzz(strategy: Strategy, salt: u64) {
                 total.liveness_checked += t.liveness_checked;
                 total.exempt += t.exempt;
                 total.unknowable += t.unknowable;
+                total.pinned += t.pinned;
                 total.flew_plan += t.flew_plan;
                 total.vehicle_steps += t.vehicle_steps;
                 total.rejections.add(&t.rejections);
@@ -1909,7 +1926,8 @@ fn fuzz(strategy: Strategy, salt: u64) {
         .collect();
     eprintln!(
         "protocol_fuzz {strategy:?}: {} cases, {} steps in {:.1} s; closest pass {:.3} m; \
-         liveness checked on {} steps ({} vehicle-steps exempt; {} steps blind to a teammate no one in S witnessed); \
+         liveness checked on {} steps ({} vehicle-steps exempt, {} of them pinned inside a lost teammate's reach; \
+         {} steps blind to a teammate no one in S witnessed); \
          {} of {} vehicle-steps flew an agreed plan; \
          {} hostile frames; rejected: {} ({} by agents); {} resets, {} rejoins, {} deaths, {} queries, {} stand-downs; \
          largest model drift {:.3} m",
@@ -1919,6 +1937,7 @@ fn fuzz(strategy: Strategy, salt: u64) {
         total.closest,
         total.liveness_checked,
         total.exempt,
+        total.pinned,
         total.unknowable,
         total.flew_plan,
         total.vehicle_steps,

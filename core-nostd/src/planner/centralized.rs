@@ -68,7 +68,16 @@ pub fn centralized<const V: usize>(
             .map(|(c, b)| (c - b).abs().max())
             .fold(0.0f32, f32::max);
         let s = states(head(&controls, n));
-        if Safety::of(config, dynamics, team, head(&s, n), head(&braked, n), &[]).stopping
+        if Safety::of(
+            config,
+            dynamics,
+            team,
+            head(&s, n),
+            head(&braked, n),
+            &[],
+            0,
+        )
+        .stopping
             <= config.eps
             && moved <= config.settle
         {
@@ -88,6 +97,7 @@ pub fn centralized<const V: usize>(
             head(&states(u), n),
             head(&braked, n),
             &[],
+            0,
         )
         .key(config.eps)
     };

@@ -50,6 +50,9 @@ pub struct Planner<const V: usize> {
     pub(super) staleness: Staleness,
     /// Vehicles heard holding the agreed plan (the own bit once done).
     confirmed: u32,
+    /// Vehicles whose boxes are pinned to braking this step
+    /// (`pin_inside_discs`).
+    pub(super) pinned: u32,
 }
 
 impl<const V: usize> Planner<V> {
@@ -100,6 +103,7 @@ impl<const V: usize> Planner<V> {
             rounds_acted: 0,
             staleness: Staleness::default(),
             confirmed: 0,
+            pinned: 0,
         }
     }
 
@@ -321,8 +325,12 @@ impl<const V: usize> Planner<V> {
         self.braked[id] = self
             .dynamics
             .step(state, self.dynamics.braking_control(state));
-        // Pins for its disc, if it had one, stay: braking is never unsafe.
+        // A pin stays (from the new state): braking is never unsafe, and the
+        // discs it was pinned by are not all known here any more.
         self.boxes[id] = self.dynamics.control_box(state);
+        if self.pinned & bit(id) != 0 {
+            self.pin(id);
+        }
         self.margins[id] = None;
         self.staleness.stale &= !bit(id);
         self.staleness.lost &= !bit(id);
@@ -362,6 +370,13 @@ impl<const V: usize> Planner<V> {
         let from = usize::from(latest.from);
         let d = (self.id() + self.n() - from - 1) % self.n() + 1;
         self.config.timeout_ticks.saturating_mul(d as u64)
+    }
+
+    /// Whether this vehicle brakes this step whatever the plan says: its
+    /// braking path passes through a presumed-failed teammate's reach box
+    /// (`pin_inside_discs`).
+    pub fn is_pinned(&self) -> bool {
+        self.phase != Phase::Idle && self.pinned & bit(self.id()) != 0
     }
 
     /// Whether the step's plan is agreed (or given up on by the round cap).
@@ -711,6 +726,72 @@ mod tests {
             );
             assert!(p.is_confirmed(), "{flights} flights");
             assert_eq!(p.flight_control(), Some(flown), "{flights} flights");
+        }
+    }
+
+    /// The pin holds only where the teammate may be: inside its reach box (a
+    /// point of the disc outside the box is not pinned), or braking into it;
+    /// a vehicle's pin in a teammate's view outlives that vehicle's new state;
+    /// and a pinned vehicle's pairs with the disc do not keep the team from
+    /// agreeing.
+    #[test]
+    fn only_a_braking_path_through_the_reach_box_is_pinned() {
+        let mut obj = Crowd(Vector2::new(8.0, 8.0));
+        let lost = Staleness {
+            stale: 0,
+            lost: 1 << 2,
+        };
+        let at = |x: f32, y: f32, vy: f32| Kinematics {
+            position: Vector2::new(x, y),
+            velocity: Vector2::new(0.0, vy),
+        };
+        // Vehicle 2 at rest at (5, 9), one flight: box [4, 6] x [8, 10], disc
+        // radius 1.41 m. (5, 10.3) is in the disc, not the box; (5, 13) moving
+        // at -3 m/s brakes through (5, 11) to (5, 10), the box's edge.
+        for (one, pinned) in [
+            (at(5.0, 10.3, 0.0), false),
+            (at(5.0, 9.5, 0.0), true),
+            (at(5.0, 13.0, -3.0), true),
+            (at(5.0, 13.0, -1.0), false),
+        ] {
+            let team = [at(12.0, 3.0, 0.0), one, at(5.0, 9.0, 0.0)];
+            let mut p = Planner::<4>::new(1, 3, config(Mode::Single), dynamics()).unwrap();
+            p.begin_from(0, &team, lost, 0, &mut obj).unwrap();
+            assert_eq!(p.is_pinned(), pinned, "{one:?}");
+            if pinned {
+                let brake = dynamics().braking_control(&one);
+                assert_eq!(
+                    p.boxes[1],
+                    ControlBox {
+                        lo: brake,
+                        hi: brake
+                    }
+                );
+            }
+            // Vehicle 0's view: the same pin, kept when 1's state comes in.
+            let mut q = Planner::<4>::new(0, 3, config(Mode::Single), dynamics()).unwrap();
+            q.begin_from(0, &team, lost, 0, &mut obj).unwrap();
+            assert!(!q.is_pinned());
+            assert_eq!(q.pinned, u32::from(pinned) << 1);
+            let moved = at(5.0, 12.0, -2.0);
+            q.observe(1, 0, &moved);
+            if pinned {
+                let brake = dynamics().braking_control(&moved);
+                assert_eq!(
+                    q.boxes[1],
+                    ControlBox {
+                        lo: brake,
+                        hi: brake
+                    }
+                );
+            }
+            // The pinned pair does not hold the plan to the round cap: the
+            // team's braking meets the constraint the planner checks.
+            let brake: [Vector2<f32>; 3] =
+                core::array::from_fn(|i| dynamics().braking_control(&team[i]));
+            if pinned {
+                assert_eq!(p.stopping_violation(&brake), 0.0, "{one:?}");
+            }
         }
     }
 

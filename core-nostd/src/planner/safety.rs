@@ -82,6 +82,7 @@ impl<const V: usize> Planner<V> {
     pub(super) fn pin_inside_discs(&mut self, heard: &[Kinematics]) {
         let n = self.n().min(heard.len());
         let lost = self.staleness.lost;
+        self.pinned = 0;
         for i in 0..n {
             if lost & bit(i) != 0 {
                 continue;
@@ -96,11 +97,21 @@ impl<const V: usize> Planner<V> {
                 self.dynamics.braking_path_enters(&from, lo, hi)
             });
             if inside {
-                let u = self.dynamics.braking_control(&from);
-                let u = self.dynamics.control_box(&from).clamp(u);
-                self.boxes[i] = crate::vehicle::ControlBox { lo: u, hi: u };
+                self.pin(i);
             }
         }
+    }
+
+    /// Pins vehicle `i`'s box to its braking control (which the box holds).
+    pub(super) fn pin(&mut self, i: usize) {
+        let (Some(k), Some(b)) = (self.team.get(i), self.boxes.get(i)) else {
+            return;
+        };
+        let u = b.clamp(self.dynamics.braking_control(k));
+        if let Some(b) = self.boxes.get_mut(i) {
+            *b = crate::vehicle::ControlBox { lo: u, hi: u };
+        }
+        self.pinned |= bit(i);
     }
 
     /// Largest violation of Eq. 25 by a team solution, metres: d_min minus the
@@ -141,6 +152,7 @@ impl<const V: usize> Planner<V> {
             head(&next, self.n()),
             head(&self.braked, self.n()),
             head(&self.margins, self.n()),
+            self.pinned,
         )
     }
 
@@ -244,7 +256,12 @@ impl<const V: usize> Planner<V> {
             dp.total_cmp(&dq)
         });
         let d_min = self.config.penalty.d_min();
-        for c in cands {
+        for (m, &c) in cands.iter().enumerate() {
+            // A zero-width box (pinned, or presumed failed) repeats one
+            // candidate: its subtree is searched once.
+            if cands[..m].contains(&c) {
+                continue;
+            }
             *nodes += 1;
             if *nodes > REPAIR_NODES {
                 return false;
@@ -429,6 +446,9 @@ impl Safety {
     const FEASIBLE: (bool, bool, bool, u32) = (false, false, false, 0);
 
     /// The violations of the team moving from `from` to `states` (or `brake`).
+    /// A vehicle in `pinned` (bit per id) brakes whatever the plan, so its
+    /// pairs with presumed-failed teammates are nothing a plan can change, and
+    /// count as apart: else no plan would ever meet the constraint.
     pub(super) fn of(
         config: &PlannerConfig,
         dynamics: &Dynamics,
@@ -436,6 +456,7 @@ impl Safety {
         states: &[Kinematics],
         brake: &[Kinematics],
         margins: &[Option<f32>],
+        pinned: u32,
     ) -> Self {
         let (mut next, mut stopping, mut lost) = (0.0f32, 0.0f32, 0.0f32);
         let violation = |d: f32| config.penalty.violation(d);
@@ -446,6 +467,11 @@ impl Safety {
                     Move::of(from, states, brake, margins, i),
                     Move::of(from, states, brake, margins, k),
                 ) {
+                    let fixed =
+                        |m: Option<f32>, other: usize| m.is_some() && pinned & bit(other) != 0;
+                    if fixed(a.margin, k) || fixed(b.margin, i) {
+                        continue;
+                    }
                     let n = violation(next_separation(a.to, a.margin, b.to, b.margin));
                     let s = violation(stopping_separation(dynamics, a, b));
                     if a.margin.is_some() || b.margin.is_some() {
