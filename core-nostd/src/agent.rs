@@ -451,7 +451,9 @@ impl<
         self.configured()?;
         self.dynamics.check(&k).map_err(AgentError::Vehicle)?;
         self.own = k;
-        self.team[self.id] = k;
+        if let Some(t) = self.team.get_mut(self.id) {
+            *t = k;
+        }
         Ok(())
     }
 
@@ -652,12 +654,20 @@ impl<
             if j >= self.n || !open || self.dynamics.check(&k).is_err() {
                 continue;
             }
-            if self.team_step[j].is_none_or(|h| x.heard >= h) {
-                self.team[j] = k;
-                self.team_step[j] = Some(x.heard);
+            // j < n <= V (checked above); `get_mut` lets the optimizer see it.
+            let (Some(t), Some(ts), Some(ps)) = (
+                self.team.get_mut(j),
+                self.team_step.get_mut(j),
+                self.plan_step.get_mut(j),
+            ) else {
+                continue;
+            };
+            if ts.is_none_or(|h| x.heard >= h) {
+                *t = k;
+                *ts = Some(x.heard);
                 self.planner.observe(j, x.heard, &k);
             }
-            self.plan_step[j] = self.plan_step[j].max(x.flown_until);
+            *ps = (*ps).max(x.flown_until);
             self.unwitnessed &= !b;
             self.learned |= b;
         }

@@ -90,11 +90,13 @@ impl<const V: usize> Planner<V> {
             let from = self.team[i];
             let inside = (0..n).any(|j| {
                 let flights = self.flights.get(j).copied().unwrap_or(1);
-                if lost & bit(j) == 0 {
-                    return false;
+                match heard.get(j) {
+                    Some(last) if lost & bit(j) != 0 => {
+                        let (lo, hi) = self.dynamics.reach_box(last, flights);
+                        self.dynamics.braking_path_enters(&from, lo, hi)
+                    }
+                    _ => false,
                 }
-                let (lo, hi) = self.dynamics.reach_box(&heard[j], flights);
-                self.dynamics.braking_path_enters(&from, lo, hi)
             });
             if inside {
                 self.pin(i);
@@ -259,7 +261,7 @@ impl<const V: usize> Planner<V> {
         for (m, &c) in cands.iter().enumerate() {
             // A zero-width box (pinned, or presumed failed) repeats one
             // candidate: its subtree is searched once.
-            if cands[..m].contains(&c) {
+            if cands.get(..m).is_some_and(|earlier| earlier.contains(&c)) {
                 continue;
             }
             *nodes += 1;
