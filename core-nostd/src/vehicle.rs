@@ -282,21 +282,32 @@ impl Dynamics {
         (lo, hi)
     }
 
+    /// Steps of full braking that bring any speed up to `v_max` to rest
+    /// (`new` keeps this within `MAX_STOPPING_STEPS`).
+    fn stopping_steps(&self) -> usize {
+        crate::math::ceil_to_usize(self.v_max / (self.u_max * self.dt)).min(MAX_STOPPING_STEPS)
+    }
+
+    /// Velocity `v` after one step of full braking, per axis down to rest.
+    #[inline]
+    fn braked_velocity(&self, v: Vector2<f32>) -> Vector2<f32> {
+        let a_max = self.u_max * self.dt;
+        v - v.map(|c| math::clamp(c, -a_max, a_max))
+    }
+
     /// Whether a vehicle in state `k`, braking from now on, passes through the
     /// closed box `lo..=hi` (at its start, or on any segment of its path to
     /// rest); true for non-finite input.
     pub fn braking_path_enters(&self, k: &Kinematics, lo: Vector2<f32>, hi: Vector2<f32>) -> bool {
-        let a_max = self.u_max * self.dt;
-        let steps = crate::math::ceil_to_usize(self.v_max / a_max).min(MAX_STOPPING_STEPS);
         let (mut p, mut v) = (k.position, k.velocity);
         if segment_meets_box(p, p, lo, hi) {
             return true;
         }
-        for _ in 0..steps {
+        for _ in 0..self.stopping_steps() {
             if v == Vector2::zeros() {
                 break;
             }
-            v -= v.map(|c| math::clamp(c, -a_max, a_max));
+            v = self.braked_velocity(v);
             let q = p + v * self.dt;
             if segment_meets_box(p, q, lo, hi) {
                 return true;
@@ -343,10 +354,8 @@ impl Dynamics {
     /// at the next step too (it continues those very paths), so a feasible plan
     /// always exists. Braking takes at most `ceil(v_max / (u_max dt))` steps.
     pub fn stopping_separation(&self, a: &Kinematics, b: &Kinematics) -> f32 {
-        let a_max = self.u_max * self.dt;
-        // `new` keeps this within MAX_STOPPING_STEPS.
-        let steps = crate::math::ceil_to_usize(self.v_max / a_max).min(MAX_STOPPING_STEPS);
-        let brake = |v: Vector2<f32>| v - v.map(|c| math::clamp(c, -a_max, a_max));
+        let steps = self.stopping_steps();
+        let brake = |v| self.braked_velocity(v);
         let (mut pa, mut va, mut pb, mut vb) = (a.position, a.velocity, b.position, b.velocity);
         let mut closest = (pa - pb).norm();
         for _ in 0..steps {
