@@ -33,6 +33,7 @@
 //! non-finite or out-of-range reply is a typed [`BearingError`], never a reading
 //! and never a panic; after any error the next call carries on with the next line.
 
+use crate::decimal::Shortest;
 use crate::io::{write_whole, RxChunk, TxError};
 use crate::line::{self, Feed, LineBuffer, LineError, LINE_MAX};
 use core::f32::consts::PI;
@@ -172,7 +173,7 @@ pub fn format_reply<const C: usize>(
     seq: u32,
     bearing: f32,
 ) -> Result<(), fmt::Error> {
-    line::sentence(out, format_args!("{REPLY},{seq},{bearing}"))
+    line::sentence(out, format_args!("{REPLY},{seq},{}", Shortest(bearing)))
 }
 
 /// Writes the request sentence for `seq` into `out`.

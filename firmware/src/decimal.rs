@@ -1,5 +1,5 @@
-//! Decimal text to f32, correctly rounded, without tables: the bearing driver's
-//! number parser.
+//! Decimal text to f32 and back, without `core`'s tables: the number parser
+//! of the line protocols ([`parse_f32`]) and their number writer ([`Shortest`]).
 //!
 //! `core`'s `str::parse::<f32>` carries about 15 KB of tables and slow paths
 //! (Eisel-Lemire and a big-decimal fallback). A sensor reply needs far less: a
@@ -22,8 +22,15 @@
 //!
 //! Outside what it can compute exactly (more digits or places) it returns `None`
 //! rather than an approximation, as it does for anything that is not a number.
+//! [`Shortest`] writes the shortest decimal that [`parse_f32`] reads back as the
+//! same f32, in `core`'s layout (plain digits for 1e-4 <= |x| < 1e7 and zero,
+//! `d.ddde-x` outside), from the digits of the `ryu` crate (Ryu: shortest,
+//! then closest), which takes well under a tenth of `core`'s float formatting
+//! on the Cortex-M4F.
+//!
 //! Invariants: no panic, no allocation, a bounded loop (at most 200 steps of the
-//! division).
+//! division); every finite f32 [`Shortest`] writes reads back bit for bit, in at
+//! most 16 bytes (`-1.2345678e-38`).
 
 use core::num::NonZeroU128;
 
@@ -169,6 +176,90 @@ fn scale2(x: f64, e: i32) -> f64 {
     x * f64::from_bits(((e + 1023) as u64) << 52)
 }
 
+/// ASCII digits as text.
+fn ascii(d: &[u8]) -> &str {
+    core::str::from_utf8(d).unwrap_or("")
+}
+
+/// A finite f32 written as the shortest decimal that reads back as itself
+/// (module docs); NaN and infinities as `NaN`, `inf` and `-inf`.
+#[derive(Debug, Clone, Copy)]
+pub struct Shortest(pub f32);
+
+impl core::fmt::Display for Shortest {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        let x = self.0;
+        let mut buf = ryu::Buffer::new();
+        let text = buf.format(x).as_bytes();
+        if !x.is_finite() {
+            return f.write_str(core::str::from_utf8(text).unwrap_or("NaN"));
+        }
+        // Ryu's text is `-?digits(.digits)?(e-?digits)?`: take its digits and
+        // the power of ten of the first one, then lay them out as core does.
+        let (negative, text) = match text.split_first() {
+            Some((b'-', rest)) => (true, rest),
+            _ => (false, text),
+        };
+        let (mantissa, exp) = match text.iter().position(|&c| c == b'e') {
+            Some(i) => (&text[..i], parse_exponent(&text[i + 1..]).unwrap_or(0)),
+            None => (text, 0),
+        };
+        let mut digits = [0u8; 24];
+        let (mut n, mut int_len, mut leading) = (0usize, None, 0i32);
+        for &c in mantissa {
+            if c == b'.' {
+                int_len = Some(n as i32 + leading);
+            } else if n == 0 && c == b'0' {
+                leading += 1;
+            } else if let Some(slot) = digits.get_mut(n) {
+                *slot = c;
+                n += 1;
+            }
+        }
+        while n > 0 && digits[n - 1] == b'0' {
+            n -= 1;
+        }
+        if negative {
+            f.write_str("-")?;
+        }
+        if n == 0 {
+            return f.write_str("0");
+        }
+        let int_len = int_len.unwrap_or(n as i32 + leading);
+        // The value is 0.d1 d2 ... x 10^point.
+        let point = int_len - leading + exp;
+        let digits = &digits[..n];
+        if (-3..=7).contains(&point) {
+            if point <= 0 {
+                f.write_str("0.")?;
+                for _ in 0..-point {
+                    f.write_str("0")?;
+                }
+                f.write_str(ascii(digits))
+            } else {
+                let p = point as usize;
+                let (int, frac) = digits.split_at(p.min(n));
+                f.write_str(ascii(int))?;
+                for _ in n..p {
+                    f.write_str("0")?;
+                }
+                if frac.is_empty() {
+                    Ok(())
+                } else {
+                    write!(f, ".{}", ascii(frac))
+                }
+            }
+        } else {
+            let (first, rest) = digits.split_at(1);
+            f.write_str(ascii(first))?;
+            if !rest.is_empty() {
+                write!(f, ".{}", ascii(rest))?;
+            }
+            write!(f, "e{}", point - 1)
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -179,6 +270,68 @@ mod tests {
         let got = parse_f32(text.as_bytes());
         let bits = |x: Option<f32>| x.map(|v| if v.is_nan() { u32::MAX } else { v.to_bits() });
         assert_eq!(bits(got), bits(want), "{text:?}: {got:?} against {want:?}");
+    }
+
+    /// What the line protocols wrote with `core`'s formatting.
+    fn core_shortest(x: f32) -> String {
+        if x == 0.0 || (1e-4..1e7).contains(&x.abs()) {
+            format!("{x}")
+        } else {
+            format!("{x:e}")
+        }
+    }
+
+    /// Core's formatting and Ryu break a tie between two shortest decimals
+    /// differently (`-3832148.25` is `-3832148.3` in core, `-3832148.2` in
+    /// Ryu): both read back, so both are right.
+    #[test]
+    fn shortest_writes_what_core_writes_and_reads_back() {
+        let mut rng = Rng::new(20);
+        let mut ties = 0u32;
+        let mut check = |x: f32| {
+            let (text, core) = (Shortest(x).to_string(), core_shortest(x));
+            if x.is_finite() {
+                assert!(text.len() <= 16, "{text}");
+                let back = parse_f32(text.as_bytes()).map(f32::to_bits);
+                assert_eq!(back, Some(x.to_bits()), "{text}");
+                if text != core && text.len() == core.len() {
+                    ties += 1;
+                    return;
+                }
+            }
+            assert_eq!(text, core, "{:#010x}", x.to_bits());
+        };
+        for x in [
+            0.0,
+            -0.0,
+            1.0,
+            -1.0,
+            0.5,
+            1e-4,
+            9.999_999e-5,
+            1e7,
+            9_999_999.0,
+            1e-30,
+            1.5e-5,
+            f32::MAX,
+            f32::MIN,
+            f32::MIN_POSITIVE,
+            1e-45,
+            f32::EPSILON,
+            123.456,
+            3.141_592_7,
+            f32::NAN,
+            f32::INFINITY,
+            f32::NEG_INFINITY,
+        ] {
+            check(x);
+        }
+        for _ in 0..200_000 {
+            // Every bit pattern, and values of the sizes the protocols carry.
+            check(f32::from_bits(rng.next_u32()));
+            check((rng.uniform() - 0.5) * 200.0);
+        }
+        assert!(ties < 400, "{ties} ties in 400 000 values");
     }
 
     #[test]

@@ -208,22 +208,6 @@ pub fn sentence<const C: usize>(
     write!(out, "*{sum:02X}\r\n")
 }
 
-/// The shortest decimal of a finite f32 that reads back as itself
-/// ([`crate::decimal::parse_f32`]): plain digits between 1e-4 and 1e7 (and for
-/// zero), an exponent outside, so every finite value fits a field of 16 bytes.
-pub(crate) struct Shortest(pub(crate) f32);
-
-impl fmt::Display for Shortest {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        let x = self.0;
-        if x == 0.0 || (1e-4..1e7).contains(&x.abs()) {
-            write!(f, "{x}")
-        } else {
-            write!(f, "{x:e}")
-        }
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;

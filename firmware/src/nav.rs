@@ -10,7 +10,8 @@
 //! [`format_nav`] writes reads back bit for bit (-0 as 0).
 
 use crate::decimal::parse_f32;
-use crate::line::{self, Shortest, LINE_MAX};
+use crate::decimal::Shortest;
+use crate::line::{self, LINE_MAX};
 use core::fmt;
 
 /// Name field of a navigation line.

@@ -20,8 +20,9 @@
 //! if the port is ready, and never flushed).
 
 use crate::decimal::parse_f32;
+use crate::decimal::Shortest;
 use crate::io::{write_whole, TxError};
-use crate::line::{self, Shortest, LINE_MAX};
+use crate::line::{self, LINE_MAX};
 use core::fmt;
 use embedded_hal::pwm::{Error as _, SetDutyCycle};
 use embedded_io::{ErrorKind, Write, WriteReady};
