@@ -319,7 +319,7 @@ mod tests {
             1e-45,
             f32::EPSILON,
             123.456,
-            3.141_592_7,
+            core::f32::consts::PI,
             f32::NAN,
             f32::INFINITY,
             f32::NEG_INFINITY,
