@@ -8,6 +8,8 @@
 //! host tests use.
 //!
 //! - [`line`](mod@line): NMEA-style `$<body>*hh` sentences (XOR checksum), bounded line buffer.
+//! - [`autopilot`]: the autopilot's side: position + velocity setpoints out, the
+//!   navigation solution in, MAVLink 2 on a byte stream ([`MavAutopilot`]).
 //! - [`bearing`]: the bearing-sensor line protocol (`$BRQ` / `$BRG`) and its serial driver.
 //! - [`decimal`]: decimal text to f32, correctly rounded, without `core`'s tables.
 //! - [`link`]: sealed frames (`cosearch_core::seal`) over a byte stream with a
@@ -38,6 +40,7 @@
 mod log;
 mod io;
 
+pub mod autopilot;
 pub mod bearing;
 pub mod bus;
 pub mod decimal;
@@ -57,6 +60,7 @@ mod testutil;
 #[cfg(test)]
 mod vehicle_tests;
 
+pub use autopilot::{Autopilot, MavAutopilot, MavConfig};
 pub use bearing::{BearingError, BearingReading, BearingSource, SerialBearing};
 pub use bus::{Bus, BusPort};
 pub use link::{Link, LinkError, SerialLink};
