@@ -446,6 +446,11 @@ impl<
         self.own
     }
 
+    /// The vehicle dynamics (zero limits before [`Agent::init`]).
+    pub fn dynamics(&self) -> &Dynamics {
+        &self.dynamics
+    }
+
     /// Overrides the own state (a real vehicle's navigation solution).
     pub fn set_kinematics(&mut self, k: Kinematics) -> Result<(), AgentError> {
         self.configured()?;

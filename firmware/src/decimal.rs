@@ -176,11 +176,6 @@ fn scale2(x: f64, e: i32) -> f64 {
     x * f64::from_bits(((e + 1023) as u64) << 52)
 }
 
-/// ASCII digits as text.
-fn ascii(d: &[u8]) -> &str {
-    core::str::from_utf8(d).unwrap_or("")
-}
-
 /// A finite f32 written as the shortest decimal that reads back as itself
 /// (module docs); NaN and infinities as `NaN`, `inf` and `-inf`.
 #[derive(Debug, Clone, Copy)]
@@ -201,62 +196,76 @@ impl core::fmt::Display for Shortest {
             _ => (false, text),
         };
         let (mantissa, exp) = match text.iter().position(|&c| c == b'e') {
-            Some(i) => (&text[..i], parse_exponent(&text[i + 1..]).unwrap_or(0)),
+            Some(i) => {
+                let (m, e) = text.split_at(i);
+                (m, parse_exponent(e.get(1..).unwrap_or(&[])).unwrap_or(0))
+            }
             None => (text, 0),
         };
-        let mut digits = [0u8; 24];
-        let (mut n, mut int_len, mut leading) = (0usize, None, 0i32);
+        let mut digits: heapless::Vec<u8, 24> = heapless::Vec::new();
+        let (mut int_len, mut leading) = (None, 0i32);
         for &c in mantissa {
             if c == b'.' {
-                int_len = Some(n as i32 + leading);
-            } else if n == 0 && c == b'0' {
+                int_len = Some(digits.len() as i32 + leading);
+            } else if digits.is_empty() && c == b'0' {
                 leading += 1;
-            } else if let Some(slot) = digits.get_mut(n) {
-                *slot = c;
-                n += 1;
-            }
-        }
-        while n > 0 && digits[n - 1] == b'0' {
-            n -= 1;
-        }
-        if negative {
-            f.write_str("-")?;
-        }
-        if n == 0 {
-            return f.write_str("0");
-        }
-        let int_len = int_len.unwrap_or(n as i32 + leading);
-        // The value is 0.d1 d2 ... x 10^point.
-        let point = int_len - leading + exp;
-        let digits = &digits[..n];
-        if (-3..=7).contains(&point) {
-            if point <= 0 {
-                f.write_str("0.")?;
-                for _ in 0..-point {
-                    f.write_str("0")?;
-                }
-                f.write_str(ascii(digits))
             } else {
-                let p = point as usize;
-                let (int, frac) = digits.split_at(p.min(n));
-                f.write_str(ascii(int))?;
-                for _ in n..p {
-                    f.write_str("0")?;
-                }
-                if frac.is_empty() {
-                    Ok(())
-                } else {
-                    write!(f, ".{}", ascii(frac))
-                }
+                let _ = digits.push(c);
             }
-        } else {
-            let (first, rest) = digits.split_at(1);
-            f.write_str(ascii(first))?;
-            if !rest.is_empty() {
-                write!(f, ".{}", ascii(rest))?;
-            }
-            write!(f, "e{}", point - 1)
         }
+        while digits.last() == Some(&b'0') {
+            digits.pop();
+        }
+        let mut out: heapless::Vec<u8, 32> = heapless::Vec::new();
+        let mut put = |bytes: &[u8]| {
+            let _ = out.extend_from_slice(bytes);
+        };
+        if negative {
+            put(b"-");
+        }
+        let n = digits.len();
+        if n == 0 {
+            put(b"0");
+        } else {
+            let int_len = int_len.unwrap_or(n as i32 + leading);
+            // The value is 0.d1 d2 ... x 10^point.
+            let point = int_len - leading + exp;
+            if (-3..=0).contains(&point) {
+                put(b"0.");
+                for _ in 0..-point {
+                    put(b"0");
+                }
+                put(&digits);
+            } else if (1..=7).contains(&point) {
+                let (int, frac) = digits.split_at((point as usize).min(n));
+                put(int);
+                for _ in n..point as usize {
+                    put(b"0");
+                }
+                if !frac.is_empty() {
+                    put(b".");
+                    put(frac);
+                }
+            } else {
+                let (first, rest) = digits.split_at(1);
+                put(first);
+                if !rest.is_empty() {
+                    put(b".");
+                    put(rest);
+                }
+                put(b"e");
+                let e = point - 1;
+                if e < 0 {
+                    put(b"-");
+                }
+                let e = e.unsigned_abs();
+                if e >= 10 {
+                    put(&[b'0' + (e / 10 % 10) as u8]);
+                }
+                put(&[b'0' + (e % 10) as u8]);
+            }
+        }
+        f.write_str(core::str::from_utf8(&out).unwrap_or("NaN"))
     }
 }
 

@@ -3,9 +3,9 @@
 //! The vehicle runtime around `cosearch-core`: drivers, radio framing and the
 //! non-blocking runtime that flies one agent, the same core code that the host
 //! simulator drives, packaged for flight computers. `no_std`, allocation-free,
-//! non-blocking and generic over the embedded-hal 1.0 / embedded-io 0.6 traits, so
-//! it runs on a HAL's UARTs and PWM channels as well as on the in-memory doubles the
-//! host tests use.
+//! non-blocking and generic over the embedded-io 0.6 traits, so it runs on a
+//! HAL's UARTs (a sensor, the radio, the autopilot's MAVLink port) as well as on
+//! sockets and the in-memory doubles the host tests use.
 //!
 //! - [`line`](mod@line): NMEA-style `$<body>*hh` sentences (XOR checksum), bounded line buffer.
 //! - [`autopilot`]: the autopilot's side: position + velocity setpoints out, the
@@ -15,14 +15,12 @@
 //! - [`link`]: sealed frames (`cosearch_core::seal`) over a byte stream with a
 //!   CRC-16 and COBS framing.
 //! - [`bus`]: an in-memory broadcast medium, so one MCU can run several vehicles.
-//! - [`setpoint`]: where each step's control goes: a `$CTL` line, or two PWM channels.
-//! - [`nav`]: the navigation solution as a `$NAV` line (the simulated world's).
 //! - [`time`]: the millisecond time base, with two clocks for tests and simulations.
 //! - [`runtime`]: [`Vehicle`], one agent and its drivers as a non-blocking state
 //!   machine; it seals what it sends and opens what it receives.
-//! - [`sim`]: a simulated bearing sensor (core's sensor model) and plant.
-//! - `process` (feature `std`): the vehicle as a Linux process, its radio on UDP
-//!   and its devices on TCP (the `cosearch-vehicle` program).
+//! - [`sim`]: a simulated bearing sensor (core's sensor model) and autopilot.
+//! - `process` (feature `std`): the vehicle as a Linux process, its radio and its
+//!   autopilot on UDP, its sensor on TCP (the `cosearch-vehicle` program).
 //! - [`mission`]: the paper's mission flown by a team of [`Vehicle`]s on one
 //!   [`Bus`]: the same code in the Cortex-M4F image (crate `cosearch-m4f`, under
 //!   QEMU), the ARM Linux builds and on the host (the `mission` binary of this
@@ -47,11 +45,9 @@ pub mod decimal;
 pub mod line;
 pub mod link;
 pub mod mission;
-pub mod nav;
 #[cfg(feature = "std")]
 pub mod process;
 pub mod runtime;
-pub mod setpoint;
 pub mod sim;
 pub mod time;
 
@@ -65,7 +61,7 @@ pub use bearing::{BearingError, BearingReading, BearingSource, SerialBearing};
 pub use bus::{Bus, BusPort};
 pub use link::{Link, LinkError, SerialLink};
 pub use runtime::{
-    Event, Phase, RuntimeConfig, SealConfig, Stats, TeamAgent, Vehicle, VehicleError,
+    Event, FailsafeAction, FailsafeReason, Phase, RuntimeConfig, SealConfig, Stats, TeamAgent,
+    Vehicle, VehicleError,
 };
-pub use setpoint::{PwmSetpoint, SerialSetpoint, SetpointError, SetpointSink};
 pub use time::{CellClock, StepClock, TimeBase};

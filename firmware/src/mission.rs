@@ -2,7 +2,7 @@
 //! of [`Vehicle`]s, each with its own core agent, filter and seed, its frames
 //! carried by an in-memory broadcast [`Bus`], measuring a simulated target through
 //! the bearing-sensor line protocol with seeded noise drawn from core's sensor
-//! model, and moving a simulated plant.
+//! model, and flying a simulated autopilot over MAVLink 2.
 //!
 //! The same function runs on the host, in the Cortex-M4F image under QEMU and in the
 //! ARM Linux builds (armv7 and the soft-float PXA255 class); it is deterministic
@@ -17,10 +17,11 @@
 //! the planning loop of a step ends by a tick cap; every error is returned, none
 //! panics.
 
+use crate::autopilot::{MavAutopilot, MavConfig};
 use crate::bus::{Bus, BusPort};
 use crate::link::{link_buffer_len, SerialLink};
 use crate::runtime::{Event, RuntimeConfig, SealConfig, Vehicle, VehicleError};
-use crate::sim::{SimBearing, SimPlant};
+use crate::sim::{SimAutopilot, SimBearing};
 use crate::time::CellClock;
 use crate::SerialBearing;
 use core::cell::Cell;
@@ -155,15 +156,19 @@ pub fn build(
 const BUS_CAP: usize = 2048;
 /// The in-memory broadcast medium of a mission.
 pub type MissionBus = Bus<TEAM, BUS_CAP>;
+/// How a mission vehicle meets its simulated autopilot: MAVLink 2, system 1,
+/// the field at the local origin flown 10 m up.
+pub const MAV: MavConfig = MavConfig::new(10.0);
+
 /// One mission vehicle: the agent and its drivers, a simulated bearing sensor on a
-/// serial line, a framed link on the bus, the simulated plant as setpoint sink and
-/// the mission's shared clock.
+/// serial line, a framed link on the bus, a simulated perfect autopilot speaking
+/// MAVLink 2 on a serial line, and the mission's shared clock.
 pub type MissionVehicle<'a> = Vehicle<
     'a,
     MissionAgent,
     SerialBearing<SimBearing<'a, BearingSensor>>,
     SerialLink<MissionPort<'a>, { link_buffer_len(TEAM) }>,
-    SimPlant<'a>,
+    MavAutopilot<SimAutopilot<'a>>,
     CellClock<'a>,
     TEAM,
 >;
@@ -174,7 +179,7 @@ pub type MissionPort<'a> = BusPort<'a, TEAM, BUS_CAP>;
 /// vehicle in place i of [`fly`]'s slice, which is its id), its frames sealed
 /// by [`seal`], a simulated bearing sensor measuring the target at `target` from
 /// the true state `truth` (noise seeded from `seed` and the port), the simulated
-/// plant moving `truth`, and the mission clock `clock` (ms). [`fly`] builds
+/// autopilot moving `truth` ([`SimAutopilot`]), and the mission clock `clock` (ms). [`fly`] builds
 /// every vehicle of its team so.
 pub fn vehicle<'a>(
     agent: &'a mut MissionAgent,
@@ -194,10 +199,7 @@ pub fn vehicle<'a>(
         agent,
         SerialBearing::new(SimBearing::new(model, target, truth, noise)),
         SerialLink::new(port),
-        SimPlant::new(
-            truth,
-            paper::PARAMS.dynamics().map_err(MissionError::Config)?,
-        ),
+        MavAutopilot::new(SimAutopilot::new(truth, &MAV), MAV),
         CellClock::new(clock),
         runtime,
         sealing,
@@ -221,7 +223,7 @@ const ROUND_CAP: u64 = 100_000;
 /// Flies `paper::STEPS` steps of the team in `agents` (built by [`build`] with one
 /// team size and strategy) towards the target at `target`: each agent becomes a
 /// [`Vehicle`] on `bus` with a simulated bearing sensor (noise seeded from `seed`
-/// and the vehicle's id) and a simulated plant. Calls `on_step` after every step. Any
+/// and the vehicle's id) and a simulated autopilot. Calls `on_step` after every step. Any
 /// error a vehicle reports fails the mission (the clean mission has none).
 pub fn fly(
     agents: &mut [MissionAgent],

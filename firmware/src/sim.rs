@@ -7,23 +7,35 @@
 //!   ([`Sensor::sample`]) from the vehicle's true position to the target, with a
 //!   seeded [`Rng`]. [`SimBearing::inject_reply`] replaces the next answer with raw
 //!   bytes (fault injection).
-//! - [`SimPlant`]: a [`SetpointSink`] that moves the true state with core's
-//!   dynamics, so the next bearing is taken where the vehicle went.
+//! - [`SimAutopilot`]: the far end of the MAVLink link ([`crate::autopilot::mav`])
+//!   as an `embedded_io` serial device: a perfect autopilot, whose true state
+//!   becomes each position + velocity setpoint and which answers with its
+//!   position, so the next bearing is taken where the vehicle went.
+//! - [`SimPlant`]: the same perfect autopilot without the link, an
+//!   [`Autopilot`] in-process, with switches for navigation and heartbeat loss.
 //!
-//! Both share the vehicle's true state through a `Cell<Kinematics>`.
+//! They share the vehicle's true state through a `Cell<Kinematics>`.
 //!
 //! Invariants: deterministic from the seed and the request sequence; bounded
 //! buffers (a request arriving while [`SIM_TX`] bytes of replies are still unread is
-//! dropped, as a real sensor's would be); requests that do not parse get no answer.
+//! dropped, as a real sensor's would be, and so is an autopilot reply beyond
+//! [`SIM_AUTOPILOT_TX`]); requests that do not parse get no answer; a
+//! non-finite setpoint moves nothing.
 
+use crate::autopilot::mav::{encode, Deframer, FRAME_MAX};
+use crate::autopilot::{Autopilot, AutopilotError, FieldFrame, Fix, MavConfig, Setpoint, Status};
 use crate::bearing::{format_reply, parse_request};
 use crate::line::{Feed, LineBuffer, LINE_MAX};
-use crate::setpoint::{SetpointError, SetpointSink};
 use core::cell::Cell;
 use core::convert::Infallible;
-use cosearch_core::vehicle::{Dynamics, Kinematics};
+use cosearch_core::vehicle::Kinematics;
 use cosearch_core::{Rng, Sensor, State};
 use embedded_io::{ErrorType, Read, ReadReady, Write, WriteReady};
+use mavlink::dialects::common::{
+    MavAutopilot, MavState, MavType, COMMAND_LONG_DATA, HEARTBEAT_DATA, LOCAL_POSITION_NED_DATA,
+    SET_POSITION_TARGET_LOCAL_NED_DATA,
+};
+use mavlink::{MavlinkVersion, MessageData};
 
 /// Reply bytes a [`SimBearing`] buffers.
 pub const SIM_TX: usize = 2 * LINE_MAX;
@@ -139,21 +151,36 @@ impl<S: Sensor> ReadReady for SimBearing<'_, S> {
     }
 }
 
-/// The simulated vehicle: applies each setpoint to the true state with `dynamics`.
+/// A perfect in-process autopilot (no link): the true state becomes each
+/// setpoint at once, a fix of it arrives on every [`Autopilot::service`], and
+/// the autopilot is always heard. Its faults are switched by hand, for tests
+/// of the failsafes: [`SimPlant::silence_navigation`], [`SimPlant::silence_heartbeat`].
 #[derive(Debug, Clone, Copy)]
 pub struct SimPlant<'a> {
     truth: &'a Cell<Kinematics>,
-    dynamics: Dynamics,
     applied: u32,
+    landed: bool,
+    navigation: bool,
+    heartbeat: bool,
+    fix: Option<Fix>,
+    fixes: u32,
+    heard_ms: Option<u64>,
+    status: Status,
 }
 
 impl<'a> SimPlant<'a> {
-    /// A plant moving `truth`.
-    pub fn new(truth: &'a Cell<Kinematics>, dynamics: Dynamics) -> Self {
+    /// A plant whose state is `truth`.
+    pub fn new(truth: &'a Cell<Kinematics>) -> Self {
         Self {
             truth,
-            dynamics,
             applied: 0,
+            landed: false,
+            navigation: true,
+            heartbeat: true,
+            fix: None,
+            fixes: 0,
+            heard_ms: None,
+            status: Status::Active,
         }
     }
 
@@ -161,17 +188,254 @@ impl<'a> SimPlant<'a> {
     pub fn applied(&self) -> u32 {
         self.applied
     }
+
+    /// Whether a landing was commanded.
+    pub fn landed(&self) -> bool {
+        self.landed
+    }
+
+    /// What the vehicle's heartbeat says.
+    pub fn status(&self) -> Status {
+        self.status
+    }
+
+    /// Stops (or resumes) sending fixes.
+    pub fn silence_navigation(&mut self, silent: bool) {
+        self.navigation = !silent;
+    }
+
+    /// Stops (or resumes) the autopilot's heartbeat.
+    pub fn silence_heartbeat(&mut self, silent: bool) {
+        self.heartbeat = !silent;
+    }
 }
 
-impl SetpointSink for SimPlant<'_> {
-    fn apply(&mut self, _step: u32, u: [f32; 2]) -> Result<(), SetpointError> {
-        if !u.iter().all(|c| c.is_finite()) {
-            return Err(SetpointError::NotFinite);
+impl Autopilot for SimPlant<'_> {
+    fn service(&mut self, now_ms: u64) -> Result<(), AutopilotError> {
+        if self.navigation {
+            self.fix = Some(Fix {
+                kinematics: self.truth.get(),
+                received_ms: now_ms,
+            });
+            self.fixes = self.fixes.wrapping_add(1);
         }
-        let k = self.dynamics.step(&self.truth.get(), u.into());
-        self.truth.set(k);
+        if self.heartbeat {
+            self.heard_ms = Some(now_ms);
+        }
+        Ok(())
+    }
+
+    fn send_setpoint(&mut self, s: Setpoint, _now_ms: u64) -> Result<(), AutopilotError> {
+        if !s.is_finite() {
+            return Err(AutopilotError::NotFinite);
+        }
+        self.truth.set(Kinematics {
+            position: s.position.into(),
+            velocity: s.velocity.into(),
+        });
         self.applied = self.applied.wrapping_add(1);
         Ok(())
+    }
+
+    fn send_land(&mut self, _now_ms: u64) -> Result<(), AutopilotError> {
+        self.landed = true;
+        Ok(())
+    }
+
+    fn fix(&self) -> Option<Fix> {
+        self.fix
+    }
+
+    fn fixes(&self) -> u32 {
+        self.fixes
+    }
+
+    fn heartbeat_ms(&self) -> Option<u64> {
+        self.heard_ms
+    }
+
+    fn set_status(&mut self, status: Status) {
+        self.status = status;
+    }
+}
+
+/// Reply bytes a [`SimAutopilot`] buffers: a few frames.
+pub const SIM_AUTOPILOT_TX: usize = 4 * FRAME_MAX;
+
+/// The far end of a [`crate::MavAutopilot`]: a perfect autopilot speaking
+/// MAVLink 2 on an in-memory serial port. Each `SET_POSITION_TARGET_LOCAL_NED`
+/// sets the true state (through the [`FieldFrame`]), and is answered with a
+/// `LOCAL_POSITION_NED` of it; each `HEARTBEAT` of the vehicle with the
+/// autopilot's own `HEARTBEAT` and a position; a `COMMAND_LONG` landing stops
+/// the vehicle where it is. Replies that do not fit [`SIM_AUTOPILOT_TX`] are
+/// dropped, as a full UART's would be.
+pub struct SimAutopilot<'a> {
+    truth: &'a Cell<Kinematics>,
+    frame: FieldFrame,
+    system: u8,
+    deframer: Deframer,
+    out: heapless::Deque<u8, SIM_AUTOPILOT_TX>,
+    sequence: u8,
+    setpoints: u32,
+    landed: bool,
+}
+
+impl<'a> SimAutopilot<'a> {
+    /// The autopilot (system `config.system_id`, component
+    /// `config.autopilot_component`) of the vehicle whose true state is `truth`.
+    pub fn new(truth: &'a Cell<Kinematics>, config: &MavConfig) -> Self {
+        Self {
+            truth,
+            frame: config.frame,
+            system: config.system_id,
+            deframer: Deframer::new(),
+            out: heapless::Deque::new(),
+            sequence: 0,
+            setpoints: 0,
+            landed: false,
+        }
+    }
+
+    /// Setpoints applied so far.
+    pub fn setpoints(&self) -> u32 {
+        self.setpoints
+    }
+
+    /// Whether a landing was commanded.
+    pub fn landed(&self) -> bool {
+        self.landed
+    }
+
+    fn reply<D: mavlink::MessageData>(&mut self, data: &D) {
+        let bytes = encode(self.system, 1, self.sequence, data);
+        if SIM_AUTOPILOT_TX - self.out.len() < bytes.len() {
+            return;
+        }
+        self.sequence = self.sequence.wrapping_add(1);
+        for &b in bytes.iter() {
+            let _ = self.out.push_back(b);
+        }
+    }
+
+    fn position(&mut self) {
+        let k = self.truth.get();
+        let [x, y, z] = self.frame.position_to_ned([k.position[0], k.position[1]]);
+        let [vx, vy, vz] = self.frame.velocity_to_ned([k.velocity[0], k.velocity[1]]);
+        self.reply(&LOCAL_POSITION_NED_DATA {
+            time_boot_ms: self.setpoints,
+            x,
+            y,
+            z,
+            vx,
+            vy,
+            vz,
+        });
+    }
+
+    /// What a frame of the vehicle asks for.
+    fn answer(&mut self, id: u32, payload: &[u8]) {
+        match id {
+            HEARTBEAT_DATA::ID => {
+                self.reply(&HEARTBEAT_DATA {
+                    mavtype: MavType::MAV_TYPE_QUADROTOR,
+                    autopilot: MavAutopilot::MAV_AUTOPILOT_GENERIC,
+                    system_status: MavState::MAV_STATE_ACTIVE,
+                    mavlink_version: 3,
+                    ..HEARTBEAT_DATA::DEFAULT
+                });
+                self.position();
+            }
+            SET_POSITION_TARGET_LOCAL_NED_DATA::ID => {
+                let Ok(m) = SET_POSITION_TARGET_LOCAL_NED_DATA::deser(MavlinkVersion::V2, payload)
+                else {
+                    return;
+                };
+                let k = Kinematics {
+                    position: self.frame.position_from_ned([m.x, m.y, m.z]).into(),
+                    velocity: self.frame.velocity_from_ned([m.vx, m.vy, m.vz]).into(),
+                };
+                if !self.landed
+                    && k.position
+                        .iter()
+                        .chain(k.velocity.iter())
+                        .all(|v| v.is_finite())
+                {
+                    self.truth.set(k);
+                    self.setpoints = self.setpoints.wrapping_add(1);
+                }
+                self.position();
+            }
+            COMMAND_LONG_DATA::ID => {
+                self.landed = true;
+                let k = self.truth.get();
+                self.truth.set(Kinematics {
+                    velocity: [0.0; 2].into(),
+                    ..k
+                });
+            }
+            _ => {}
+        }
+    }
+}
+
+/// The CRC_EXTRA of the messages an autopilot reads from the vehicle.
+fn autopilot_extra(id: u32) -> Option<u8> {
+    match id {
+        HEARTBEAT_DATA::ID => Some(HEARTBEAT_DATA::EXTRA_CRC),
+        SET_POSITION_TARGET_LOCAL_NED_DATA::ID => {
+            Some(SET_POSITION_TARGET_LOCAL_NED_DATA::EXTRA_CRC)
+        }
+        COMMAND_LONG_DATA::ID => Some(COMMAND_LONG_DATA::EXTRA_CRC),
+        _ => None,
+    }
+}
+
+impl ErrorType for SimAutopilot<'_> {
+    type Error = Infallible;
+}
+
+impl Write for SimAutopilot<'_> {
+    fn write(&mut self, buf: &[u8]) -> Result<usize, Infallible> {
+        for &b in buf {
+            let mut got: Option<(u32, heapless::Vec<u8, 255>)> = None;
+            self.deframer.push(b, autopilot_extra, |f| {
+                if let Ok(p) = heapless::Vec::from_slice(f.payload) {
+                    got = Some((f.id, p));
+                }
+            });
+            if let Some((id, payload)) = got {
+                self.answer(id, &payload);
+            }
+        }
+        Ok(buf.len())
+    }
+
+    fn flush(&mut self) -> Result<(), Infallible> {
+        Ok(())
+    }
+}
+
+impl WriteReady for SimAutopilot<'_> {
+    fn write_ready(&mut self) -> Result<bool, Infallible> {
+        Ok(true)
+    }
+}
+
+impl Read for SimAutopilot<'_> {
+    fn read(&mut self, buf: &mut [u8]) -> Result<usize, Infallible> {
+        let mut n = 0;
+        for slot in buf.iter_mut() {
+            let Some(b) = self.out.pop_front() else { break };
+            *slot = b;
+            n += 1;
+        }
+        Ok(n)
+    }
+}
+
+impl ReadReady for SimAutopilot<'_> {
+    fn read_ready(&mut self) -> Result<bool, Infallible> {
+        Ok(!self.out.is_empty())
     }
 }
 
@@ -180,7 +444,7 @@ mod tests {
     use super::*;
     use crate::bearing::{BearingError, BearingSource, SerialBearing};
     use cosearch_core::sensor::bearing;
-    use cosearch_core::{BearingSensor, Domain};
+    use cosearch_core::BearingSensor;
 
     fn truth() -> Cell<Kinematics> {
         Cell::new(Kinematics {
@@ -211,14 +475,63 @@ mod tests {
     }
 
     #[test]
-    fn the_plant_follows_the_dynamics() {
+    fn the_plant_is_where_it_was_told_to_be() {
         let t = truth();
-        let field = Domain::new([0.0, 0.0], [40.0, 40.0]).unwrap();
-        let d = Dynamics::new(1.0, 1.0, 4.0, field).unwrap();
-        let mut p = SimPlant::new(&t, d);
-        p.apply(0, [1.0, 0.5]).unwrap();
+        let mut p = SimPlant::new(&t);
+        p.send_setpoint(
+            Setpoint {
+                position: [6.0, 5.5],
+                velocity: [1.0, 0.5],
+            },
+            0,
+        )
+        .unwrap();
         assert_eq!(t.get().position, nalgebra::Vector2::new(6.0, 5.5));
-        assert_eq!(p.apply(1, [f32::NAN, 0.0]), Err(SetpointError::NotFinite));
+        assert_eq!(
+            p.send_setpoint(Setpoint::hold([f32::NAN, 0.0]), 1),
+            Err(AutopilotError::NotFinite)
+        );
         assert_eq!(p.applied(), 1);
+        p.service(7).unwrap();
+        assert_eq!(p.fix().unwrap().kinematics, t.get());
+        assert_eq!((p.fixes(), p.heartbeat_ms()), (1, Some(7)));
+        p.silence_navigation(true);
+        p.silence_heartbeat(true);
+        p.service(8).unwrap();
+        assert_eq!((p.fixes(), p.heartbeat_ms()), (1, Some(7)));
+    }
+
+    #[test]
+    fn the_mavlink_autopilot_flies_the_setpoints_and_reports_them() {
+        let t = truth();
+        let config = MavConfig::new(2.0);
+        let mut ap = crate::MavAutopilot::new(SimAutopilot::new(&t, &config), config);
+        // The vehicle's heartbeat gets the autopilot's, and a position.
+        ap.service(0).unwrap();
+        ap.service(1).unwrap();
+        assert_eq!(ap.heartbeat_ms(), Some(1));
+        assert_eq!(ap.fix().unwrap().kinematics, t.get());
+        let s = Setpoint {
+            position: [7.25, 3.5],
+            velocity: [-0.5, 2.0],
+        };
+        ap.send_setpoint(s, 2).unwrap();
+        ap.service(3).unwrap();
+        let k = ap.fix().unwrap().kinematics;
+        assert_eq!(k, t.get());
+        assert_eq!(
+            (k.position[0], k.position[1], k.velocity[0], k.velocity[1]),
+            (7.25, 3.5, -0.5, 2.0)
+        );
+        assert_eq!(ap.fixes(), 2);
+        ap.send_land(4).unwrap();
+        assert!(ap.io_mut().landed());
+        ap.send_setpoint(Setpoint::hold([1.0, 1.0]), 5).unwrap();
+        assert_eq!(
+            t.get().position,
+            nalgebra::Vector2::new(7.25, 3.5),
+            "landed: stays"
+        );
+        assert_eq!(ap.stats().bad_frames, 0);
     }
 }

@@ -49,6 +49,7 @@ fn sensor() -> BearingSensor {
     paper::PARAMS.sensor().unwrap()
 }
 
+#[allow(dead_code)]
 fn dynamics() -> Dynamics {
     paper::PARAMS.dynamics().unwrap()
 }
@@ -144,7 +145,7 @@ fn fly(scenario: Scenario) -> Flight {
                     io: port,
                     full: &full[i],
                 }),
-                SimPlant::new(&truth[i], dynamics()),
+                SimPlant::new(&truth[i]),
                 CellClock::new(&clock),
                 runtime_config(),
                 if scenario == Scenario::Misconfigured && i == 1 {
@@ -476,7 +477,7 @@ fn a_teammate_of_another_configuration_grounds_the_vehicle() {
 
 #[test]
 fn configurations_that_do_not_fit_the_agent_are_refused() {
-    use crate::setpoint::SerialSetpoint;
+    use crate::autopilot::{MavAutopilot, MavConfig};
     use crate::testutil::ScriptIo;
     use crate::time::StepClock;
     let mut agent = Box::new(TestAgent::new(&agent_config(1), sensor()).unwrap());
@@ -491,7 +492,15 @@ fn configurations_that_do_not_fit_the_agent_are_refused() {
             ..base
         },
         RuntimeConfig {
-            setpoint_attempts: 0,
+            stream_ms: 0,
+            ..base
+        },
+        RuntimeConfig {
+            fence_margin_m: f32::NAN,
+            ..base
+        },
+        RuntimeConfig {
+            fence_margin_m: -1.0,
             ..base
         },
     ];
@@ -500,7 +509,7 @@ fn configurations_that_do_not_fit_the_agent_are_refused() {
             agent,
             SerialBearing::new(ScriptIo::new()),
             SerialLink::<_, 128>::new(ScriptIo::new()),
-            SerialSetpoint::new(ScriptIo::new()),
+            MavAutopilot::new(ScriptIo::new(), MavConfig::new(2.0)),
             StepClock::new(0, 1),
             config,
             seal(),
@@ -522,7 +531,7 @@ fn configurations_that_do_not_fit_the_agent_are_refused() {
 /// fill the hold queue: no `Backlog`, and the next step's frames still get held.
 #[test]
 fn frames_of_far_later_steps_are_rejected_and_never_jam_the_hold_queue() {
-    use crate::setpoint::SerialSetpoint;
+    use crate::autopilot::{MavAutopilot, MavConfig};
     use crate::testutil::ScriptIo;
     use crate::time::StepClock;
     let mut agent = Box::new(TestAgent::new(&agent_config(0), sensor()).unwrap());
@@ -530,7 +539,7 @@ fn frames_of_far_later_steps_are_rejected_and_never_jam_the_hold_queue() {
         &mut *agent,
         SerialBearing::new(ScriptIo::new()),
         SerialLink::<_, 128>::new(ScriptIo::new()),
-        SerialSetpoint::new(ScriptIo::new()),
+        MavAutopilot::new(ScriptIo::new(), MavConfig::new(2.0)),
         StepClock::new(0, 1),
         runtime_config(),
         seal(),
@@ -586,7 +595,7 @@ fn restartable<'a>(
             io: port,
             full: &full[i],
         }),
-        SimPlant::new(&truth[i], dynamics()),
+        SimPlant::new(&truth[i]),
         CellClock::new(clock),
         runtime,
         seal(),
@@ -595,7 +604,7 @@ fn restartable<'a>(
 }
 
 /// A vehicle whose flight computer restarts mid-mission (a fresh agent at step 0,
-/// its state from the plant, given as its navigation fix too) hears its
+/// its state from the plant; the autopilot's fixes go on) hears its
 /// teammate's step while it listens (`join_ms`), rejoins it from the fix
 /// instead of starting at 0 (it asks where its teammate is, and is told), and
 /// flies agreed plans with it again: it is no longer presumed failed. The team
@@ -624,6 +633,7 @@ fn a_restarted_vehicle_rejoins_its_teams_step() {
     let mut radio1 = None;
     let mut events1 = Vec::new();
     let mut flown0 = Vec::new();
+    let mut rejoin_fixes = 0;
     let mut closest = f32::INFINITY;
     let mut rounds = 0;
     while v0.step() < END || v1.as_ref().is_some_and(|v| v.step() < END) {
@@ -633,15 +643,21 @@ fn a_restarted_vehicle_rejoins_its_teams_step() {
             flown0.push((step, agreed));
         }
         if let Some(v) = v1.as_mut() {
-            if let Ok(e @ (Event::Advanced { .. } | Event::Rejoined { .. })) = v.poll() {
-                if matches!(e, Event::Rejoined { .. }) {
+            match v.poll() {
+                Ok(e @ (Event::Advanced { .. } | Event::Rejoined { .. })) => events1.push(e),
+                // The step after a rejoin starts from the plant, not the
+                // braked model.
+                Ok(Event::Navigated { .. })
+                    if matches!(events1.last(), Some(Event::Rejoined { .. })) =>
+                {
                     assert_eq!(
                         v.agent().kinematics(),
                         truth[1].get(),
                         "rejoined off the plant"
                     );
+                    rejoin_fixes += 1;
                 }
-                events1.push(e);
+                _ => {}
             }
         }
         if let Some(v) = v1.take_if(|v| v.step() == DOWN_AT && radio1.is_none() && spare.is_some())
@@ -658,9 +674,7 @@ fn a_restarted_vehicle_rejoins_its_teams_step() {
                 ..runtime_config()
             };
             let port = radio1.take().unwrap();
-            let mut v = restartable(a1, 1, port, listen, &truth, &full, &clock);
-            v.set_navigation_fix(truth[1].get());
-            v1 = Some(v);
+            v1 = Some(restartable(a1, 1, port, listen, &truth, &full, &clock));
         }
         let d = (truth[0].get().position - truth[1].get().position).norm();
         closest = closest.min(d);
@@ -681,6 +695,7 @@ fn a_restarted_vehicle_rejoins_its_teams_step() {
         rejoined.last().is_some_and(|r| r.1 >= UP_AT),
         "{rejoined:?}"
     );
+    assert!(rejoin_fixes >= 1, "{events1:?}");
     // Back in the team: the last steps are agreed by both (vehicle 0 needs 1's
     // confirmation, so 1 is not presumed failed).
     let last1: Vec<_> = advanced(&events1)
@@ -692,4 +707,169 @@ fn a_restarted_vehicle_rejoins_its_teams_step() {
     assert_eq!(last1, vec![true, true], "{events1:?}");
     let last0: Vec<_> = flown0.iter().rev().take(2).map(|s| s.1).collect();
     assert_eq!(last0, vec![true, true], "{flown0:?}");
+}
+
+/// How vehicle 1 of the failsafe tests fails, from step 2 on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Fault {
+    /// Its autopilot stops sending positions.
+    Navigation,
+    /// Its autopilot stops sending heartbeats.
+    Heartbeat,
+    /// Its navigation solution puts it 5 m outside the field.
+    Fence,
+}
+
+/// What the failsafe tests saw.
+struct Failed {
+    events1: Vec<Event>,
+    steps0: u32,
+    closest: f32,
+    plant1: Kinematics,
+    landed: bool,
+    status: crate::autopilot::Status,
+    hold_sent: u32,
+}
+
+fn fly_into_failsafe(fault: Fault, action: crate::runtime::FailsafeAction) -> Failed {
+    let clock = Cell::new(0u64);
+    let bus = Bus::<3, BUS_CAP>::new();
+    let truth = STARTS.map(|p| Cell::new(at_rest(p)));
+    let full = [Cell::new(false), Cell::new(false)];
+    let mut a0 = Box::new(TestAgent::new(&agent_config(0), sensor()).unwrap());
+    let mut a1 = Box::new(TestAgent::new(&agent_config(1), sensor()).unwrap());
+    let runtime = RuntimeConfig {
+        nav_timeout_ms: 100,
+        heartbeat_timeout_ms: 100,
+        failsafe: action,
+        ..runtime_config()
+    };
+    let mut v0 = restartable(
+        &mut a0,
+        0,
+        bus.port(0).unwrap(),
+        runtime,
+        &truth,
+        &full,
+        &clock,
+    );
+    let mut v1 = restartable(
+        &mut a1,
+        1,
+        bus.port(1).unwrap(),
+        runtime,
+        &truth,
+        &full,
+        &clock,
+    );
+    let mut events1 = Vec::new();
+    let mut injected = false;
+    let mut closest = f32::INFINITY;
+    let mut hold_from = None;
+    let mut rounds = 0;
+    // Long enough for every failsafe's timeout, and for the teammate to fly on.
+    while v0.step() < 10 || clock.get() < 1_000 {
+        rounds += 1;
+        assert!(rounds < 2 * ROUND_CAP, "mission hung: {v0:?} {v1:?}");
+        let _ = v0.poll();
+        if let Ok(e) = v1.poll() {
+            if matches!(e, Event::Failsafe { .. }) {
+                hold_from = Some(v1.autopilot().applied());
+            }
+            if e != Event::Waiting {
+                events1.push(e);
+            }
+        }
+        if v1.step() == 2 && !injected {
+            injected = true;
+            let plant = v1.autopilot_mut();
+            match fault {
+                Fault::Navigation => plant.silence_navigation(true),
+                Fault::Heartbeat => plant.silence_heartbeat(true),
+                Fault::Fence => truth[1].set(at_rest([-5.0, STARTS[1][1]])),
+            }
+        }
+        if fault != Fault::Fence {
+            let d = (truth[0].get().position - truth[1].get().position).norm();
+            closest = closest.min(d);
+        }
+        clock.set(clock.get() + 1);
+    }
+    let plant = v1.autopilot();
+    Failed {
+        events1,
+        steps0: v0.step(),
+        closest,
+        plant1: truth[1].get(),
+        landed: plant.landed(),
+        status: plant.status(),
+        hold_sent: plant.applied() - hold_from.unwrap_or(plant.applied()),
+    }
+}
+
+/// Each failsafe takes the vehicle out of the mission once, for good: it
+/// stops at the step it was in, holds where its last fix put it (at rest,
+/// setpoints streamed) or lands, says so in its heartbeat, and goes silent on
+/// the radio; its teammate flies on around it and the two stay apart.
+#[test]
+fn failsafes_hold_or_land_and_the_team_flies_on() {
+    use crate::autopilot::Status;
+    use crate::runtime::{FailsafeAction, FailsafeReason};
+    for (fault, action, reason) in [
+        (
+            Fault::Navigation,
+            FailsafeAction::Hold,
+            FailsafeReason::NoNavigation,
+        ),
+        (
+            Fault::Heartbeat,
+            FailsafeAction::Land,
+            FailsafeReason::NoHeartbeat,
+        ),
+        (Fault::Fence, FailsafeAction::Hold, FailsafeReason::Geofence),
+    ] {
+        let f = fly_into_failsafe(fault, action);
+        let outs: Vec<_> = f
+            .events1
+            .iter()
+            .filter_map(|e| match *e {
+                Event::Failsafe { step, reason } => Some((step, reason)),
+                _ => None,
+            })
+            .collect();
+        assert!(
+            matches!(outs[..], [(step, why)] if step >= 2 && why == reason),
+            "{fault:?}: {:?}",
+            f.events1
+        );
+        let after = f
+            .events1
+            .iter()
+            .skip_while(|e| !matches!(e, Event::Failsafe { .. }))
+            .filter(|e| matches!(e, Event::Advanced { .. } | Event::Planning { .. }))
+            .count();
+        assert_eq!(after, 0, "{fault:?}: flew on after its failsafe");
+        assert_eq!(f.status, Status::Failsafe, "{fault:?}");
+        assert!(f.steps0 >= 10, "{fault:?}: the teammate stopped");
+        match action {
+            FailsafeAction::Hold => {
+                assert!(f.hold_sent >= 3, "{fault:?}: {} holds", f.hold_sent);
+                assert_eq!(
+                    f.plant1.velocity,
+                    Kinematics::default().velocity,
+                    "{fault:?}"
+                );
+                assert!(!f.landed);
+            }
+            FailsafeAction::Land => assert!(f.landed, "{fault:?}"),
+        }
+        if fault == Fault::Fence {
+            assert_eq!(
+                f.plant1.position[0], -5.0,
+                "held where the fence was crossed"
+            );
+        } else {
+            assert!(f.closest >= D_MIN - EPS, "{fault:?}: {} m", f.closest);
+        }
+    }
 }

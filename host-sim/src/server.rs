@@ -3,13 +3,16 @@
 //! the target, behind one TCP listener per vehicle, and the team's radio as a
 //! UDP relay that applies the scenario's impairments ([`crate::relay`]).
 //!
-//! On a vehicle's stream the world sends one `$NAV` line when it connects (the
-//! plant's state, so a restarted process starts where its plant is), answers
-//! each `$BRQ` with a `$BRG` drawn from core's sensor model with the vehicle's
-//! own noise stream (`stream::sensor(i)`, the one `cosearch run` and the flight
-//! missions draw), and moves the plant by each `$CTL` with the scenario's
-//! dynamics. While a vehicle's stream is closed (its process died) its plant
-//! brakes, one step per step period, as an autopilot holding position would.
+//! On a vehicle's sensor stream the world answers each `$BRQ` with a `$BRG`
+//! drawn from core's sensor model with the vehicle's own noise stream
+//! (`stream::sensor(i)`, the one `cosearch run` and the flight missions draw).
+//! Each vehicle's autopilot is a MAVLink 2 endpoint on its own UDP port
+//! (`cosearch_firmware::sim::SimAutopilot`, a perfect autopilot): the plant
+//! becomes each position + velocity setpoint and reports its position in
+//! reply, and answers each heartbeat with its own. A restarted process thus
+//! starts where its plant is. While a vehicle's sensor stream is closed (its
+//! process died) its plant brakes, one step per step period, as an autopilot
+//! that lost its offboard stream would.
 //!
 //! Every datagram to the relay's socket from a vehicle's radio address is that
 //! vehicle's frame; the relay decides which teammates get it and when, and the
@@ -17,9 +20,9 @@
 //! The relay reads the scenario's radio schedule at each frame's own step.
 //!
 //! Invariants: nothing blocks but the 1 ms sleep of an idle loop; a line that is
-//! not a request or a setpoint is ignored; a non-finite setpoint moves nothing;
-//! the plant's states after each of its steps are kept, so separation is read
-//! per step, not from vehicles at different steps.
+//! not a request is ignored; a non-finite setpoint moves nothing; every change
+//! of a plant's position is kept with its time, so the closest pass of any two
+//! plants is read over the whole mission, at every instant.
 
 use crate::relay::{Relay, RelayStats};
 use crate::scenario::Scenario;
@@ -28,17 +31,14 @@ use cosearch_core::vehicle::{Dynamics, Kinematics};
 use cosearch_core::BearingSensor;
 use cosearch_firmware::bearing::REQUEST;
 use cosearch_firmware::line::{Feed, LineBuffer, LINE_MAX};
-use cosearch_firmware::nav::format_nav;
 use cosearch_firmware::process::config::{
-    DevicesSpec, MissionSpec, RadioSpec as VehicleRadio, ReportSpec, TimingSpec, VehicleConfig,
+    AutopilotSpec, DevicesSpec, MissionSpec, RadioSpec as VehicleRadio, ReportSpec, TimingSpec,
+    VehicleConfig,
 };
-use cosearch_firmware::setpoint::{parse_setpoint, SETPOINT};
-use cosearch_firmware::sim::{SimBearing, SimPlant};
-use cosearch_firmware::SetpointSink;
+use cosearch_firmware::sim::{SimAutopilot, SimBearing};
 use embedded_io::{Read as _, Write as _};
 use serde::Serialize;
 use std::cell::Cell;
-use std::collections::BTreeMap;
 use std::io::{self, Read, Write};
 use std::net::{SocketAddr, TcpListener, TcpStream, UdpSocket};
 use std::path::{Path, PathBuf};
@@ -56,6 +56,7 @@ pub struct TeamTiming {
 /// The world's sockets and the vehicles' configurations, before it serves.
 pub struct WorldSetup {
     listeners: Vec<TcpListener>,
+    autopilots: Vec<UdpSocket>,
     relay_socket: UdpSocket,
     radios: Vec<SocketAddr>,
     /// Each vehicle's configuration, by id.
@@ -67,9 +68,9 @@ pub struct WorldSetup {
 /// What the world saw of a mission.
 #[derive(Debug, Clone, Default, Serialize)]
 pub struct WorldReport {
-    /// Each plant's position after each step (from 0) it flew or braked
-    /// through while its process was down.
-    pub after: Vec<BTreeMap<u32, [f32; 2]>>,
+    /// Each plant's positions with the world's time (ms): one entry per
+    /// change, from its start.
+    pub track: Vec<Vec<(u64, [f32; 2])>>,
     /// Connections accepted per vehicle (a restart is a second one).
     pub connections: Vec<u32>,
     /// Bearing requests answered per vehicle.
@@ -137,12 +138,21 @@ impl WorldSetup {
             .map_err(io_err("relay"))?;
         let relay = relay_socket.local_addr().map_err(io_err("relay"))?;
         let radios = (0..n).map(|_| free_udp()).collect::<Result<Vec<_>, _>>()?;
+        let autopilots = (0..n)
+            .map(|_| {
+                let s = UdpSocket::bind("127.0.0.1:0")?;
+                s.set_nonblocking(true)?;
+                Ok(s)
+            })
+            .collect::<io::Result<Vec<_>>>()
+            .map_err(io_err("autopilot socket"))?;
         let step_ms = (f64::from(s.dt) * 1000.0 / f64::from(timing.time_scale))
             .round()
             .max(1.0) as u64;
         let mut configs = Vec::new();
-        for (id, (l, radio)) in listeners.iter().zip(&radios).enumerate() {
+        for (id, ((l, radio), ap)) in listeners.iter().zip(&radios).zip(&autopilots).enumerate() {
             let device = l.local_addr().map_err(io_err("device listener"))?;
+            let autopilot = ap.local_addr().map_err(io_err("autopilot socket"))?;
             configs.push(VehicleConfig {
                 id,
                 key_file: PathBuf::from("team.key"),
@@ -158,10 +168,11 @@ impl WorldSetup {
                     bind: *radio,
                     peers: vec![relay],
                 },
-                devices: DevicesSpec {
-                    sensor: device,
-                    setpoint: device,
-                    nav_at_start: true,
+                devices: DevicesSpec { sensor: device },
+                autopilot: AutopilotSpec {
+                    address: autopilot,
+                    bind: SocketAddr::from(([127, 0, 0, 1], 0)),
+                    ..world_autopilot()
                 },
                 timing: team_timing(timing.time_scale, step_ms),
                 report: ReportSpec {
@@ -173,6 +184,7 @@ impl WorldSetup {
         }
         Ok(Self {
             listeners,
+            autopilots,
             relay_socket,
             radios,
             configs,
@@ -197,6 +209,20 @@ impl WorldSetup {
     }
 }
 
+/// How the world's autopilots meet their vehicles: system 1, the field at the
+/// local origin, 10 m up (exact in f32: a perfect autopilot reports the model).
+fn world_autopilot() -> AutopilotSpec {
+    AutopilotSpec {
+        address: SocketAddr::from(([127, 0, 0, 1], 0)),
+        bind: SocketAddr::from(([127, 0, 0, 1], 0)),
+        system_id: 1,
+        component_id: cosearch_firmware::autopilot::mav::ONBOARD_COMPUTER,
+        autopilot_component: 1,
+        altitude_m: 10.0,
+        origin_ned: [0.0, 0.0],
+    }
+}
+
 /// A team vehicle's wait for its teammates' measurements, ms.
 const COLLECT_MS: u64 = 1_000;
 
@@ -215,6 +241,7 @@ fn team_timing(time_scale: f32, step_ms: u64) -> TimingSpec {
         plan_timeout_ms: 10_000,
         join_ms: COLLECT_MS + 3 * step_ms,
         linger_ms: (4 * step_ms).max(500),
+        ..TimingSpec::default()
     }
 }
 
@@ -224,11 +251,12 @@ struct Station<'a> {
     stream: Option<TcpStream>,
     line: LineBuffer<LINE_MAX>,
     sensor: SimBearing<'a, BearingSensor>,
-    plant: SimPlant<'a>,
+    mav: UdpSocket,
+    autopilot: SimAutopilot<'a>,
+    /// Where the vehicle's MAVLink datagrams come from.
+    vehicle: Option<SocketAddr>,
     truth: &'a Cell<Kinematics>,
-    /// Positions after each step flown (by the step of its setpoint) or
-    /// braked through.
-    after: BTreeMap<u32, [f32; 2]>,
+    track: Vec<(u64, [f32; 2])>,
     connections: u32,
     /// When the plant last braked on its own.
     braked_at: u64,
@@ -240,20 +268,20 @@ impl Station<'_> {
         [p[0], p[1]]
     }
 
-    /// Accepts a (new) connection: the old one is dropped, `$NAV` sent.
+    /// Keeps the plant's position if it changed.
+    fn record(&mut self, now: u64) {
+        let p = self.position();
+        if self.track.last().is_none_or(|&(_, q)| q != p) {
+            self.track.push((now, p));
+        }
+    }
+
+    /// Accepts a (new) sensor connection: the old one is dropped.
     fn accept(&mut self) {
         let Ok((stream, _)) = self.listener.accept() else {
             return;
         };
-        let k = self.truth.get();
-        let mut nav = heapless::String::<LINE_MAX>::new();
-        let p = [k.position[0], k.position[1]];
-        let v = [k.velocity[0], k.velocity[1]];
-        if format_nav(&mut nav, p, v).is_err()
-            || stream.set_nodelay(true).is_err()
-            || (&stream).write_all(nav.as_bytes()).is_err()
-            || stream.set_nonblocking(true).is_err()
-        {
+        if stream.set_nodelay(true).is_err() || stream.set_nonblocking(true).is_err() {
             return;
         }
         self.stream = Some(stream);
@@ -263,6 +291,8 @@ impl Station<'_> {
 
     /// Serves what the vehicle sent; `now` is the world's clock (ms).
     fn serve(&mut self, now: u64) {
+        self.serve_autopilot();
+        self.record(now);
         let mut buf = [0u8; 512];
         let Some(stream) = self.stream.as_mut() else {
             return;
@@ -298,12 +328,32 @@ impl Station<'_> {
                         return;
                     }
                 }
-            } else if line[1..].starts_with(SETPOINT.as_bytes()) {
-                if let Ok((step, u)) = parse_setpoint(line) {
-                    if self.plant.apply(step, u).is_ok() {
-                        self.after.insert(step, self.position());
+            }
+        }
+    }
+
+    /// Feeds the vehicle's MAVLink datagrams to its autopilot and sends the
+    /// replies back, all of them before the next datagram is read: a reply
+    /// always reflects every setpoint before it.
+    fn serve_autopilot(&mut self) {
+        let mut datagram = [0u8; 2048];
+        loop {
+            match self.mav.recv_from(&mut datagram) {
+                Ok((n, from)) => {
+                    self.vehicle = Some(from);
+                    let _ = self.autopilot.write(&datagram[..n]);
+                    let mut reply = [0u8; 512];
+                    loop {
+                        let k = self.autopilot.read(&mut reply).unwrap_or(0);
+                        if k == 0 {
+                            break;
+                        }
+                        // A vehicle that is down loses its replies.
+                        let _ = self.mav.send_to(&reply[..k], from);
                     }
                 }
+                Err(e) if e.kind() == io::ErrorKind::WouldBlock => return,
+                Err(_) => return,
             }
         }
     }
@@ -318,12 +368,7 @@ impl Station<'_> {
             let k = self.truth.get();
             let u = dynamics.braking_control(&k);
             self.truth.set(dynamics.step(&k, u));
-            let next = self
-                .after
-                .keys()
-                .next_back()
-                .map_or(0, |&k| k.saturating_add(1));
-            self.after.insert(next, self.position());
+            self.record(self.braked_at);
         }
     }
 }
@@ -359,12 +404,15 @@ impl WorldSetup {
                 })
             })
             .collect();
+        let mav = world_autopilot();
+        let mav = cosearch_firmware::process::config::AutopilotSpec::mav(&mav);
         let mut stations: Vec<Station<'_>> = self
             .listeners
             .into_iter()
+            .zip(self.autopilots)
             .zip(&truth)
             .enumerate()
-            .map(|(i, (listener, t))| Station {
+            .map(|(i, ((listener, socket), t))| Station {
                 listener,
                 stream: None,
                 line: LineBuffer::new(),
@@ -374,9 +422,11 @@ impl WorldSetup {
                     t,
                     stream_seed(seed, stream::sensor(i as u8)),
                 ),
-                plant: SimPlant::new(t, dynamics),
+                mav: socket,
+                autopilot: SimAutopilot::new(t, &mav),
+                vehicle: None,
                 truth: t,
-                after: BTreeMap::new(),
+                track: vec![(0, [t.get().position[0], t.get().position[1]])],
                 connections: 0,
                 braked_at: 0,
             })
@@ -426,7 +476,7 @@ impl WorldSetup {
             }
         }
         Ok(WorldReport {
-            after: stations.iter().map(|s| s.after.clone()).collect(),
+            track: stations.iter().map(|s| s.track.clone()).collect(),
             connections: stations.iter().map(|s| s.connections).collect(),
             answered: stations.iter().map(|s| s.sensor.answered()).collect(),
             relay: relay.stats(),

@@ -93,6 +93,8 @@ pub struct VehicleRecord {
     pub not_flying: u32,
     /// Steps flown without an agreed plan (its last process's count).
     pub plan_timeouts: u32,
+    /// Failsafes: (step, reason).
+    pub failsafes: Vec<(u32, String)>,
 }
 
 /// `team.json`.
@@ -114,8 +116,9 @@ pub struct TeamFile {
     pub restarts: Vec<String>,
     /// Per vehicle.
     pub vehicles: Vec<VehicleRecord>,
-    /// The closest pass of any two plants after a step, metres, those of dead
-    /// processes included (the trace's is among live vehicles).
+    /// The closest pass of any two plants at any instant of the mission,
+    /// metres, those of dead processes included (the trace's is per step,
+    /// among live vehicles, as their navigation put them).
     pub min_separation_all_m: f32,
     /// What the world saw.
     pub world: WorldReport,
@@ -245,10 +248,11 @@ pub fn fly(
                 }
                 Report::Rejoined { from, to, .. } => r.rejoins.push((*from, *to)),
                 Report::NotFlying { .. } => r.not_flying += 1,
+                Report::Failsafe { step, reason, .. } => r.failsafes.push((*step, reason.clone())),
             }
         }
     }
-    let trace = build_trace(s, seed, target, &lines, &world);
+    let trace = build_trace(s, seed, target, &lines);
     let team = TeamFile {
         scenario: s.name.clone(),
         seed,
@@ -266,7 +270,7 @@ pub fn fly(
             .map(|a| format!("{}@{}", a.vehicle, a.step))
             .collect(),
         vehicles: records,
-        min_separation_all_m: closest_pass(&world, s.steps),
+        min_separation_all_m: closest_pass(&world),
         world,
     };
     Ok(TeamRun { trace, team })
@@ -367,26 +371,29 @@ fn supervise(
     }
 }
 
-/// Where plant `i` was after step `k` (from 0): its latest position at or
-/// before `k`.
-fn plant_at(world: &WorldReport, i: usize, k: u32) -> Option<[f32; 2]> {
-    world.after.get(i)?.range(..=k).next_back().map(|(_, p)| *p)
-}
-
 fn distance(a: [f32; 2], b: [f32; 2]) -> f32 {
     (Vector2::from(a) - Vector2::from(b)).norm()
 }
 
-/// The closest pass of any two plants after a step of the mission.
-fn closest_pass(world: &WorldReport, steps: u32) -> f32 {
-    let n = world.after.len();
+/// The closest pass of any two plants at any instant: their positions
+/// replayed in time order, every change of one checked against where the
+/// others are then.
+fn closest_pass(world: &WorldReport) -> f32 {
+    let n = world.track.len();
+    let mut events: Vec<(u64, usize, [f32; 2])> = world
+        .track
+        .iter()
+        .enumerate()
+        .flat_map(|(i, t)| t.iter().map(move |&(at, p)| (at, i, p)))
+        .collect();
+    events.sort_by_key(|e| e.0);
+    let mut now: Vec<Option<[f32; 2]>> = vec![None; n];
     let mut min = f32::MAX;
-    for k in 0..steps {
-        for i in 0..n {
-            for j in i + 1..n {
-                if let (Some(a), Some(b)) = (plant_at(world, i, k), plant_at(world, j, k)) {
-                    min = min.min(distance(a, b));
-                }
+    for (_, i, p) in events {
+        now[i] = Some(p);
+        for (j, q) in now.iter().enumerate() {
+            if let Some(q) = q.filter(|_| j != i) {
+                min = min.min(distance(p, q));
             }
         }
     }
@@ -394,13 +401,7 @@ fn closest_pass(world: &WorldReport, steps: u32) -> f32 {
 }
 
 /// The trace `run` would write, from the vehicles' step reports.
-fn build_trace(
-    s: &Scenario,
-    seed: u64,
-    target: [f32; 2],
-    lines: &[Vec<Report>],
-    world: &WorldReport,
-) -> Trace {
+fn build_trace(s: &Scenario, seed: u64, target: [f32; 2], lines: &[Vec<Report>]) -> Trace {
     let n = lines.len();
     // Each vehicle's first report of each step, and its cumulative rejections
     // at the step before (restarts count from zero again).
@@ -440,19 +441,22 @@ fn build_trace(
         let Some(lead) = here.iter().flatten().next() else {
             continue;
         };
+        // A vehicle not reporting this step is drawn where it last reported.
         let fallback = |i: usize| {
-            k.checked_sub(2)
-                .and_then(|prev| plant_at(world, i, prev))
-                .unwrap_or(s.team.starts[i])
+            by_step[i]
+                .range(..k)
+                .next_back()
+                .map_or(s.team.starts[i], |(_, l)| l.position)
         };
         let positions: Vec<[f32; 2]> = (0..n)
             .map(|i| here[i].map_or_else(|| fallback(i), |l| l.position))
             .collect();
+        // Where the live vehicles' steps end, as `run` reads its separation.
         let mut min_sep = f32::INFINITY;
-        for i in (0..n).filter(|&i| alive[i]) {
-            for j in (i + 1..n).filter(|&j| alive[j]) {
-                if let (Some(a), Some(b)) = (plant_at(world, i, k - 1), plant_at(world, j, k - 1)) {
-                    min_sep = min_sep.min(distance(a, b));
+        for (i, a) in here.iter().enumerate() {
+            for b in here.iter().skip(i + 1) {
+                if let (Some(a), Some(b)) = (a, b) {
+                    min_sep = min_sep.min(distance(a.after, b.after));
                 }
             }
         }

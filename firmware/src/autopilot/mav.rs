@@ -72,6 +72,15 @@ pub const POSITION_VELOCITY: u16 = 0x0DC0;
 /// `MAV_COMP_ID_ONBOARD_COMPUTER`.
 pub const ONBOARD_COMPUTER: u8 = 191;
 
+/// The CRC_EXTRA of the messages the vehicle reads.
+fn vehicle_extra(id: u32) -> Option<u8> {
+    match id {
+        HEARTBEAT_DATA::ID => Some(HEARTBEAT_DATA::EXTRA_CRC),
+        LOCAL_POSITION_NED_DATA::ID => Some(LOCAL_POSITION_NED_DATA::EXTRA_CRC),
+        _ => None,
+    }
+}
+
 /// How the vehicle meets its autopilot on MAVLink.
 #[derive(Debug, Clone, Copy, PartialEq)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
@@ -128,15 +137,23 @@ pub struct MavAutopilot<IO> {
     io: IO,
     config: MavConfig,
     rx: RxChunk<64>,
-    frame: [u8; FRAME_MAX],
-    len: usize,
+    deframer: Deframer,
     sequence: u8,
     status: Status,
     next_heartbeat_ms: u64,
+    inbox: Inbox,
+    stats: MavStats,
+}
+
+/// What the vehicle took from its autopilot's frames.
+#[derive(Debug, Default)]
+struct Inbox {
     heard_ms: Option<u64>,
     fix: Option<Fix>,
     fixes: u32,
-    stats: MavStats,
+    received: u32,
+    skipped: u32,
+    bad_fixes: u32,
 }
 
 /// The frame length its header announces (`None` before the header is in).
@@ -147,42 +164,74 @@ fn frame_len(header: &[u8]) -> Option<usize> {
     Some(1 + HEADER + payload + 2 + signature)
 }
 
-impl<IO> MavAutopilot<IO> {
-    /// The link on `io`.
-    pub fn new(io: IO, config: MavConfig) -> Self {
+/// One frame whose CRC checked: who sent it, which message, its payload (as
+/// sent: trailing zeros may be trimmed; the messages' `deser` restores them).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Frame<'a> {
+    /// Sender's system id.
+    pub system: u8,
+    /// Sender's component id.
+    pub component: u8,
+    /// Message id.
+    pub id: u32,
+    /// Payload bytes.
+    pub payload: &'a [u8],
+}
+
+/// What a [`Deframer`] refused, since it was built.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct DeframeStats {
+    /// Bytes outside any frame.
+    pub junk: u32,
+    /// Frames refused: CRC mismatch, unknown incompatibility flag.
+    pub bad_frames: u32,
+    /// Frames of messages the reader does not know (no CRC_EXTRA): skipped.
+    pub unknown: u32,
+}
+
+/// MAVLink 2 frames out of a byte stream, one byte at a time (module docs,
+/// "Framing"), for whichever messages the caller knows the CRC_EXTRA of.
+#[derive(Debug, Clone)]
+pub struct Deframer {
+    frame: [u8; FRAME_MAX],
+    len: usize,
+    stats: DeframeStats,
+}
+
+impl Default for Deframer {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl Deframer {
+    /// An empty reader.
+    pub const fn new() -> Self {
         Self {
-            io,
-            config,
-            rx: RxChunk::new(),
             frame: [0; FRAME_MAX],
             len: 0,
-            sequence: 0,
-            status: Status::Active,
-            next_heartbeat_ms: 0,
-            heard_ms: None,
-            fix: None,
-            fixes: 0,
-            stats: MavStats::default(),
+            stats: DeframeStats {
+                junk: 0,
+                bad_frames: 0,
+                unknown: 0,
+            },
         }
     }
 
     /// Counters.
-    pub fn stats(&self) -> MavStats {
+    pub fn stats(&self) -> DeframeStats {
         self.stats
     }
 
-    /// The configuration.
-    pub fn config(&self) -> &MavConfig {
-        &self.config
-    }
-
-    /// The port.
-    pub fn io_mut(&mut self) -> &mut IO {
-        &mut self.io
-    }
-
-    /// Takes one byte into the frame under assembly.
-    fn push(&mut self, b: u8) {
+    /// Takes byte `b`; calls `on_frame` for each frame it completes whose CRC
+    /// checks with `extra(id)` (messages without one are skipped).
+    pub fn push(
+        &mut self,
+        b: u8,
+        extra: impl Fn(u32) -> Option<u8>,
+        mut on_frame: impl FnMut(Frame<'_>),
+    ) {
         if self.len == 0 && b != STX {
             self.stats.junk = self.stats.junk.wrapping_add(1);
             return;
@@ -191,20 +240,42 @@ impl<IO> MavAutopilot<IO> {
             *slot = b;
             self.len += 1;
         }
-    }
-
-    /// Handles every complete frame at the buffer's start, refusing bad ones.
-    fn take_frames(&mut self, now_ms: u64) {
         // Each round consumes at least one byte: bounded by the buffer.
         for _ in 0..=FRAME_MAX {
             if self.len >= 3 && self.frame[2] & !SIGNED != 0 {
                 self.reject();
                 continue;
             }
-            match frame_len(self.frame.get(..self.len).unwrap_or(&[])) {
-                Some(n) if self.len >= n => self.take_frame(n, now_ms),
-                _ => return,
+            let Some(n) = frame_len(self.frame.get(..self.len).unwrap_or(&[])) else {
+                return;
+            };
+            if self.len < n {
+                return;
             }
+            let f = &self.frame;
+            let payload_len = usize::from(f[1]);
+            let id = u32::from_le_bytes([f[7], f[8], f[9], 0]);
+            let Some(extra) = extra(id) else {
+                // Unknown CRC_EXTRA: the frame cannot be checked, so its length
+                // cannot be trusted either (a damaged header may announce one):
+                // skip its start byte and look for the next, as for a bad CRC.
+                self.stats.unknown = self.stats.unknown.wrapping_add(1);
+                self.resync();
+                continue;
+            };
+            let body = 1 + HEADER + payload_len;
+            let crc = u16::from_le_bytes([f[body], f[body + 1]]);
+            if mavlink::calculate_crc(&f[1..body], extra) != crc {
+                self.reject();
+                continue;
+            }
+            on_frame(Frame {
+                system: f[5],
+                component: f[6],
+                id,
+                payload: &f[1 + HEADER..body],
+            });
+            self.consume(n);
         }
     }
 
@@ -233,49 +304,25 @@ impl<IO> MavAutopilot<IO> {
         self.stats.junk = self.stats.junk.wrapping_add(from.saturating_sub(1) as u32);
         self.consume(from);
     }
+}
 
-    /// Handles the complete frame of `n` bytes at the buffer's start.
-    fn take_frame(&mut self, n: usize, now_ms: u64) {
-        let f = &self.frame;
-        let payload_len = usize::from(f[1]);
-        let (system, component) = (f[5], f[6]);
-        let id = u32::from_le_bytes([f[7], f[8], f[9], 0]);
-        let extra = match id {
-            HEARTBEAT_DATA::ID => HEARTBEAT_DATA::EXTRA_CRC,
-            LOCAL_POSITION_NED_DATA::ID => LOCAL_POSITION_NED_DATA::EXTRA_CRC,
-            _ => {
-                // Unknown CRC_EXTRA: the frame cannot be checked, so its length
-                // cannot be trusted either (a damaged header may announce one):
-                // skip its start byte and look for the next, as for a bad CRC.
-                self.stats.skipped = self.stats.skipped.wrapping_add(1);
-                self.resync();
-                return;
-            }
-        };
-        let body = 1 + HEADER + payload_len;
-        let crc = u16::from_le_bytes([f[body], f[body + 1]]);
-        if mavlink::calculate_crc(&f[1..body], extra) != crc {
-            self.reject();
+impl Inbox {
+    /// Handles one checked frame.
+    fn take(&mut self, f: Frame<'_>, config: &MavConfig, now_ms: u64) {
+        if f.system != config.system_id || f.component != config.autopilot_component {
+            self.skipped = self.skipped.wrapping_add(1);
             return;
         }
-        if system != self.config.system_id || component != self.config.autopilot_component {
-            self.stats.skipped = self.stats.skipped.wrapping_add(1);
-            self.consume(n);
-            return;
-        }
-        self.stats.received = self.stats.received.wrapping_add(1);
-        if id == HEARTBEAT_DATA::ID {
+        self.received = self.received.wrapping_add(1);
+        if f.id == HEARTBEAT_DATA::ID {
             self.heard_ms = Some(now_ms);
-            self.consume(n);
             return;
         }
-        let decoded = LOCAL_POSITION_NED_DATA::deser(MavlinkVersion::V2, &f[1 + HEADER..body]);
-        self.consume(n);
-        let Ok(m) = decoded else {
-            self.stats.bad_fixes = self.stats.bad_fixes.wrapping_add(1);
+        let Ok(m) = LOCAL_POSITION_NED_DATA::deser(MavlinkVersion::V2, f.payload) else {
+            self.bad_fixes = self.bad_fixes.wrapping_add(1);
             return;
         };
-        let frame = self.config.frame;
+        let frame = config.frame;
         let k = Kinematics {
             position: frame.position_from_ned([m.x, m.y, m.z]).into(),
             velocity: frame.velocity_from_ned([m.vx, m.vy, m.vz]).into(),
@@ -291,8 +338,48 @@ impl<IO> MavAutopilot<IO> {
             });
             self.fixes = self.fixes.wrapping_add(1);
         } else {
-            self.stats.bad_fixes = self.stats.bad_fixes.wrapping_add(1);
+            self.bad_fixes = self.bad_fixes.wrapping_add(1);
         }
+    }
+}
+
+impl<IO> MavAutopilot<IO> {
+    /// The link on `io`.
+    pub fn new(io: IO, config: MavConfig) -> Self {
+        Self {
+            io,
+            config,
+            rx: RxChunk::new(),
+            deframer: Deframer::new(),
+            sequence: 0,
+            status: Status::Active,
+            next_heartbeat_ms: 0,
+            inbox: Inbox::default(),
+            stats: MavStats::default(),
+        }
+    }
+
+    /// Counters.
+    pub fn stats(&self) -> MavStats {
+        let d = self.deframer.stats();
+        MavStats {
+            junk: d.junk,
+            bad_frames: d.bad_frames,
+            received: self.inbox.received,
+            skipped: self.inbox.skipped.wrapping_add(d.unknown),
+            bad_fixes: self.inbox.bad_fixes,
+            ..self.stats
+        }
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &MavConfig {
+        &self.config
+    }
+
+    /// The port.
+    pub fn io_mut(&mut self) -> &mut IO {
+        &mut self.io
     }
 
     fn header(&self) -> MavHeader {
@@ -347,8 +434,9 @@ impl<IO: Read + ReadReady + Write + WriteReady> Autopilot for MavAutopilot<IO> {
         for _ in 0..2 * FRAME_MAX {
             match self.rx.next(&mut self.io) {
                 Ok(Some(b)) => {
-                    self.push(b);
-                    self.take_frames(now_ms);
+                    let (inbox, config) = (&mut self.inbox, &self.config);
+                    self.deframer
+                        .push(b, vehicle_extra, |f| inbox.take(f, config, now_ms));
                 }
                 Ok(None) => break,
                 Err(k) => return Err(AutopilotError::Io(k)),
@@ -406,15 +494,15 @@ impl<IO: Read + ReadReady + Write + WriteReady> Autopilot for MavAutopilot<IO> {
     }
 
     fn fix(&self) -> Option<Fix> {
-        self.fix
+        self.inbox.fix
     }
 
     fn fixes(&self) -> u32 {
-        self.fixes
+        self.inbox.fixes
     }
 
     fn heartbeat_ms(&self) -> Option<u64> {
-        self.heard_ms
+        self.inbox.heard_ms
     }
 
     fn set_status(&mut self, status: Status) {

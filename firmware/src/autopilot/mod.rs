@@ -67,12 +67,27 @@ impl Setpoint {
 
 /// A navigation solution in the field's frame and when it arrived.
 #[derive(Debug, Clone, Copy, PartialEq)]
-#[cfg_attr(feature = "defmt", derive(defmt::Format))]
 pub struct Fix {
     /// Position (m) and velocity (m/s).
     pub kinematics: Kinematics,
     /// The runtime's clock when it arrived, ms.
     pub received_ms: u64,
+}
+
+#[cfg(feature = "defmt")]
+impl defmt::Format for Fix {
+    fn format(&self, f: defmt::Formatter<'_>) {
+        let (p, v) = (self.kinematics.position, self.kinematics.velocity);
+        defmt::write!(
+            f,
+            "Fix {{ position: [{}, {}], velocity: [{}, {}], received_ms: {} }}",
+            p[0],
+            p[1],
+            v[0],
+            v[1],
+            self.received_ms
+        )
+    }
 }
 
 /// What the vehicle tells its autopilot about itself (its MAVLink heartbeat).

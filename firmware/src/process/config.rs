@@ -21,11 +21,19 @@
 //!
 //! [devices]
 //! sensor = "127.0.0.1:41001"     # bearing line protocol ($BRQ / $BRG), TCP
-//! setpoint = "127.0.0.1:41001"   # $CTL lines, TCP; the same address shares one stream
-//! nav_at_start = true            # read the plant's $NAV line before flying (a rejoin starts there too)
+//!
+//! [autopilot]                    # MAVLink 2 on UDP; every field but `address` optional
+//! address = "127.0.0.1:14580"    # where the autopilot listens (PX4 SITL's offboard port)
+//! bind = "0.0.0.0:0"             # the vehicle's own UDP address
+//! system_id = 1                  # the autopilot's system, which the vehicle shares
+//! component_id = 191             # MAV_COMP_ID_ONBOARD_COMPUTER
+//! autopilot_component = 1        # MAV_COMP_ID_AUTOPILOT1
+//! altitude_m = 10.0              # flight altitude; NED z = -altitude
+//! origin_ned = [0.0, 0.0]        # the field's origin in local NED (north, east)
 //!
 //! [timing]                       # every field optional (defaults below)
 //! time_scale = 1.0               # the step period is dt / time_scale
+//! failsafe = "hold"              # hold | land
 //!
 //! [report]                       # every field optional
 //! d_side = 2.0
@@ -74,8 +82,10 @@ pub struct VehicleConfig {
     pub params: Params,
     /// The radio.
     pub radio: RadioSpec,
-    /// The sensor and setpoint devices.
+    /// The bearing sensor.
     pub devices: DevicesSpec,
+    /// The autopilot.
+    pub autopilot: AutopilotSpec,
     /// Timing of the runtime.
     #[serde(default)]
     pub timing: TimingSpec,
@@ -116,17 +126,66 @@ pub struct RadioSpec {
 pub struct DevicesSpec {
     /// The bearing sensor.
     pub sensor: SocketAddr,
-    /// The setpoint output; the sensor's address shares its stream.
-    pub setpoint: SocketAddr,
-    /// Whether the sensor's stream sends a `$NAV` line first, the plant's
-    /// state to start from.
+}
+
+/// The autopilot: MAVLink 2 in UDP datagrams ([`crate::autopilot::mav`]).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AutopilotSpec {
+    /// Where the autopilot listens.
+    pub address: SocketAddr,
+    /// The vehicle's own address.
+    #[serde(default = "any_address")]
+    pub bind: SocketAddr,
+    /// The autopilot's system id, which the vehicle shares.
+    #[serde(default = "one")]
+    pub system_id: u8,
+    /// The vehicle's component id.
+    #[serde(default = "onboard_computer")]
+    pub component_id: u8,
+    /// The autopilot's component id.
+    #[serde(default = "one")]
+    pub autopilot_component: u8,
+    /// Flight altitude, m.
+    #[serde(default = "ten")]
+    pub altitude_m: f32,
+    /// The field's origin in the autopilot's local NED frame, m (north, east).
     #[serde(default)]
-    pub nav_at_start: bool,
+    pub origin_ned: [f32; 2],
+}
+
+fn any_address() -> SocketAddr {
+    SocketAddr::from(([0, 0, 0, 0], 0))
+}
+fn one() -> u8 {
+    1
+}
+fn onboard_computer() -> u8 {
+    crate::autopilot::mav::ONBOARD_COMPUTER
+}
+fn ten() -> f32 {
+    10.0
+}
+
+impl AutopilotSpec {
+    /// The link's configuration.
+    pub fn mav(&self) -> crate::MavConfig {
+        crate::MavConfig {
+            system_id: self.system_id,
+            component_id: self.component_id,
+            autopilot_component: self.autopilot_component,
+            frame: crate::autopilot::FieldFrame {
+                origin_ned: self.origin_ned,
+                altitude_m: self.altitude_m,
+            },
+            ..crate::MavConfig::new(self.altitude_m)
+        }
+    }
 }
 
 /// Timing of the runtime ([`crate::RuntimeConfig`]), in real milliseconds but
 /// for the step period.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct TimingSpec {
     /// The step period is `dt / time_scale` (a simulated world may run faster
@@ -146,6 +205,18 @@ pub struct TimingSpec {
     pub join_ms: u64,
     /// After the last step, keep answering teammates this long, ms.
     pub linger_ms: u64,
+    /// Setpoint stream period, ms.
+    pub stream_ms: u64,
+    /// Wait for the step's navigation fix, ms.
+    pub nav_wait_ms: u64,
+    /// No fix for this long: failsafe, ms.
+    pub nav_timeout_ms: u64,
+    /// No autopilot heartbeat for this long: failsafe, ms.
+    pub heartbeat_timeout_ms: u64,
+    /// `hold` or `land`.
+    pub failsafe: String,
+    /// Geofence margin around the field, m.
+    pub fence_margin_m: f32,
 }
 
 impl Default for TimingSpec {
@@ -162,6 +233,12 @@ impl Default for TimingSpec {
             plan_timeout_ms: p.plan_timeout_ms,
             join_ms: p.join_ms,
             linger_ms: 1000,
+            stream_ms: p.stream_ms,
+            nav_wait_ms: p.nav_wait_ms,
+            nav_timeout_ms: p.nav_timeout_ms,
+            heartbeat_timeout_ms: p.heartbeat_timeout_ms,
+            failsafe: "hold".into(),
+            fence_margin_m: p.fence_margin_m,
         }
     }
 }
@@ -242,8 +319,17 @@ impl VehicleConfig {
             sensor_attempts: t.sensor_attempts,
             collect_timeout_ms: t.collect_timeout_ms,
             plan_timeout_ms: t.plan_timeout_ms,
-            setpoint_attempts: 3,
             join_ms: t.join_ms,
+            stream_ms: t.stream_ms,
+            nav_wait_ms: t.nav_wait_ms,
+            nav_timeout_ms: t.nav_timeout_ms,
+            heartbeat_timeout_ms: t.heartbeat_timeout_ms,
+            failsafe: if t.failsafe == "land" {
+                crate::runtime::FailsafeAction::Land
+            } else {
+                crate::runtime::FailsafeAction::Hold
+            },
+            fence_margin_m: t.fence_margin_m,
         }
     }
 
@@ -284,8 +370,24 @@ impl VehicleConfig {
                 t.time_scale
             ));
         }
-        if t.tick_ms == 0 || t.sensor_attempts == 0 {
-            return Err("timing.tick_ms and timing.sensor_attempts: must be at least 1".into());
+        if t.tick_ms == 0 || t.sensor_attempts == 0 || t.stream_ms == 0 {
+            return Err(
+                "timing.tick_ms, timing.sensor_attempts and timing.stream_ms: must be at least 1"
+                    .into(),
+            );
+        }
+        if t.failsafe != "hold" && t.failsafe != "land" {
+            return Err(format!(
+                "timing.failsafe: hold or land, got {:?}",
+                t.failsafe
+            ));
+        }
+        if !(t.fence_margin_m.is_finite() && t.fence_margin_m >= 0.0) {
+            return Err("timing.fence_margin_m: must be finite and at least 0".into());
+        }
+        let a = &self.autopilot;
+        if !a.altitude_m.is_finite() || a.origin_ned.iter().any(|v| !v.is_finite()) {
+            return Err("autopilot.altitude_m and autopilot.origin_ned: must be finite".into());
         }
         let r = &self.report;
         if !(r.d_side.is_finite() && r.d_side > 0.0) {

@@ -1,7 +1,8 @@
 //! The vehicle as a Linux process (`cosearch-vehicle CONFIG`): one
 //! [`Vehicle`] flying a [`FlightAgent`], its radio on UDP, its bearing sensor
-//! and setpoint output on TCP streams speaking the line protocols of
-//! [`crate::bearing`] and [`crate::setpoint`], its clock the monotonic one.
+//! on a TCP stream speaking the line protocol of [`crate::bearing`], its
+//! autopilot on MAVLink 2 over UDP ([`crate::autopilot::mav`]), its clock the
+//! monotonic one.
 //!
 //! The loop polls the vehicle, sleeping a millisecond whenever it waits, and
 //! prints a [`Report`] line per step flown ([`report`]); errors and rejected
@@ -12,8 +13,8 @@
 //! Exit status: 0 when every step was flown, 1 when the world or a device went
 //! away first, 2 when the configuration or the key was refused (nothing flown).
 //!
-//! Invariants: the agent is configured from the file alone but for the
-//! navigation solution read at start (`devices.nav_at_start`); every frame it
+//! Invariants: the agent is configured from the file alone, and flies from
+//! its autopilot's navigation solution; every frame it
 //! sends is sealed with the team key and the digest of its parameters, team,
 //! strategy and mission, counters from the wall clock (10 us units), so a
 //! restarted process resumes above what it sent before.
@@ -22,25 +23,23 @@ pub mod config;
 pub mod net;
 pub mod report;
 
+use crate::autopilot::MavAutopilot;
 use crate::bearing::SerialBearing;
-use crate::line::{Feed, LineBuffer, LINE_MAX};
-use crate::nav::parse_nav;
 use crate::runtime::{Event, SealConfig, Vehicle, VehicleError};
-use crate::setpoint::SerialSetpoint;
 use config::{ConfigError, VehicleConfig};
 use cosearch_core::capacity::flight;
 use cosearch_core::seal::Rejections;
 use cosearch_core::vehicle::Kinematics;
 use cosearch_core::{FilterScratch, FlightAgent};
 use embedded_io::ReadReady;
-use net::{TcpPort, UdpLink, WallClock};
+use net::{TcpPort, UdpLink, UdpPort, WallClock};
 use report::{Report, StepLine};
-use std::io::{self, Read as _};
+use std::io;
 use std::net::{SocketAddr, TcpStream};
 use std::path::Path;
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
-/// How long the devices and the first `$NAV` line are waited for at start.
+/// How long the devices are waited for at start.
 const CONNECT_WAIT: Duration = Duration::from_secs(10);
 
 /// Why a vehicle process stopped early.
@@ -91,32 +90,6 @@ fn connect(addr: SocketAddr) -> Result<TcpStream, ProcessError> {
                 return Err(ProcessError::Io(format!("device {addr}: {e}")))
             }
             Err(_) => std::thread::sleep(Duration::from_millis(20)),
-        }
-    }
-}
-
-/// Reads the first `$NAV` line of `stream`, byte by byte so nothing after it
-/// is consumed.
-fn read_nav(stream: &mut TcpStream) -> Result<Kinematics, ProcessError> {
-    stream
-        .set_read_timeout(Some(CONNECT_WAIT))
-        .map_err(io_error("sensor stream"))?;
-    let mut line = LineBuffer::<LINE_MAX>::new();
-    let mut byte = [0u8; 1];
-    loop {
-        let n = stream
-            .read(&mut byte)
-            .map_err(io_error("waiting for $NAV"))?;
-        if n == 0 {
-            return Err(ProcessError::Io("the world closed before $NAV".into()));
-        }
-        if line.push(byte[0]) == Feed::Line {
-            if let Some((p, v)) = parse_nav(line.line()) {
-                return Ok(Kinematics {
-                    position: p.into(),
-                    velocity: v.into(),
-                });
-            }
         }
     }
 }
@@ -210,21 +183,10 @@ pub fn run(path: &Path, out: &mut impl io::Write) -> Result<(), ProcessError> {
     let (c, key) = VehicleConfig::load(path).map_err(ProcessError::Config)?;
     let id = c.id;
     let mut agent = build_agent(&c)?;
-    let mut stream = connect(c.devices.sensor)?;
-    let mut fix = None;
-    if c.devices.nav_at_start {
-        let k = read_nav(&mut stream)?;
-        agent
-            .set_kinematics(k)
-            .map_err(|e| ProcessError::Io(format!("$NAV refused: {e}")))?;
-        fix = Some(k);
-    }
+    let stream = connect(c.devices.sensor)?;
     let sensor = TcpPort::new(stream).map_err(io_error("sensor stream"))?;
-    let setpoint = if c.devices.setpoint == c.devices.sensor {
-        sensor.handle().map_err(io_error("sensor stream"))?
-    } else {
-        TcpPort::new(connect(c.devices.setpoint)?).map_err(io_error("setpoint stream"))?
-    };
+    let autopilot = UdpPort::bind(c.autopilot.bind, c.autopilot.address)
+        .map_err(io_error("autopilot socket"))?;
     let mut watch = sensor.handle().map_err(io_error("sensor stream"))?;
     let link = UdpLink::bind(c.radio.bind, c.radio.peers.clone()).map_err(io_error("radio"))?;
     let m = &c.mission;
@@ -238,17 +200,12 @@ pub fn run(path: &Path, out: &mut impl io::Write) -> Result<(), ProcessError> {
         &mut *agent,
         SerialBearing::new(sensor),
         link,
-        SerialSetpoint::new(setpoint),
+        MavAutopilot::new(autopilot, c.autopilot.mav()),
         WallClock::start(),
         c.runtime(),
         seal,
     )
     .map_err(|e| config_error(format!("runtime: {e}")))?;
-    // The world moves a connected vehicle's plant only by its setpoints, so the
-    // state read at start is where a rejoin before the first one begins.
-    if let Some(k) = fix {
-        vehicle.set_navigation_fix(k);
-    }
     eprintln!(
         "cosearch-vehicle {id}: team of {}, {} steps, radio {}",
         m.team,
@@ -299,7 +256,7 @@ pub fn run(path: &Path, out: &mut impl io::Write) -> Result<(), ProcessError> {
                 u,
                 agreed,
                 written,
-                ..
+                position: after,
             }) => {
                 let so_far = std::mem::take(&mut now);
                 if step < steps {
@@ -313,6 +270,7 @@ pub fn run(path: &Path, out: &mut impl io::Write) -> Result<(), ProcessError> {
                         step: step + 1,
                         position: [start.position[0], start.position[1]],
                         velocity: [start.velocity[0], start.velocity[1]],
+                        after,
                         z: so_far.z,
                         control: u,
                         agreed,
@@ -349,6 +307,34 @@ pub fn run(path: &Path, out: &mut impl io::Write) -> Result<(), ProcessError> {
                 )?;
                 if to >= steps && done_at.is_none() {
                     done_at = Some(Instant::now());
+                }
+            }
+            Ok(Event::Failsafe { step, reason }) => {
+                eprintln!("cosearch-vehicle {id}: step {step}: failsafe: {reason}");
+                print(
+                    out,
+                    &Report::Failsafe {
+                        vehicle: id,
+                        step,
+                        reason: reason.to_string(),
+                    },
+                )?;
+            }
+            Ok(Event::Navigated {
+                step,
+                fresh,
+                offset_m,
+            }) => {
+                if !fresh || offset_m != 0.0 {
+                    eprintln!(
+                        "cosearch-vehicle {id}: step {step}: navigation {} m from the model{}",
+                        offset_m,
+                        if fresh {
+                            ""
+                        } else {
+                            " (no fix: flying the model)"
+                        }
+                    );
                 }
             }
             Ok(Event::Requested { .. } | Event::Planning { .. }) => {}
@@ -414,5 +400,5 @@ pub fn main_with_args(args: impl IntoIterator<Item = std::ffi::OsString>) -> i32
 
 /// What `--help` says after the usage line.
 const USAGE: &str = "Flies one vehicle of a cosearch team: its radio on UDP, its bearing sensor\n\
-and setpoint output on TCP streams, one JSON report line per step on stdout.\n\
+on a TCP stream, its autopilot on MAVLink 2 over UDP, one JSON report line per step on stdout.\n\
 docs/usage.md, \"A team of processes\", describes the configuration file.";

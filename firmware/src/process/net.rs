@@ -1,5 +1,6 @@
 //! The vehicle process's devices on a Linux host: a TCP stream as an
-//! embedded-io serial port, the radio as UDP datagrams, and the monotonic clock.
+//! embedded-io serial port, the radio as UDP datagrams, the autopilot's MAVLink
+//! datagrams as a byte stream ([`UdpPort`]), and the monotonic clock.
 //!
 //! Invariants: nothing blocks (every socket is non-blocking; a port that is not
 //! ready says so); a datagram is one sealed frame, sent whole to every peer or
@@ -113,6 +114,102 @@ impl Write for TcpPort {
             Ok(n) => Ok(n),
             Err(e) if e.kind() == io::ErrorKind::WouldBlock => Ok(0),
             Err(e) => Err(self.fail(&e)),
+        }
+    }
+
+    fn flush(&mut self) -> Result<(), PortError> {
+        Ok(())
+    }
+}
+
+/// A UDP socket as an embedded-io byte stream: each write is one datagram to
+/// the peer (MAVLink sends one frame per write); datagrams received, from
+/// anyone, are read as bytes in arrival order (the MAVLink layer checks who
+/// sent each frame).
+#[derive(Debug)]
+pub struct UdpPort {
+    socket: UdpSocket,
+    peer: SocketAddr,
+    rx: std::collections::VecDeque<u8>,
+}
+
+impl UdpPort {
+    /// Binds `bind` (non-blocking), to talk to `peer`.
+    pub fn bind(bind: SocketAddr, peer: SocketAddr) -> io::Result<Self> {
+        let socket = UdpSocket::bind(bind)?;
+        socket.set_nonblocking(true)?;
+        Ok(Self {
+            socket,
+            peer,
+            rx: std::collections::VecDeque::new(),
+        })
+    }
+
+    /// The bound address.
+    pub fn local_addr(&self) -> io::Result<SocketAddr> {
+        self.socket.local_addr()
+    }
+
+    /// Takes the datagrams waiting, up to a few frames' worth of bytes.
+    fn fill(&mut self) -> Result<(), PortError> {
+        let mut buf = [0u8; DATAGRAM_MAX];
+        while self.rx.len() < 4 * DATAGRAM_MAX {
+            match self.socket.recv_from(&mut buf) {
+                Ok((n, _)) => self.rx.extend(&buf[..n.min(DATAGRAM_MAX)]),
+                Err(e) if e.kind() == io::ErrorKind::WouldBlock => break,
+                // A peer not listening yet (ICMP unreachable): no data.
+                Err(e) if e.kind() == io::ErrorKind::ConnectionRefused => break,
+                Err(e) => return Err(PortError(kind(&e))),
+            }
+        }
+        Ok(())
+    }
+}
+
+impl ErrorType for UdpPort {
+    type Error = PortError;
+}
+
+impl ReadReady for UdpPort {
+    fn read_ready(&mut self) -> Result<bool, PortError> {
+        self.fill()?;
+        Ok(!self.rx.is_empty())
+    }
+}
+
+impl Read for UdpPort {
+    fn read(&mut self, buf: &mut [u8]) -> Result<usize, PortError> {
+        if self.rx.is_empty() {
+            self.fill()?;
+        }
+        let n = buf.len().min(self.rx.len());
+        for (slot, b) in buf.iter_mut().zip(self.rx.drain(..n)) {
+            *slot = b;
+        }
+        Ok(n)
+    }
+}
+
+impl WriteReady for UdpPort {
+    fn write_ready(&mut self) -> Result<bool, PortError> {
+        Ok(true)
+    }
+}
+
+impl Write for UdpPort {
+    fn write(&mut self, buf: &[u8]) -> Result<usize, PortError> {
+        match self.socket.send_to(buf, self.peer) {
+            Ok(n) => Ok(n),
+            // A full socket buffer or a peer not up yet: nothing sent.
+            Err(e)
+                if matches!(
+                    e.kind(),
+                    io::ErrorKind::WouldBlock | io::ErrorKind::ConnectionRefused
+                ) =>
+            {
+                Ok(0)
+            }
+            Err(e) => Err(PortError(kind(&e))),
         }
     }
 

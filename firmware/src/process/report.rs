@@ -29,6 +29,8 @@ pub struct StepLine {
     pub position: [f32; 2],
     /// Its velocity then.
     pub velocity: [f32; 2],
+    /// Position after the step (the model's: where its segment ends), m.
+    pub after: [f32; 2],
     /// The bearing it measured, radians (`None`: no valid reading).
     pub z: Option<f32>,
     /// The control it flew.
@@ -85,6 +87,15 @@ pub enum Report {
         step: u32,
         /// The teammates (bit per id) whose frames carry another digest.
         mismatched: u32,
+    },
+    /// A failsafe took the vehicle out of the mission: it holds or lands.
+    Failsafe {
+        /// The vehicle.
+        vehicle: usize,
+        /// The step it left (from 0).
+        step: u32,
+        /// Why, in words.
+        reason: String,
     },
 }
 

@@ -7,7 +7,7 @@
 
 use cosearch_core::agent::{Agent, AgentError, FuseReport};
 use cosearch_core::msg::{Measurement, Message};
-use cosearch_core::vehicle::Kinematics;
+use cosearch_core::vehicle::{Dynamics, Kinematics};
 use cosearch_core::Sensor;
 use nalgebra::Vector2;
 
@@ -49,6 +49,10 @@ pub trait TeamAgent<const V: usize> {
     fn query(&self) -> Option<Message<V>>;
     /// Overrides the own state with a navigation fix ([`Agent::set_kinematics`]).
     fn set_kinematics(&mut self, k: Kinematics) -> Result<(), AgentError>;
+    /// Own state ([`Agent::kinematics`]).
+    fn kinematics(&self) -> Kinematics;
+    /// The vehicle dynamics ([`Agent::dynamics`]).
+    fn dynamics(&self) -> Dynamics;
 }
 
 impl<
@@ -114,5 +118,11 @@ impl<
     }
     fn set_kinematics(&mut self, k: Kinematics) -> Result<(), AgentError> {
         Agent::set_kinematics(self, k)
+    }
+    fn kinematics(&self) -> Kinematics {
+        Agent::kinematics(self)
+    }
+    fn dynamics(&self) -> Dynamics {
+        *Agent::dynamics(self)
     }
 }

@@ -138,14 +138,15 @@
 //! the agent only ever sees calls in the order of the phases above.
 
 mod agent;
+mod flight;
 mod phases;
 mod routing;
 
 pub use agent::TeamAgent;
 
+use crate::autopilot::{Autopilot, AutopilotError, Setpoint};
 use crate::bearing::{BearingError, BearingSource};
 use crate::link::{Link, LinkError};
-use crate::setpoint::{SetpointError, SetpointSink};
 use crate::time::TimeBase;
 use core::fmt;
 #[cfg(doc)]
@@ -153,7 +154,7 @@ use cosearch_core::agent::Agent;
 use cosearch_core::agent::{AgentError, FuseReport};
 use cosearch_core::msg::Message;
 use cosearch_core::seal::{Opener, Reject, Rejections, SealError, Sealer, TeamKey};
-use cosearch_core::vehicle::Kinematics;
+use flight::Flight;
 use phases::State;
 
 /// Peer messages held for a later phase or step.
@@ -169,8 +170,42 @@ pub const RX_PER_POLL: usize = 8;
 /// error.
 const OUTCOMES: usize = RX_PER_POLL + 8;
 
-/// Timing and retry parameters of the runtime.
+/// What a vehicle in a failsafe commands its autopilot.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum FailsafeAction {
+    /// Hold the position of the newest fix (a position setpoint at rest,
+    /// streamed).
+    #[default]
+    Hold,
+    /// Land where it is (`MAV_CMD_NAV_LAND`, repeated every second).
+    Land,
+}
+
+/// Why a vehicle left its mission.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum FailsafeReason {
+    /// No navigation fix for [`RuntimeConfig::nav_timeout_ms`].
+    NoNavigation,
+    /// No autopilot heartbeat for [`RuntimeConfig::heartbeat_timeout_ms`].
+    NoHeartbeat,
+    /// A fix outside the field grown by [`RuntimeConfig::fence_margin_m`].
+    Geofence,
+}
+
+impl fmt::Display for FailsafeReason {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
+            Self::NoNavigation => "no navigation solution",
+            Self::NoHeartbeat => "no autopilot heartbeat",
+            Self::Geofence => "outside the geofence",
+        })
+    }
+}
+
+/// Timing and retry parameters of the runtime.
+#[derive(Debug, Clone, Copy, PartialEq)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
 pub struct RuntimeConfig {
     /// Team size (the agent's); the vehicle waits for `team - 1` peers.
@@ -188,17 +223,31 @@ pub struct RuntimeConfig {
     pub collect_timeout_ms: u64,
     /// Planning budget from its start, ms; then `Agent::control` is flown (braking unless confirmed).
     pub plan_timeout_ms: u64,
-    /// Setpoint writes per step before advancing regardless (>= 1).
-    pub setpoint_attempts: u8,
     /// Listening before the first step, ms: a vehicle that restarts mid-mission
     /// hears its team's step first and rejoins it instead of starting at 0.
     pub join_ms: u64,
+    /// Setpoint stream period, ms (>= 1): PX4's offboard mode leaves below
+    /// 2 Hz. The stream runs only with a step period (in real time).
+    pub stream_ms: u64,
+    /// Wait at a step's start for the first fix after the boundary setpoint, ms.
+    pub nav_wait_ms: u64,
+    /// No fix for this long: failsafe, ms.
+    pub nav_timeout_ms: u64,
+    /// No autopilot heartbeat for this long: failsafe, ms.
+    pub heartbeat_timeout_ms: u64,
+    /// What a failsafe commands.
+    pub failsafe: FailsafeAction,
+    /// How far outside the field a fix may lie before the geofence holds the
+    /// vehicle, m (>= 0).
+    pub fence_margin_m: f32,
 }
 
 impl RuntimeConfig {
     /// The defaults for the paper's dt = 1 s: ticks of 10 ms, 50 ms per bearing
-    /// request and three requests, 150 ms to collect, 600 ms to plan, three
-    /// setpoint writes, two seconds of listening before the first step.
+    /// request and three requests, 150 ms to collect, 600 ms to plan, two
+    /// seconds of listening before the first step; setpoints at 20 Hz, 100 ms
+    /// for the step's fix, a failsafe after a second without a fix or three
+    /// without a heartbeat (MAVLink's 1 Hz), holding; a 2 m geofence margin.
     pub const fn paper(team: usize) -> Self {
         Self {
             team,
@@ -208,8 +257,13 @@ impl RuntimeConfig {
             sensor_attempts: 3,
             collect_timeout_ms: 150,
             plan_timeout_ms: 600,
-            setpoint_attempts: 3,
             join_ms: 2000,
+            stream_ms: 50,
+            nav_wait_ms: 100,
+            nav_timeout_ms: 1000,
+            heartbeat_timeout_ms: 3000,
+            failsafe: FailsafeAction::Hold,
+            fence_margin_m: 2.0,
         }
     }
 
@@ -226,8 +280,13 @@ impl RuntimeConfig {
             sensor_attempts: 3,
             collect_timeout_ms: 50,
             plan_timeout_ms: 5_000,
-            setpoint_attempts: 3,
             join_ms: 0,
+            stream_ms: 50,
+            nav_wait_ms: 20,
+            nav_timeout_ms: 20_000,
+            heartbeat_timeout_ms: 20_000,
+            failsafe: FailsafeAction::Hold,
+            fence_margin_m: 2.0,
         }
     }
 
@@ -236,7 +295,9 @@ impl RuntimeConfig {
             && id < self.team
             && self.tick_ms >= 1
             && self.sensor_attempts >= 1
-            && self.setpoint_attempts >= 1
+            && self.stream_ms >= 1
+            && self.fence_margin_m >= 0.0
+            && self.fence_margin_m.is_finite()
     }
 }
 
@@ -260,14 +321,15 @@ pub struct SealConfig {
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
 pub enum Phase {
-    /// Waiting for the step start, a bearing request or its reply.
+    /// Waiting for the step start, its navigation fix, a bearing request or
+    /// its reply.
     Sense,
     /// Waiting for peers' measurements.
     Collect,
     /// Planning (Algorithm 1).
     Plan,
-    /// Writing the setpoint.
-    Act,
+    /// Out of the mission: holding or landing (latched).
+    Failsafe,
 }
 
 /// What a poll did.
@@ -276,6 +338,22 @@ pub enum Phase {
 pub enum Event {
     /// Nothing changed: waiting for a device, a peer or the clock.
     Waiting,
+    /// The step's navigation fix was taken.
+    Navigated {
+        /// Time step.
+        step: u32,
+        /// Whether a usable fix came (else the model carries on).
+        fresh: bool,
+        /// How far the fix put the vehicle from the model's prediction, m.
+        offset_m: f32,
+    },
+    /// A failsafe took the vehicle out of the mission (latched).
+    Failsafe {
+        /// The step it left.
+        step: u32,
+        /// Why.
+        reason: FailsafeReason,
+    },
     /// A bearing was requested.
     Requested {
         /// Time step.
@@ -311,7 +389,8 @@ pub enum Event {
         /// Time step.
         step: u32,
     },
-    /// The setpoint was written (or given up on) and the agent moved to the next step.
+    /// The step's flight began (its first setpoint sent, or refused) and the
+    /// agent moved to the next step.
     Advanced {
         /// The step just flown.
         step: u32,
@@ -319,7 +398,7 @@ pub enum Event {
         u: [f32; 2],
         /// Whether the team agreed on it (else the planning deadline passed).
         agreed: bool,
-        /// Whether the setpoint reached the sink.
+        /// Whether its first setpoint reached the autopilot.
         written: bool,
         /// Own position after the step (the agent's model).
         position: [f32; 2],
@@ -345,8 +424,8 @@ pub enum VehicleError {
     Bearing(BearingError),
     /// From the link.
     Link(LinkError),
-    /// From the setpoint output.
-    Setpoint(SetpointError),
+    /// From the autopilot link.
+    Autopilot(AutopilotError),
     /// The agent rejected a call (e.g. a peer's message from outside the team).
     Agent(AgentError),
     /// [`HOLD`] messages were already held; this one was dropped.
@@ -367,7 +446,7 @@ impl fmt::Display for VehicleError {
             Self::Config => f.write_str("runtime configuration does not fit the agent"),
             Self::Bearing(e) => write!(f, "bearing: {e}"),
             Self::Link(e) => write!(f, "link: {e}"),
-            Self::Setpoint(e) => write!(f, "setpoint: {e}"),
+            Self::Autopilot(e) => write!(f, "autopilot: {e}"),
             Self::Agent(e) => write!(f, "agent: {e}"),
             Self::Backlog => f.write_str("held-message queue full; message dropped"),
             Self::Rejected(why) => write!(f, "frame rejected: {why}"),
@@ -405,17 +484,19 @@ pub struct Stats {
     pub plan_timeouts: u32,
     /// Jumps to the team's step ([`Event::Rejoined`]).
     pub rejoins: u32,
+    /// Steps begun without a usable navigation fix (the model carried on).
+    pub nav_misses: u32,
 }
 
 /// One vehicle: an agent and its drivers (see the module docs).
 ///
 /// `A` the agent ([`TeamAgent`], of a team of up to `V`), `B` bearing source, `L`
-/// link, `C` setpoint sink, `T` time base.
-pub struct Vehicle<'a, A, B, L, C, T, const V: usize> {
+/// link, `P` autopilot, `T` time base.
+pub struct Vehicle<'a, A, B, L, P, T, const V: usize> {
     agent: &'a mut A,
     bearing: B,
     link: L,
-    setpoint: C,
+    autopilot: P,
     clock: T,
     config: RuntimeConfig,
     state: State,
@@ -436,8 +517,16 @@ pub struct Vehicle<'a, A, B, L, C, T, const V: usize> {
     /// when sent, covers every query heard.
     answer_about: u32,
     out_proposal: Option<Message<V>>,
-    /// The latest navigation fix not yet flown from: the own state at a rejoin.
-    nav_fix: Option<Kinematics>,
+    /// The segment the autopilot flies (streamed), if any.
+    flight: Option<Flight>,
+    /// When the current step began, ms.
+    step_start_ms: u64,
+    /// When the next streamed setpoint is due, ms.
+    next_stream_ms: u64,
+    /// The first poll's time: "never heard" counts from it.
+    born_ms: Option<u64>,
+    /// The autopilot's fix count when the geofence last looked.
+    fenced_fixes: u32,
     outcomes: heapless::Deque<Result<Event, VehicleError>, OUTCOMES>,
     stats: Stats,
     sealer: Sealer,
@@ -453,12 +542,12 @@ pub(super) fn bit(id: usize) -> u32 {
         .unwrap_or(0)
 }
 
-impl<'a, A, B, L, C, T, const V: usize> Vehicle<'a, A, B, L, C, T, V>
+impl<'a, A, B, L, P, T, const V: usize> Vehicle<'a, A, B, L, P, T, V>
 where
     A: TeamAgent<V>,
     B: BearingSource,
     L: Link,
-    C: SetpointSink,
+    P: Autopilot,
     T: TimeBase,
 {
     /// A vehicle flying `agent` (at whatever step it is) with these drivers,
@@ -469,7 +558,7 @@ where
         agent: &'a mut A,
         bearing: B,
         link: L,
-        setpoint: C,
+        autopilot: P,
         clock: T,
         config: RuntimeConfig,
         seal: SealConfig,
@@ -487,13 +576,10 @@ where
             agent,
             bearing,
             link,
-            setpoint,
+            autopilot,
             clock,
             config,
-            state: State::Sense {
-                request: None,
-                attempts: 0,
-            },
+            state: State::Idle,
             next_step_at: 0,
             heard: 0,
             ahead: [0; V],
@@ -503,7 +589,11 @@ where
             out_query: None,
             answer_about: 0,
             out_proposal: None,
-            nav_fix: None,
+            flight: None,
+            step_start_ms: 0,
+            next_stream_ms: 0,
+            born_ms: None,
+            fenced_fixes: 0,
             outcomes: heapless::Deque::new(),
             stats: Stats::default(),
         })
@@ -517,12 +607,19 @@ where
         }
         let now = self.clock.now_ms();
         let tick = now / self.config.tick_ms.max(1);
+        if let Err(e) = self.autopilot.service(now) {
+            self.report(Err(VehicleError::Autopilot(e)));
+        }
         self.drain(tick);
         let before = self.state.phase();
-        let r = self.step_phase(now, tick);
+        let r = match self.failsafe_due(now) {
+            Some(why) => Ok(self.enter_failsafe(why, now)),
+            None => self.step_phase(now, tick),
+        };
         if !matches!(r, Ok(Event::Waiting)) {
             self.report(r);
         }
+        self.stream(now);
         let after = self.state.phase();
         if before != after {
             log_info!(
@@ -564,20 +661,9 @@ where
         &*self.agent
     }
 
-    /// The agent, e.g. to feed it a navigation solution
-    /// ([`Agent::set_kinematics`]) between steps.
+    /// The agent.
     pub fn agent_mut(&mut self) -> &mut A {
         &mut *self.agent
-    }
-
-    /// Gives the vehicle where its plant is now (a navigation solution, e.g.
-    /// read when its computer booted). Until the vehicle flies a step, the
-    /// latest fix replaces the model's state at a rejoin, which otherwise
-    /// brakes through the skipped steps ([`Agent::rejoin`]): a computer that
-    /// restarts while its plant still moves plans from where the plant is. A
-    /// fix the agent refuses then is reported, and the braked model kept.
-    pub fn set_navigation_fix(&mut self, k: Kinematics) {
-        self.nav_fix = Some(k);
     }
 
     /// The configuration.
@@ -600,9 +686,14 @@ where
         &mut self.link
     }
 
-    /// The setpoint sink.
-    pub fn setpoint_mut(&mut self) -> &mut C {
-        &mut self.setpoint
+    /// The autopilot.
+    pub fn autopilot_mut(&mut self) -> &mut P {
+        &mut self.autopilot
+    }
+
+    /// The autopilot.
+    pub fn autopilot(&self) -> &P {
+        &self.autopilot
     }
 
     /// The time base.
@@ -611,8 +702,71 @@ where
     }
 
     /// Gives the drivers back (the agent's borrow ends).
-    pub fn release(self) -> (B, L, C, T) {
-        (self.bearing, self.link, self.setpoint, self.clock)
+    pub fn release(self) -> (B, L, P, T) {
+        (self.bearing, self.link, self.autopilot, self.clock)
+    }
+
+    /// A failsafe's reason, if one is due now: checked from the first step on
+    /// (after [`RuntimeConfig::join_ms`]), once.
+    fn failsafe_due(&mut self, now: u64) -> Option<FailsafeReason> {
+        let born = *self.born_ms.get_or_insert(now);
+        if !self.started || matches!(self.state, State::Failsafe { .. }) {
+            return None;
+        }
+        let since = |t: Option<u64>| now.saturating_sub(t.unwrap_or(born));
+        if since(self.autopilot.heartbeat_ms()) > self.config.heartbeat_timeout_ms {
+            return Some(FailsafeReason::NoHeartbeat);
+        }
+        let fix = self.autopilot.fix();
+        if since(fix.map(|f| f.received_ms)) > self.config.nav_timeout_ms {
+            return Some(FailsafeReason::NoNavigation);
+        }
+        let fixes = self.autopilot.fixes();
+        if fixes != self.fenced_fixes {
+            self.fenced_fixes = fixes;
+            if fix.is_some_and(|f| !self.inside_fence(&f.kinematics)) {
+                return Some(FailsafeReason::Geofence);
+            }
+        }
+        None
+    }
+
+    /// Sends the flight's setpoint when one is due: in real time (a step
+    /// period), while collecting, planning and between steps; not while the
+    /// step's fix and bearing are taken, so they see the step's start.
+    fn stream(&mut self, now: u64) {
+        let streaming = matches!(
+            self.state,
+            State::Idle | State::Collect { .. } | State::PlanStart | State::Planning { .. }
+        );
+        let Some(f) = self
+            .flight
+            .filter(|_| streaming && self.config.step_period_ms > 0)
+        else {
+            return;
+        };
+        if now < self.next_stream_ms {
+            return;
+        }
+        self.next_stream_ms = now.saturating_add(self.config.stream_ms);
+        if let Err(e) = self.autopilot.send_setpoint(self.setpoint_of(&f, now), now) {
+            self.report(Err(VehicleError::Autopilot(e)));
+        }
+    }
+
+    /// The setpoint of flight `f` at `now`: its point then, but its end within
+    /// one stream period of the next step's start. The boundary setpoint, the
+    /// end too, comes next: a fix that answers any setpoint sent in that
+    /// window reports the boundary's state, so the step's fix cannot be the
+    /// answer to an earlier point still on its way.
+    fn setpoint_of(&self, f: &Flight, now: u64) -> Setpoint {
+        let soon = now < self.next_step_at
+            && now.saturating_add(self.config.stream_ms) >= self.next_step_at;
+        if soon {
+            f.end()
+        } else {
+            f.at(now, self.config.step_period_ms)
+        }
     }
 
     pub(super) fn report(&mut self, o: Result<Event, VehicleError>) {
@@ -626,7 +780,7 @@ where
     }
 }
 
-impl<A: TeamAgent<V>, B, L, C, T, const V: usize> fmt::Debug for Vehicle<'_, A, B, L, C, T, V> {
+impl<A: TeamAgent<V>, B, L, P, T, const V: usize> fmt::Debug for Vehicle<'_, A, B, L, P, T, V> {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         f.debug_struct("Vehicle")
             .field("id", &self.agent.id())

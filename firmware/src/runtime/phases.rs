@@ -5,15 +5,48 @@
 //! deadline from the time base; the agent sees sense, fuse, plan, poll and advance
 //! in that order, once per step (poll repeatedly).
 
-use super::{bit, Event, Phase, TeamAgent, Vehicle, VehicleError};
+use super::flight::Flight;
+use super::{bit, Event, FailsafeAction, FailsafeReason, Phase, TeamAgent, Vehicle, VehicleError};
+use crate::autopilot::Autopilot;
+use crate::autopilot::{Fix, Setpoint, Status};
 use crate::bearing::{BearingError, BearingSource};
 use crate::link::Link;
-use crate::setpoint::SetpointSink;
 use crate::time::TimeBase;
+use cosearch_core::math;
 use cosearch_core::msg::Message;
+use cosearch_core::vehicle::{Dynamics, Kinematics};
+
+/// How often a landing command is repeated in a failsafe, ms.
+const LAND_REPEAT_MS: u64 = 1000;
+
+/// `k` clamped into the field and the speed bound: the agent takes only
+/// states its dynamics allow, and a fix just outside the field (inside the
+/// fence margin) or just too fast (a lagging autopilot) is still the
+/// vehicle's best position.
+fn clamp_into(d: &Dynamics, k: Kinematics) -> Kinematics {
+    let (lo, hi, v) = (d.field().lo(), d.field().hi(), d.v_max());
+    let (p, w) = (k.position, k.velocity);
+    Kinematics {
+        position: [
+            math::clamp(p.x, lo[0], hi[0]),
+            math::clamp(p.y, lo[1], hi[1]),
+        ]
+        .into(),
+        velocity: [math::clamp(w.x, -v, v), math::clamp(w.y, -v, v)].into(),
+    }
+}
 
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub(super) enum State {
+    /// Between steps: waiting for the next step's start.
+    Idle,
+    /// The step began at `since` (after the boundary setpoint, if `boundary`):
+    /// waiting for its navigation fix, the first after `fixes`.
+    Navigate {
+        since: u64,
+        fixes: u32,
+        boundary: bool,
+    },
     Sense {
         /// Request number and time of the outstanding request.
         request: Option<(u32, u64)>,
@@ -27,30 +60,32 @@ pub(super) enum State {
     Planning {
         since: u64,
     },
-    Act {
-        u: [f32; 2],
-        agreed: bool,
-        attempts: u8,
+    /// Out of the mission (latched): holding at `hold` or landing, the next
+    /// command due at `next_ms`.
+    Failsafe {
+        reason: FailsafeReason,
+        hold: [f32; 2],
+        next_ms: u64,
     },
 }
 
 impl State {
     pub(super) fn phase(&self) -> Phase {
         match self {
-            Self::Sense { .. } => Phase::Sense,
+            Self::Idle | Self::Navigate { .. } | Self::Sense { .. } => Phase::Sense,
             Self::Collect { .. } => Phase::Collect,
             Self::PlanStart | Self::Planning { .. } => Phase::Plan,
-            Self::Act { .. } => Phase::Act,
+            Self::Failsafe { .. } => Phase::Failsafe,
         }
     }
 }
 
-impl<'a, A, B, L, C, T, const V: usize> Vehicle<'a, A, B, L, C, T, V>
+impl<'a, A, B, L, P, T, const V: usize> Vehicle<'a, A, B, L, P, T, V>
 where
     A: TeamAgent<V>,
     B: BearingSource,
     L: Link,
-    C: SetpointSink,
+    P: Autopilot,
     T: TimeBase,
 {
     /// One step of the phase machine.
@@ -63,23 +98,67 @@ where
             }
         }
         match self.state {
+            State::Idle => {
+                if let Some(to) = self.rejoin_target() {
+                    return self.rejoin(to);
+                }
+                if !self.started && now < self.config.join_ms {
+                    return Ok(Event::Waiting);
+                }
+                self.started = true;
+                if now < self.next_step_at {
+                    return Ok(Event::Waiting);
+                }
+                self.next_step_at = now.saturating_add(self.config.step_period_ms);
+                self.step_start_ms = now;
+                // The last step's end, exactly: where the model says the
+                // vehicle is now, so a perfect autopilot's fix is the model.
+                let fixes = self.autopilot.fixes();
+                let boundary = self.flight.map(|f| f.end());
+                self.state = State::Navigate {
+                    since: now,
+                    fixes,
+                    boundary: boundary.is_some(),
+                };
+                match boundary {
+                    Some(end) => self
+                        .autopilot
+                        .send_setpoint(end, now)
+                        .map(|()| Event::Waiting)
+                        .map_err(VehicleError::Autopilot),
+                    None => Ok(Event::Waiting),
+                }
+            }
+            State::Navigate {
+                since,
+                fixes,
+                boundary,
+            } => {
+                let fresh = self.autopilot.fixes() != fixes;
+                let newest = self.autopilot.fix();
+                let age = |f: &Fix| now.saturating_sub(f.received_ms);
+                let waited = now.saturating_sub(since) >= self.config.nav_wait_ms;
+                // Without a boundary setpoint (the first step, after a rejoin)
+                // a recent fix will do at once.
+                let recent =
+                    !boundary && newest.is_some_and(|f| age(&f) <= self.config.nav_wait_ms);
+                if !(fresh || recent || waited) {
+                    return Ok(Event::Waiting);
+                }
+                self.state = State::Sense {
+                    request: None,
+                    attempts: 0,
+                };
+                // A fix from before the boundary is where the vehicle was
+                // during the last step: the model knows better.
+                let usable =
+                    newest.filter(|f| fresh || (!boundary && age(f) <= self.config.nav_timeout_ms));
+                self.navigate(step, usable, now)
+            }
             State::Sense {
                 request: None,
                 attempts,
             } => {
-                if attempts == 0 {
-                    if let Some(to) = self.rejoin_target() {
-                        return self.rejoin(to);
-                    }
-                    if !self.started && now < self.config.join_ms {
-                        return Ok(Event::Waiting);
-                    }
-                    self.started = true;
-                    if now < self.next_step_at {
-                        return Ok(Event::Waiting);
-                    }
-                    self.next_step_at = now.saturating_add(self.config.step_period_ms);
-                }
                 if attempts >= self.config.sensor_attempts {
                     self.queue_measurement(self.heartbeat());
                     self.state = State::Collect { since: now };
@@ -192,36 +271,116 @@ where
                     if polled.is_err() {
                         self.report(polled);
                     }
-                    self.act(u, agreed && mismatched == 0, 0, tick)
+                    self.act(u, agreed && mismatched == 0, now, tick)
                 } else {
                     polled
                 }
             }
-            State::Act {
-                u,
-                agreed,
-                attempts,
-            } => self.act(u, agreed, attempts, tick),
+            State::Failsafe {
+                reason,
+                hold,
+                next_ms,
+            } => {
+                if now < next_ms {
+                    return Ok(Event::Waiting);
+                }
+                let (sent, period) = match self.config.failsafe {
+                    FailsafeAction::Hold => (
+                        self.autopilot.send_setpoint(Setpoint::hold(hold), now),
+                        self.config.stream_ms,
+                    ),
+                    FailsafeAction::Land => (self.autopilot.send_land(now), LAND_REPEAT_MS),
+                };
+                self.state = State::Failsafe {
+                    reason,
+                    hold,
+                    next_ms: now.saturating_add(period.max(1)),
+                };
+                sent.map(|()| Event::Waiting)
+                    .map_err(VehicleError::Autopilot)
+            }
         }
     }
 
+    /// Takes the step's navigation fix (`None`: none usable, the model
+    /// carries on): outside the geofence, a failsafe; else, clamped into the
+    /// field and the speed bound, the agent's state if it differs from the
+    /// model. Then the braking segment is what the autopilot flies until the
+    /// plan is known.
+    fn navigate(&mut self, step: u32, fix: Option<Fix>, now: u64) -> Result<Event, VehicleError> {
+        let model = self.agent.kinematics();
+        let dynamics = self.agent.dynamics();
+        let mut offset_m = 0.0;
+        match fix {
+            Some(f) if !self.inside_fence(&f.kinematics) => {
+                return Ok(self.enter_failsafe(FailsafeReason::Geofence, now));
+            }
+            Some(f) => {
+                let k = clamp_into(&dynamics, f.kinematics);
+                offset_m = (k.position - model.position).norm();
+                // Equal is kept, not set: a perfect autopilot changes no bit.
+                if k != model {
+                    if let Err(e) = self.agent.set_kinematics(k) {
+                        self.report(Err(VehicleError::Agent(e)));
+                    }
+                }
+            }
+            None => self.stats.nav_misses = self.stats.nav_misses.saturating_add(1),
+        }
+        let k = self.agent.kinematics();
+        self.flight = Some(Flight::braking(&k, &dynamics, self.step_start_ms));
+        Ok(Event::Navigated {
+            step,
+            fresh: fix.is_some(),
+            offset_m,
+        })
+    }
+
+    /// Whether `k` lies in the field grown by the fence margin.
+    pub(super) fn inside_fence(&self, k: &Kinematics) -> bool {
+        let field = *self.agent.dynamics().field();
+        let m = self.config.fence_margin_m;
+        (0..2).all(|a| {
+            let p = k.position[a];
+            p >= field.lo()[a] - m && p <= field.hi()[a] + m
+        })
+    }
+
+    /// Leaves the mission for good: plans nothing, sends nothing to the team,
+    /// tells the autopilot (its heartbeat's status) and holds where the newest
+    /// fix put the vehicle, or lands.
+    pub(super) fn enter_failsafe(&mut self, reason: FailsafeReason, now: u64) -> Event {
+        let step = self.agent.step();
+        let hold = self
+            .autopilot
+            .fix()
+            .map_or(self.agent.kinematics().position, |f| f.kinematics.position);
+        self.autopilot.set_status(Status::Failsafe);
+        self.state = State::Failsafe {
+            reason,
+            hold: [hold[0], hold[1]],
+            next_ms: now,
+        };
+        self.flight = None;
+        self.held.clear();
+        self.out_measurement = None;
+        self.out_query = None;
+        self.answer_about = 0;
+        self.out_proposal = None;
+        Event::Failsafe { step, reason }
+    }
+
     /// Jumps to the team's step `to`, between steps or abandoning the step under
-    /// way (nothing of it was flown), from the navigation fix if one is held
-    /// ([`Vehicle::set_navigation_fix`]); what was held for the old step is
-    /// dropped (the agent would refuse it now).
+    /// way (nothing of it was flown); the next step's navigation fix then
+    /// replaces the braked model. What was held for the old step is dropped
+    /// (the agent would refuse it now).
     fn rejoin(&mut self, to: u32) -> Result<Event, VehicleError> {
         let from = self.agent.step();
         self.ahead = [0; V];
         self.agent.rejoin(to).map_err(VehicleError::Agent)?;
-        if let Some(k) = self.nav_fix {
-            if let Err(e) = self.agent.set_kinematics(k) {
-                self.report(Err(VehicleError::Agent(e)));
-            }
-        }
-        self.state = State::Sense {
-            request: None,
-            attempts: 0,
-        };
+        // The step's navigation fix replaces the braked model before it senses.
+        self.state = State::Idle;
+        self.flight = None;
         self.started = true;
         self.heard = 0;
         self.held.clear();
@@ -238,39 +397,33 @@ where
         VehicleError::Bearing(e)
     }
 
-    /// Writes the setpoint; on success (or the last failure) advances the agent.
+    /// Advances the agent by `u` and flies the step: its segment becomes the
+    /// autopilot's setpoint stream, starting now.
     fn act(
         &mut self,
         u: [f32; 2],
         agreed: bool,
-        attempts: u8,
+        now: u64,
         tick: u64,
     ) -> Result<Event, VehicleError> {
         let step = self.agent.step();
-        let written = match self.setpoint.apply(step, u) {
+        let from = self.agent.kinematics();
+        let k = self.agent.advance(u.into());
+        let flight = Flight::planned(&from, &k, self.step_start_ms);
+        self.flight = Some(flight);
+        let setpoint = self.setpoint_of(&flight, now);
+        self.next_stream_ms = now.saturating_add(self.config.stream_ms);
+        let written = match self.autopilot.send_setpoint(setpoint, now) {
             Ok(()) => true,
             Err(e) => {
-                let attempts = attempts.saturating_add(1);
-                if attempts < self.config.setpoint_attempts {
-                    self.state = State::Act {
-                        u,
-                        agreed,
-                        attempts,
-                    };
-                    return Err(VehicleError::Setpoint(e));
-                }
-                self.report(Err(VehicleError::Setpoint(e)));
+                // The stream retries; the next fix tells where the vehicle went.
+                self.report(Err(VehicleError::Autopilot(e)));
                 false
             }
         };
-        let k = self.agent.advance(u.into());
-        self.nav_fix = None;
         self.answer_about = 0;
         self.heard = 0;
-        self.state = State::Sense {
-            request: None,
-            attempts: 0,
-        };
+        self.state = State::Idle;
         self.replay(tick);
         Ok(Event::Advanced {
             step,

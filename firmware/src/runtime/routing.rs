@@ -13,20 +13,20 @@
 //! `MAX_REJOIN_STEPS`) also notes its sender's step, for the rejoin.
 
 use super::{bit, phases::State, TeamAgent, Vehicle, VehicleError, RX_PER_POLL, SEALED_MAX};
+use crate::autopilot::Autopilot;
 use crate::bearing::BearingSource;
 use crate::link::Link;
-use crate::setpoint::SetpointSink;
 use crate::time::TimeBase;
 use cosearch_core::agent::{AgentError, MAX_REJOIN_STEPS};
 use cosearch_core::msg::{Heartbeat, Message};
 use cosearch_core::seal::Reject;
 
-impl<'a, A, B, L, C, T, const V: usize> Vehicle<'a, A, B, L, C, T, V>
+impl<'a, A, B, L, P, T, const V: usize> Vehicle<'a, A, B, L, P, T, V>
 where
     A: TeamAgent<V>,
     B: BearingSource,
     L: Link,
-    C: SetpointSink,
+    P: Autopilot,
     T: TimeBase,
 {
     /// Takes up to [`RX_PER_POLL`] frames and reports each problem. Bad frames
@@ -42,6 +42,10 @@ where
                     continue;
                 }
             };
+            // Out of the mission: the team's frames are read and dropped.
+            if matches!(self.state, State::Failsafe { .. }) {
+                continue;
+            }
             let routed = match self.opener.open(frame) {
                 Ok((m, _)) => {
                     self.stats.received = self.stats.received.saturating_add(1);
@@ -83,7 +87,10 @@ where
             self.opener.record(Reject::Step);
             return Err(VehicleError::Rejected(Reject::Step));
         }
-        let before_fusion = matches!(self.state, State::Sense { .. } | State::Collect { .. });
+        let before_fusion = matches!(
+            self.state,
+            State::Idle | State::Navigate { .. } | State::Sense { .. } | State::Collect { .. }
+        );
         match &m {
             Message::Measurement(x) => {
                 if x.step <= step && before_fusion {
@@ -125,8 +132,7 @@ where
             }
             Message::Proposal(_) => {
                 let planning = matches!(self.state, State::Planning { .. });
-                let acted = matches!(self.state, State::Act { .. });
-                if m.step() < step || (m.step() == step && acted) {
+                if m.step() < step {
                     self.stats.stale = self.stats.stale.saturating_add(1);
                     Ok(())
                 } else if m.step() == step && planning {
