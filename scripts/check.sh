@@ -9,7 +9,8 @@
 #           -D warnings; the unit tests of cosearch-core, cosearch-config and
 #           cosearch-firmware (about two minutes once built)
 #   host    every host test: cargo test --workspace (quick's unit tests again,
-#           with the rest: the integration, doc and CLI tests)
+#           with the rest: the integration, doc and CLI tests); the vehicle
+#           against pymavlink playing its autopilot (scripts/mavlink-check.sh)
 #   cross   no_std builds of cosearch-core for Cortex-M4F (thumbv7em-none-eabihf)
 #           and Cortex-M0 (thumbv6m-none-eabi, soft-float); the bare-metal
 #           nostd-probe linked with no allocator; the panic-never check of the M4F
@@ -46,6 +47,9 @@ stage_quick() {
 stage_host() {
     step "host tests"
     cargo test --workspace
+
+    step "the vehicle against an autopilot played by pymavlink"
+    bash scripts/mavlink-check.sh
 }
 
 stage_cross() {

@@ -9,6 +9,9 @@
 #   need_component NAME...           rustup component add, for the missing ones
 #   need_cargo_tool NAME...          cargo install NAME --locked, unless the command
 #                                    NAME is on PATH (defmt-print, cargo-fuzz)
+#   need_venv DIR PKG==VER...        a Python virtual environment at DIR with those
+#                                    PyPI packages (python3-venv from Debian if the
+#                                    system's python3 cannot make one)
 #   check_growth WHO FILE UPDATE CURRENT
 #                                    fails when a figure of CURRENT grew by more
 #                                    than 10 % over the one committed in FILE
@@ -20,6 +23,9 @@
 # sends them to stderr.
 
 step() { printf '\n==> %s\n' "$*"; }
+
+# The pymavlink that plays the autopilot in scripts/mavlink-check.sh.
+PYMAVLINK=pymavlink==2.4.50
 
 # Root runs apt-get itself; anyone else through sudo.
 as_root() {
@@ -79,6 +85,22 @@ need_component() {
 
 # need_cargo_tool NAME...: `cargo install NAME --locked` when no command NAME is on
 # PATH (the crates used here install a binary of their own name).
+need_venv() {
+    local dir=$1 p missing=()
+    shift
+    if ! python3 -c 'import venv, ensurepip' >/dev/null 2>&1; then
+        need_apt python3 python3-venv
+    fi
+    [ -x "$dir/bin/python" ] || { step "python3 -m venv $dir"; python3 -m venv "$dir"; }
+    for p in "$@"; do
+        "$dir/bin/python" -m pip show -q "${p%%==*}" >/dev/null 2>&1 || missing+=("$p")
+    done
+    [ "${#missing[@]}" -eq 0 ] || {
+        step "pip install ${missing[*]} (into $dir)"
+        "$dir/bin/python" -m pip install -q --disable-pip-version-check "${missing[@]}"
+    }
+}
+
 need_cargo_tool() {
     local t
     for t in "$@"; do

@@ -6,7 +6,9 @@
 #   scripts/setup.sh [stage...]     no stage: all five of scripts/check.sh
 #
 #   quick    rustfmt, clippy
-#   host     nothing beyond cargo (the figures' font ships in host-sim/assets)
+#   host     pymavlink from PyPI in a virtual environment (target/pyvenv) for
+#            scripts/mavlink-check.sh; nothing else beyond cargo (the figures'
+#            font ships in host-sim/assets)
 #   cross    the thumbv7em-none-eabihf and thumbv6m-none-eabi targets
 #   qemu     m4f + armv7 + pxa255 below, gcc for the qemu-icount plugin and
 #            binutils (`size`) for scripts/footprint.sh
@@ -25,13 +27,13 @@ usage() {
     exit 2
 }
 
-apt=() targets=() components=() tools=()
+apt=() targets=() components=() tools=() pymavlink=0
 
 
 stage() {
     case "$1" in
     quick) components+=(rustfmt clippy) ;;
-    host) ;;
+    host) pymavlink=1 ;;
     cross) targets+=(thumbv7em-none-eabihf thumbv6m-none-eabi) ;;
     qemu)
         stage m4f
@@ -77,3 +79,4 @@ uniq_words() { awk '!seen[$0]++' < <(printf '%s\n' "$@"); }
 [ "${#targets[@]}" -eq 0 ] || need_target "${targets[@]}"
 [ "${#components[@]}" -eq 0 ] || need_component "${components[@]}"
 [ "${#tools[@]}" -eq 0 ] || need_cargo_tool "${tools[@]}"
+[ "$pymavlink" -eq 0 ] || need_venv target/pyvenv "$PYMAVLINK"
