@@ -116,6 +116,8 @@ impl Preset {
         coarse: {coarse},
         max_evals: {max_evals},
         sweeps: {sweeps},
+        navigation_error_m: 0.0,
+        tracking_error_m: 0.0,
     }},
 }}",
             dt = self.f32("dt"),

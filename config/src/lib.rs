@@ -129,7 +129,7 @@ impl Params {
         let p = &self.planner;
         Ok(PlannerConfig {
             mode: Mode::Single,
-            penalty: CollisionPenalty::new(p.d_min, p.gamma)
+            penalty: CollisionPenalty::new(p.planned_separation(), p.gamma)
                 .map_err(|e| core_refused("planner.d_min/planner.gamma", CoreError::Penalty(e)))?,
             schedule: BetaSchedule::new(p.beta0, p.alpha)
                 .map_err(|e| core_refused("planner.beta0/planner.alpha", CoreError::Penalty(e)))?,
@@ -312,15 +312,41 @@ mod tests {
         closer.planner.d_min = 0.3;
         let mut wider = p;
         wider.field.hi[0] += 1.0;
+        let mut lagging = p;
+        lagging.planner.tracking_error_m = 0.5;
         let others = [
             closer.team_digest(4, Strategy::Pairwise, 1),
             wider.team_digest(4, Strategy::Pairwise, 1),
+            lagging.team_digest(4, Strategy::Pairwise, 1),
             p.team_digest(3, Strategy::Pairwise, 1),
             p.team_digest(4, Strategy::Single, 1),
             p.team_digest(4, Strategy::Pairwise, 2),
         ];
         for (i, d) in others.iter().enumerate() {
             assert_ne!(*d, base, "{i}");
+        }
+    }
+
+    /// Navigation and tracking bounds widen the planner's separation by
+    /// twice their sum; bad bounds are refused by name.
+    #[test]
+    fn error_bounds_widen_the_planned_separation() {
+        let mut p = paper::PARAMS;
+        assert_eq!(p.planner_config().unwrap().penalty.d_min(), p.planner.d_min);
+        p.planner.navigation_error_m = 0.25;
+        p.planner.tracking_error_m = 0.5;
+        let planned = p.planner_config().unwrap().penalty.d_min();
+        assert_eq!(planned, p.planner.d_min + 1.5);
+        for bad in [-0.1, f32::NAN, f32::INFINITY] {
+            let mut q = paper::PARAMS;
+            q.planner.tracking_error_m = bad;
+            assert_eq!(q.validate().unwrap_err().field, "planner.tracking_error_m");
+            let mut q = paper::PARAMS;
+            q.planner.navigation_error_m = bad;
+            assert_eq!(
+                q.validate().unwrap_err().field,
+                "planner.navigation_error_m"
+            );
         }
     }
 

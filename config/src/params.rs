@@ -185,6 +185,32 @@ pub struct PlannerSpec {
     pub max_evals: usize,
     /// Block-coordinate sweeps (pairwise).
     pub sweeps: usize,
+    /// Bound on a vehicle's navigation error (its fix from the truth), metres;
+    /// 0 for a perfect autopilot.
+    #[cfg_attr(feature = "serde", serde(default))]
+    #[serde(skip_serializing_if = "is_zero")]
+    pub navigation_error_m: f32,
+    /// Bound on a vehicle's tracking error (the truth from its setpoint on
+    /// top of the navigation error), metres; 0 for a perfect autopilot.
+    #[cfg_attr(feature = "serde", serde(default))]
+    #[serde(skip_serializing_if = "is_zero")]
+    pub tracking_error_m: f32,
+}
+
+/// Margins of 0 are left out of the digest and of written files, so a
+/// perfect autopilot's team digest is what it was without them.
+fn is_zero(v: &f32) -> bool {
+    *v == 0.0
+}
+
+impl PlannerSpec {
+    /// The separation the planner keeps between planned positions: `d_min`
+    /// plus twice the margin for each vehicle's navigation and tracking
+    /// error, so the true positions of any two stay `d_min` apart while each
+    /// vehicle is within its bounds.
+    pub fn planned_separation(&self) -> f32 {
+        self.d_min + 2.0 * (self.navigation_error_m + self.tracking_error_m)
+    }
 }
 
 /// Why a parameter was refused: the key and the problem.
@@ -359,6 +385,16 @@ impl Params {
     fn check_planner(&self) -> Result<(), ParamError> {
         let p = &self.planner;
         positive("planner.d_min", p.d_min)?;
+        check(
+            p.navigation_error_m.is_finite() && p.navigation_error_m >= 0.0,
+            "planner.navigation_error_m",
+            "must be finite and >= 0",
+        )?;
+        check(
+            p.tracking_error_m.is_finite() && p.tracking_error_m >= 0.0,
+            "planner.tracking_error_m",
+            "must be finite and >= 0",
+        )?;
         check(
             p.gamma.is_finite() && p.gamma >= 2.0,
             "planner.gamma",

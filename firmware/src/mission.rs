@@ -21,7 +21,7 @@ use crate::autopilot::{MavAutopilot, MavConfig};
 use crate::bus::{Bus, BusPort};
 use crate::link::{link_buffer_len, SerialLink};
 use crate::runtime::{Event, RuntimeConfig, SealConfig, Vehicle, VehicleError};
-use crate::sim::{SimAutopilot, SimBearing};
+use crate::sim::{Motion, Perfect, SimAutopilot, SimBearing};
 use crate::time::CellClock;
 use crate::SerialBearing;
 use core::cell::Cell;
@@ -109,8 +109,11 @@ pub struct Outcome {
     /// Whether the last P(D) also reached the preset's threshold (the confidence
     /// the host simulator's `time_to_localize` asks for).
     pub confident: bool,
-    /// Smallest separation over the whole mission, metres.
+    /// Smallest separation over the whole mission, metres: after each step.
     pub min_separation_m: f32,
+    /// Smallest distance of two true positions at any instant (polling
+    /// round), metres.
+    pub closest_m: f32,
 }
 
 /// The paper's sensor model, for [`MissionAgent::empty`]; building it fills its
@@ -163,12 +166,12 @@ pub const MAV: MavConfig = MavConfig::new(10.0);
 /// One mission vehicle: the agent and its drivers, a simulated bearing sensor on a
 /// serial line, a framed link on the bus, a simulated perfect autopilot speaking
 /// MAVLink 2 on a serial line, and the mission's shared clock.
-pub type MissionVehicle<'a> = Vehicle<
+pub type MissionVehicle<'a, M = Perfect> = Vehicle<
     'a,
     MissionAgent,
     SerialBearing<SimBearing<'a, BearingSensor>>,
     SerialLink<MissionPort<'a>, { link_buffer_len(TEAM) }>,
-    MavAutopilot<SimAutopilot<'a>>,
+    MavAutopilot<SimAutopilot<'a, M>>,
     CellClock<'a>,
     TEAM,
 >;
@@ -181,7 +184,8 @@ pub type MissionPort<'a> = BusPort<'a, TEAM, BUS_CAP>;
 /// the true state `truth` (noise seeded from `seed` and the port), the simulated
 /// autopilot moving `truth` ([`SimAutopilot`]), and the mission clock `clock` (ms). [`fly`] builds
 /// every vehicle of its team so.
-pub fn vehicle<'a>(
+#[allow(clippy::too_many_arguments)]
+pub fn vehicle<'a, M: Motion>(
     agent: &'a mut MissionAgent,
     port: MissionPort<'a>,
     runtime: RuntimeConfig,
@@ -189,7 +193,8 @@ pub fn vehicle<'a>(
     target: [f32; 2],
     truth: &'a Cell<Kinematics>,
     clock: &'a Cell<u64>,
-) -> Result<MissionVehicle<'a>, MissionError> {
+    motion: M,
+) -> Result<MissionVehicle<'a, M>, MissionError> {
     let noise = stream_seed(seed, stream::sensor(port.id() as u8));
     // The agent's model, cloned: building one fills its tables (about 32 M
     // instructions on the M4F).
@@ -199,7 +204,7 @@ pub fn vehicle<'a>(
         agent,
         SerialBearing::new(SimBearing::new(model, target, truth, noise)),
         SerialLink::new(port),
-        MavAutopilot::new(SimAutopilot::new(truth, &MAV), MAV),
+        MavAutopilot::new(SimAutopilot::with_motion(truth, &MAV, motion), MAV),
         CellClock::new(clock),
         runtime,
         sealing,
@@ -210,7 +215,7 @@ pub fn vehicle<'a>(
 /// What the mission reads from a vehicle after it advanced: its MMSE estimate, the
 /// P(target within D) around it (0 if the filter cannot say) and the planner
 /// rounds of the step.
-pub fn observe(v: &MissionVehicle<'_>) -> ([f32; 2], f32, u8) {
+pub fn observe<M: Motion>(v: &MissionVehicle<'_, M>) -> ([f32; 2], f32, u8) {
     let f = v.agent().filter();
     let est = f.position_estimate();
     let p = f.prob_near_estimate(paper::D_SIDE).unwrap_or(0.0);
@@ -230,7 +235,36 @@ pub fn fly(
     bus: &MissionBus,
     seed: u64,
     target: [f32; 2],
+    on_step: impl FnMut(&StepReport),
+) -> Result<Outcome, MissionError> {
+    let n = agents.len();
+    let runtime = RuntimeConfig::simulated(n.max(1));
+    fly_with(
+        agents,
+        bus,
+        seed,
+        target,
+        runtime,
+        |_| Perfect,
+        on_step,
+        |_, _| {},
+    )
+}
+
+/// [`fly`] with `runtime` and each vehicle's autopilot flying it with
+/// `motion(id)`; every autopilot's clock ticks each polling round.
+/// `inspect(id, motion)` sees each motion model at the end. The outcome's
+/// `closest_m` is the smallest distance of two true positions at any round.
+#[allow(clippy::too_many_arguments)]
+pub fn fly_with<M: Motion>(
+    agents: &mut [MissionAgent],
+    bus: &MissionBus,
+    seed: u64,
+    target: [f32; 2],
+    runtime: RuntimeConfig,
+    mut motion: impl FnMut(usize) -> M,
     mut on_step: impl FnMut(&StepReport),
+    mut inspect: impl FnMut(usize, &M),
 ) -> Result<Outcome, MissionError> {
     let n = agents.len();
     if n == 0 || n > TEAM {
@@ -247,24 +281,17 @@ pub fn fly(
             agents[i].set_peer(j, start)?;
         }
     }
-    let mut vehicles: heapless::Vec<MissionVehicle<'_>, TEAM> = heapless::Vec::new();
+    let mut vehicles: heapless::Vec<MissionVehicle<'_, M>, TEAM> = heapless::Vec::new();
     for ((i, a), t) in agents.iter_mut().enumerate().zip(truth.iter()) {
         let port = bus.port(i).ok_or(MissionError::Team)?;
-        let v = vehicle(
-            a,
-            port,
-            RuntimeConfig::simulated(n),
-            seed,
-            target,
-            t,
-            &clock,
-        )?;
+        let v = vehicle(a, port, runtime, seed, target, t, &clock, motion(i))?;
         vehicles.push(v).map_err(|_| MissionError::Team)?;
     }
     // Vehicle 0's estimate and planner rounds when it finished each step.
     let mut seen: [Option<([f32; 2], f32, u8)>; MAX_STEPS] = [None; MAX_STEPS];
     let mut reported = 0u32;
     let mut closest = f32::INFINITY;
+    let mut closest_any = f32::INFINITY;
     let mut last = None;
     let mut rounds = 0u64;
     while reported < paper::STEPS {
@@ -283,6 +310,15 @@ pub fn fly(
             }
         }
         clock.set(clock.get() + 1);
+        for v in vehicles.iter_mut() {
+            v.autopilot_mut().io_mut().tick(clock.get());
+        }
+        for i in 0..n {
+            for j in i + 1..n {
+                let d = truth[i].get().position - truth[j].get().position;
+                closest_any = closest_any.min(d.norm());
+            }
+        }
         // A step is reported once every vehicle has flown it.
         let done = vehicles.iter().map(|v| v.step()).min().unwrap_or(0);
         while reported < done.min(paper::STEPS) {
@@ -310,6 +346,9 @@ pub fn fly(
             last = Some(report);
         }
     }
+    for (i, v) in vehicles.iter_mut().enumerate() {
+        inspect(i, v.autopilot_mut().io_mut().motion());
+    }
     let last = last.ok_or(MissionError::Hung)?;
     let half = 0.5 * paper::D_SIDE;
     let inside = (0..2).all(|a| (last.estimate[a] - target[a]).abs() <= half);
@@ -318,6 +357,7 @@ pub fn fly(
         localized: inside,
         confident: last.p_in_d >= paper::P_THRESHOLD,
         min_separation_m: closest,
+        closest_m: closest_any,
     })
 }
 

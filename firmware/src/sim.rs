@@ -28,6 +28,7 @@ use crate::bearing::{format_reply, parse_request};
 use crate::line::{Feed, LineBuffer, LINE_MAX};
 use core::cell::Cell;
 use core::convert::Infallible;
+use cosearch_core::math;
 use cosearch_core::vehicle::Kinematics;
 use cosearch_core::{Rng, Sensor, State};
 use embedded_io::{ErrorType, Read, ReadReady, Write, WriteReady};
@@ -259,6 +260,191 @@ impl Autopilot for SimPlant<'_> {
     }
 }
 
+/// How a simulated autopilot flies its vehicle ([`SimAutopilot`]).
+pub trait Motion {
+    /// Whether each setpoint is answered at once with a position.
+    fn replies(&self) -> bool;
+    /// The vehicle is told to be at `setpoint` (position and velocity) now.
+    fn command(&mut self, truth: &Cell<Kinematics>, setpoint: Kinematics);
+    /// Time passes to `now_ms`; `true` when a position report is due.
+    fn advance(&mut self, truth: &Cell<Kinematics>, now_ms: u64) -> bool;
+    /// What the autopilot reports of the true state `k` (its navigation error).
+    fn report(&mut self, k: Kinematics) -> Kinematics;
+}
+
+/// A perfect autopilot: the vehicle is wherever it was told to be, at once,
+/// and reports exactly that, in answer to each setpoint.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Perfect;
+
+impl Motion for Perfect {
+    fn replies(&self) -> bool {
+        true
+    }
+    fn command(&mut self, truth: &Cell<Kinematics>, setpoint: Kinematics) {
+        truth.set(setpoint);
+    }
+    fn advance(&mut self, _: &Cell<Kinematics>, _: u64) -> bool {
+        false
+    }
+    fn report(&mut self, k: Kinematics) -> Kinematics {
+        k
+    }
+}
+
+/// A real autopilot's imperfections, for [`Tracking`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TrackingConfig {
+    /// Position gain of the tracking controller, 1/s^2.
+    pub kp: f32,
+    /// Velocity gain, 1/s.
+    pub kd: f32,
+    /// Acceleration limit per axis, m/s^2.
+    pub accel_max: f32,
+    /// Wind gusts: an acceleration drawn uniformly in +-`gust` per axis, m/s^2.
+    pub gust: f32,
+    /// How long a gust lasts, ms.
+    pub gust_ms: u64,
+    /// Navigation error: each reported position lies uniformly within this
+    /// distance of the true one, m.
+    pub nav_noise_m: f32,
+    /// Position report period, ms (10 Hz or more: 100 or less).
+    pub publish_ms: u64,
+}
+
+/// A second-order tracking autopilot: acceleration `kp (p* - p) + kd (v* - v)`
+/// towards the latest setpoint `(p*, v*)` plus the gust, clamped to
+/// `accel_max`, integrated in 1 ms steps; positions reported every
+/// `publish_ms` with bounded noise. Keeps the largest distance between the
+/// vehicle and its latest setpoint, and between a report and the truth.
+#[derive(Debug, Clone)]
+pub struct Tracking {
+    config: TrackingConfig,
+    setpoint: Option<Kinematics>,
+    rng: Rng,
+    gust: [f32; 2],
+    next_gust_ms: u64,
+    now_ms: Option<u64>,
+    next_report_ms: u64,
+    worst_tracking_m: f32,
+    worst_nav_m: f32,
+}
+
+impl Tracking {
+    /// The model, its gusts and noise seeded from `seed`.
+    pub fn new(config: TrackingConfig, seed: u64) -> Self {
+        Self {
+            config,
+            setpoint: None,
+            rng: Rng::new(seed),
+            gust: [0.0; 2],
+            next_gust_ms: 0,
+            now_ms: None,
+            next_report_ms: 0,
+            worst_tracking_m: 0.0,
+            worst_nav_m: 0.0,
+        }
+    }
+
+    /// The largest distance between the vehicle and its latest setpoint so far, m.
+    pub fn worst_tracking_m(&self) -> f32 {
+        self.worst_tracking_m
+    }
+
+    /// The largest navigation error reported so far, m.
+    pub fn worst_nav_m(&self) -> f32 {
+        self.worst_nav_m
+    }
+}
+
+impl Motion for Tracking {
+    fn replies(&self) -> bool {
+        false
+    }
+    fn command(&mut self, _: &Cell<Kinematics>, setpoint: Kinematics) {
+        self.setpoint = Some(setpoint);
+    }
+    fn advance(&mut self, truth: &Cell<Kinematics>, now_ms: u64) -> bool {
+        let c = self.config;
+        let from = *self.now_ms.get_or_insert(now_ms);
+        let dt = 0.001f32;
+        let mut k = truth.get();
+        for t in from..now_ms {
+            if t >= self.next_gust_ms {
+                self.next_gust_ms = t + c.gust_ms.max(1);
+                self.gust = [0, 1].map(|_| self.rng.uniform_in(-c.gust, c.gust));
+            }
+            // Before its first setpoint an autopilot holds where it is.
+            let target = *self.setpoint.get_or_insert(Kinematics {
+                velocity: nalgebra::Vector2::zeros(),
+                ..k
+            });
+            let mut a =
+                (target.position - k.position) * c.kp + (target.velocity - k.velocity) * c.kd;
+            a[0] = math::clamp(a[0] + self.gust[0], -c.accel_max, c.accel_max);
+            a[1] = math::clamp(a[1] + self.gust[1], -c.accel_max, c.accel_max);
+            k.velocity += a * dt;
+            k.position += k.velocity * dt;
+            let off = (target.position - k.position).norm();
+            self.worst_tracking_m = self.worst_tracking_m.max(off);
+        }
+        truth.set(k);
+        self.now_ms = Some(now_ms);
+        if now_ms >= self.next_report_ms {
+            self.next_report_ms = now_ms + c.publish_ms.max(1);
+            return true;
+        }
+        false
+    }
+    fn report(&mut self, k: Kinematics) -> Kinematics {
+        // Uniform in the disc of radius nav_noise_m.
+        let r = self.config.nav_noise_m * math::sqrt(self.rng.uniform());
+        let phi = core::f32::consts::TAU * self.rng.uniform();
+        let noisy = k.position + nalgebra::Vector2::new(r * math::cos(phi), r * math::sin(phi));
+        self.worst_nav_m = self.worst_nav_m.max((noisy - k.position).norm());
+        Kinematics {
+            position: noisy,
+            ..k
+        }
+    }
+}
+
+/// Either autopilot, chosen at run time (a simulated world's configuration).
+#[derive(Debug, Clone)]
+pub enum AnyMotion {
+    /// [`Perfect`].
+    Perfect(Perfect),
+    /// [`Tracking`].
+    Tracking(Tracking),
+}
+
+impl Motion for AnyMotion {
+    fn replies(&self) -> bool {
+        match self {
+            Self::Perfect(m) => m.replies(),
+            Self::Tracking(m) => m.replies(),
+        }
+    }
+    fn command(&mut self, truth: &Cell<Kinematics>, setpoint: Kinematics) {
+        match self {
+            Self::Perfect(m) => m.command(truth, setpoint),
+            Self::Tracking(m) => m.command(truth, setpoint),
+        }
+    }
+    fn advance(&mut self, truth: &Cell<Kinematics>, now_ms: u64) -> bool {
+        match self {
+            Self::Perfect(m) => m.advance(truth, now_ms),
+            Self::Tracking(m) => m.advance(truth, now_ms),
+        }
+    }
+    fn report(&mut self, k: Kinematics) -> Kinematics {
+        match self {
+            Self::Perfect(m) => m.report(k),
+            Self::Tracking(m) => m.report(k),
+        }
+    }
+}
+
 /// Reply bytes a [`SimAutopilot`] buffers: a few frames.
 pub const SIM_AUTOPILOT_TX: usize = 4 * FRAME_MAX;
 
@@ -269,8 +455,9 @@ pub const SIM_AUTOPILOT_TX: usize = 4 * FRAME_MAX;
 /// autopilot's own `HEARTBEAT` and a position; a `COMMAND_LONG` landing stops
 /// the vehicle where it is. Replies that do not fit [`SIM_AUTOPILOT_TX`] are
 /// dropped, as a full UART's would be.
-pub struct SimAutopilot<'a> {
+pub struct SimAutopilot<'a, M = Perfect> {
     truth: &'a Cell<Kinematics>,
+    motion: M,
     frame: FieldFrame,
     system: u8,
     deframer: Deframer,
@@ -281,11 +468,20 @@ pub struct SimAutopilot<'a> {
 }
 
 impl<'a> SimAutopilot<'a> {
-    /// The autopilot (system `config.system_id`, component
+    /// The perfect autopilot (system `config.system_id`, component
     /// `config.autopilot_component`) of the vehicle whose true state is `truth`.
     pub fn new(truth: &'a Cell<Kinematics>, config: &MavConfig) -> Self {
+        Self::with_motion(truth, config, Perfect)
+    }
+}
+
+impl<'a, M: Motion> SimAutopilot<'a, M> {
+    /// The autopilot of the vehicle whose true state is `truth`, flying it
+    /// with `motion`.
+    pub fn with_motion(truth: &'a Cell<Kinematics>, config: &MavConfig, motion: M) -> Self {
         Self {
             truth,
+            motion,
             frame: config.frame,
             system: config.system_id,
             deframer: Deframer::new(),
@@ -306,6 +502,31 @@ impl<'a> SimAutopilot<'a> {
         self.landed
     }
 
+    /// The motion model.
+    pub fn motion(&self) -> &M {
+        &self.motion
+    }
+
+    /// Holds the vehicle where it is, at rest (a lost offboard stream).
+    pub fn hold(&mut self) {
+        let k = self.truth.get();
+        self.motion.command(
+            self.truth,
+            Kinematics {
+                velocity: [0.0; 2].into(),
+                ..k
+            },
+        );
+    }
+
+    /// Lets time pass to `now_ms`: the motion model flies the vehicle and
+    /// publishes its position when one is due.
+    pub fn tick(&mut self, now_ms: u64) {
+        if self.motion.advance(self.truth, now_ms) {
+            self.position();
+        }
+    }
+
     fn reply<D: mavlink::MessageData>(&mut self, data: &D) {
         let bytes = encode(self.system, 1, self.sequence, data);
         if SIM_AUTOPILOT_TX - self.out.len() < bytes.len() {
@@ -318,7 +539,7 @@ impl<'a> SimAutopilot<'a> {
     }
 
     fn position(&mut self) {
-        let k = self.truth.get();
+        let k = self.motion.report(self.truth.get());
         let [x, y, z] = self.frame.position_to_ned([k.position[0], k.position[1]]);
         let [vx, vy, vz] = self.frame.velocity_to_ned([k.velocity[0], k.velocity[1]]);
         self.reply(&LOCAL_POSITION_NED_DATA {
@@ -360,18 +581,23 @@ impl<'a> SimAutopilot<'a> {
                         .chain(k.velocity.iter())
                         .all(|v| v.is_finite())
                 {
-                    self.truth.set(k);
+                    self.motion.command(self.truth, k);
                     self.setpoints = self.setpoints.wrapping_add(1);
                 }
-                self.position();
+                if self.motion.replies() {
+                    self.position();
+                }
             }
             COMMAND_LONG_DATA::ID => {
                 self.landed = true;
                 let k = self.truth.get();
-                self.truth.set(Kinematics {
-                    velocity: [0.0; 2].into(),
-                    ..k
-                });
+                self.motion.command(
+                    self.truth,
+                    Kinematics {
+                        velocity: [0.0; 2].into(),
+                        ..k
+                    },
+                );
             }
             _ => {}
         }
@@ -390,11 +616,11 @@ fn autopilot_extra(id: u32) -> Option<u8> {
     }
 }
 
-impl ErrorType for SimAutopilot<'_> {
+impl<M> ErrorType for SimAutopilot<'_, M> {
     type Error = Infallible;
 }
 
-impl Write for SimAutopilot<'_> {
+impl<M: Motion> Write for SimAutopilot<'_, M> {
     fn write(&mut self, buf: &[u8]) -> Result<usize, Infallible> {
         for &b in buf {
             let mut got: Option<(u32, heapless::Vec<u8, 255>)> = None;
@@ -415,13 +641,13 @@ impl Write for SimAutopilot<'_> {
     }
 }
 
-impl WriteReady for SimAutopilot<'_> {
+impl<M: Motion> WriteReady for SimAutopilot<'_, M> {
     fn write_ready(&mut self) -> Result<bool, Infallible> {
         Ok(true)
     }
 }
 
-impl Read for SimAutopilot<'_> {
+impl<M: Motion> Read for SimAutopilot<'_, M> {
     fn read(&mut self, buf: &mut [u8]) -> Result<usize, Infallible> {
         let mut n = 0;
         for slot in buf.iter_mut() {
@@ -433,7 +659,7 @@ impl Read for SimAutopilot<'_> {
     }
 }
 
-impl ReadReady for SimAutopilot<'_> {
+impl<M: Motion> ReadReady for SimAutopilot<'_, M> {
     fn read_ready(&mut self) -> Result<bool, Infallible> {
         Ok(!self.out.is_empty())
     }

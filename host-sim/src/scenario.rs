@@ -84,6 +84,83 @@ pub struct Scenario {
     /// Faulty sensor readings.
     #[serde(default)]
     pub sensor_faults: SensorFaults,
+    /// Each vehicle's simulated autopilot in a team of processes (`cosearch
+    /// team`, `cosearch world`); `run` and `batch` fly perfect ones.
+    #[serde(default, skip_serializing_if = "AutopilotSim::is_perfect")]
+    pub autopilot: AutopilotSim,
+}
+
+/// A simulated autopilot ([`cosearch_firmware::sim::Tracking`]): perfect (the
+/// vehicle is each setpoint at once; the default) or a second-order tracking
+/// controller with wind gusts and a noisy navigation solution.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct AutopilotSim {
+    /// `perfect` or `tracking`.
+    pub kind: AutopilotKind,
+    /// Position gain, 1/s^2.
+    pub kp: f32,
+    /// Velocity gain, 1/s.
+    pub kd: f32,
+    /// Acceleration limit per axis, m/s^2.
+    pub accel_max: f32,
+    /// Gust acceleration, uniform in +-gust per axis, m/s^2.
+    pub gust: f32,
+    /// How long a gust lasts, ms.
+    pub gust_ms: u64,
+    /// Navigation error: reported positions within this distance of the truth, m.
+    pub nav_noise_m: f32,
+    /// Position report period, ms.
+    pub publish_ms: u64,
+}
+
+/// The kind of simulated autopilot.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum AutopilotKind {
+    /// Where it was told to be, at once.
+    #[default]
+    Perfect,
+    /// A tracking controller with lag, gusts and navigation noise.
+    Tracking,
+}
+
+impl Default for AutopilotSim {
+    /// Perfect; the tracking parameters a small multirotor's position loop
+    /// might have (critically damped at 4 rad/s), light gusts, 25 cm of
+    /// navigation error, positions at 20 Hz.
+    fn default() -> Self {
+        Self {
+            kind: AutopilotKind::Perfect,
+            kp: 16.0,
+            kd: 8.0,
+            accel_max: 8.0,
+            gust: 0.5,
+            gust_ms: 500,
+            nav_noise_m: 0.25,
+            publish_ms: 50,
+        }
+    }
+}
+
+impl AutopilotSim {
+    /// Whether it is the perfect autopilot (and so left out of written files).
+    pub fn is_perfect(&self) -> bool {
+        self.kind == AutopilotKind::Perfect
+    }
+
+    /// The tracking model's parameters.
+    pub fn tracking(&self) -> cosearch_firmware::sim::TrackingConfig {
+        cosearch_firmware::sim::TrackingConfig {
+            kp: self.kp,
+            kd: self.kd,
+            accel_max: self.accel_max,
+            gust: self.gust,
+            gust_ms: self.gust_ms,
+            nav_noise_m: self.nav_noise_m,
+            publish_ms: self.publish_ms,
+        }
+    }
 }
 
 /// Where the target is.

@@ -35,7 +35,7 @@ use cosearch_firmware::process::config::{
     AutopilotSpec, DevicesSpec, MissionSpec, RadioSpec as VehicleRadio, ReportSpec, TimingSpec,
     VehicleConfig,
 };
-use cosearch_firmware::sim::{SimAutopilot, SimBearing};
+use cosearch_firmware::sim::{AnyMotion, Motion as _, Perfect, SimAutopilot, SimBearing, Tracking};
 use embedded_io::{Read as _, Write as _};
 use serde::Serialize;
 use std::cell::Cell;
@@ -209,6 +209,9 @@ impl WorldSetup {
     }
 }
 
+/// Mixed into a vehicle's sensor stream seed for its autopilot's gusts and noise.
+const AUTOPILOT_STREAM: u64 = 0x6175_746f_7069_6c74;
+
 /// How the world's autopilots meet their vehicles: system 1, the field at the
 /// local origin, 10 m up (exact in f32: a perfect autopilot reports the model).
 fn world_autopilot() -> AutopilotSpec {
@@ -252,7 +255,7 @@ struct Station<'a> {
     line: LineBuffer<LINE_MAX>,
     sensor: SimBearing<'a, BearingSensor>,
     mav: UdpSocket,
-    autopilot: SimAutopilot<'a>,
+    autopilot: SimAutopilot<'a, AnyMotion>,
     /// Where the vehicle's MAVLink datagrams come from.
     vehicle: Option<SocketAddr>,
     truth: &'a Cell<Kinematics>,
@@ -289,9 +292,13 @@ impl Station<'_> {
         self.connections += 1;
     }
 
-    /// Serves what the vehicle sent; `now` is the world's clock (ms).
-    fn serve(&mut self, now: u64) {
+    /// Serves what the vehicle sent; `now` is the world's clock (ms), `sim_ms`
+    /// the simulated time the autopilot flies in (the clock times the time
+    /// scale: a vehicle's step lasts dt of it).
+    fn serve(&mut self, now: u64, sim_ms: u64) {
         self.serve_autopilot();
+        self.autopilot.tick(sim_ms);
+        self.send_replies();
         self.record(now);
         let mut buf = [0u8; 512];
         let Some(stream) = self.stream.as_mut() else {
@@ -342,15 +349,7 @@ impl Station<'_> {
                 Ok((n, from)) => {
                     self.vehicle = Some(from);
                     let _ = self.autopilot.write(&datagram[..n]);
-                    let mut reply = [0u8; 512];
-                    loop {
-                        let k = self.autopilot.read(&mut reply).unwrap_or(0);
-                        if k == 0 {
-                            break;
-                        }
-                        // A vehicle that is down loses its replies.
-                        let _ = self.mav.send_to(&reply[..k], from);
-                    }
+                    self.send_replies();
                 }
                 Err(e) if e.kind() == io::ErrorKind::WouldBlock => return,
                 Err(_) => return,
@@ -358,9 +357,32 @@ impl Station<'_> {
         }
     }
 
+    /// Sends what the autopilot has to say to the vehicle (a vehicle that is
+    /// down loses it).
+    fn send_replies(&mut self) {
+        let mut reply = [0u8; 512];
+        loop {
+            let k = self.autopilot.read(&mut reply).unwrap_or(0);
+            if k == 0 {
+                return;
+            }
+            if let Some(to) = self.vehicle {
+                let _ = self.mav.send_to(&reply[..k], to);
+            }
+        }
+    }
+
     /// Brakes the plant one step per period while no process flies it.
     fn hold(&mut self, now: u64, step_ms: u64, dynamics: &Dynamics) {
         if self.stream.is_some() || self.connections == 0 {
+            return;
+        }
+        if !self.autopilot.motion().replies() {
+            // A tracking autopilot holds on its own: told once, it flies there.
+            if self.braked_at != u64::MAX {
+                self.braked_at = u64::MAX;
+                self.autopilot.hold();
+            }
             return;
         }
         while now.saturating_sub(self.braked_at) >= step_ms {
@@ -423,7 +445,18 @@ impl WorldSetup {
                     stream_seed(seed, stream::sensor(i as u8)),
                 ),
                 mav: socket,
-                autopilot: SimAutopilot::new(t, &mav),
+                autopilot: SimAutopilot::with_motion(
+                    t,
+                    &mav,
+                    if s.autopilot.is_perfect() {
+                        AnyMotion::Perfect(Perfect)
+                    } else {
+                        AnyMotion::Tracking(Tracking::new(
+                            s.autopilot.tracking(),
+                            stream_seed(seed, stream::sensor(i as u8)) ^ AUTOPILOT_STREAM,
+                        ))
+                    },
+                ),
                 vehicle: None,
                 truth: t,
                 track: vec![(0, [t.get().position[0], t.get().position[1]])],
@@ -437,10 +470,13 @@ impl WorldSetup {
         let mut datagram = vec![0u8; 4096];
         while !stop.load(Ordering::Relaxed) {
             let now = u64::try_from(start.elapsed().as_millis()).unwrap_or(u64::MAX);
+            // dt of simulated time per step period of the clock's.
+            let sim_ms = (start.elapsed().as_secs_f64() * 1000.0 * f64::from(s.dt) * 1000.0
+                / self.step_ms.max(1) as f64) as u64;
             let mut busy = false;
             for st in stations.iter_mut() {
                 st.accept();
-                st.serve(now);
+                st.serve(now, sim_ms);
                 st.hold(now, self.step_ms, &dynamics);
             }
             loop {

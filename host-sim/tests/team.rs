@@ -198,6 +198,30 @@ fn a_scheduled_lossy_radio_keeps_the_processes_apart() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// Each vehicle's autopilot lags its setpoints, is pushed by gusts and
+/// reports its position with 25 cm of error (docs/scenarios/autopilot-tracking.toml,
+/// flown at twice real time so every step fits its period); the planner's
+/// margins for those errors keep the true positions 2 m apart at every
+/// instant, and no failsafe fires.
+#[test]
+fn tracking_autopilots_with_navigation_error_stay_apart() {
+    let _one = one_team();
+    let dir = temp_dir("tracking");
+    let (trace, team) = team(
+        &scenario("autopilot-tracking"),
+        &["--time-scale", "2"],
+        &dir,
+    );
+    assert_eq!(trace["steps"].as_array().unwrap().len(), 10);
+    let all = team["min_separation_all_m"].as_f64().unwrap();
+    assert!(all >= SAFE_M, "closest pass {all} m");
+    for v in team["vehicles"].as_array().unwrap() {
+        assert_eq!(v["failsafes"], serde_json::json!([]), "{v}");
+        assert_eq!(v["exit_codes"], serde_json::json!([0]), "{v}");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
 #[test]
 fn a_missing_or_short_key_stops_a_vehicle_at_start() {
     let _one = one_team();

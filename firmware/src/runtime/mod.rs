@@ -486,6 +486,9 @@ pub struct Stats {
     pub rejoins: u32,
     /// Steps begun without a usable navigation fix (the model carried on).
     pub nav_misses: u32,
+    /// Steps whose plan came after their period was over (in real time): the
+    /// segment was flown late, so the vehicle's tracking error grew.
+    pub late_steps: u32,
 }
 
 /// One vehicle: an agent and its drivers (see the module docs).

@@ -409,6 +409,9 @@ where
         let step = self.agent.step();
         let from = self.agent.kinematics();
         let k = self.agent.advance(u.into());
+        if self.config.step_period_ms > 0 && now > self.next_step_at {
+            self.stats.late_steps = self.stats.late_steps.saturating_add(1);
+        }
         let flight = Flight::planned(&from, &k, self.step_start_ms);
         self.flight = Some(flight);
         let setpoint = self.setpoint_of(&flight, now);
