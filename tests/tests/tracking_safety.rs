@@ -11,9 +11,8 @@
 //! `d_min` apart (less the planner's tolerance) at every millisecond, and the
 //! errors the simulation produced stayed within the configured bounds (else
 //! the test would prove nothing). The paper's missions seldom bring two
-//! vehicles to the planned separation (3.5 m here; the closest true pass is
-//! about 3.8 m), so the margins are exercised lightly: with them off and
-//! navigation noise of 1 m the closest pass of 20 seeds was 1.96 m.
+//! vehicles to the planned separation (3.5 m here): of the 12 seeds one
+//! does (its closest true pass 3.47 m), the others pass 3.8 m or more apart.
 
 use cosearch_config::paper;
 use cosearch_core::agent::Strategy;
