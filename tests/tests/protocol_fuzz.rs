@@ -188,8 +188,8 @@ const RUNTIME_BRAKES_ON_CONFIG_MISMATCH: bool = true;
 const EXEMPT_CONFIG_MISMATCH_FROM_LIVENESS: bool = false;
 
 /// Whether a rejoining vehicle takes its navigation fix, as the runtime does
-/// (`Vehicle::set_navigation_fix`: the latest fix replaces the model's state at
-/// a rejoin); the harness's fix is the plant's state. False flies a vehicle
+/// (the step after a rejoin starts from the autopilot's fix); the harness's
+/// fix is the plant's state. False flies a vehicle
 /// without one: `Agent::rejoin` then brakes the model through every step
 /// skipped since the agent's step (0 for a restarted computer), whereas the
 /// state set at boot is only as old as the restart, so a vehicle that restarts

@@ -4,11 +4,15 @@
 //!
 //! [`Vehicle::poll`] does a bounded amount of work and returns at once; call it
 //! from the main loop (or a timer task) as often as you like. Each time step t
-//! goes through four phases (docs/ARCHITECTURE.md, "Data flow of one time step"):
+//! goes through three phases and the act (docs/ARCHITECTURE.md, "Data flow of one
+//! time step" and "Flying beside an autopilot"):
 //!
 //! 1. [`Phase::Sense`]: wait for the step's start (`step_period_ms` after the last
-//!    one), request a bearing, wait for the reply (`sensor_timeout_ms` per request,
-//!    up to `sensor_attempts` requests); a bad reply is reported and re-requested.
+//!    one), send the boundary setpoint (the last step's end) and take the first
+//!    navigation fix after it as the agent's state ([`Agent::set_kinematics`];
+//!    up to `nav_wait_ms`, else the model carries on), then request a bearing,
+//!    wait for the reply (`sensor_timeout_ms` per request, up to
+//!    `sensor_attempts` requests); a bad reply is reported and re-requested.
 //!    A valid reading goes to [`Agent::sense`] and its measurement is queued for
 //!    broadcast; with no valid reading at all the vehicle broadcasts a heartbeat
 //!    instead ("alive, no measurement"), so peers need not wait for it.
@@ -21,10 +25,19 @@
 //!    `now_ms / tick_ms`), every proposal out on the link, until
 //!    [`Agent::is_planned`] or `plan_timeout_ms`; then [`Agent::control`] is
 //!    flown (braking unless the plan is confirmed).
-//! 4. [`Phase::Act`]: write the setpoint, [`Agent::advance`], step t + 1. A failed
-//!    write is retried on the next polls, `setpoint_attempts` times in all; then
-//!    the vehicle advances anyway (its model assumes the control was flown) and
-//!    says so in [`Event::Advanced`].
+//! 4. The act: [`Agent::advance`], step t + 1, and the step's segment becomes
+//!    the autopilot's setpoint stream ([`Event::Advanced`]); until then the
+//!    stream flies the braking segment from the step's fix. In real time (a
+//!    step period) a setpoint goes out every `stream_ms` while collecting,
+//!    planning and between steps; a refused one is reported, and the stream and
+//!    the next fix carry on.
+//!
+//! **Failsafes** ([`FailsafeReason`], checked every poll from the first step
+//! on): no fix for `nav_timeout_ms`, no autopilot heartbeat for
+//! `heartbeat_timeout_ms`, a fix outside the field grown by `fence_margin_m`.
+//! The vehicle enters [`Phase::Failsafe`] for good: it plans and sends nothing,
+//! drops the team's frames, tells the autopilot (its heartbeat's status), and
+//! holds the newest fix's position or lands ([`FailsafeAction`]).
 //!
 //! Every poll also drains the link (at most [`RX_PER_POLL`] messages) and sends
 //! what is queued: this step's measurement (or heartbeat), the agent's query,
@@ -48,9 +61,9 @@
 //! latest step they share ([`Agent::rejoin`], [`Event::Rejoined`]): at a step's
 //! start, and also while collecting or planning, abandoning a step of which
 //! nothing was flown. Before its first step it listens `join_ms`, so a vehicle
-//! restarted mid-mission joins its team's step instead of flying step 0. It
-//! rejoins from its navigation fix if it holds one not yet flown from
-//! ([`Vehicle::set_navigation_fix`]). While the agent is blind to a silent
+//! restarted mid-mission joins its team's step instead of flying step 0. The
+//! next step's navigation fix replaces the model [`Agent::rejoin`] braked
+//! through the skipped steps. While the agent is blind to a silent
 //! teammate ([`Agent::blind_to`]) it queries with its measurement, and its
 //! collection also waits for the answers.
 //!
@@ -84,7 +97,6 @@
 //! use cosearch_firmware::sim::{SimBearing, SimPlant};
 //! use cosearch_firmware::{Bus, CellClock, RuntimeConfig, SerialBearing, SerialLink, Vehicle};
 //!
-//! let dynamics = paper::PARAMS.dynamics().unwrap();
 //! let sensor = paper::PARAMS.sensor().unwrap();
 //! // The paper's vehicles, small (N = 100, Q = 32), waiting 10 ticks for a peer.
 //! let config = |id: u8| {
@@ -113,7 +125,7 @@
 //!         agent,
 //!         SerialBearing::new(SimBearing::new(sensor.clone(), [30.0, 30.0], &truth[i], 7 + i as u64)),
 //!         SerialLink::<_, { link_buffer_len(2) }>::new(bus.port(i).unwrap()),
-//!         SimPlant::new(&truth[i], dynamics),
+//!         SimPlant::new(&truth[i]),
 //!         CellClock::new(&now),
 //!         runtime,
 //!         // The simulated mission's key; a real team reads its own from a file.
