@@ -46,11 +46,9 @@
 //! - the `cobs` crate's decoder (`cobs::decode_in_place`, two bounds checks): the
 //!   link's deframer, on every received frame. Its index never passes the frame it
 //!   walks; the well-kept crate is kept rather than a decoder of our own.
-//! - `core` float formatting, `<f32 as Display>::fmt` (`num/flt2dec/*`: Grisu and
-//!   Dragon, `num/bignum.rs`, `num/diy_float.rs`: about 25 asserts and bounds
-//!   checks): `bearing::format_reply` writes the simulated sensor's reply
-//!   (`{}`, shortest round trip), so it is the simulation's, not the flight
-//!   path's; a real vehicle's sensor formats its own replies.
+//! - the `mavlink-core` crate's frame serializer (`lib.rs:1037,1040`: slicing
+//!   the 280-byte frame buffer by the message's length): every frame sent to
+//!   the autopilot; the lengths are the message types' own, below the buffer's.
 //! - `core` unstable sort (`slice/sort/shared/smallsort.rs:860`,
 //!   `panic_on_ord_violation`): `Planner::feasible_search` orders repair candidates
 //!   with `f32::total_cmp`, a total order, so it cannot fire. The sort stays because
@@ -98,6 +96,7 @@ mod bare {
             black_box(paper::TARGET),
             &truth,
             &clock,
+            cosearch_firmware::sim::Perfect,
         )?;
         loop {
             match v.poll() {
