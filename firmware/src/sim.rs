@@ -97,13 +97,9 @@ impl<'a, S: Sensor> SimBearing<'a, S> {
                 reply.as_bytes()
             }
         };
-        if SIM_TX - self.out.len() < bytes.len() {
-            return;
+        if enqueue(&mut self.out, bytes) {
+            self.answered = self.answered.wrapping_add(1);
         }
-        for &b in bytes {
-            let _ = self.out.push_back(b);
-        }
-        self.answered = self.answered.wrapping_add(1);
     }
 }
 
@@ -136,13 +132,7 @@ impl<S: Sensor> WriteReady for SimBearing<'_, S> {
 
 impl<S: Sensor> Read for SimBearing<'_, S> {
     fn read(&mut self, buf: &mut [u8]) -> Result<usize, Infallible> {
-        let mut n = 0;
-        for slot in buf.iter_mut() {
-            let Some(b) = self.out.pop_front() else { break };
-            *slot = b;
-            n += 1;
-        }
-        Ok(n)
+        Ok(dequeue(&mut self.out, buf))
     }
 }
 
@@ -150,6 +140,29 @@ impl<S: Sensor> ReadReady for SimBearing<'_, S> {
     fn read_ready(&mut self) -> Result<bool, Infallible> {
         Ok(!self.out.is_empty())
     }
+}
+
+/// Queues `bytes` whole for the far end to read, or none of them (a full
+/// device drops what does not fit); whether they went in.
+fn enqueue<const N: usize>(out: &mut heapless::Deque<u8, N>, bytes: &[u8]) -> bool {
+    if N - out.len() < bytes.len() {
+        return false;
+    }
+    for &b in bytes {
+        let _ = out.push_back(b);
+    }
+    true
+}
+
+/// Hands queued bytes to a reader: as many as fit `buf`.
+fn dequeue<const N: usize>(out: &mut heapless::Deque<u8, N>, buf: &mut [u8]) -> usize {
+    let mut n = 0;
+    for slot in buf.iter_mut() {
+        let Some(b) = out.pop_front() else { break };
+        *slot = b;
+        n += 1;
+    }
+    n
 }
 
 /// A perfect in-process autopilot (no link): the true state becomes each
@@ -529,12 +542,8 @@ impl<'a, M: Motion> SimAutopilot<'a, M> {
 
     fn reply<D: mavlink::MessageData>(&mut self, data: &D) {
         let bytes = encode(self.system, 1, self.sequence, data);
-        if SIM_AUTOPILOT_TX - self.out.len() < bytes.len() {
-            return;
-        }
-        self.sequence = self.sequence.wrapping_add(1);
-        for &b in bytes.iter() {
-            let _ = self.out.push_back(b);
+        if enqueue(&mut self.out, &bytes) {
+            self.sequence = self.sequence.wrapping_add(1);
         }
     }
 
@@ -649,13 +658,7 @@ impl<M: Motion> WriteReady for SimAutopilot<'_, M> {
 
 impl<M: Motion> Read for SimAutopilot<'_, M> {
     fn read(&mut self, buf: &mut [u8]) -> Result<usize, Infallible> {
-        let mut n = 0;
-        for slot in buf.iter_mut() {
-            let Some(b) = self.out.pop_front() else { break };
-            *slot = b;
-            n += 1;
-        }
-        Ok(n)
+        Ok(dequeue(&mut self.out, buf))
     }
 }
 
