@@ -384,7 +384,7 @@ impl Motion for Tracking {
         let mut k = truth.get();
         for t in from..now_ms {
             if t >= self.next_gust_ms {
-                self.next_gust_ms = t + c.gust_ms.max(1);
+                self.next_gust_ms = t.saturating_add(c.gust_ms.max(1));
                 self.gust = [0, 1].map(|_| self.rng.uniform_in(-c.gust, c.gust));
             }
             // Before its first setpoint an autopilot holds where it is.
@@ -404,7 +404,7 @@ impl Motion for Tracking {
         truth.set(k);
         self.now_ms = Some(now_ms);
         if now_ms >= self.next_report_ms {
-            self.next_report_ms = now_ms + c.publish_ms.max(1);
+            self.next_report_ms = now_ms.saturating_add(c.publish_ms.max(1));
             return true;
         }
         false
@@ -473,6 +473,7 @@ pub struct SimAutopilot<'a, M = Perfect> {
     motion: M,
     frame: FieldFrame,
     system: u8,
+    component: u8,
     deframer: Deframer,
     out: heapless::Deque<u8, SIM_AUTOPILOT_TX>,
     sequence: u8,
@@ -497,6 +498,7 @@ impl<'a, M: Motion> SimAutopilot<'a, M> {
             motion,
             frame: config.frame,
             system: config.system_id,
+            component: config.autopilot_component,
             deframer: Deframer::new(),
             out: heapless::Deque::new(),
             sequence: 0,
@@ -541,7 +543,7 @@ impl<'a, M: Motion> SimAutopilot<'a, M> {
     }
 
     fn reply<D: mavlink::MessageData>(&mut self, data: &D) {
-        let bytes = encode(self.system, 1, self.sequence, data);
+        let bytes = encode(self.system, self.component, self.sequence, data);
         if enqueue(&mut self.out, &bytes) {
             self.sequence = self.sequence.wrapping_add(1);
         }

@@ -873,3 +873,39 @@ fn failsafes_hold_or_land_and_the_team_flies_on() {
         }
     }
 }
+
+/// In real time a vehicle with no segment to fly (listening before its first
+/// step, or after a rejoin) streams a hold where its fix is, at rest: an
+/// autopilot can be put in offboard mode before the mission, and its stream
+/// never lapses.
+#[test]
+fn with_no_segment_the_stream_holds_the_fix() {
+    let clock = Cell::new(0u64);
+    let bus = Bus::<3, BUS_CAP>::new();
+    let truth = STARTS.map(|p| Cell::new(at_rest(p)));
+    let full = [Cell::new(false), Cell::new(false)];
+    let mut a0 = Box::new(TestAgent::new(&agent_config(0), sensor()).unwrap());
+    let runtime = RuntimeConfig {
+        step_period_ms: 1000,
+        join_ms: 1000,
+        ..runtime_config()
+    };
+    let mut v = restartable(
+        &mut a0,
+        0,
+        bus.port(0).unwrap(),
+        runtime,
+        &truth,
+        &full,
+        &clock,
+    );
+    for _ in 0..900 {
+        let _ = v.poll();
+        clock.set(clock.get() + 1);
+    }
+    assert_eq!(v.step(), 0, "still listening");
+    // One every stream_ms (50) from the first fix on.
+    let holds = v.autopilot().applied();
+    assert!((15..=19).contains(&holds), "{holds} holds in 900 ms");
+    assert_eq!(truth[0].get(), at_rest(STARTS[0]), "held where it was");
+}

@@ -149,6 +149,31 @@ impl AutopilotSim {
         self.kind == AutopilotKind::Perfect
     }
 
+    /// `Err` naming the key of a gain, limit or noise that is not finite and
+    /// at least 0, or a period of 0.
+    pub fn check(&self) -> Result<(), InputError> {
+        let a = self;
+        for (key, v) in [
+            ("kp", a.kp),
+            ("kd", a.kd),
+            ("accel_max", a.accel_max),
+            ("gust", a.gust),
+            ("nav_noise_m", a.nav_noise_m),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(InputError(format!(
+                    "autopilot.{key}: must be finite and at least 0, got {v}"
+                )));
+            }
+        }
+        if a.gust_ms == 0 || a.publish_ms == 0 {
+            return Err(InputError(
+                "autopilot.gust_ms and autopilot.publish_ms: must be at least 1".into(),
+            ));
+        }
+        Ok(())
+    }
+
     /// The tracking model's parameters.
     pub fn tracking(&self) -> cosearch_firmware::sim::TrackingConfig {
         cosearch_firmware::sim::TrackingConfig {
@@ -793,6 +818,7 @@ impl Scenario {
 
     /// Checks every value; the message names the field and the reason.
     pub fn validate(&self) -> Result<(), InputError> {
+        self.autopilot.check()?;
         let params = self.params();
         params.validate().map_err(|e| InputError(e.to_string()))?;
         self.check_capacity(&params)?;

@@ -71,6 +71,9 @@ pub struct WorldReport {
     /// Each plant's positions with the world's time (ms): one entry per
     /// change, from its start.
     pub track: Vec<Vec<(u64, [f32; 2])>>,
+    /// Each plant's positions after each step it braked through while no
+    /// process flew it, one list per time its process was down, in order.
+    pub braked: Vec<Vec<Vec<[f32; 2]>>>,
     /// Connections accepted per vehicle (a restart is a second one).
     pub connections: Vec<u32>,
     /// Bearing requests answered per vehicle.
@@ -244,6 +247,10 @@ fn team_timing(time_scale: f32, step_ms: u64) -> TimingSpec {
         plan_timeout_ms: 10_000,
         join_ms: COLLECT_MS + 3 * step_ms,
         linger_ms: (4 * step_ms).max(500),
+        // A step's fix and bearing may take the three sensor timeouts: the
+        // perfect autopilot reports only in answer to the vehicle.
+        nav_timeout_ms: 5_000,
+        heartbeat_timeout_ms: 5_000,
         ..TimingSpec::default()
     }
 }
@@ -260,6 +267,7 @@ struct Station<'a> {
     vehicle: Option<SocketAddr>,
     truth: &'a Cell<Kinematics>,
     track: Vec<(u64, [f32; 2])>,
+    braked: Vec<Vec<[f32; 2]>>,
     connections: u32,
     /// When the plant last braked on its own.
     braked_at: u64,
@@ -385,12 +393,19 @@ impl Station<'_> {
             }
             return;
         }
+        if self.braked.len() < self.connections as usize {
+            self.braked.push(Vec::new());
+        }
         while now.saturating_sub(self.braked_at) >= step_ms {
             self.braked_at += step_ms;
             let k = self.truth.get();
             let u = dynamics.braking_control(&k);
             self.truth.set(dynamics.step(&k, u));
             self.record(self.braked_at);
+            let p = self.position();
+            if let Some(episode) = self.braked.last_mut() {
+                episode.push(p);
+            }
         }
     }
 }
@@ -460,6 +475,7 @@ impl WorldSetup {
                 vehicle: None,
                 truth: t,
                 track: vec![(0, [t.get().position[0], t.get().position[1]])],
+                braked: Vec::new(),
                 connections: 0,
                 braked_at: 0,
             })
@@ -513,6 +529,7 @@ impl WorldSetup {
         }
         Ok(WorldReport {
             track: stations.iter().map(|s| s.track.clone()).collect(),
+            braked: stations.iter().map(|s| s.braked.clone()).collect(),
             connections: stations.iter().map(|s| s.connections).collect(),
             answered: stations.iter().map(|s| s.sensor.answered()).collect(),
             relay: relay.stats(),

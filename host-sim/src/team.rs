@@ -116,10 +116,16 @@ pub struct TeamFile {
     pub restarts: Vec<String>,
     /// Per vehicle.
     pub vehicles: Vec<VehicleRecord>,
-    /// The closest pass of any two plants at any instant of the mission,
-    /// metres, those of dead processes included (the trace's is per step,
-    /// among live vehicles, as their navigation put them).
+    /// The closest pass of any two plants after a step, metres, those of dead
+    /// processes included (braking through the steps they missed); the
+    /// trace's is among live vehicles.
     pub min_separation_all_m: f32,
+    /// The closest pass of any two plants at any instant, metres. A perfect
+    /// autopilot's plant jumps to each setpoint, and teammates' setpoints are
+    /// not sent at the same instants, so this reads pairs of positions no
+    /// plan put side by side; it is the physical figure with a tracking
+    /// autopilot.
+    pub closest_pass_m: f32,
     /// What the world saw.
     pub world: WorldReport,
 }
@@ -270,7 +276,8 @@ pub fn fly(
             .map(|a| format!("{}@{}", a.vehicle, a.step))
             .collect(),
         vehicles: records,
-        min_separation_all_m: closest_pass(&world),
+        min_separation_all_m: closest_after_steps(&lines, &world, s),
+        closest_pass_m: closest_pass(&world),
         world,
     };
     Ok(TeamRun { trace, team })
@@ -373,6 +380,67 @@ fn supervise(
 
 fn distance(a: [f32; 2], b: [f32; 2]) -> f32 {
     (Vector2::from(a) - Vector2::from(b)).norm()
+}
+
+/// Where each plant was after each step (from 1): its vehicle's reports, and
+/// the world's braking through the steps its process missed (each gap in a
+/// vehicle's reports takes the next time its process was down).
+fn after_steps(
+    lines: &[Vec<Report>],
+    world: &WorldReport,
+    steps: u32,
+) -> Vec<BTreeMap<u32, [f32; 2]>> {
+    lines
+        .iter()
+        .enumerate()
+        .map(|(i, ls)| {
+            let mut after = BTreeMap::new();
+            for l in ls {
+                if let Report::Step(st) = l {
+                    after.entry(st.step).or_insert(st.after);
+                }
+            }
+            let mut episodes = world.braked.get(i).into_iter().flatten();
+            let mut k = 1;
+            while k <= steps {
+                if after.contains_key(&k) || k == 1 {
+                    k += 1;
+                    continue;
+                }
+                // A gap from step k: the plant braked through it.
+                let Some(episode) = episodes.next() else {
+                    break;
+                };
+                for p in episode {
+                    if k > steps || after.contains_key(&k) {
+                        break;
+                    }
+                    after.insert(k, *p);
+                    k += 1;
+                }
+                while k <= steps && !after.contains_key(&k) {
+                    k += 1;
+                }
+            }
+            after
+        })
+        .collect()
+}
+
+/// The closest pass of any two plants after the same step.
+fn closest_after_steps(lines: &[Vec<Report>], world: &WorldReport, s: &Scenario) -> f32 {
+    let after = after_steps(lines, world, s.steps);
+    let mut min = f32::MAX;
+    for k in 1..=s.steps {
+        for (i, a) in after.iter().enumerate() {
+            for b in after.iter().skip(i + 1) {
+                if let (Some(p), Some(q)) = (a.get(&k), b.get(&k)) {
+                    min = min.min(distance(*p, *q));
+                }
+            }
+        }
+    }
+    min
 }
 
 /// The closest pass of any two plants at any instant: their positions

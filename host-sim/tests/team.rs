@@ -214,7 +214,11 @@ fn tracking_autopilots_with_navigation_error_stay_apart() {
     );
     assert_eq!(trace["steps"].as_array().unwrap().len(), 10);
     let all = team["min_separation_all_m"].as_f64().unwrap();
-    assert!(all >= SAFE_M, "closest pass {all} m");
+    assert!(all >= SAFE_M, "after a step: {all} m");
+    // The plants move continuously here: the closest pass at any instant is
+    // the physical one.
+    let any = team["closest_pass_m"].as_f64().unwrap();
+    assert!(any >= SAFE_M, "at any instant: {any} m");
     for v in team["vehicles"].as_array().unwrap() {
         assert_eq!(v["failsafes"], serde_json::json!([]), "{v}");
         assert_eq!(v["exit_codes"], serde_json::json!([0]), "{v}");

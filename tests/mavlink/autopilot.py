@@ -14,7 +14,8 @@ vehicle's HEARTBEAT must say onboard controller, autopilot invalid, component
 mask 0x0DC0 and addressed to system 1 component 1, at the configured altitude;
 while it flies the setpoints must come at 10 Hz or more. The autopilot is
 perfect (its state is the last setpoint) and publishes LOCAL_POSITION_NED at
-20 Hz and its HEARTBEAT at 1 Hz; after a few steps it stops publishing
+20 Hz and its HEARTBEAT at 1 Hz; while the vehicle listens before its first
+step it must hold its start; after a few steps the autopilot stops publishing
 positions, and the vehicle must fail safe within its nav_timeout_ms: report
 the failsafe, say MAV_STATE_CRITICAL in its heartbeat and stream a hold at
 rest where the last position put it. Exit status 0 when every check passed.
@@ -33,7 +34,8 @@ os.environ["MAVLINK20"] = "1"
 from pymavlink import mavutil  # noqa: E402
 
 TARGET = (30.0, 30.0)
-FLY_S = 5.0  # seconds of positions before they stop
+JOIN_S = 1  # the vehicle listens this long before its first step, holding
+FLY_S = 6.0  # seconds of positions before they stop
 AFTER_S = 3.0  # seconds watched after that
 
 
@@ -95,7 +97,7 @@ def main():
     config["radio"] = {"bind": "127.0.0.1:0", "peers": []}
     config["devices"] = {"sensor": f"127.0.0.1:{sensor.getsockname()[1]}"}
     config["autopilot"].update(address=f"127.0.0.1:{mav_port}", bind="127.0.0.1:0")
-    config["timing"].update(time_scale=1.0, join_ms=0, collect_timeout_ms=150,
+    config["timing"].update(time_scale=1.0, join_ms=JOIN_S * 1000, collect_timeout_ms=150,
                             plan_timeout_ms=600, nav_timeout_ms=1000, failsafe="hold")
     path = os.path.join(world_dir, "pymavlink-vehicle.toml")
     with open(path, "w") as f:
@@ -208,12 +210,16 @@ def main():
 
     if ids - {0, 84}:
         fail(f"message ids {sorted(ids)}")
+    # While it listens before its first step the vehicle holds its start.
+    listening = [s for s in setpoints if 0.3 < s[0] < JOIN_S - 0.1]
+    if len(listening) < 10 or any(s[1:] != (start[0], start[1], 0.0, 0.0) for s in listening):
+        fail(f"no hold at the start while listening: {listening[:3]}")
     flying = [s for s in setpoints if s[0] < stopped_at]
     steps = [e for e in events if e.get("event") == "step"]
     if len(steps) < 3:
         fail(f"only {len(steps)} steps flown before the positions stopped")
     # Setpoint rate while flying: after the first step began.
-    times = [s[0] for s in flying if s[0] > 1.0]
+    times = [s[0] for s in flying if s[0] > JOIN_S + 1.0]
     span = times[-1] - times[0] if len(times) > 1 else 0.0
     rate = (len(times) - 1) / span if span > 0 else 0.0
     gaps = [b - a for a, b in zip(times, times[1:])]

@@ -42,7 +42,9 @@
 //! Invariants: the receive buffer holds one frame of at most
 //! [`FRAME_MAX`] bytes; every byte sequence yields frames, counted rejections
 //! or nothing, never a panic; a fix is finite; nothing blocks (a port that is
-//! not ready gets [`AutopilotError::TxFull`], the message is not half-sent by us).
+//! not ready gets [`AutopilotError::TxFull`] and nothing of the message; a
+//! port that takes only part of it leaves a cut frame, which the far end's
+//! parser drops, resynchronizing at the next start byte).
 
 use super::{Autopilot, AutopilotError, FieldFrame, Fix, Setpoint, Status};
 use crate::io::{write_whole, RxChunk, TxError};
@@ -141,6 +143,8 @@ pub struct MavAutopilot<IO> {
     sequence: u8,
     status: Status,
     next_heartbeat_ms: u64,
+    /// Landing commands sent (their confirmation field).
+    land_sent: u8,
     inbox: Inbox,
     stats: MavStats,
 }
@@ -354,6 +358,7 @@ impl<IO> MavAutopilot<IO> {
             sequence: 0,
             status: Status::Active,
             next_heartbeat_ms: 0,
+            land_sent: 0,
             inbox: Inbox::default(),
             stats: MavStats::default(),
         }
@@ -430,8 +435,10 @@ impl<IO: Write + WriteReady> MavAutopilot<IO> {
 
 impl<IO: Read + ReadReady + Write + WriteReady> Autopilot for MavAutopilot<IO> {
     fn service(&mut self, now_ms: u64) -> Result<(), AutopilotError> {
-        // At most two frames' worth of bytes per call: bounded work.
-        for _ in 0..2 * FRAME_MAX {
+        // At most eight frames' worth of bytes per call: bounded work, and
+        // enough that a busy stream (an autopilot sending more than it is
+        // asked for) cannot build a backlog that makes old fixes look fresh.
+        for _ in 0..8 * FRAME_MAX {
             match self.rx.next(&mut self.io) {
                 Ok(Some(b)) => {
                     let (inbox, config) = (&mut self.inbox, &self.config);
@@ -489,8 +496,11 @@ impl<IO: Read + ReadReady + Write + WriteReady> Autopilot for MavAutopilot<IO> {
             command: MavCmd::MAV_CMD_NAV_LAND,
             target_system: self.config.system_id,
             target_component: self.config.autopilot_component,
-            confirmation: 0,
-        })
+            // Repeats of a command count up (MAVLink's command protocol).
+            confirmation: self.land_sent,
+        })?;
+        self.land_sent = self.land_sent.saturating_add(1);
+        Ok(())
     }
 
     fn fix(&self) -> Option<Fix> {

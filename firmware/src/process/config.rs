@@ -385,9 +385,20 @@ impl VehicleConfig {
         if !(t.fence_margin_m.is_finite() && t.fence_margin_m >= 0.0) {
             return Err("timing.fence_margin_m: must be finite and at least 0".into());
         }
+        if t.nav_timeout_ms == 0 || t.heartbeat_timeout_ms == 0 {
+            return Err(
+                "timing.nav_timeout_ms and timing.heartbeat_timeout_ms: must be at least 1".into(),
+            );
+        }
         let a = &self.autopilot;
-        if !a.altitude_m.is_finite() || a.origin_ned.iter().any(|v| !v.is_finite()) {
-            return Err("autopilot.altitude_m and autopilot.origin_ned: must be finite".into());
+        if !(a.altitude_m.is_finite() && a.altitude_m > 0.0) {
+            return Err(format!(
+                "autopilot.altitude_m: must be finite and above 0 (NED z = -altitude), got {}",
+                a.altitude_m
+            ));
+        }
+        if a.origin_ned.iter().any(|v| !v.is_finite()) {
+            return Err("autopilot.origin_ned: must be finite".into());
         }
         let r = &self.report;
         if !(r.d_side.is_finite() && r.d_side > 0.0) {

@@ -308,6 +308,8 @@ impl RuntimeConfig {
             && self.tick_ms >= 1
             && self.sensor_attempts >= 1
             && self.stream_ms >= 1
+            && self.nav_timeout_ms >= 1
+            && self.heartbeat_timeout_ms >= 1
             && self.fence_margin_m >= 0.0
             && self.fence_margin_m.is_finite()
     }
@@ -754,17 +756,23 @@ where
             self.state,
             State::Idle | State::Collect { .. } | State::PlanStart | State::Planning { .. }
         );
-        let Some(f) = self
-            .flight
-            .filter(|_| streaming && self.config.step_period_ms > 0)
-        else {
-            return;
-        };
-        if now < self.next_stream_ms {
+        if !streaming || self.config.step_period_ms == 0 || now < self.next_stream_ms {
             return;
         }
+        // No segment (before the first step, after a rejoin): hold where the
+        // newest fix is, so the autopilot's offboard stream never lapses.
+        let setpoint = match self.flight {
+            Some(f) => self.setpoint_of(&f, now),
+            None => match self.autopilot.fix() {
+                Some(fix) => {
+                    let p = fix.kinematics.position;
+                    Setpoint::hold([p[0], p[1]])
+                }
+                None => return,
+            },
+        };
         self.next_stream_ms = now.saturating_add(self.config.stream_ms);
-        if let Err(e) = self.autopilot.send_setpoint(self.setpoint_of(&f, now), now) {
+        if let Err(e) = self.autopilot.send_setpoint(setpoint, now) {
             self.report(Err(VehicleError::Autopilot(e)));
         }
     }

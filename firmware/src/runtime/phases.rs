@@ -152,7 +152,7 @@ where
                 // A fix from before the boundary is where the vehicle was
                 // during the last step: the model knows better.
                 let usable =
-                    newest.filter(|f| fresh || (!boundary && age(f) <= self.config.nav_timeout_ms));
+                    newest.filter(|f| fresh || (!boundary && age(f) <= self.config.nav_wait_ms));
                 self.navigate(step, usable, now)
             }
             State::Sense {
