@@ -23,10 +23,9 @@
 //! Outside what it can compute exactly (more digits or places) it returns `None`
 //! rather than an approximation, as it does for anything that is not a number.
 //! [`Shortest`] writes the shortest decimal that [`parse_f32`] reads back as the
-//! same f32, in `core`'s layout (plain digits for 1e-4 <= |x| < 1e7 and zero,
-//! `d.ddde-x` outside), from the digits of the `ryu` crate (Ryu: shortest,
-//! then closest), which takes well under a tenth of `core`'s float formatting
-//! on the Cortex-M4F.
+//! same f32 (Ryu: shortest, then closest), as the `ryu` crate lays it out
+//! (`d.ddd` or `d.ddde-x`), which takes well under a tenth of `core`'s float
+//! formatting on the Cortex-M4F.
 //!
 //! Invariants: no panic, no allocation, a bounded loop (at most 200 steps of the
 //! division); every finite f32 [`Shortest`] writes reads back bit for bit, in at
@@ -183,89 +182,10 @@ pub struct Shortest(pub f32);
 
 impl core::fmt::Display for Shortest {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
-        let x = self.0;
+        // Ryu's own layout (`-?d.ddd(e-?x)?`, `NaN`, `inf`, `-inf`), which
+        // `parse_f32` reads: laying it out as `core` does cost 1.7 KB of flash.
         let mut buf = ryu::Buffer::new();
-        let text = buf.format(x).as_bytes();
-        if !x.is_finite() {
-            return f.write_str(core::str::from_utf8(text).unwrap_or("NaN"));
-        }
-        // Ryu's text is `-?digits(.digits)?(e-?digits)?`: take its digits and
-        // the power of ten of the first one, then lay them out as core does.
-        let (negative, text) = match text.split_first() {
-            Some((b'-', rest)) => (true, rest),
-            _ => (false, text),
-        };
-        let (mantissa, exp) = match text.iter().position(|&c| c == b'e') {
-            Some(i) => {
-                let (m, e) = text.split_at(i);
-                (m, parse_exponent(e.get(1..).unwrap_or(&[])).unwrap_or(0))
-            }
-            None => (text, 0),
-        };
-        let mut digits: heapless::Vec<u8, 24> = heapless::Vec::new();
-        let (mut int_len, mut leading) = (None, 0i32);
-        for &c in mantissa {
-            if c == b'.' {
-                int_len = Some(digits.len() as i32 + leading);
-            } else if digits.is_empty() && c == b'0' {
-                leading += 1;
-            } else {
-                let _ = digits.push(c);
-            }
-        }
-        while digits.last() == Some(&b'0') {
-            digits.pop();
-        }
-        let mut out: heapless::Vec<u8, 32> = heapless::Vec::new();
-        let mut put = |bytes: &[u8]| {
-            let _ = out.extend_from_slice(bytes);
-        };
-        if negative {
-            put(b"-");
-        }
-        let n = digits.len();
-        if n == 0 {
-            put(b"0");
-        } else {
-            let int_len = int_len.unwrap_or(n as i32 + leading);
-            // The value is 0.d1 d2 ... x 10^point.
-            let point = int_len - leading + exp;
-            if (-3..=0).contains(&point) {
-                put(b"0.");
-                for _ in 0..-point {
-                    put(b"0");
-                }
-                put(&digits);
-            } else if (1..=7).contains(&point) {
-                let (int, frac) = digits.split_at((point as usize).min(n));
-                put(int);
-                for _ in n..point as usize {
-                    put(b"0");
-                }
-                if !frac.is_empty() {
-                    put(b".");
-                    put(frac);
-                }
-            } else {
-                let (first, rest) = digits.split_at(1);
-                put(first);
-                if !rest.is_empty() {
-                    put(b".");
-                    put(rest);
-                }
-                put(b"e");
-                let e = point - 1;
-                if e < 0 {
-                    put(b"-");
-                }
-                let e = e.unsigned_abs();
-                if e >= 10 {
-                    put(&[b'0' + (e / 10 % 10) as u8]);
-                }
-                put(&[b'0' + (e % 10) as u8]);
-            }
-        }
-        f.write_str(core::str::from_utf8(&out).unwrap_or("NaN"))
+        f.write_str(buf.format(self.0))
     }
 }
 
@@ -290,25 +210,36 @@ mod tests {
         }
     }
 
-    /// Core's formatting and Ryu break a tie between two shortest decimals
-    /// differently (`-3832148.25` is `-3832148.3` in core, `-3832148.2` in
-    /// Ryu): both read back, so both are right.
+    /// Its significant digits: those of the mantissa, leading zeros dropped.
+    fn significant(text: &str) -> usize {
+        let mantissa = text.split(['e', 'E']).next().unwrap_or("");
+        let digits: String = mantissa.chars().filter(char::is_ascii_digit).collect();
+        digits
+            .trim_start_matches('0')
+            .trim_end_matches('0')
+            .len()
+            .max(1)
+    }
+
+    /// Every value reads back bit for bit, in at most 16 bytes, with no more
+    /// significant digits than `core` writes (both are shortest; they may
+    /// break a tie between two shortest decimals differently).
     #[test]
-    fn shortest_writes_what_core_writes_and_reads_back() {
+    fn shortest_reads_back_with_as_few_digits_as_core() {
         let mut rng = Rng::new(20);
-        let mut ties = 0u32;
-        let mut check = |x: f32| {
+        let check = |x: f32| {
             let (text, core) = (Shortest(x).to_string(), core_shortest(x));
-            if x.is_finite() {
-                assert!(text.len() <= 16, "{text}");
-                let back = parse_f32(text.as_bytes()).map(f32::to_bits);
-                assert_eq!(back, Some(x.to_bits()), "{text}");
-                if text != core && text.len() == core.len() {
-                    ties += 1;
-                    return;
-                }
+            if !x.is_finite() {
+                assert_eq!(text, core, "{:#010x}", x.to_bits());
+                return;
             }
-            assert_eq!(text, core, "{:#010x}", x.to_bits());
+            assert!(text.len() <= 16, "{text}");
+            let back = parse_f32(text.as_bytes()).map(f32::to_bits);
+            assert_eq!(back, Some(x.to_bits()), "{text}");
+            assert!(
+                significant(&text) <= significant(&core),
+                "{text} against {core}"
+            );
         };
         for x in [
             0.0,
@@ -340,7 +271,6 @@ mod tests {
             check(f32::from_bits(rng.next_u32()));
             check((rng.uniform() - 0.5) * 200.0);
         }
-        assert!(ties < 400, "{ties} ties in 400 000 values");
     }
 
     #[test]
