@@ -24,6 +24,11 @@
 //! stands down (plans nothing and brakes: it cannot tell where that teammate
 //! may be) and says so.
 //!
+//! A vehicle that leaves the mission for good (its runtime's failsafe) says so
+//! ([`Message::Out`]). A teammate that hears it (of any step up to its own)
+//! presumes it failed from then on, from the state it gave, and counts it
+//! toward no planning quorum ([`Agent::teammates_out`]).
+//!
 //! Invariants: the same configuration, seed and inputs give the same bits; a
 //! rejected call returns an [`AgentError`] and changes nothing it has not reported.
 
@@ -225,6 +230,8 @@ pub struct Agent<
     standing_down: bool,
     /// Teammates that asked a [`Query`] this step, so stand down (bit per id).
     stood_down: u32,
+    /// Teammates that said they left the mission ([`Out`]; bit per id).
+    out: u32,
     inbox: heapless::Vec<Measurement, INBOX>,
     /// Bit d of entry j: sender j's measurement of step `step - d` was fused (or
     /// refused by the filter), so it is never fused again.
@@ -334,6 +341,7 @@ impl<
             jumped_to: 0,
             standing_down: false,
             stood_down: 0,
+            out: 0,
             inbox: heapless::Vec::new(),
             fused: [0; V],
             joint_control: None,
@@ -411,6 +419,7 @@ impl<
         self.jumped_to = 0;
         self.standing_down = false;
         self.stood_down = 0;
+        self.out = 0;
         self.inbox.clear();
         self.fused = [0; V];
         self.joint_control = None;
@@ -535,7 +544,8 @@ impl<
     /// this step);
     /// sightings of this step teach a vehicle that rejoined where the teammates
     /// it asked about were last heard (one claiming a later step than this one is
-    /// [`AgentError::WrongStep`]).
+    /// [`AgentError::WrongStep`]); an out notice of this step or any before marks
+    /// its sender out ([`Agent::teammates_out`]).
     /// The own id is [`AgentError::OwnId`]: the own messages never come back.
     /// Every `Err` leaves the agent as it was.
     pub fn receive(
@@ -552,7 +562,8 @@ impl<
             return Err(AgentError::OwnId);
         }
         let late = msg.step() < self.step;
-        if msg.step() > self.step || (late && !matches!(msg, Message::Measurement(_))) {
+        let may_be_late = matches!(msg, Message::Measurement(_) | Message::Out(_));
+        if msg.step() > self.step || (late && !may_be_late) {
             return Err(AgentError::WrongStep);
         }
         match msg {
@@ -595,7 +606,25 @@ impl<
                 self.learn(s)?;
                 Ok(None)
             }
+            Message::Out(o) => {
+                let k = Kinematics {
+                    position: Vector2::new(o.state[0], o.state[1]),
+                    velocity: Vector2::new(o.state[2], o.state[3]),
+                };
+                // Out for good, whatever its state: an invalid one is ignored
+                // and the last state heard stands.
+                self.out |= bit(from);
+                self.heard(from, o.step, &k);
+                Ok(None)
+            }
         }
+    }
+
+    /// The teammates that said they left the mission (bit per id,
+    /// [`Message::Out`]): presumed failed from then on ([`Agent::presumed_lost`]),
+    /// counted toward no quorum.
+    pub fn teammates_out(&self) -> u32 {
+        self.out
     }
 
     /// What this vehicle witnessed of the teammates in `about` (bit per id), as
@@ -625,6 +654,7 @@ impl<
                 heard,
                 state: [k.position[0], k.position[1], k.velocity[0], k.velocity[1]],
                 flown_until: self.plan_step[j],
+                out: self.out & bit(j) != 0,
             };
             // V slots, one per teammate: never full.
             let _ = seen.push(x);
@@ -655,6 +685,10 @@ impl<
                 velocity: Vector2::new(x.state[2], x.state[3]),
             };
             let b = bit(j);
+            // Out for good, as the witness heard: whatever else it says.
+            if x.out && j < self.n && j != self.id {
+                self.out |= b;
+            }
             let open = (self.unwitnessed | self.learned) & b != 0;
             if j >= self.n || !open || self.dynamics.check(&k).is_err() {
                 continue;
@@ -705,7 +739,8 @@ impl<
     }
 
     /// The teammates presumed failed (bit per id): silent for [`LOST_AFTER`]
-    /// steps. A vehicle need not wait for their measurements.
+    /// steps, or out ([`Agent::teammates_out`]). A vehicle need not wait for
+    /// their measurements.
     pub fn presumed_lost(&self) -> u32 {
         self.staleness().lost
     }
@@ -753,10 +788,15 @@ impl<
     }
 
     /// Which peers' states are older than this step ([`Staleness`]): not heard
-    /// this step, and presumed failed once silent for [`LOST_AFTER`] steps.
+    /// this step, and presumed failed once silent for [`LOST_AFTER`] steps or
+    /// out.
     fn staleness(&self) -> Staleness {
         let mut st = Staleness::default();
         for (i, heard) in self.team_step[..self.n.min(V)].iter().enumerate() {
+            if i != self.id && self.out & bit(i) != 0 {
+                st.lost |= bit(i);
+                continue;
+            }
             if i == self.id || *heard == Some(self.step) {
                 continue;
             }
@@ -859,6 +899,7 @@ impl<
             let flights = self.plan_step[j].map_or(1, |q| q.saturating_sub(heard) + 1);
             self.planner.set_flights(j, flights);
         }
+        self.planner.set_out(self.out);
         let (planner, mut objective) = self.planner_and_objective()?;
         let out = planner
             .begin_from(step, &team[..n], staleness, tick, &mut objective)
@@ -1082,10 +1123,10 @@ mod tests {
         assert_eq!(size_of::<MiMemo<256>>(), 5_128);
         assert_eq!(size_of::<Quadrature<256, 32>>(), 320);
         assert_eq!(size_of::<BearingSensor>(), 1_072);
-        assert_eq!(size_of::<Planner<4>>(), 640);
+        assert_eq!(size_of::<Planner<4>>(), 648);
         assert_eq!(
             size_of::<Agent<BearingSensor, 1000, 4, 256, 32, 1344, 256>>(),
-            32_168
+            32_176
         );
     }
 
@@ -1459,6 +1500,7 @@ mod tests {
                     heard,
                     state: [x, 20.0, 0.0, 0.0],
                     flown_until,
+                    out: false,
                 }])
                 .unwrap(),
             })

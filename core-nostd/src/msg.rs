@@ -2,9 +2,10 @@
 //!
 //! A frame is one version byte ([`WIRE_VERSION`]) followed by the postcard encoding
 //! (varint integers, little-endian f32) of a [`Message`]: a measurement, a planner
-//! proposal, a heartbeat, or a query and its answer about teammates' last known
-//! states (what a vehicle that rejoined asks, [`Query`], [`Sightings`]), each
-//! carrying its sender and time step. A frame is at most [`max_frame_len`] bytes
+//! proposal, a heartbeat, a query and its answer about teammates' last known
+//! states (what a vehicle that rejoined asks, [`Query`], [`Sightings`]), or a
+//! vehicle's notice that it left the mission ([`Out`]), each carrying its sender
+//! and time step. A frame is at most [`max_frame_len`] bytes
 //! for a team capacity V (the 4-vehicle proposal is 106 bytes at most).
 //!
 //! The decoder is total: empty, truncated, oversized, trailing-garbage, wrong-version
@@ -21,15 +22,15 @@ use heapless::Vec;
 use serde::{Deserialize, Serialize};
 
 /// Version byte of the current encoding; bump on any change of the layout.
-pub const WIRE_VERSION: u8 = 3;
+pub const WIRE_VERSION: u8 = 4;
 
 /// Largest frame for team capacity V, varints at their widest: the proposal
 /// (version, tag, header, two vectors of V points, the sender's state and two
 /// masks) or the sightings (version, tag, sender, step, V entries of an id, a
-/// step, a state and an optional step), whichever is longer.
+/// step, a state, an optional step and a flag), whichever is longer.
 pub const fn max_frame_len(v: usize) -> usize {
     let proposal = 1 + 1 + (1 + 5 + 1 + 4 + 1 + 1) + 2 * (1 + 8 * v) + 16 + 2 * 5 + 16;
-    let sightings = 1 + 1 + 1 + 5 + 1 + v * (1 + 5 + 16 + 1 + 5);
+    let sightings = 1 + 1 + 1 + 5 + 1 + v * (1 + 5 + 16 + 1 + 5 + 1);
     if proposal > sightings {
         proposal
     } else {
@@ -126,6 +127,8 @@ pub struct Sighting {
     /// The last step the sender knows a plan in flight that flew it, if any:
     /// what the stopping disc of a silent vehicle is grown by.
     pub flown_until: Option<u32>,
+    /// Whether the sender heard it leave the mission ([`Out`]).
+    pub out: bool,
 }
 
 /// The answer to a [`Query`]: the sender's sightings of the teammates asked
@@ -139,6 +142,26 @@ pub struct Sightings<const V: usize> {
     pub step: u32,
     /// At most one sighting per teammate.
     pub seen: Vec<Sighting, V>,
+}
+
+/// "I am out of the mission for good": what a vehicle in a failsafe (its
+/// autopilot holding or landing it) broadcasts, again and again while it runs.
+/// `state` is its state at the start of `step`, the step whose segment it was
+/// flying (or braking from) when it left: from there it flies at most that
+/// segment's remainder, then brakes and holds or lands. Teammates stop
+/// waiting for it, plan around it as presumed failed from that state (as for
+/// a silent teammate last heard then), and count it toward no planning
+/// quorum (`planner::has_quorum`), so a team it leaves flies on.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Out {
+    /// Sender id.
+    pub vehicle: u8,
+    /// The step it left the mission in.
+    pub step: u32,
+    /// Its position and velocity at that step's start.
+    pub state: [f32; 4],
+    /// Whether it is landing (else it holds where it stopped).
+    pub landing: bool,
 }
 
 /// A planner proposal on the wire: the fields of `planner::Proposal`, its
@@ -181,6 +204,8 @@ pub enum Message<const V: usize> {
     Query(Query),
     /// The answer to a query.
     Sightings(Sightings<V>),
+    /// The sender left the mission.
+    Out(Out),
 }
 
 impl<const V: usize> ProposalWire<V> {
@@ -201,6 +226,7 @@ impl<const V: usize> Message<V> {
             Self::Heartbeat(h) => h.vehicle,
             Self::Query(q) => q.vehicle,
             Self::Sightings(s) => s.vehicle,
+            Self::Out(o) => o.vehicle,
         }
     }
 
@@ -212,6 +238,7 @@ impl<const V: usize> Message<V> {
             Self::Heartbeat(h) => h.step,
             Self::Query(q) => q.step,
             Self::Sightings(s) => s.step,
+            Self::Out(o) => o.step,
         }
     }
 
@@ -312,6 +339,12 @@ mod tests {
                 standing_down: true,
             }),
             Message::Sightings(sightings(&[0, 1, 3])),
+            Message::Out(Out {
+                vehicle: 1,
+                step: 12,
+                state: [3.0, 4.0, -0.5, 0.25],
+                landing: true,
+            }),
         ];
         for m in &msgs {
             let frame = m.encode(&mut buf).unwrap().to_vec_free();
@@ -350,6 +383,7 @@ mod tests {
                 heard: u32::MAX,
                 state: [1.5, -2.0, 0.25, 0.0],
                 flown_until: Some(u32::MAX),
+                out: true,
             };
             seen.push(x).unwrap();
         }

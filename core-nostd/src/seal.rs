@@ -252,9 +252,14 @@ impl Sealer {
         header[2..6].copy_from_slice(&self.digest.to_le_bytes());
         header[6..12].copy_from_slice(&counter.to_le_bytes()[..6]);
         let body = HEADER_LEN + len;
-        let sealed = out.get_mut(..body + TAG_LEN).ok_or(short)?;
-        let tag = self.key.tag(&sealed[..body]);
-        sealed[body..].copy_from_slice(&tag);
+        // Checked so the optimizer sees no slice past the end (panic-never).
+        let end = body.checked_add(TAG_LEN).ok_or(short)?;
+        let sealed = out.get_mut(..end).ok_or(short)?;
+        let (signed, slot) = sealed.split_at_mut_checked(body).ok_or(short)?;
+        let tag = self.key.tag(signed);
+        for (to, from) in slot.iter_mut().zip(tag.iter()) {
+            *to = *from;
+        }
         self.last = Some(counter);
         Ok(sealed)
     }

@@ -304,9 +304,13 @@ mod tests {
 
     type L = SerialLink<ScriptIo, { link_buffer_len(4) }>;
 
-    /// The link carries any bytes; message frames make realistic ones.
+    /// The link carries any bytes; message frames make realistic ones, with
+    /// the version byte pinned at 3, the one the references below were
+    /// computed for.
     fn bytes(m: Message<4>) -> Vec<u8> {
-        m.encode(&mut [0u8; 128]).unwrap().to_vec()
+        let mut b = m.encode(&mut [0u8; 128]).unwrap().to_vec();
+        b[0] = 3;
+        b
     }
 
     fn heartbeat(vehicle: u8, step: u32) -> Vec<u8> {

@@ -20,7 +20,9 @@
 use crate::autopilot::{MavAutopilot, MavConfig};
 use crate::bus::{Bus, BusPort};
 use crate::link::{link_buffer_len, SerialLink};
-use crate::runtime::{Event, RuntimeConfig, SealConfig, Vehicle, VehicleError};
+use crate::runtime::{
+    Event, FailsafeReason, Phase, RuntimeConfig, SealConfig, Vehicle, VehicleError,
+};
 use crate::sim::{Motion, Perfect, SimAutopilot, SimBearing};
 use crate::time::CellClock;
 use crate::SerialBearing;
@@ -358,6 +360,65 @@ pub fn fly_with<M: Motion>(
         confident: last.p_in_d >= paper::P_THRESHOLD,
         min_separation_m: closest,
         closest_m: closest_any,
+    })
+}
+
+/// What a vehicle did after its computer restarted mid-mission ([`recover`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Recovery {
+    /// Whether it stayed out of the mission (its phase `Failsafe` at the end).
+    pub out: bool,
+    /// Setpoints its autopilot took, every one a hold.
+    pub setpoints: u32,
+    /// Frames it sent the team: its out notices.
+    pub notices: u32,
+    /// How far its autopilot moved it, m.
+    pub moved_m: f32,
+}
+
+/// The safe state after a restart (the M4F image's watchdog reset): vehicle
+/// `agent` (built afresh, [`build`]) beside a perfect autopilot that holds it
+/// in state `at`, on `bus`, leaves the mission at once
+/// ([`Vehicle::leave_mission`], [`FailsafeReason::Restarted`]) and is polled
+/// for `ms` of the mission clock, with its real-time stream (step period 1 s):
+/// it holds the autopilot's fix and tells the team it is out.
+pub fn recover(
+    agent: &mut MissionAgent,
+    bus: &MissionBus,
+    at: Kinematics,
+    ms: u64,
+) -> Result<Recovery, MissionError> {
+    let id = agent.id();
+    let runtime = RuntimeConfig {
+        step_period_ms: 1000,
+        ..RuntimeConfig::simulated(TEAM)
+    };
+    let (truth, clock) = (Cell::new(at), Cell::new(0u64));
+    let port = bus.port(id).ok_or(MissionError::Team)?;
+    let mut v = vehicle(
+        agent,
+        port,
+        runtime,
+        SEED,
+        paper::TARGET,
+        &truth,
+        &clock,
+        Perfect,
+    )?;
+    v.leave_mission(FailsafeReason::Restarted);
+    for t in 1..=ms {
+        match v.poll() {
+            Ok(_) => {}
+            Err(e) => return Err(MissionError::Vehicle(e)),
+        }
+        clock.set(t);
+        v.autopilot_mut().io_mut().tick(t);
+    }
+    Ok(Recovery {
+        out: v.phase() == Phase::Failsafe,
+        setpoints: v.autopilot_mut().io_mut().setpoints(),
+        notices: v.stats().sent,
+        moved_m: (truth.get().position - at.position).norm(),
     })
 }
 

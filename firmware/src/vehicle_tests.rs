@@ -709,7 +709,7 @@ fn a_restarted_vehicle_rejoins_its_teams_step() {
     assert_eq!(last0, vec![true, true], "{flown0:?}");
 }
 
-/// How vehicle 1 of the failsafe tests fails, from step 2 on.
+/// How the failing vehicle of the failsafe tests fails, from step 2 on.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum Fault {
     /// Its autopilot stops sending positions.
@@ -722,16 +722,21 @@ enum Fault {
 
 /// What the failsafe tests saw.
 struct Failed {
-    events1: Vec<Event>,
-    steps0: u32,
+    /// The failing vehicle's events, and its teammate's.
+    events: Vec<Event>,
+    teammate_events: Vec<Event>,
+    /// The teammate's step at the end.
+    teammate_steps: u32,
     closest: f32,
-    plant1: Kinematics,
+    plant: Kinematics,
     landed: bool,
     status: crate::autopilot::Status,
     hold_sent: u32,
+    dynamics: cosearch_core::vehicle::Dynamics,
 }
 
-fn fly_into_failsafe(fault: Fault, action: crate::runtime::FailsafeAction) -> Failed {
+/// A 2-vehicle team whose vehicle `who` fails by `fault` at step 2.
+fn fly_into_failsafe(fault: Fault, action: crate::runtime::FailsafeAction, who: usize) -> Failed {
     let clock = Cell::new(0u64);
     let bus = Bus::<3, BUS_CAP>::new();
     let truth = STARTS.map(|p| Cell::new(at_rest(p)));
@@ -744,49 +749,39 @@ fn fly_into_failsafe(fault: Fault, action: crate::runtime::FailsafeAction) -> Fa
         failsafe: action,
         ..runtime_config()
     };
-    let mut v0 = restartable(
-        &mut a0,
-        0,
-        bus.port(0).unwrap(),
-        runtime,
-        &truth,
-        &full,
-        &clock,
-    );
-    let mut v1 = restartable(
-        &mut a1,
-        1,
-        bus.port(1).unwrap(),
-        runtime,
-        &truth,
-        &full,
-        &clock,
-    );
-    let mut events1 = Vec::new();
+    let mut vs = [(0, &mut a0), (1, &mut a1)]
+        .map(|(id, a)| restartable(a, id, bus.port(id).unwrap(), runtime, &truth, &full, &clock));
+    let other = 1 - who;
+    let (mut events, mut teammate_events) = (Vec::new(), Vec::new());
     let mut injected = false;
     let mut closest = f32::INFINITY;
     let mut hold_from = None;
     let mut rounds = 0;
     // Long enough for every failsafe's timeout, and for the teammate to fly on.
-    while v0.step() < 10 || clock.get() < 1_000 {
+    while vs[other].step() < 10 || clock.get() < 1_000 {
         rounds += 1;
-        assert!(rounds < 2 * ROUND_CAP, "mission hung: {v0:?} {v1:?}");
-        let _ = v0.poll();
-        if let Ok(e) = v1.poll() {
-            if matches!(e, Event::Failsafe { .. }) {
-                hold_from = Some(v1.autopilot().applied());
+        assert!(rounds < 2 * ROUND_CAP, "mission hung: {vs:?}");
+        for (i, v) in vs.iter_mut().enumerate() {
+            let Ok(e) = v.poll() else { continue };
+            if i == who && matches!(e, Event::Failsafe { .. }) {
+                hold_from = Some(v.autopilot().applied());
             }
             if e != Event::Waiting {
-                events1.push(e);
+                if i == who {
+                    &mut events
+                } else {
+                    &mut teammate_events
+                }
+                .push(e);
             }
         }
-        if v1.step() == 2 && !injected {
+        if vs[who].step() == 2 && !injected {
             injected = true;
-            let plant = v1.autopilot_mut();
+            let plant = vs[who].autopilot_mut();
             match fault {
                 Fault::Navigation => plant.silence_navigation(true),
                 Fault::Heartbeat => plant.silence_heartbeat(true),
-                Fault::Fence => truth[1].set(at_rest([-5.0, STARTS[1][1]])),
+                Fault::Fence => truth[who].set(at_rest([-5.0, STARTS[who][1]])),
             }
         }
         if fault != Fault::Fence {
@@ -795,81 +790,154 @@ fn fly_into_failsafe(fault: Fault, action: crate::runtime::FailsafeAction) -> Fa
         }
         clock.set(clock.get() + 1);
     }
-    let plant = v1.autopilot();
+    let plant = vs[who].autopilot();
     Failed {
-        events1,
-        steps0: v0.step(),
+        events,
+        teammate_events,
+        teammate_steps: vs[other].step(),
         closest,
-        plant1: truth[1].get(),
+        plant: truth[who].get(),
         landed: plant.landed(),
         status: plant.status(),
         hold_sent: plant.applied() - hold_from.unwrap_or(plant.applied()),
+        dynamics: *vs[who].agent().dynamics(),
     }
 }
 
 /// Each failsafe takes the vehicle out of the mission once, for good: it
 /// stops at the step it was in, holds where its last fix put it (at rest,
-/// setpoints streamed) or lands, says so in its heartbeat, and goes silent on
-/// the radio; its teammate flies on around it and the two stay apart.
+/// setpoints streamed; where its segment is now when its navigation failed)
+/// or lands, says so in its heartbeat, and tells its teammate it is out,
+/// from a state whose reach holds where it ends up. The teammate reports it, flies on around it, on agreed
+/// plans even when the one out is vehicle 0, which held the tie of a team of
+/// two (silent, it would have left its teammate braking), and the two stay
+/// apart.
 #[test]
 fn failsafes_hold_or_land_and_the_team_flies_on() {
     use crate::autopilot::Status;
     use crate::runtime::{FailsafeAction, FailsafeReason};
-    for (fault, action, reason) in [
+    for (fault, action, reason, who) in [
         (
             Fault::Navigation,
             FailsafeAction::Hold,
             FailsafeReason::NoNavigation,
+            1,
         ),
         (
             Fault::Heartbeat,
             FailsafeAction::Land,
             FailsafeReason::NoHeartbeat,
+            1,
         ),
-        (Fault::Fence, FailsafeAction::Hold, FailsafeReason::Geofence),
+        (
+            Fault::Fence,
+            FailsafeAction::Hold,
+            FailsafeReason::Geofence,
+            1,
+        ),
+        (
+            Fault::Navigation,
+            FailsafeAction::Land,
+            FailsafeReason::NoNavigation,
+            0,
+        ),
     ] {
-        let f = fly_into_failsafe(fault, action);
+        let case = format!("{fault:?} of vehicle {who}");
+        let f = fly_into_failsafe(fault, action, who);
         let outs: Vec<_> = f
-            .events1
+            .events
             .iter()
             .filter_map(|e| match *e {
                 Event::Failsafe { step, reason } => Some((step, reason)),
                 _ => None,
             })
             .collect();
-        assert!(
-            matches!(outs[..], [(step, why)] if step >= 2 && why == reason),
-            "{fault:?}: {:?}",
-            f.events1
-        );
+        let [(left, why)] = outs[..] else {
+            panic!("{case}: {:?}", f.events);
+        };
+        assert!(left >= 2 && why == reason, "{case}: {:?}", f.events);
         let after = f
-            .events1
+            .events
             .iter()
             .skip_while(|e| !matches!(e, Event::Failsafe { .. }))
             .filter(|e| matches!(e, Event::Advanced { .. } | Event::Planning { .. }))
             .count();
-        assert_eq!(after, 0, "{fault:?}: flew on after its failsafe");
-        assert_eq!(f.status, Status::Failsafe, "{fault:?}");
-        assert!(f.steps0 >= 10, "{fault:?}: the teammate stopped");
+        assert_eq!(after, 0, "{case}: flew on after its failsafe");
+        assert_eq!(f.status, Status::Failsafe, "{case}");
+        assert!(f.teammate_steps >= 10, "{case}: the teammate stopped");
+        // The teammate heard it leave, once, with where it holds.
+        let heard: Vec<_> = f
+            .teammate_events
+            .iter()
+            .filter_map(|e| match *e {
+                Event::TeammateOut {
+                    id,
+                    step,
+                    position,
+                    velocity,
+                    landing,
+                } => Some((id, step, position, velocity, landing)),
+                _ => None,
+            })
+            .collect();
+        let [(id, step, position, velocity, landing)] = heard[..] else {
+            panic!("{case}: {:?}", f.teammate_events);
+        };
+        // It left in the step it was flying (the failsafe came while it
+        // was at that step, or just after it began that step's segment).
+        assert_eq!(
+            (usize::from(id), landing),
+            (who, action == FailsafeAction::Land),
+            "{case}"
+        );
+        assert!(step == left || step + 1 == left, "{case}: {step} {left}");
+        // Where it ended up lies in the box its teammate plans around: one
+        // step of any flight from the notice's state, then braking.
+        let notice = Kinematics {
+            position: position.into(),
+            velocity: velocity.into(),
+        };
+        let (lo, hi) = f.dynamics.reach_box(&notice, 1);
+        let fence = fault == Fault::Fence;
+        if !fence {
+            let p = f.plant.position;
+            let inside = (0..2).all(|a| p[a] >= lo[a] - EPS && p[a] <= hi[a] + EPS);
+            assert!(inside, "{case}: at {p:?}, box {lo:?} .. {hi:?}");
+        }
+        // Vehicle 1 left alone flies on agreed plans after hearing vehicle 0
+        // leave: it has a quorum without it. (Vehicle 0 always had one; where
+        // it flew near the one out, the disc it keeps clear of may pin it to
+        // braking, `Planner::is_pinned`.)
+        if who == 0 {
+            let agreed_after = f
+                .teammate_events
+                .iter()
+                .skip_while(|e| !matches!(e, Event::TeammateOut { .. }))
+                .filter(|e| matches!(e, Event::Advanced { agreed: true, .. }))
+                .count();
+            assert!(
+                agreed_after >= 5,
+                "{case}: {agreed_after} agreed steps after: {:?}",
+                f.teammate_events
+            );
+        }
         match action {
             FailsafeAction::Hold => {
-                assert!(f.hold_sent >= 3, "{fault:?}: {} holds", f.hold_sent);
-                assert_eq!(
-                    f.plant1.velocity,
-                    Kinematics::default().velocity,
-                    "{fault:?}"
-                );
+                assert!(f.hold_sent >= 3, "{case}: {} holds", f.hold_sent);
+                assert_eq!(f.plant.velocity, Kinematics::default().velocity, "{case}");
                 assert!(!f.landed);
             }
-            FailsafeAction::Land => assert!(f.landed, "{fault:?}"),
+            FailsafeAction::Land => assert!(f.landed, "{case}"),
         }
-        if fault == Fault::Fence {
+        if fence {
             assert_eq!(
-                f.plant1.position[0], -5.0,
+                f.plant.position[0], -5.0,
                 "held where the fence was crossed"
             );
+            // The notice gives the state the step began in, inside the field.
+            assert!(position[0] >= 0.0, "{case}: {position:?}");
         } else {
-            assert!(f.closest >= D_MIN - EPS, "{fault:?}: {} m", f.closest);
+            assert!(f.closest >= D_MIN - EPS, "{case}: {} m", f.closest);
         }
     }
 }
@@ -908,4 +976,45 @@ fn with_no_segment_the_stream_holds_the_fix() {
     let holds = v.autopilot().applied();
     assert!((15..=19).contains(&holds), "{holds} holds in 900 ms");
     assert_eq!(truth[0].get(), at_rest(STARTS[0]), "held where it was");
+}
+
+/// The safe state after a restart mid-mission (the M4F image boots into it
+/// after a watchdog reset): the vehicle holds where its autopilot says it is,
+/// never moves it, and tells the team it is out, again every second, with
+/// that position.
+#[test]
+fn after_a_restart_the_vehicle_holds_and_tells_the_team_it_is_out() {
+    use crate::link::Link as _;
+    use crate::mission::{self, MissionBus, TEAM};
+    use cosearch_core::seal::Opener;
+    let mut agent = Box::new(mission::build(0, TEAM, Strategy::Pairwise, mission::SEED).unwrap());
+    let bus = MissionBus::new();
+    let at = Kinematics {
+        position: [12.0, 7.0].into(),
+        velocity: [0.0, 0.0].into(),
+    };
+    let r = mission::recover(&mut agent, &bus, at, 3_000).unwrap();
+    assert!(r.out, "{r:?}");
+    // A hold every 50 ms for 3 s, and the autopilot never moved.
+    assert!((55..=61).contains(&r.setpoints), "{r:?}");
+    assert_eq!(r.moved_m, 0.0, "{r:?}");
+    // Notices at 0, 1, 2 and 3 s at most: each one opens at a teammate as
+    // an out notice of vehicle 0 at the fix.
+    assert!((3..=4).contains(&r.notices), "{r:?}");
+    let seal = mission::seal(TEAM, Strategy::Pairwise, mission::SEED);
+    let mut opener = Opener::<TEAM>::new(seal.key, 1, TEAM, seal.digest);
+    let mut link = SerialLink::<_, { link_buffer_len(TEAM) }>::new(bus.port(1).unwrap());
+    let mut opened = 0;
+    while let Ok(Some(frame)) = link.recv() {
+        let (m, _) = opener.open(frame).unwrap();
+        let Message::Out(o) = m else {
+            panic!("{m:?}");
+        };
+        assert_eq!(
+            (o.vehicle, o.state, o.landing),
+            (0, [12.0, 7.0, 0.0, 0.0], false)
+        );
+        opened += 1;
+    }
+    assert_eq!(opened, r.notices);
 }

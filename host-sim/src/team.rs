@@ -95,6 +95,8 @@ pub struct VehicleRecord {
     pub plan_timeouts: u32,
     /// Failsafes: (step, reason).
     pub failsafes: Vec<(u32, String)>,
+    /// Teammates it heard leave the mission: (teammate, the step it left).
+    pub teammates_out: Vec<(usize, u32)>,
 }
 
 /// `team.json`.
@@ -255,6 +257,9 @@ pub fn fly(
                 Report::Rejoined { from, to, .. } => r.rejoins.push((*from, *to)),
                 Report::NotFlying { .. } => r.not_flying += 1,
                 Report::Failsafe { step, reason, .. } => r.failsafes.push((*step, reason.clone())),
+                Report::TeammateOut { teammate, step, .. } => {
+                    r.teammates_out.push((*teammate, *step))
+                }
             }
         }
     }

@@ -51,8 +51,15 @@ pub fn message_bits<const V: usize>(m: &Message<V>) -> Vec<u32> {
                 v.extend([
                     u32::from(x.flown_until.is_some()),
                     x.flown_until.unwrap_or(0),
+                    u32::from(x.out),
                 ]);
             }
+            v
+        }
+        Message::Out(o) => {
+            let mut v = vec![5, u32::from(o.vehicle), o.step];
+            v.extend(o.state.map(f32::to_bits));
+            v.push(u32::from(o.landing));
             v
         }
     }

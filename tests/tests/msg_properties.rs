@@ -27,7 +27,7 @@
 //! --test msg_properties seed_corpus` rewrites it.
 
 use cosearch_core::msg::{
-    max_frame_len, Heartbeat, Measurement, Message, MsgError, Query, Sighting, Sightings,
+    max_frame_len, Heartbeat, Measurement, Message, MsgError, Out, Query, Sighting, Sightings,
     WIRE_VERSION,
 };
 use cosearch_core::planner::Proposal;
@@ -93,12 +93,30 @@ fn query<const V: usize>() -> impl Strategy<Value = Message<V>> {
     )
 }
 
+fn out<const V: usize>() -> impl Strategy<Value = Message<V>> {
+    (
+        0..V as u8,
+        any::<u32>(),
+        [any_f32(), any_f32(), any_f32(), any_f32()],
+        any::<bool>(),
+    )
+        .prop_map(|(vehicle, step, state, landing)| {
+            Message::Out(Out {
+                vehicle,
+                step,
+                state,
+                landing,
+            })
+        })
+}
+
 /// Sightings of distinct teammates, in any order.
 fn sightings<const V: usize>() -> impl Strategy<Value = Message<V>> {
     let seen = (
         any::<u32>(),
         [any_f32(), any_f32(), any_f32(), any_f32()],
         proptest::option::of(any::<u32>()),
+        any::<bool>(),
     );
     (
         0..V as u8,
@@ -111,11 +129,12 @@ fn sightings<const V: usize>() -> impl Strategy<Value = Message<V>> {
             let seen = ids[..k]
                 .iter()
                 .zip(xs)
-                .map(|(&about, (heard, state, flown_until))| Sighting {
+                .map(|(&about, (heard, state, flown_until, out))| Sighting {
                     about,
                     heard,
                     state,
                     flown_until,
+                    out,
                 })
                 .collect();
             Message::Sightings(Sightings {
@@ -185,7 +204,8 @@ fn message<const V: usize>() -> impl Strategy<Value = Message<V>> {
         heartbeat::<V>(),
         proposal::<V>(),
         query::<V>(),
-        sightings::<V>()
+        sightings::<V>(),
+        out::<V>()
     ]
 }
 
@@ -486,13 +506,14 @@ fn seeds() -> Vec<(&'static str, Vec<u8>)> {
         vehicle: 0,
         step: 0,
     }));
-    // One past the last variant (Sightings).
-    bad_tag[1] = 5;
+    // One past the last variant (Out).
+    bad_tag[1] = 6;
     let sighting = |about| Sighting {
         about,
         heard: 7,
         state: [12.0, 30.5, -1.0, 0.25],
         flown_until: Some(8),
+        out: false,
     };
     let sightings_of = |ids: &[u8]| {
         Message::<4>::Sightings(Sightings {
@@ -531,6 +552,15 @@ fn seeds() -> Vec<(&'static str, Vec<u8>)> {
             })),
         ),
         ("valid-sightings", encode(&sightings_of(&[3, 0, 1]))),
+        (
+            "valid-out",
+            encode(&Message::<4>::Out(Out {
+                vehicle: 3,
+                step: 12,
+                state: [40.5, 2.25, -0.5, 1.0],
+                landing: false,
+            })),
+        ),
         ("bad-sightings-repeated", encode(&sightings_of(&[1, 1]))),
         ("bad-sightings-outside", encode(&sightings_of(&[4]))),
         ("bad-empty", Vec::new()),

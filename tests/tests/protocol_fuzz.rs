@@ -47,6 +47,9 @@
 //!   team's current step (a lockstep harness cannot run a vehicle one step behind
 //!   its team) and the vehicle then senses and plans that step;
 //! - a vehicle that dies for good;
+//! - a vehicle that leaves the mission for good (its runtime's failsafe): it
+//!   broadcasts its out notice (`msg::Out`, its state then) at every
+//!   later step's measurement phase, hears nothing, and brakes to rest;
 //! - hostile frames, at the measurement phase or a planning tick: forged with
 //!   another key (genuine frames re-sealed, and a done plan of all-out controls);
 //!   replays of recorded genuine frames of earlier steps; frames of an earlier
@@ -73,8 +76,10 @@
 //!   lost, delayed or carried; duplicates and hostile frames allowed), every
 //!   other vehicle silent to S (no member's opener took a message of it of
 //!   this step or the one before, by any path, replays included: dead,
-//!   restarting, cut off or lost), and S a quorum of the team (more than
-//!   half, or exactly half with vehicle 0: `planner::has_quorum`). Once S has
+//!   restarting, cut off or lost; a vehicle out of the mission may send its
+//!   notices), and S a quorum of the team less the vehicles every member of S
+//!   knows are out (`Agent::teammates_out`): more than half, or exactly half
+//!   with the lowest id not out (`planner::has_quorum`). Once S has
 //!   been that set for `LIVENESS_STEPS` steps in a row, every vehicle of S must
 //!   fly an agreed plan: confirmed (`Planner::is_confirmed`) and flyable by it
 //!   (`Proposal::flyable_by`, in flight), and not braking for a configuration
@@ -122,7 +127,7 @@
 
 use cosearch_config::{paper, paper_agent_config};
 use cosearch_core::agent::{Agent, AgentConfig, Strategy, MAX_REJOIN_STEPS};
-use cosearch_core::msg::{Heartbeat, Measurement, Message, ProposalWire};
+use cosearch_core::msg::{Heartbeat, Measurement, Message, Out, ProposalWire};
 use cosearch_core::planner::LOST_AFTER;
 use cosearch_core::rng::stream_seed;
 use cosearch_core::seal::{
@@ -233,11 +238,14 @@ fn bit(i: usize) -> u32 {
     1 << i
 }
 
-/// Core's `planner::has_quorum` (private there): more than half the team, or
-/// exactly half with vehicle 0.
-fn has_quorum(n: usize, members: u32) -> bool {
-    let live = members.count_ones() as usize;
-    2 * live > n || (2 * live == n && members & 1 == 1)
+/// Core's `planner::has_quorum` (private there), for the side `members` of a
+/// team of `n` whose vehicles `out` left the mission: more than half of those
+/// not out, or exactly half with the lowest id not out.
+fn has_quorum(n: usize, members: u32, out: u32) -> bool {
+    let voters = ((1u32 << n) - 1) & !out;
+    let (live, counted) = ((members & voters).count_ones(), voters.count_ones());
+    let first = voters & voters.wrapping_neg();
+    2 * live > counted || (counted > 0 && 2 * live == counted && members & first != 0)
 }
 
 // ---------------------------------------------------------------------------
@@ -302,6 +310,8 @@ enum Event {
     Reset(u8),
     /// Vehicle `id` dies for good.
     Die(u8),
+    /// Vehicle `id` leaves the mission for good and says so.
+    Out(u8),
     /// A hostile frame to `to`, at tick `at` (0: the measurement phase).
     Hostile { to: u8, at: u8, what: Hostile },
 }
@@ -334,6 +344,9 @@ impl Case {
         };
         let mut steps = Vec::with_capacity(len);
         let mut deaths = 0;
+        // Departures draw from their own stream: the other events of a seed
+        // are those they were before departures existed.
+        let mut leave = Rng::new(stream_seed(seed, 0x0B7));
         // Stretches of chaos (1-4 steps) and calm (2-4 steps) in turn: a calm
         // stretch begins with every link healed, or with a clean two-way
         // partition, or with one vehicle's every outgoing link cut, and has no
@@ -407,6 +420,9 @@ impl Case {
             if t >= 1 && deaths + 2 < team && r.uniform() < 0.06 {
                 deaths += 1;
                 ev.push(Event::Die(id(&mut r)));
+            }
+            if t >= 1 && leave.uniform() < 0.06 {
+                ev.push(Event::Out(leave.below(team as u32) as u8));
             }
             if r.uniform() < 0.7 {
                 for _ in 0..1 + r.below(4) {
@@ -506,6 +522,9 @@ enum Status {
         ahead: [u32; V],
     },
     Dead,
+    /// Left the mission (the runtime's failsafe): sends its notice, hears
+    /// nothing, brakes to rest.
+    Out,
 }
 
 struct Vehicle {
@@ -542,6 +561,8 @@ struct Vehicle {
     keyed_mismatch: u32,
     /// Senders (bit per id) its current opener has accepted a frame from.
     accepted: u32,
+    /// Its out notice, once it left the mission.
+    notice: Option<Message<V>>,
 }
 
 /// A genuine frame of this flight, as sealed.
@@ -609,6 +630,12 @@ struct Tally {
     resets: u64,
     rejoins: u64,
     deaths: u64,
+    /// Vehicles that left the mission, and their notices offered.
+    departures: u64,
+    notices: u64,
+    /// Liveness-checked steps whose S is a quorum only without the vehicles
+    /// it knows are out.
+    quorum_by_out: u64,
     /// Queries a blind vehicle broadcast with its measurement, and the
     /// vehicle-steps it stood down.
     queries: u64,
@@ -709,6 +736,7 @@ impl<'c> Team<'c> {
                     unwitnessed: 0,
                     keyed_mismatch: 0,
                     accepted: 0,
+                    notice: None,
                 }
             })
             .collect();
@@ -801,6 +829,11 @@ impl<'c> Team<'c> {
         self.vehicles[i].status == Status::Dead
     }
 
+    /// Whether vehicle `i` takes frames: not dead, not out of the mission.
+    fn listens(&self, i: usize) -> bool {
+        !matches!(self.vehicles[i].status, Status::Dead | Status::Out)
+    }
+
     /// Seals `msg` as vehicle `from` and records it.
     fn seal(&mut self, from: usize, msg: &Message<V>) -> Vec<u8> {
         let floor = self.tick * COUNTS_PER_TICK;
@@ -829,7 +862,7 @@ impl<'c> Team<'c> {
     /// The copies of a frame from `from` that reach `to` at step tick `tick`: each
     /// with its extra delay in ticks, or `Err(steps)` when carried to a later step.
     fn offer(&mut self, from: usize, to: usize, tick: u64) -> Vec<Result<u64, u32>> {
-        if self.is_dead(to) {
+        if !self.listens(to) {
             return Vec::new();
         }
         let copies = self.draw_copies(from, to, tick);
@@ -880,7 +913,7 @@ impl<'c> Team<'c> {
     /// `planning`: whether the receiver's plan of this step has begun.
     fn deliver(&mut self, frame: Frame, planning: bool) -> Result<Vec<Message<V>>, Failure> {
         let to = frame.to;
-        if self.is_dead(to) {
+        if !self.listens(to) {
             return Ok(Vec::new());
         }
         let must_reject = match frame.expect {
@@ -940,7 +973,10 @@ impl<'c> Team<'c> {
             && match &msg {
                 Message::Proposal(p) => p.step == agent_step && !planning,
                 Message::Measurement(m) => m.step <= agent_step && planning,
-                Message::Heartbeat(_) | Message::Query(_) | Message::Sightings(_) => false,
+                Message::Heartbeat(_)
+                | Message::Query(_)
+                | Message::Sightings(_)
+                | Message::Out(_) => false,
             };
         if hold {
             self.vehicles[to].held.push(msg);
@@ -1270,6 +1306,24 @@ impl<'c> Team<'c> {
                         self.log(|| format!("vehicle {i} dies"));
                     }
                 }
+                Event::Out(id) => {
+                    let i = usize::from(id);
+                    if self.is_live(i) {
+                        self.tally.departures += 1;
+                        let v = &mut self.vehicles[i];
+                        v.status = Status::Out;
+                        v.held.clear();
+                        // It leaves at the step's start: its state then.
+                        let (p, w) = (v.truth.position, v.truth.velocity);
+                        v.notice = Some(Message::Out(Out {
+                            vehicle: id,
+                            step: v.agent.step(),
+                            state: [p[0], p[1], w[0], w[1]],
+                            landing: false,
+                        }));
+                        self.log(|| format!("vehicle {i} leaves the mission"));
+                    }
+                }
                 Event::Hostile { to, at, what } => {
                     if let (Hostile::OtherDigest { from }, Some(v)) =
                         (what, self.vehicles.get_mut(usize::from(to)))
@@ -1388,6 +1442,15 @@ impl<'c> Team<'c> {
         }
         for i in self.live() {
             now.extend(self.sense_and_send(i)?);
+        }
+        for i in 0..n {
+            if let (Status::Out, Some(m)) =
+                (self.vehicles[i].status, self.vehicles[i].notice.clone())
+            {
+                self.tally.notices += 1;
+                let bytes = self.seal(i, &m);
+                now.extend(self.broadcast_now(i, &bytes));
+            }
         }
         while hostile.front().is_some_and(|h| h.0 == 0) {
             now.push(hostile.pop_front().unwrap().1);
@@ -1653,8 +1716,17 @@ impl<'c> Team<'c> {
                         .filter(|&j| j != i && inside(j))
                         .all(|j| !self.impaired[i][j])
                 })
-                && has_quorum(n, s)
+                && has_quorum(n, s, self.known_out(s))
         })
+    }
+
+    /// The vehicles every member of `s` knows left the mission.
+    fn known_out(&self, s: u32) -> u32 {
+        (0..self.n)
+            .filter(|&i| s & bit(i) != 0)
+            .fold(u32::MAX, |acc, i| {
+                acc & self.vehicles[i].agent.teammates_out()
+            })
     }
 
     fn check_liveness(&mut self) -> Result<(), Failure> {
@@ -1676,6 +1748,7 @@ impl<'c> Team<'c> {
             return Ok(());
         }
         self.tally.liveness_checked += 1;
+        self.tally.quorum_by_out += u64::from(!has_quorum(self.n, s, 0));
         // A member that stood down for a silent teammate no member of S has
         // witnessed since its restart: nobody in S knows where that one may be,
         // so S brakes (and the others wait for the member standing down).
@@ -1883,6 +1956,9 @@ fn fuzz(strategy: Strategy, salt: u64) {
                 total.resets += t.resets;
                 total.rejoins += t.rejoins;
                 total.deaths += t.deaths;
+                total.departures += t.departures;
+                total.notices += t.notices;
+                total.quorum_by_out += t.quorum_by_out;
                 total.queries += t.queries;
                 total.stand_downs += t.stand_downs;
                 total.hostile += t.hostile;
@@ -1926,16 +2002,18 @@ fn fuzz(strategy: Strategy, salt: u64) {
         .collect();
     eprintln!(
         "protocol_fuzz {strategy:?}: {} cases, {} steps in {:.1} s; closest pass {:.3} m; \
-         liveness checked on {} steps ({} vehicle-steps exempt, {} of them pinned inside a lost teammate's reach; \
+         liveness checked on {} steps ({} a quorum only without the vehicles out; {} vehicle-steps exempt, {} of them pinned inside a lost teammate's reach; \
          {} steps blind to a teammate no one in S witnessed); \
          {} of {} vehicle-steps flew an agreed plan; \
-         {} hostile frames; rejected: {} ({} by agents); {} resets, {} rejoins, {} deaths, {} queries, {} stand-downs; \
+         {} hostile frames; rejected: {} ({} by agents); {} resets, {} rejoins, {} deaths, {} departures ({} notices), {} queries, \
+         {} stand-downs; \
          largest model drift {:.3} m",
         total.cases,
         total.steps,
         started.elapsed().as_secs_f32(),
         total.closest,
         total.liveness_checked,
+        total.quorum_by_out,
         total.exempt,
         total.pinned,
         total.unknowable,
@@ -1947,6 +2025,8 @@ fn fuzz(strategy: Strategy, salt: u64) {
         total.resets,
         total.rejoins,
         total.deaths,
+        total.departures,
+        total.notices,
         total.queries,
         total.stand_downs,
         total.model_drift,

@@ -320,6 +320,31 @@ pub fn run(path: &Path, out: &mut impl io::Write) -> Result<(), ProcessError> {
                     },
                 )?;
             }
+            Ok(Event::TeammateOut {
+                id: teammate,
+                step: left,
+                position,
+                landing,
+                ..
+            }) => {
+                eprintln!(
+                    "cosearch-vehicle {id}: step {step}: teammate {teammate} left in step {left}, \
+                     {} from ({}, {})",
+                    if landing { "landing" } else { "holding" },
+                    position[0],
+                    position[1]
+                );
+                print(
+                    out,
+                    &Report::TeammateOut {
+                        vehicle: id,
+                        teammate: usize::from(teammate),
+                        step: left,
+                        position,
+                        landing,
+                    },
+                )?;
+            }
             Ok(Event::Navigated {
                 step,
                 fresh,

@@ -1,6 +1,6 @@
 //! What a vehicle process prints: one JSON object per line on stdout, a step
-//! report after every step it flew and a line for each rejoin and each step it
-//! refused to fly.
+//! report after every step it flew and a line for each rejoin, each step it
+//! refused to fly, its failsafe and each teammate that left the mission.
 //!
 //! Invariants: a line is written whole and flushed before the next poll; the
 //! estimate's bits are carried exactly (`estimate_bits`), so a reader compares
@@ -96,6 +96,19 @@ pub enum Report {
         step: u32,
         /// Why, in words.
         reason: String,
+    },
+    /// A teammate said it left the mission: this vehicle plans around it.
+    TeammateOut {
+        /// The vehicle.
+        vehicle: usize,
+        /// The teammate.
+        teammate: usize,
+        /// The step the teammate left in (from 0).
+        step: u32,
+        /// Its position at that step's start.
+        position: [f32; 2],
+        /// Whether it lands.
+        landing: bool,
     },
 }
 

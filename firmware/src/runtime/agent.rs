@@ -53,6 +53,8 @@ pub trait TeamAgent<const V: usize> {
     fn kinematics(&self) -> Kinematics;
     /// The vehicle dynamics ([`Agent::dynamics`]).
     fn dynamics(&self) -> Dynamics;
+    /// Teammates that left the mission, bit per id ([`Agent::teammates_out`]).
+    fn teammates_out(&self) -> u32;
 }
 
 impl<
@@ -124,5 +126,8 @@ impl<
     }
     fn dynamics(&self) -> Dynamics {
         *Agent::dynamics(self)
+    }
+    fn teammates_out(&self) -> u32 {
+        Agent::teammates_out(self)
     }
 }

@@ -35,9 +35,15 @@
 //! **Failsafes** ([`FailsafeReason`], checked every poll from the first step
 //! on): no fix for `nav_timeout_ms`, no autopilot heartbeat for
 //! `heartbeat_timeout_ms`, a fix outside the field grown by `fence_margin_m`.
-//! The vehicle enters [`Phase::Failsafe`] for good: it plans and sends nothing,
-//! drops the team's frames, tells the autopilot (its heartbeat's status), and
-//! holds the newest fix's position or lands ([`FailsafeAction`]).
+//! The vehicle enters [`Phase::Failsafe`] for good: it plans nothing, drops the
+//! team's frames, tells the autopilot (its heartbeat's status), holds the
+//! newest fix's position (the segment's point now when the fix is older than
+//! `nav_wait_ms`) or lands ([`FailsafeAction`]), and tells its team it is out:
+//! a [`Message::Out`] with the step whose segment it was flying and the state
+//! at that step's start, repeated every [`OUT_REPEAT_MS`].
+//! A teammate that hears it reports [`Event::TeammateOut`], stops waiting for
+//! it and plans around it (`Agent::teammates_out`), so the team flies on, even
+//! one left alone.
 //!
 //! Every poll also drains the link (at most [`RX_PER_POLL`] messages) and sends
 //! what is queued: this step's measurement (or heartbeat), the agent's query,
@@ -155,6 +161,7 @@ mod phases;
 mod routing;
 
 pub use agent::TeamAgent;
+pub use phases::OUT_REPEAT_MS;
 
 use crate::autopilot::{Autopilot, AutopilotError, Setpoint};
 use crate::bearing::{BearingError, BearingSource};
@@ -166,6 +173,7 @@ use cosearch_core::agent::Agent;
 use cosearch_core::agent::{AgentError, FuseReport};
 use cosearch_core::msg::Message;
 use cosearch_core::seal::{Opener, Reject, Rejections, SealError, Sealer, TeamKey};
+use cosearch_core::vehicle::Kinematics;
 use flight::Flight;
 use phases::State;
 
@@ -204,6 +212,10 @@ pub enum FailsafeReason {
     NoHeartbeat,
     /// A fix outside the field grown by [`RuntimeConfig::fence_margin_m`].
     Geofence,
+    /// The flight computer restarted during the mission (its watchdog, or a
+    /// power cycle): its filter and plans are gone, so it does not rejoin
+    /// ([`Vehicle::leave_mission`]).
+    Restarted,
 }
 
 impl fmt::Display for FailsafeReason {
@@ -212,6 +224,7 @@ impl fmt::Display for FailsafeReason {
             Self::NoNavigation => "no navigation solution",
             Self::NoHeartbeat => "no autopilot heartbeat",
             Self::Geofence => "outside the geofence",
+            Self::Restarted => "restarted during the mission",
         })
     }
 }
@@ -417,6 +430,19 @@ pub enum Event {
         /// Own position after the step (the agent's model).
         position: [f32; 2],
     },
+    /// A teammate said it left the mission ([`Message::Out`]); reported once.
+    TeammateOut {
+        /// The teammate.
+        id: u8,
+        /// The step it left.
+        step: u32,
+        /// Its position at that step's start.
+        position: [f32; 2],
+        /// Its velocity then.
+        velocity: [f32; 2],
+        /// Whether it lands.
+        landing: bool,
+    },
     /// Teammates were heard two or more steps ahead: the vehicle jumped to
     /// their step ([`Agent::rejoin`]).
     Rejoined {
@@ -538,6 +564,9 @@ pub struct Vehicle<'a, A, B, L, P, T, const V: usize> {
     flight: Option<Flight>,
     /// When the current step began, ms.
     step_start_ms: u64,
+    /// The step whose segment is flown (or braked from) and the state at its
+    /// start: what an out notice gives.
+    segment_start: Option<(u32, Kinematics)>,
     /// When the next streamed setpoint is due, ms.
     next_stream_ms: u64,
     /// The first poll's time: "never heard" counts from it.
@@ -608,6 +637,7 @@ where
             out_proposal: None,
             flight: None,
             step_start_ms: 0,
+            segment_start: None,
             next_stream_ms: 0,
             born_ms: None,
             fenced_fixes: 0,
@@ -651,6 +681,19 @@ where
             self.report(Err(e));
         }
         self.outcomes.pop_front().unwrap_or(Ok(Event::Waiting))
+    }
+
+    /// Leaves the mission for good now, as a failsafe for `reason` would
+    /// (a vehicle that booted after a watchdog reset calls it before its
+    /// first poll): the next polls hold the newest fix (or land) and send the
+    /// out notice. Reported as [`Event::Failsafe`]; a vehicle already out
+    /// stays as it is.
+    pub fn leave_mission(&mut self, reason: FailsafeReason) {
+        if !matches!(self.state, State::Failsafe { .. }) {
+            let now = self.clock.now_ms();
+            let e = self.enter_failsafe(reason, now);
+            self.report(Ok(e));
+        }
     }
 
     /// Received frames rejected so far, per reason.

@@ -13,11 +13,14 @@ use crate::bearing::{BearingError, BearingSource};
 use crate::link::Link;
 use crate::time::TimeBase;
 use cosearch_core::math;
-use cosearch_core::msg::Message;
+use cosearch_core::msg::{Message, Out};
 use cosearch_core::vehicle::{Dynamics, Kinematics};
 
 /// How often a landing command is repeated in a failsafe, ms.
 const LAND_REPEAT_MS: u64 = 1000;
+/// How often a vehicle in a failsafe repeats its out notice to the team, ms:
+/// teammates that missed it, or rejoined since, hear it within this.
+pub const OUT_REPEAT_MS: u64 = 1000;
 
 /// `k` clamped into the field and the speed bound: the agent takes only
 /// states its dynamics allow, and a fix just outside the field (inside the
@@ -61,11 +64,16 @@ pub(super) enum State {
         since: u64,
     },
     /// Out of the mission (latched): holding at `hold` or landing, the next
-    /// command due at `next_ms`.
+    /// command due at `next_ms`; the next out notice, of step `since` and the
+    /// state at its start, at `notice_ms`. `None`: left before any segment,
+    /// so the first fix gives it.
     Failsafe {
         reason: FailsafeReason,
-        hold: [f32; 2],
+        hold: Option<[f32; 2]>,
         next_ms: u64,
+        since: u32,
+        state: Option<Kinematics>,
+        notice_ms: u64,
     },
 }
 
@@ -280,24 +288,55 @@ where
                 reason,
                 hold,
                 next_ms,
+                since,
+                state,
+                notice_ms,
             } => {
-                if now < next_ms {
-                    return Ok(Event::Waiting);
+                // Not yet known (left before any fix, as after a restart):
+                // taken from the first fix.
+                let fix = self.autopilot.fix().map(|f| f.kinematics);
+                let dynamics = self.agent.dynamics();
+                let hold = hold.or(fix.map(|k| [k.position[0], k.position[1]]));
+                let state = state.or(fix.map(|k| clamp_into(&dynamics, k)));
+                let landing = self.config.failsafe == FailsafeAction::Land;
+                let mut notice_ms = notice_ms;
+                if let (true, Some(k)) = (now >= notice_ms, state) {
+                    let (p, v) = (k.position, k.velocity);
+                    // Sealed and sent by `flush`, in the measurement's slot.
+                    self.out_measurement = Some(Message::Out(Out {
+                        vehicle: u8::try_from(self.agent.id()).unwrap_or(u8::MAX),
+                        step: since,
+                        state: [p[0], p[1], v[0], v[1]],
+                        landing,
+                    }));
+                    notice_ms = now.saturating_add(OUT_REPEAT_MS);
                 }
-                let (sent, period) = match self.config.failsafe {
-                    FailsafeAction::Hold => (
-                        self.autopilot.send_setpoint(Setpoint::hold(hold), now),
+                let due = now >= next_ms;
+                let sent = match (due, self.config.failsafe, hold) {
+                    (true, FailsafeAction::Hold, Some(at)) => Some((
+                        self.autopilot.send_setpoint(Setpoint::hold(at), now),
                         self.config.stream_ms,
-                    ),
-                    FailsafeAction::Land => (self.autopilot.send_land(now), LAND_REPEAT_MS),
+                    )),
+                    (true, FailsafeAction::Land, _) => {
+                        Some((self.autopilot.send_land(now), LAND_REPEAT_MS))
+                    }
+                    _ => None,
                 };
+                let next_ms = sent
+                    .as_ref()
+                    .map_or(next_ms, |(_, period)| now.saturating_add((*period).max(1)));
                 self.state = State::Failsafe {
                     reason,
                     hold,
-                    next_ms: now.saturating_add(period.max(1)),
+                    next_ms,
+                    since,
+                    state,
+                    notice_ms,
                 };
-                sent.map(|()| Event::Waiting)
-                    .map_err(VehicleError::Autopilot)
+                match sent {
+                    Some((Err(e), _)) => Err(VehicleError::Autopilot(e)),
+                    _ => Ok(Event::Waiting),
+                }
             }
         }
     }
@@ -328,6 +367,7 @@ where
             None => self.stats.nav_misses = self.stats.nav_misses.saturating_add(1),
         }
         let k = self.agent.kinematics();
+        self.segment_start = Some((step, k));
         self.flight = Some(Flight::braking(&k, &dynamics, self.step_start_ms));
         Ok(Event::Navigated {
             step,
@@ -346,20 +386,35 @@ where
         })
     }
 
-    /// Leaves the mission for good: plans nothing, sends nothing to the team,
-    /// tells the autopilot (its heartbeat's status) and holds where the newest
-    /// fix put the vehicle, or lands.
+    /// Leaves the mission for good: plans nothing, sends the team only its out
+    /// notice (every [`OUT_REPEAT_MS`]), tells the autopilot (its heartbeat's
+    /// status) and holds where the newest fix put the vehicle, or lands.
     pub(super) fn enter_failsafe(&mut self, reason: FailsafeReason, now: u64) -> Event {
         let step = self.agent.step();
-        let hold = self
+        // A fix older than a step's wait for one no longer says where the
+        // vehicle is (its navigation failed): hold where its segment is now.
+        let fresh = self
             .autopilot
             .fix()
-            .map_or(self.agent.kinematics().position, |f| f.kinematics.position);
+            .filter(|f| now.saturating_sub(f.received_ms) <= self.config.nav_wait_ms);
+        let hold = match (fresh, self.flight) {
+            (Some(f), _) => Some(f.kinematics.position),
+            (None, Some(f)) => Some(f.at(now, self.config.step_period_ms).position.into()),
+            // Before the first step (or just restarted): the first fix's.
+            (None, None) => None,
+        };
+        let (since, state) = match self.segment_start {
+            Some((s, k)) => (s, Some(k)),
+            None => (step, None),
+        };
         self.autopilot.set_status(Status::Failsafe);
         self.state = State::Failsafe {
             reason,
-            hold: [hold[0], hold[1]],
+            hold: hold.map(|p| [p[0], p[1]]),
             next_ms: now,
+            since,
+            state,
+            notice_ms: now,
         };
         self.flight = None;
         self.held.clear();
@@ -381,6 +436,7 @@ where
         // The step's navigation fix replaces the braked model before it senses.
         self.state = State::Idle;
         self.flight = None;
+        self.segment_start = None;
         self.started = true;
         self.heard = 0;
         self.held.clear();

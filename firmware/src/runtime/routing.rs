@@ -5,14 +5,15 @@
 //!
 //! Invariants: a peer's measurement of step t or earlier reaches the agent before
 //! its fusion of step t or is held for step t + 1; a proposal reaches it only while
-//! it plans that step; a query or sightings of step t reaches it at once; only the next step's messages are held, and none is dropped
+//! it plans that step; a query or sightings of step t, and an out notice of
+//! step t or earlier, reach it at once; only the next step's messages are held, and none is dropped
 //! unless [`HOLD`](super::HOLD) are already held (then [`VehicleError::Backlog`]);
 //! a frame the opener or the agent rejects (a later step than the next, a
 //! measurement already fused, ...) is counted by reason and changes nothing of
 //! the agent; an authenticated frame two or more steps ahead (within
 //! `MAX_REJOIN_STEPS`) also notes its sender's step, for the rejoin.
 
-use super::{bit, phases::State, TeamAgent, Vehicle, VehicleError, RX_PER_POLL, SEALED_MAX};
+use super::{bit, phases::State, Event, TeamAgent, Vehicle, VehicleError, RX_PER_POLL, SEALED_MAX};
 use crate::autopilot::Autopilot;
 use crate::bearing::BearingSource;
 use crate::link::Link;
@@ -129,6 +130,28 @@ where
                     self.stats.stale = self.stats.stale.saturating_add(1);
                     Ok(())
                 }
+            }
+            // Taken at once, in any phase, late ones too: the sender flies
+            // nothing from its step on.
+            Message::Out(o) => {
+                if o.step > step {
+                    return self.hold(m);
+                }
+                let known = self.agent.teammates_out() & bit(from) != 0;
+                self.give(&m, tick)?;
+                if o.step == step {
+                    self.heard |= bit(from);
+                }
+                if !known {
+                    self.report(Ok(Event::TeammateOut {
+                        id: o.vehicle,
+                        step: o.step,
+                        position: [o.state[0], o.state[1]],
+                        velocity: [o.state[2], o.state[3]],
+                        landing: o.landing,
+                    }));
+                }
+                Ok(())
             }
             Message::Proposal(_) => {
                 let planning = matches!(self.state, State::Planning { .. });
