@@ -5,6 +5,11 @@
 #   firmware/run.sh m4f     Cortex-M4F image (profile `flash`: opt-level s),
 #                           qemu-system-arm -machine mps2-an386, defmt over
 #                           semihosting decoded by defmt-print
+#   firmware/run.sh m4f-watchdog
+#                           the same image with the feature watchdog-stall: its
+#                           loop stalls when step 3 is done, the board's watchdog resets
+#                           it, and it boots into the safe state (exit 0 only when
+#                           the WATCHDOG lines show it reset and held)
 #   firmware/run.sh armv7   armv7-unknown-linux-gnueabihf binary under qemu-arm
 #   firmware/run.sh pxa255  armv5te-unknown-linux-gnueabi (soft-float, built from
 #                           rust-src) under qemu-arm -cpu pxa255
@@ -42,12 +47,15 @@ TIMEOUT="${COSEARCH_QEMU_TIMEOUT:-900}"
 # What the target needs (scripts/setup.sh lists it), on stderr: stdout is the run's.
 case "$target" in
 m4f | armv7 | pxa255) bash scripts/setup.sh "$target" >&2 ;;
+m4f-watchdog) bash scripts/setup.sh m4f >&2 ;;
 esac
 
 case "$target" in
-m4f)
+m4f | m4f-watchdog)
+    features=()
+    if [ "$target" = m4f-watchdog ]; then features=(--features watchdog-stall); fi
     DEFMT_LOG=info cargo build -q -p cosearch-m4f --profile flash \
-        --target thumbv7em-none-eabihf --bin mission-m4f >&2
+        --target thumbv7em-none-eabihf --bin mission-m4f "${features[@]}" >&2
     elf=target/thumbv7em-none-eabihf/flash/mission-m4f
     raw="$(mktemp)"
     trap 'rm -f "$raw"' EXIT
@@ -56,7 +64,19 @@ m4f)
     timeout "$TIMEOUT" qemu-system-arm -machine mps2-an386 -cpu cortex-m4 -icount shift=0 -nographic \
         -monitor none -serial none -semihosting-config enable=on,target=native \
         -kernel "$elf" >"$raw" || status=$?
-    timeout 120 defmt-print -e "$elf" <"$raw" || status=1
+    if [ "$target" = m4f ]; then
+        timeout 120 defmt-print -e "$elf" <"$raw" || status=1
+        exit "$status"
+    fi
+    # The stall test: the mission's first steps, then the reset, then the
+    # safe state; the image exits 0 only from the safe state when it held.
+    decoded="$(timeout 120 defmt-print -e "$elf" <"$raw")" || status=1
+    printf '%s\n' "$decoded"
+    grep -q '^RESULT step 2 ' <<<"$decoded" || { echo "run.sh: the mission did not fly step 2" >&2; exit 1; }
+    grep -q '^RESULT step 3 ' <<<"$decoded" && { echo "run.sh: the loop did not stall" >&2; exit 1; }
+    grep -q '^WATCHDOG reset during the mission (barked true)' <<<"$decoded" ||
+        { echo "run.sh: no watchdog reset" >&2; exit 1; }
+    grep -q '^WATCHDOG recovered out true ' <<<"$decoded" || { echo "run.sh: no safe state" >&2; exit 1; }
     exit "$status"
     ;;
 armv7)

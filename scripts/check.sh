@@ -6,8 +6,10 @@
 #   scripts/check.sh [stage...]     no stage: quick host cross qemu fuzz
 #
 #   quick   cargo fmt --check; clippy of the whole workspace, all targets, with
-#           -D warnings; the unit tests of cosearch-core, cosearch-config and
-#           cosearch-firmware (about two minutes once built)
+#           -D warnings, and of cosearch-core as the flight images build it
+#           (without the feature joint); the unit tests of cosearch-core (both
+#           ways), cosearch-config and cosearch-firmware (about two minutes once
+#           built)
 #   host    every host test: cargo test --workspace (quick's unit tests again,
 #           with the rest: the integration, doc and CLI tests); the vehicle
 #           against pymavlink playing its autopilot (scripts/mavlink-check.sh)
@@ -16,7 +18,8 @@
 #           nostd-probe linked with no allocator; the panic-never check of the M4F
 #           image (scripts/panic-never.sh --own-code)
 #   qemu    the mission on x86_64, Cortex-M4F, armv7 and PXA255 under QEMU, bit for
-#           bit, and the M4F footprint (scripts/firmware-missions.sh); the PXA255 and
+#           bit, and the M4F footprint (scripts/firmware-missions.sh); the M4F
+#           watchdog's stall test (firmware/run.sh m4f-watchdog); the PXA255 and
 #           armv7 instruction counts (scripts/pxa255-icount.sh), both against the
 #           committed figures; a team of armv7 and of PXA255 cosearch-vehicle
 #           processes under qemu-arm (scripts/vehicle-arm.sh)
@@ -39,9 +42,11 @@ stage_quick() {
 
     step "cargo clippy (all targets, warnings are errors)"
     cargo clippy --workspace --all-targets -- -D warnings
+    cargo clippy -p cosearch-core --no-default-features --all-targets -- -D warnings
 
     step "unit tests of cosearch-core, cosearch-config and cosearch-firmware"
     cargo test -p cosearch-core -p cosearch-config -p cosearch-firmware --lib
+    cargo test -p cosearch-core --no-default-features --lib
 }
 
 stage_host() {
@@ -68,6 +73,9 @@ stage_cross() {
 stage_qemu() {
     step "the mission on x86_64, Cortex-M4F, armv7 and PXA255 under QEMU: same bits, footprint"
     bash scripts/firmware-missions.sh
+
+    step "the M4F image's watchdog: a stalled loop resets the board into the safe state"
+    firmware/run.sh m4f-watchdog >/dev/null
 
     step "instruction counts of the PXA255 (soft-float) and armv7 builds under qemu-arm, against firmware/footprint-pxa255.txt"
     bash scripts/pxa255-icount.sh

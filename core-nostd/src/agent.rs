@@ -35,9 +35,10 @@
 use crate::filter::{FilterConfig, FilterError, ParticleFilter, Prior};
 use crate::info::{Mi, MiError, MiMemo, MiMethod, MiScratch, MiSession, Quadrature, DEFAULT_WORK};
 use crate::msg::{Measurement, Message, ProposalWire, Query, Sighting, Sightings};
+#[cfg(feature = "joint")]
+use crate::planner::centralized;
 use crate::planner::{
-    centralized, Mode, PlanError, Planner, PlannerConfig, Proposal, Staleness, TeamObjective,
-    LOST_AFTER,
+    Mode, PlanError, Planner, PlannerConfig, Proposal, Staleness, TeamObjective, LOST_AFTER,
 };
 use crate::rng::Rng;
 use crate::seal::Reject;
@@ -89,6 +90,8 @@ pub enum AgentError {
     Duplicate,
     /// Joint strategy for more than 3 vehicles.
     JointTeamTooLarge,
+    /// Joint strategy in a build without it (core's feature `joint`).
+    JointNotBuilt,
     /// [`INBOX`] measurements already await fusion.
     InboxFull,
     /// An [`Agent::empty`] agent that [`Agent::init`] has not configured.
@@ -107,6 +110,9 @@ impl fmt::Display for AgentError {
             Self::OwnId => f.write_str("message names this vehicle as its sender"),
             Self::Duplicate => f.write_str("measurement already fused"),
             Self::JointTeamTooLarge => f.write_str("the joint strategy supports teams of up to 3"),
+            Self::JointNotBuilt => {
+                f.write_str("this build has no joint strategy (feature `joint`)")
+            }
             Self::InboxFull => f.write_str("measurement inbox full; fuse first"),
             Self::NotConfigured => f.write_str("agent not configured; init it first"),
         }
@@ -265,6 +271,7 @@ impl<
     > FilterObjective<'_, S, N, QMAX, TAPS, WORK, MEMO>
 {
     /// The exact joint MI of a team of up to 3 at `x` (NaN on error).
+    #[cfg(feature = "joint")]
     fn joint(&mut self, x: &[Vector2<f32>]) -> f32 {
         self.session.joint(x).map_or(f32::NAN, |r| r.mi)
     }
@@ -354,6 +361,9 @@ impl<
     /// it was.
     pub fn init(&mut self, config: &AgentConfig) -> Result<(), AgentError> {
         let n = config.team;
+        if config.strategy == Strategy::Joint && !cfg!(feature = "joint") {
+            return Err(AgentError::JointNotBuilt);
+        }
         if config.strategy == Strategy::Joint && n > 3 {
             return Err(AgentError::JointTeamTooLarge);
         }
@@ -874,14 +884,22 @@ impl<
         }
         let team = self.team;
         // `new` keeps the team within V (the `min` lets the optimizer see it).
-        let (n, id, step) = (self.n.min(V), self.id, self.step);
+        let (n, step) = (self.n.min(V), self.step);
         if self.strategy == Strategy::Joint {
-            let (dynamics, config) = (self.dynamics, self.planner_config);
-            let (_, mut objective) = self.planner_and_objective()?;
-            let controls = centralized::<V>(&team[..n], &dynamics, &config, |x| objective.joint(x))
-                .map_err(AgentError::Plan)?;
-            self.joint_control = controls.get(id).copied();
-            return Ok(None);
+            #[cfg(feature = "joint")]
+            {
+                let id = self.id;
+                let (dynamics, config) = (self.dynamics, self.planner_config);
+                let (_, mut objective) = self.planner_and_objective()?;
+                let controls =
+                    centralized::<V>(&team[..n], &dynamics, &config, |x| objective.joint(x))
+                        .map_err(AgentError::Plan)?;
+                self.joint_control = controls.get(id).copied();
+                return Ok(None);
+            }
+            // `init` refuses the strategy in a build without it.
+            #[cfg(not(feature = "joint"))]
+            return Err(AgentError::JointNotBuilt);
         }
         self.joint_control = None;
         let staleness = self.staleness();
@@ -1356,7 +1374,12 @@ mod tests {
         let sensor = || BearingSensor::bounded(0.1).unwrap();
         // 64 pair bins at sigma = 0.1 need 1 344 floats.
         type Small = Agent<BearingSensor, 300, 4, 64, 64, 1343, 64>;
-        for (team, strategy) in [(2, Strategy::Pairwise), (2, Strategy::Joint)] {
+        let strategies: &[_] = if cfg!(feature = "joint") {
+            &[(2, Strategy::Pairwise), (2, Strategy::Joint)]
+        } else {
+            &[(2, Strategy::Pairwise)]
+        };
+        for &(team, strategy) in strategies {
             let c = AgentConfig {
                 pair_bins: 64,
                 ..config(0, team, strategy, 1)
@@ -1381,6 +1404,16 @@ mod tests {
         assert!(Small::new(&c, sensor()).is_ok());
     }
 
+    /// Without the feature `joint`, the strategy is refused up front.
+    #[cfg(not(feature = "joint"))]
+    #[test]
+    fn a_build_without_the_joint_strategy_refuses_it() {
+        let c = config(0, 2, Strategy::Joint, 1);
+        let e = TestAgent::new(&c, BearingSensor::bounded(0.1).unwrap()).unwrap_err();
+        assert_eq!(e, AgentError::JointNotBuilt);
+    }
+
+    #[cfg(feature = "joint")]
     #[test]
     fn joint_strategy_plans_without_messages() {
         let agents = fly(2, Strategy::Joint, &[3, 3], 2);

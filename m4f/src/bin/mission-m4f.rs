@@ -20,6 +20,17 @@
 //! plan, act, for all four vehicles on this one core) plus the previous report's
 //! log lines; the first one also holds the mission's setup. Its quarter is one
 //! vehicle's step.
+//!
+//! A watchdog guards the loop: the board's CMSDK APB watchdog (`watchdog`),
+//! started before the first step and fed after every step. A loop that stalls
+//! lets it time out twice, 2^24 ticks of its 25 MHz clock each (0.67 s): the
+//! first timeout's NMI marks the reset in RAM that startup leaves alone
+//! (`.uninit`), the second resets the board, 1.34 s after the last feed. Booting with
+//! that mark, the image does not fly the mission again: vehicle 0 enters the
+//! safe state (`mission::recover`: it holds where its autopilot says it is and
+//! tells the team it is out) and the image reports `WATCHDOG` lines and exits 0
+//! when it held. The feature `watchdog-stall` stalls the loop when step 3 is done, so
+//! `firmware/run.sh m4f-watchdog` checks that whole path under QEMU.
 
 #![cfg_attr(target_os = "none", no_std)]
 #![cfg_attr(target_os = "none", no_main)]
@@ -36,9 +47,91 @@ mod bare {
     use cosearch_core::capacity::flight;
     use cosearch_core::msg::{Message, ProposalWire};
     use cosearch_core::seal::{max_sealed_len, Opener, Sealer};
+    use cosearch_core::vehicle::Kinematics;
     use cosearch_core::{Mi, MiMethod, MiScratch, Quadrature, Sensor};
     use cosearch_firmware::mission::{self, MissionAgent, MissionError, TEAM};
     use defmt_semihosting as _;
+
+    /// The CMSDK APB watchdog of the MPS2 boards (ARM DDI0479C, at 0x4000_8000
+    /// on QEMU's `mps2-an386`, clocked at 25 MHz): its counter reloads from
+    /// `LOAD`; at zero it raises its interrupt (the NMI here) and reloads;
+    /// at zero again with the interrupt still raised it resets the board.
+    /// Feeding clears the interrupt and reloads. Its registers take writes
+    /// only while unlocked.
+    #[allow(unsafe_code)]
+    mod watchdog {
+        const BASE: usize = 0x4000_8000;
+        const LOAD: usize = BASE;
+        const CONTROL: usize = BASE + 0x008;
+        const INTCLR: usize = BASE + 0x00C;
+        const LOCK: usize = BASE + 0xC00;
+        const UNLOCK: u32 = 0x1ACC_E551;
+        /// Interrupt and reset enabled.
+        const INTEN_RESEN: u32 = 0b11;
+
+        fn write(at: usize, value: u32) {
+            // SAFETY: a word-aligned register of the watchdog, which nothing
+            // else on this single-core image touches.
+            unsafe { core::ptr::write_volatile(at as *mut u32, value) };
+        }
+
+        /// Starts it: an interrupt after `ticks` of its clock without a feed,
+        /// a reset after twice that.
+        pub fn start(ticks: u32) {
+            write(LOCK, UNLOCK);
+            write(LOAD, ticks);
+            write(CONTROL, INTEN_RESEN);
+            write(LOCK, 0);
+        }
+
+        /// Feeds it: the count starts again from `LOAD`.
+        pub fn feed() {
+            write(LOCK, UNLOCK);
+            write(INTCLR, 1);
+            write(LOCK, 0);
+        }
+    }
+
+    /// Watchdog ticks without a feed before its interrupt (25 MHz: 0.67 s;
+    /// under `-icount shift=0`, 671 M instructions, above four times the
+    /// dearest team step). The reset comes after twice this.
+    const WATCHDOG_TICKS: u32 = 1 << 24;
+    /// The reset mark, in RAM that startup neither loads nor zeroes.
+    #[allow(unsafe_code)]
+    #[link_section = ".uninit.cosearch_watchdog"]
+    static mut RESET_MARK: core::mem::MaybeUninit<u32> = core::mem::MaybeUninit::uninit();
+    /// The mark's value while the mission flies.
+    const FLYING: u32 = 0x464C_5947;
+    /// Its value once the watchdog timed out: the reset that follows is its.
+    const BARKED: u32 = 0x4241_524B;
+
+    #[allow(unsafe_code)]
+    fn mark(value: u32) {
+        // SAFETY: a word of .uninit written through a raw pointer, never
+        // referenced; the NMI and the main loop write whole words.
+        unsafe {
+            core::ptr::addr_of_mut!(RESET_MARK)
+                .cast::<u32>()
+                .write_volatile(value)
+        };
+    }
+
+    #[allow(unsafe_code)]
+    fn marked() -> u32 {
+        // SAFETY: as `mark`; a word read (any bit pattern is a u32).
+        unsafe {
+            core::ptr::addr_of!(RESET_MARK)
+                .cast::<u32>()
+                .read_volatile()
+        }
+    }
+
+    /// The watchdog's first timeout: the reset follows; mark it.
+    #[allow(unsafe_code)]
+    #[exception]
+    unsafe fn NonMaskableInt() {
+        mark(BARKED);
+    }
 
     /// One vehicle's RAM budget on the flight controller: the image does not build
     /// when a mission `Agent` outgrows it (`FOOTPRINT vehicle_ram_bytes` reports
@@ -152,6 +245,26 @@ mod bare {
         Ok((instructions(t0, t1), instructions(t1, t2)))
     }
 
+    /// After a watchdog reset: vehicle 0 in the safe state for 3 s of its
+    /// clock. `Ok(true)` when it stayed out, held still with at least one hold
+    /// every 50 ms and told the team.
+    fn recover(agent: &mut MissionAgent) -> Result<bool, MissionError> {
+        let bus = mission::MissionBus::new();
+        let at = Kinematics {
+            position: paper::STARTS[0].into(),
+            velocity: [0.0, 0.0].into(),
+        };
+        let r = mission::recover(agent, &bus, at, 3_000)?;
+        defmt::println!(
+            "WATCHDOG recovered out {=bool} holds {=u32} notices {=u32} moved_m {=f32}",
+            r.out,
+            r.setpoints,
+            r.notices,
+            r.moved_m
+        );
+        Ok(r.out && r.setpoints >= 55 && r.notices >= 3 && r.moved_m == 0.0)
+    }
+
     #[entry]
     fn main() -> ! {
         paint_stack();
@@ -191,6 +304,15 @@ mod bare {
         for (id, agent) in agents.iter_mut().enumerate() {
             mission::init(agent, id, TEAM, Strategy::Pairwise, mission::SEED)?;
         }
+        let reset = marked();
+        if reset == FLYING || reset == BARKED {
+            mark(0);
+            defmt::println!(
+                "WATCHDOG reset during the mission (barked {=bool})",
+                reset == BARKED
+            );
+            return recover(&mut agents[0]);
+        }
         defmt::println!(
             "ICOUNT single_mi_instructions {=u32}",
             single_mi_instructions(&agents[0])?
@@ -200,7 +322,18 @@ mod bare {
         defmt::println!("ICOUNT open_frame_instructions {=u32}", open);
         let bus = mission::MissionBus::new();
         let (mut last, mut dearest) = (ticks(), 0u32);
+        mark(FLYING);
+        watchdog::start(WATCHDOG_TICKS);
         let outcome = mission::fly(&mut agents, &bus, mission::SEED, paper::TARGET, |r| {
+            watchdog::feed();
+            // A slow step's bark is over: only a stall leaves the mark so.
+            mark(FLYING);
+            // The stall test: the loop hangs; the watchdog must take over.
+            if cfg!(feature = "watchdog-stall") && r.step == 3 {
+                loop {
+                    cortex_m::asm::nop();
+                }
+            }
             let now = ticks();
             dearest = dearest.max(instructions(last, now));
             last = now;
@@ -219,6 +352,7 @@ mod bare {
                 r.min_separation_m
             );
         })?;
+        mark(0);
         defmt::println!("ICOUNT team_step_max_instructions {=u32}", dearest);
         defmt::println!(
             "ICOUNT agent_step_instructions {=u32}",
