@@ -26,8 +26,10 @@
 //!
 //! A vehicle that leaves the mission for good (its runtime's failsafe) says so
 //! ([`Message::Out`]). A teammate that hears it (of any step up to its own)
-//! presumes it failed from then on, from the state it gave, and counts it
-//! toward no planning quorum ([`Agent::teammates_out`]).
+//! presumes it failed from then on ([`Agent::teammates_out`]), from the state
+//! it gave, as it would a teammate silent for [`LOST_AFTER`] steps: it still
+//! counts toward the planning quorum, since a vehicle that restarted after
+//! leaving does not know it left and may fly again.
 //!
 //! Invariants: the same configuration, seed and inputs give the same bits; a
 //! rejected call returns an [`AgentError`] and changes nothing it has not reported.
@@ -600,6 +602,11 @@ impl<
                     return Ok(None);
                 };
                 self.heard(from, p.step, &p.state);
+                // One that left flies no plan: it takes no part in one,
+                // whatever it says (it may have restarted, not knowing).
+                if self.out & bit(from) != 0 {
+                    return Ok(None);
+                }
                 let (planner, mut objective) = self.planner_and_objective()?;
                 Ok(planner
                     .on_proposal(&p, tick, &mut objective)
@@ -631,8 +638,7 @@ impl<
     }
 
     /// The teammates that said they left the mission (bit per id,
-    /// [`Message::Out`]): presumed failed from then on ([`Agent::presumed_lost`]),
-    /// counted toward no quorum.
+    /// [`Message::Out`]): presumed failed from then on ([`Agent::presumed_lost`]).
     pub fn teammates_out(&self) -> u32 {
         self.out
     }
@@ -711,12 +717,15 @@ impl<
             ) else {
                 continue;
             };
-            if ts.is_none_or(|h| x.heard >= h) {
+            let newer = ts.is_none_or(|h| x.heard >= h);
+            if newer {
                 *t = k;
                 *ts = Some(x.heard);
-                self.planner.observe(j, x.heard, &k);
             }
             *ps = (*ps).max(x.flown_until);
+            if newer {
+                self.observe(j, x.heard, &k);
+            }
             self.unwitnessed &= !b;
             self.learned |= b;
         }
@@ -744,7 +753,16 @@ impl<
             }
             self.unwitnessed &= !b;
             self.learned &= !b;
-            self.planner.observe(from, step, k);
+            self.observe(from, step, k);
+        }
+    }
+
+    /// Gives the plan under way teammate `id`'s state of `step`, unless `id`
+    /// left the mission: that one stays presumed failed in every plan, heard
+    /// or not.
+    fn observe(&mut self, id: usize, step: u32, k: &Kinematics) {
+        if self.out & bit(id) == 0 {
+            self.planner.observe(id, step, k);
         }
     }
 
@@ -917,7 +935,6 @@ impl<
             let flights = self.plan_step[j].map_or(1, |q| q.saturating_sub(heard) + 1);
             self.planner.set_flights(j, flights);
         }
-        self.planner.set_out(self.out);
         let (planner, mut objective) = self.planner_and_objective()?;
         let out = planner
             .begin_from(step, &team[..n], staleness, tick, &mut objective)
@@ -1141,10 +1158,10 @@ mod tests {
         assert_eq!(size_of::<MiMemo<256>>(), 5_128);
         assert_eq!(size_of::<Quadrature<256, 32>>(), 320);
         assert_eq!(size_of::<BearingSensor>(), 1_072);
-        assert_eq!(size_of::<Planner<4>>(), 648);
+        assert_eq!(size_of::<Planner<4>>(), 640);
         assert_eq!(
             size_of::<Agent<BearingSensor, 1000, 4, 256, 32, 1344, 256>>(),
-            32_176
+            32_168
         );
     }
 

@@ -149,9 +149,8 @@ pub struct Sightings<const V: usize> {
 /// `state` is its state at the start of `step`, the step whose segment it was
 /// flying (or braking from) when it left: from there it flies at most that
 /// segment's remainder, then brakes and holds or lands. Teammates stop
-/// waiting for it, plan around it as presumed failed from that state (as for
-/// a silent teammate last heard then), and count it toward no planning
-/// quorum (`planner::has_quorum`), so a team it leaves flies on.
+/// waiting for it at once and plan around it as presumed failed from that
+/// state, as for a silent teammate last heard then.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Out {
     /// Sender id.

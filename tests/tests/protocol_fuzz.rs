@@ -49,7 +49,9 @@
 //! - a vehicle that dies for good;
 //! - a vehicle that leaves the mission for good (its runtime's failsafe): it
 //!   broadcasts its out notice (`msg::Out`, its state then) at every
-//!   later step's measurement phase, hears nothing, and brakes to rest;
+//!   later step's measurement phase, hears nothing, and brakes to rest; a
+//!   reset restarts it as it would a live one (fresh, it does not know it
+//!   left, and rejoins while teammates that heard its notice hold it out);
 //! - hostile frames, at the measurement phase or a planning tick: forged with
 //!   another key (genuine frames re-sealed, and a done plan of all-out controls);
 //!   replays of recorded genuine frames of earlier steps; frames of an earlier
@@ -77,9 +79,11 @@
 //!   other vehicle silent to S (no member's opener took a message of it of
 //!   this step or the one before, by any path, replays included: dead,
 //!   restarting, cut off or lost; a vehicle out of the mission may send its
-//!   notices), and S a quorum of the team less the vehicles every member of S
-//!   knows are out (`Agent::teammates_out`): more than half, or exactly half
-//!   with the lowest id not out (`planner::has_quorum`). Once S has
+//!   notices, and one that restarted after leaving may be heard if every
+//!   member of S holds it out, `Agent::teammates_out`), no member held out by
+//!   another, and S a quorum of the team (more than half, or exactly half
+//!   with vehicle 0: `planner::has_quorum`; a vehicle out counts as a member
+//!   not in S). Once S has
 //!   been that set for `LIVENESS_STEPS` steps in a row, every vehicle of S must
 //!   fly an agreed plan: confirmed (`Planner::is_confirmed`) and flyable by it
 //!   (`Proposal::flyable_by`, in flight), and not braking for a configuration
@@ -238,14 +242,11 @@ fn bit(i: usize) -> u32 {
     1 << i
 }
 
-/// Core's `planner::has_quorum` (private there), for the side `members` of a
-/// team of `n` whose vehicles `out` left the mission: more than half of those
-/// not out, or exactly half with the lowest id not out.
-fn has_quorum(n: usize, members: u32, out: u32) -> bool {
-    let voters = ((1u32 << n) - 1) & !out;
-    let (live, counted) = ((members & voters).count_ones(), voters.count_ones());
-    let first = voters & voters.wrapping_neg();
-    2 * live > counted || (counted > 0 && 2 * live == counted && members & first != 0)
+/// Core's `planner::has_quorum` (private there): more than half the team, or
+/// exactly half with vehicle 0.
+fn has_quorum(n: usize, members: u32) -> bool {
+    let live = members.count_ones() as usize;
+    2 * live > n || (2 * live == n && members & 1 == 1)
 }
 
 // ---------------------------------------------------------------------------
@@ -633,9 +634,9 @@ struct Tally {
     /// Vehicles that left the mission, and their notices offered.
     departures: u64,
     notices: u64,
-    /// Liveness-checked steps whose S is a quorum only without the vehicles
-    /// it knows are out.
-    quorum_by_out: u64,
+    /// Vehicles that restarted after leaving.
+    returns: u64,
+
     /// Queries a blind vehicle broadcast with its measurement, and the
     /// vehicle-steps it stood down.
     queries: u64,
@@ -1343,9 +1344,14 @@ impl<'c> Team<'c> {
     /// Vehicle `i`'s computer restarts: a fresh agent at step 0, its own state
     /// from the plant, a fresh sealer and opener; it listens.
     fn reset(&mut self, i: usize) {
-        if !self.is_live(i) {
+        // A vehicle out of the mission may restart too: fresh, it does not
+        // know it left, and rejoins while teammates still hold it out.
+        let out = self.vehicles[i].status == Status::Out;
+        if !(self.is_live(i) || out) {
             return;
         }
+        self.vehicles[i].notice = None;
+        self.tally.returns += u64::from(out);
         self.tally.resets += 1;
         let config = agent_config(i, self.n, self.case.strategy, self.case.seed);
         let v = &mut self.vehicles[i];
@@ -1557,11 +1563,12 @@ impl<'c> Team<'c> {
                 if self.trace {
                     let pl = v.agent.planner();
                     eprintln!(
-                        "[step {}] vehicle {i} flies {u:?} (agreed {agreed}, mismatch {mismatch}) from {:?} (model {:?}); team view {:?}; latest {:?}",
+                        "[step {}] vehicle {i} flies {u:?} (agreed {agreed}, mismatch {mismatch}) from {:?} (model {:?}); team view {:?}, out {:#b}; latest {:?}",
                         self.step,
                         v.truth,
                         v.agent.kinematics(),
                         pl.staleness(),
+                        v.agent.teammates_out(),
                         pl.latest().map(|p| (p.from, p.round, p.done, p.stale, p.lost, &p.controls[..self.n])),
                     );
                 }
@@ -1705,28 +1712,32 @@ impl<'c> Team<'c> {
         let live: Vec<usize> = (0..n).filter(|&i| self.is_live(i)).collect();
         (1u32..1 << n).find(|&s| {
             let inside = |i: usize| s & bit(i) != 0;
+            // Held out of the mission by every member of S (it restarted
+            // after leaving): planned around, never waited for.
+            let out_to_s = |i: usize| {
+                (0..n)
+                    .filter(|&j| inside(j))
+                    .all(|j| self.vehicles[j].agent.teammates_out() & bit(i) != 0)
+            };
             live.iter().all(|&i| {
-                inside(i) || !self.is_live(i) || {
+                inside(i) || !self.is_live(i) || out_to_s(i) || {
                     // A live vehicle outside S must be silent to S.
                     (0..n).filter(|&j| inside(j)).all(|j| !self.heard[i][j])
                 }
             }) && (0..n).filter(|&i| inside(i)).all(|i| self.is_live(i))
+                // No member is held out by another.
+                && (0..n).filter(|&i| inside(i)).all(|i| {
+                    (0..n)
+                        .filter(|&j| inside(j))
+                        .all(|j| self.vehicles[j].agent.teammates_out() & bit(i) == 0)
+                })
                 && (0..n).filter(|&i| inside(i)).all(|i| {
                     (0..n)
                         .filter(|&j| j != i && inside(j))
                         .all(|j| !self.impaired[i][j])
                 })
-                && has_quorum(n, s, self.known_out(s))
+                && has_quorum(n, s)
         })
-    }
-
-    /// The vehicles every member of `s` knows left the mission.
-    fn known_out(&self, s: u32) -> u32 {
-        (0..self.n)
-            .filter(|&i| s & bit(i) != 0)
-            .fold(u32::MAX, |acc, i| {
-                acc & self.vehicles[i].agent.teammates_out()
-            })
     }
 
     fn check_liveness(&mut self) -> Result<(), Failure> {
@@ -1748,7 +1759,6 @@ impl<'c> Team<'c> {
             return Ok(());
         }
         self.tally.liveness_checked += 1;
-        self.tally.quorum_by_out += u64::from(!has_quorum(self.n, s, 0));
         // A member that stood down for a silent teammate no member of S has
         // witnessed since its restart: nobody in S knows where that one may be,
         // so S brakes (and the others wait for the member standing down).
@@ -1958,7 +1968,7 @@ fn fuzz(strategy: Strategy, salt: u64) {
                 total.deaths += t.deaths;
                 total.departures += t.departures;
                 total.notices += t.notices;
-                total.quorum_by_out += t.quorum_by_out;
+                total.returns += t.returns;
                 total.queries += t.queries;
                 total.stand_downs += t.stand_downs;
                 total.hostile += t.hostile;
@@ -2002,10 +2012,10 @@ fn fuzz(strategy: Strategy, salt: u64) {
         .collect();
     eprintln!(
         "protocol_fuzz {strategy:?}: {} cases, {} steps in {:.1} s; closest pass {:.3} m; \
-         liveness checked on {} steps ({} a quorum only without the vehicles out; {} vehicle-steps exempt, {} of them pinned inside a lost teammate's reach; \
+         liveness checked on {} steps ({} vehicle-steps exempt, {} of them pinned inside a lost teammate's reach; \
          {} steps blind to a teammate no one in S witnessed); \
          {} of {} vehicle-steps flew an agreed plan; \
-         {} hostile frames; rejected: {} ({} by agents); {} resets, {} rejoins, {} deaths, {} departures ({} notices), {} queries, \
+         {} hostile frames; rejected: {} ({} by agents); {} resets, {} rejoins, {} deaths, {} departures ({} notices, {} restarted after), {} queries, \
          {} stand-downs; \
          largest model drift {:.3} m",
         total.cases,
@@ -2013,7 +2023,6 @@ fn fuzz(strategy: Strategy, salt: u64) {
         started.elapsed().as_secs_f32(),
         total.closest,
         total.liveness_checked,
-        total.quorum_by_out,
         total.exempt,
         total.pinned,
         total.unknowable,
@@ -2027,10 +2036,18 @@ fn fuzz(strategy: Strategy, salt: u64) {
         total.deaths,
         total.departures,
         total.notices,
+        total.returns,
         total.queries,
         total.stand_downs,
         total.model_drift,
     );
+    // The paths the series exists to exercise were exercised.
+    if seeds.len() as u64 >= DEFAULT_CASES {
+        assert!(
+            total.departures > 0 && total.notices > 0,
+            "no vehicle left the mission"
+        );
+    }
 }
 
 #[test]

@@ -53,9 +53,6 @@ pub struct Planner<const V: usize> {
     /// Vehicles whose boxes are pinned to braking this step
     /// (`pin_inside_discs`).
     pub(super) pinned: u32,
-    /// Teammates that said they are out of the mission for good (`set_out`):
-    /// they fly no plan, so they count toward no quorum.
-    out: u32,
 }
 
 impl<const V: usize> Planner<V> {
@@ -107,7 +104,6 @@ impl<const V: usize> Planner<V> {
             staleness: Staleness::default(),
             confirmed: 0,
             pinned: 0,
-            out: 0,
         }
     }
 
@@ -302,7 +298,7 @@ impl<const V: usize> Planner<V> {
     fn may_fly(&self, p: &Proposal<V>) -> bool {
         p.flyable_by(self.id())
             && p.lost & !self.staleness.lost == 0
-            && super::has_quorum(self.n(), p.lost, self.out)
+            && super::has_quorum(self.n(), p.lost)
     }
 
     /// Whether nothing is left to wait for this step: the agreed plan is
@@ -412,14 +408,6 @@ impl<const V: usize> Planner<V> {
             Some(p) if self.is_confirmed() && self.may_fly(&p) => bx.clamp(p.controls[self.id()]),
             _ => bx.clamp(self.dynamics.braking_control(&self.team[self.id()])),
         })
-    }
-
-    /// Tells the planner which teammates (bit per id) said they are out of the
-    /// mission for good ([`crate::msg::Out`]): presumed failed, and counted
-    /// toward no quorum ([`super::has_quorum`]), since they fly no plan. Bits
-    /// outside the team are dropped.
-    pub fn set_out(&mut self, out: u32) {
-        self.out = out & team_mask(self.n());
     }
 
     /// Tells the planner that teammate `id`, if presumed failed at the next

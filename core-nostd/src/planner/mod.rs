@@ -195,23 +195,14 @@ fn head_mut<T>(s: &mut [T], n: usize) -> &mut [T] {
     &mut s[..n]
 }
 
-/// Whether the teammates a plan does not presume failed may fly it: of the
-/// team of `n` less those this vehicle knows are `out` (they said they fly no
-/// plan again, [`crate::msg::Out`]), more than half, or exactly half with the
-/// lowest id not out among them. At most one side of a split team has a quorum,
-/// so the others never fly around the states they last heard; they brake, which
-/// is what [`Planner::presume_failed`] plans around. Each side's `out` holds only
-/// vehicles truly out, so a side that knows fewer of them counts a larger team:
-/// two disjoint sides of the live vehicles cannot both pass.
-pub(super) fn has_quorum(n: usize, lost: u32, out: u32) -> bool {
-    let team = proposal::team_mask(n);
-    let out = out & team;
-    let voters = team & !out;
-    let counted = voters.count_ones();
-    let live = (voters & !lost).count_ones();
-    // The lowest id still voting breaks a tie (0 when none is out).
-    let first = voters & voters.wrapping_neg();
-    2 * live > counted || (counted > 0 && 2 * live == counted && lost & first == 0)
+/// Whether the teammates a plan does not presume failed may fly it: more than
+/// half of a team of `n`, or exactly half with vehicle 0 among them. At most one
+/// side of a split team has a quorum, so the others never fly around the states
+/// they last heard; they brake, which is what [`Planner::presume_failed`] plans
+/// around.
+pub(super) fn has_quorum(n: usize, lost: u32) -> bool {
+    let live = n.saturating_sub(lost.count_ones() as usize);
+    2 * live > n || (2 * live == n && lost & 1 == 0)
 }
 
 /// The next state of each vehicle of `team` under its entry of `controls`.
@@ -268,51 +259,15 @@ mod tests {
             (4, 0b0110, true),
             (4, 0b1001, false),
         ] {
-            assert_eq!(has_quorum(n, lost, 0), want, "n {n} lost {lost:#b}");
+            assert_eq!(has_quorum(n, lost), want, "n {n} lost {lost:#b}");
         }
         // Every split of a team of up to 6 into two sides: exactly one side.
         for n in 1..=6usize {
             let all = (1u32 << n) - 1;
             for side in 0..=all {
-                let (a, b) = (has_quorum(n, all & !side, 0), has_quorum(n, side, 0));
+                let (a, b) = (has_quorum(n, all & !side), has_quorum(n, side));
                 assert!(!(a && b), "n {n} side {side:#b}");
                 assert!(a || b, "n {n} side {side:#b}: neither");
-            }
-        }
-    }
-
-    #[test]
-    fn vehicles_out_count_toward_no_quorum_and_never_make_two() {
-        // A 2-vehicle team whose vehicle 0 is out: vehicle 1 alone flies on
-        // (silent, vehicle 0 would hold the tie).
-        assert!(!has_quorum(2, 0b01, 0));
-        assert!(has_quorum(2, 0b01, 0b01));
-        // Of 4, two out: the lowest id left (1) breaks the tie.
-        assert!(has_quorum(4, 0b1101, 0b0101));
-        assert!(!has_quorum(4, 0b0111, 0b0101));
-        // Everyone out: no quorum.
-        assert!(!has_quorum(3, 0b111, 0b111));
-        // Teams of up to 6, every set O truly out, every split of the live
-        // vehicles into two sides, each side knowing any subset of O (the
-        // others it counts as lost by silence): never two quorums.
-        for n in 1..=6usize {
-            let all = (1u32 << n) - 1;
-            for truly_out in 0..=all {
-                let live = all & !truly_out;
-                let subsets = |m: u32| (0..=m).filter(move |s| s & !m == 0);
-                for side in subsets(live) {
-                    let other = live & !side;
-                    for seen_a in subsets(truly_out) {
-                        for seen_b in subsets(truly_out) {
-                            let a = has_quorum(n, all & !side, seen_a);
-                            let b = has_quorum(n, all & !other, seen_b);
-                            assert!(
-                                !(a && b),
-                                "n {n} out {truly_out:#b} side {side:#b} seen {seen_a:#b} {seen_b:#b}"
-                            );
-                        }
-                    }
-                }
             }
         }
     }

@@ -41,9 +41,8 @@
 //! `nav_wait_ms`) or lands ([`FailsafeAction`]), and tells its team it is out:
 //! a [`Message::Out`] with the step whose segment it was flying and the state
 //! at that step's start, repeated every [`OUT_REPEAT_MS`].
-//! A teammate that hears it reports [`Event::TeammateOut`], stops waiting for
-//! it and plans around it (`Agent::teammates_out`), so the team flies on, even
-//! one left alone.
+//! A teammate that hears it reports [`Event::TeammateOut`] (once), stops
+//! waiting for it at once and plans around it (`Agent::teammates_out`).
 //!
 //! Every poll also drains the link (at most [`RX_PER_POLL`] messages) and sends
 //! what is queued: this step's measurement (or heartbeat), the agent's query,
@@ -212,9 +211,11 @@ pub enum FailsafeReason {
     NoHeartbeat,
     /// A fix outside the field grown by [`RuntimeConfig::fence_margin_m`].
     Geofence,
-    /// The flight computer restarted during the mission (its watchdog, or a
-    /// power cycle): its filter and plans are gone, so it does not rejoin
-    /// ([`Vehicle::leave_mission`]).
+    /// The flight computer restarted during the mission and knows it (the
+    /// M4F image's watchdog mark): its filter and plans are gone, so it does
+    /// not rejoin ([`Vehicle::leave_mission`]). A restart that leaves no
+    /// such mark rejoins as any restarted vehicle; teammates that heard it
+    /// leave keep it presumed failed, so it flies no agreed plan with them.
     Restarted,
 }
 
@@ -569,6 +570,8 @@ pub struct Vehicle<'a, A, B, L, P, T, const V: usize> {
     segment_start: Option<(u32, Kinematics)>,
     /// When the next streamed setpoint is due, ms.
     next_stream_ms: u64,
+    /// Teammates whose out notice was reported ([`Event::TeammateOut`]).
+    reported_out: u32,
     /// The first poll's time: "never heard" counts from it.
     born_ms: Option<u64>,
     /// The autopilot's fix count when the geofence last looked.
@@ -640,6 +643,7 @@ where
             segment_start: None,
             next_stream_ms: 0,
             born_ms: None,
+            reported_out: 0,
             fenced_fixes: 0,
             outcomes: heapless::Deque::new(),
             stats: Stats::default(),

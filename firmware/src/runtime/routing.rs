@@ -137,8 +137,9 @@ where
                 if o.step > step {
                     return self.hold(m);
                 }
-                let known = self.agent.teammates_out() & bit(from) != 0;
+                let known = self.reported_out & bit(from) != 0;
                 self.give(&m, tick)?;
+                self.reported_out |= bit(from);
                 if o.step == step {
                     self.heard |= bit(from);
                 }

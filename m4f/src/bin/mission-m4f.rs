@@ -90,6 +90,13 @@ mod bare {
             write(INTCLR, 1);
             write(LOCK, 0);
         }
+
+        /// Stops it (the mission is over).
+        pub fn stop() {
+            write(LOCK, UNLOCK);
+            write(CONTROL, 0);
+            write(LOCK, 0);
+        }
     }
 
     /// Watchdog ticks without a feed before its interrupt (25 MHz: 0.67 s;
@@ -118,7 +125,9 @@ mod bare {
 
     #[allow(unsafe_code)]
     fn marked() -> u32 {
-        // SAFETY: as `mark`; a word read (any bit pattern is a u32).
+        // SAFETY: as `mark`; a volatile word read of RAM startup left alone
+        // (after power-up it holds whatever the RAM came up with, which only
+        // the two marks below are taken for).
         unsafe {
             core::ptr::addr_of!(RESET_MARK)
                 .cast::<u32>()
@@ -352,6 +361,7 @@ mod bare {
                 r.min_separation_m
             );
         })?;
+        watchdog::stop();
         mark(0);
         defmt::println!("ICOUNT team_step_max_instructions {=u32}", dearest);
         defmt::println!(
