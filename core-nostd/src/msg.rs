@@ -157,7 +157,8 @@ pub struct Out {
     pub vehicle: u8,
     /// The step it left the mission in.
     pub step: u32,
-    /// Its position and velocity at that step's start.
+    /// Its position and velocity at that step's start (NaN when it knows
+    /// none: it left before any navigation fix, as after a restart).
     pub state: [f32; 4],
     /// Whether it is landing (else it holds where it stopped).
     pub landing: bool,

@@ -29,7 +29,7 @@
 //!
 //! Invariants: no panic, no allocation, a bounded loop (at most 200 steps of the
 //! division); every finite f32 [`Shortest`] writes reads back bit for bit, in at
-//! most 16 bytes (`-1.2345678e-38`).
+//! most 16 bytes (`-8169486000000.0`, `-1.2345678e-38`).
 
 use core::num::NonZeroU128;
 

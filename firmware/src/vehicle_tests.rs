@@ -962,8 +962,8 @@ fn with_no_segment_the_stream_holds_the_fix() {
 
 /// The safe state after a restart mid-mission (the M4F image boots into it
 /// after a watchdog reset): the vehicle holds where its autopilot says it is,
-/// never moves it, and tells the team it is out, again every second, with
-/// that position.
+/// never moves it, and tells the team it is out at once, then again every
+/// second with that position.
 #[test]
 fn after_a_restart_the_vehicle_holds_and_tells_the_team_it_is_out() {
     use crate::link::Link as _;
@@ -986,17 +986,70 @@ fn after_a_restart_the_vehicle_holds_and_tells_the_team_it_is_out() {
     let seal = mission::seal(TEAM, Strategy::Pairwise, mission::SEED);
     let mut opener = Opener::<TEAM>::new(seal.key, 1, TEAM, seal.digest);
     let mut link = SerialLink::<_, { link_buffer_len(TEAM) }>::new(bus.port(1).unwrap());
-    let mut opened = 0;
+    let (mut opened, mut at_fix) = (0, 0);
     while let Ok(Some(frame)) = link.recv() {
         let (m, _) = opener.open(frame).unwrap();
         let Message::Out(o) = m else {
             panic!("{m:?}");
         };
-        assert_eq!(
-            (o.vehicle, o.state, o.landing),
-            (0, [12.0, 7.0, 0.0, 0.0], false)
-        );
-        opened += 1;
+        assert_eq!((o.vehicle, o.landing), (0, false));
+        // The first goes out at once, before the autopilot's first fix:
+        // its state is unknown then.
+        if opened == 0 && o.state.iter().all(|x| x.is_nan()) {
+            opened += 1;
+            continue;
+        }
+        assert_eq!(o.state, [12.0, 7.0, 0.0, 0.0], "{o:?}");
+        (opened, at_fix) = (opened + 1, at_fix + 1);
     }
     assert_eq!(opened, r.notices);
+    assert!(at_fix >= 2, "{at_fix} notices at the fix");
+}
+
+/// A vehicle that leaves before any navigation fix (a restart whose
+/// autopilot has not reported yet) still tells its team, with an unknown
+/// (NaN) state: a teammate marks it out and keeps the state it last heard.
+#[test]
+fn a_vehicle_out_before_any_fix_still_tells_the_team() {
+    use crate::link::Link as _;
+    use crate::runtime::FailsafeReason;
+    use cosearch_core::seal::Opener;
+    let clock = Cell::new(0u64);
+    let bus = Bus::<3, BUS_CAP>::new();
+    let truth = STARTS.map(|p| Cell::new(at_rest(p)));
+    let full = [Cell::new(false), Cell::new(false)];
+    let mut a1 = Box::new(TestAgent::new(&agent_config(1), sensor()).unwrap());
+    let mut v = restartable(
+        &mut a1,
+        1,
+        bus.port(1).unwrap(),
+        runtime_config(),
+        &truth,
+        &full,
+        &clock,
+    );
+    v.autopilot_mut().silence_navigation(true);
+    v.leave_mission(FailsafeReason::Restarted);
+    for _ in 0..1_500 {
+        let _ = v.poll();
+        clock.set(clock.get() + 1);
+    }
+    assert_eq!(v.phase(), Phase::Failsafe);
+    let SealConfig { key, digest, .. } = seal();
+    let mut opener = Opener::<TEAM>::new(key, 0, TEAM, digest);
+    let mut link = SerialLink::<_, { link_buffer_len(TEAM) }>::new(bus.port(0).unwrap());
+    let mut a0 = TestAgent::new(&agent_config(0), sensor()).unwrap();
+    let mut notices = 0;
+    while let Ok(Some(frame)) = link.recv() {
+        let (m, _) = opener.open(frame).unwrap();
+        let Message::Out(o) = m else {
+            panic!("{m:?}");
+        };
+        assert!(o.state.iter().all(|x| x.is_nan()), "{o:?}");
+        a0.receive(&m, 0).unwrap();
+        notices += 1;
+    }
+    assert_eq!(notices, 2, "at 0 and 1 s");
+    assert_eq!(a0.teammates_out(), 0b10);
+    assert_eq!(a0.presumed_lost(), 0b10);
 }

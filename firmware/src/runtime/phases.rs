@@ -300,13 +300,18 @@ where
                 let state = state.or(fix.map(|k| clamp_into(&dynamics, k)));
                 let landing = self.config.failsafe == FailsafeAction::Land;
                 let mut notice_ms = notice_ms;
-                if let (true, Some(k)) = (now >= notice_ms, state) {
-                    let (p, v) = (k.position, k.velocity);
+                if now >= notice_ms {
+                    // With no state known yet (no fix since a restart), NaN:
+                    // teammates mark it out and keep the state they last
+                    // heard.
+                    let k = state.map_or([f32::NAN; 4], |k| {
+                        [k.position[0], k.position[1], k.velocity[0], k.velocity[1]]
+                    });
                     // Sealed and sent by `flush`, in the measurement's slot.
                     self.out_measurement = Some(Message::Out(Out {
                         vehicle: u8::try_from(self.agent.id()).unwrap_or(u8::MAX),
                         step: since,
-                        state: [p[0], p[1], v[0], v[1]],
+                        state: k,
                         landing,
                     }));
                     notice_ms = now.saturating_add(OUT_REPEAT_MS);
