@@ -35,6 +35,14 @@ impl Preset {
         f32_literal(self.get(path), path)
     }
 
+    /// A boolean.
+    fn bool(&self, path: &str) -> String {
+        match self.get(path).as_bool() {
+            Some(b) => b.to_string(),
+            None => panic!("presets/paper.toml: {path} is not a boolean"),
+        }
+    }
+
     /// A non-negative integer.
     fn int(&self, path: &str) -> String {
         match self.get(path).as_integer() {
@@ -102,6 +110,7 @@ impl Preset {
         resampler: {resampler},
         neff_fraction: {neff_fraction},
         roughening: {roughening},
+        monitor: {monitor},
     }},
     mi: MiSpec {{ bins: {bins}, pair_bins: {pair_bins}, method: {method} }},
     planner: PlannerSpec {{
@@ -145,6 +154,7 @@ impl Preset {
             ),
             neff_fraction = self.f32("filter.neff_fraction"),
             roughening = self.f32("filter.roughening"),
+            monitor = self.bool("filter.monitor"),
             bins = self.int("mi.bins"),
             pair_bins = self.int("mi.pair_bins"),
             method = self.choice(

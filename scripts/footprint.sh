@@ -13,6 +13,7 @@
 # (N = 1000, Q = 256, 4-vehicle team) and stack_peak_bytes = the painted-stack peak,
 # and its ICOUNT lines, instructions counted under `-icount shift=0`:
 # single_mi_instructions (one fast single MI, N = 1000, Q = 256),
+# surprise_instructions (the consistency monitor's test of one reading, as many),
 # seal_frame_instructions and open_frame_instructions (sealing and opening a
 # 4-vehicle proposal, the largest frame: HMAC-SHA256 and the checks),
 # team_step_max_instructions (the dearest interval between two step reports: a full
@@ -43,7 +44,7 @@ if [ -n "${COSEARCH_M4F_LOG:-}" ]; then
         echo "footprint: SysTick calibration '${cal:-missing}' per mille, not 1000: the instruction counts are off" >&2
         exit 1
     fi
-    for key in vehicle_ram_bytes stack_peak_bytes single_mi_instructions \
+    for key in vehicle_ram_bytes stack_peak_bytes single_mi_instructions surprise_instructions \
         seal_frame_instructions open_frame_instructions \
         team_step_max_instructions agent_step_instructions; do
         value=$(awk -v k="$key" '($1 == "FOOTPRINT" || $1 == "ICOUNT") && $2 == k { print $3; exit }' "$COSEARCH_M4F_LOG")

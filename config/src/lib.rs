@@ -99,6 +99,7 @@ impl Params {
             },
             neff_fraction: self.filter.neff_fraction,
             roughening: self.filter.roughening,
+            monitor: self.filter.monitor,
         }
     }
 

@@ -132,6 +132,15 @@ pub struct FilterSpec {
     pub neff_fraction: f32,
     /// Gordon roughening K.
     pub roughening: f32,
+    /// Whether each vehicle runs the consistency monitor over what it fuses
+    /// (on when absent).
+    #[serde(default = "monitor_on")]
+    pub monitor: bool,
+}
+
+#[cfg(feature = "serde")]
+fn monitor_on() -> bool {
+    true
 }
 
 /// MI paths.

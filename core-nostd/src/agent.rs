@@ -7,7 +7,9 @@
 //! 2. **share**: [`Agent::receive`] takes peers' messages (any order);
 //! 3. **fuse**: [`Agent::fuse`] updates the filter with every measurement of step t
 //!    in vehicle-id order (deterministic), rejecting non-finite ones, then resamples
-//!    and roughens when Neff < n/2;
+//!    and roughens when Neff < n/2; the consistency monitor ([`crate::monitor`])
+//!    first holds the readings to the filter's prediction of them, and sets aside
+//!    stuck and suspect ones or widens a filter they show wrong;
 //! 4. **plan**: [`Agent::plan`] starts Algorithm 1 (or solves the centralized
 //!    joint problem for the `Joint` strategy); proposals come back from
 //!    [`Agent::receive`] and [`Agent::poll`] until [`Agent::is_planned`] (the plan
@@ -35,7 +37,10 @@
 //! rejected call returns an [`AgentError`] and changes nothing it has not reported.
 
 use crate::filter::{FilterConfig, FilterError, ParticleFilter, Prior};
-use crate::info::{Mi, MiError, MiMemo, MiMethod, MiScratch, MiSession, Quadrature, DEFAULT_WORK};
+use crate::info::{
+    Mi, MiError, MiMemo, MiMethod, MiScratch, MiSession, Quadrature, Surprise, DEFAULT_WORK,
+};
+use crate::monitor::{Health, Monitor, WIDEN_SHARE};
 use crate::msg::{Measurement, Message, ProposalWire, Query, Sighting, Sightings};
 #[cfg(feature = "joint")]
 use crate::planner::centralized;
@@ -179,6 +184,13 @@ pub struct FuseReport {
     pub rejected: u8,
     /// Whether the filter resampled.
     pub resampled: bool,
+    /// Readings not fused because they repeated their sender's last one
+    /// ([`crate::monitor`]).
+    pub stuck: u8,
+    /// Readings not fused because their sender is suspect.
+    pub set_aside: u8,
+    /// Whether the monitor widened the filter before fusing.
+    pub widened: bool,
 }
 
 /// Default capacity of an agent's MI memo (see [`MiMemo`]): 20 bytes a slot.
@@ -241,6 +253,8 @@ pub struct Agent<
     /// Teammates that said they left the mission ([`Out`]; bit per id).
     out: u32,
     inbox: heapless::Vec<Measurement, INBOX>,
+    /// The consistency monitor over what is fused.
+    monitor: Monitor<V>,
     /// Bit d of entry j: sender j's measurement of step `step - d` was fused (or
     /// refused by the filter), so it is never fused again.
     fused: [u64; V],
@@ -352,6 +366,7 @@ impl<
             stood_down: 0,
             out: 0,
             inbox: heapless::Vec::new(),
+            monitor: Monitor::new(),
             fused: [0; V],
             joint_control: None,
         }
@@ -433,6 +448,7 @@ impl<
         self.stood_down = 0;
         self.out = 0;
         self.inbox.clear();
+        self.monitor = Monitor::new();
         self.fused = [0; V];
         self.joint_control = None;
         Ok(())
@@ -861,11 +877,25 @@ impl<
             }
         }
         let inbox = core::mem::take(&mut self.inbox);
-        for m in &inbox {
+        let judgement = self.judge(&inbox);
+        if judgement.widen {
+            self.filter
+                .widen(WIDEN_SHARE, &mut self.rng, self.mi_scratch.filter_scratch());
+            report.widened = true;
+        }
+        for (k, m) in inbox.iter().enumerate() {
             // `receive` and `sense` queue only steps within the window.
             let age = self.step.wrapping_sub(m.step);
             if let Some(f) = self.fused.get_mut(usize::from(m.vehicle)) {
                 *f |= 1u64.checked_shl(age).unwrap_or(0);
+            }
+            if judgement.stuck & bit(k) != 0 {
+                report.stuck += 1;
+                continue;
+            }
+            if judgement.set_aside & bit(usize::from(m.vehicle)) != 0 {
+                report.set_aside += 1;
+                continue;
             }
             let at = Vector2::from(m.position);
             let finite = m.z.is_finite() && at.iter().all(|c| c.is_finite());
@@ -889,6 +919,73 @@ impl<
             .resample_if_needed(&mut self.rng, self.mi_scratch.filter_scratch());
         self.memo.clear();
         report
+    }
+
+    /// The monitor's judgement of one fusion's readings (in `inbox` order):
+    /// which repeat their sender's last one (bit k of `stuck`, by position in
+    /// `inbox`), whose sender is suspect, and whether to widen first. Every
+    /// finite reading is tested against the filter as it is now. With the
+    /// monitor off, nothing is tested or set aside.
+    fn judge(&mut self, inbox: &[Measurement]) -> Judged {
+        let mut judged = Judged::default();
+        if !self.filter.config().monitor {
+            return judged;
+        }
+        // A test that cannot run (scratch too small) finds nothing wrong.
+        let calm = Surprise {
+            tail: 1.0,
+            rank: 0.5,
+        };
+        let mut tested = [(usize::MAX, calm); INBOX];
+        let mi = Mi::new(&self.sensor, &self.quad, MiMethod::Fast);
+        for (k, (m, slot)) in inbox.iter().zip(tested.iter_mut()).enumerate() {
+            let finite = m.z.is_finite() && m.position.iter().all(|c| c.is_finite());
+            if !finite {
+                continue;
+            }
+            let sender = usize::from(m.vehicle);
+            if self.monitor.repeats(sender, m.z) {
+                judged.stuck |= bit(k);
+                continue;
+            }
+            let x = mi.as_ref().map_or(Ok(calm), |mi| {
+                mi.surprise(
+                    &self.filter,
+                    Vector2::from(m.position),
+                    m.z,
+                    &mut self.mi_scratch,
+                )
+            });
+            *slot = (sender, x.unwrap_or(calm));
+        }
+        let j = self.monitor.judge(
+            tested[..inbox.len().min(INBOX)]
+                .iter()
+                .copied()
+                .filter(|&(sender, _)| sender != usize::MAX),
+            self.step,
+        );
+        judged.widen = j.widen;
+        judged.set_aside = j.set_aside;
+        judged
+    }
+
+    /// What the consistency monitor says about this vehicle's estimate
+    /// ([`crate::monitor`]); with the monitor off, always consistent.
+    pub fn health(&self) -> Health {
+        self.monitor.health(self.step)
+    }
+
+    /// P(theta in D) for the square D of side `side` centred on the estimate,
+    /// as the vehicle reports it: 0 while the monitor finds the estimate
+    /// inconsistent (the filter cannot vouch for its own posterior then), and 0
+    /// for a side the filter refuses.
+    pub fn p_in_d(&self, side: f32) -> f32 {
+        if self.health().consistent {
+            self.filter.prob_near_estimate(side).unwrap_or(0.0)
+        } else {
+            0.0
+        }
     }
 
     /// Starts planning this step from the team states last heard (own state exact).
@@ -1113,6 +1210,17 @@ impl<
     }
 }
 
+/// One fusion's handling of its readings ([`Agent::fuse`]).
+#[derive(Debug, Clone, Copy, Default)]
+struct Judged {
+    /// Bit k: the inbox's reading k is stuck.
+    stuck: u32,
+    /// Senders whose readings are not fused.
+    set_aside: u32,
+    /// Widen before fusing.
+    widen: bool,
+}
+
 /// Bit of vehicle `i` in a team mask (0 from `i` = 32 on).
 fn bit(i: usize) -> u32 {
     u32::try_from(i)
@@ -1161,7 +1269,7 @@ mod tests {
         assert_eq!(size_of::<Planner<4>>(), 640);
         assert_eq!(
             size_of::<Agent<BearingSensor, 1000, 4, 256, 32, 1344, 256>>(),
-            32_168
+            32_272
         );
     }
 
@@ -1467,9 +1575,11 @@ mod tests {
         }
         assert_eq!(a.receive(&m(1, 0, 0.9), 0), Err(AgentError::Duplicate));
         a.receive(&m(1, 1, 0.9), 0).unwrap();
+        // Readings that differ step to step: a repeated one is stuck (below).
         for step in 1..=steps {
             for vehicle in 1..3 {
-                a.receive(&m(vehicle, step, 0.1), 0).unwrap();
+                a.receive(&m(vehicle, step, 0.1 + 1e-3 * step as f32), 0)
+                    .unwrap();
             }
         }
         assert_eq!(a.receive(&m(2, 0, 0.1), 0), Err(AgentError::InboxFull));
@@ -1488,6 +1598,58 @@ mod tests {
         a.receive(&m(2, FUSED_WINDOW, 0.1), 0).unwrap();
         assert!(same_bits(a.filter(), &fused));
     }
+    #[test]
+    fn a_repeated_reading_is_not_fused_and_a_prior_that_excludes_the_truth_widens() {
+        let mut a = fly(1, Strategy::Single, &[3], 0).remove(0);
+        a.sense(0.7).unwrap();
+        assert_eq!(a.fuse().fused, 1);
+        a.advance(Vector2::new(1.0, 0.0));
+        a.sense(0.7).unwrap();
+        let before = a.filter().clone();
+        let r = a.fuse();
+        assert_eq!((r.fused, r.stuck), (0, 1));
+        assert!(same_bits(a.filter(), &before));
+        assert_eq!(a.health().stuck, 0b1);
+        a.advance(Vector2::new(1.0, 0.0));
+        a.sense(0.71).unwrap();
+        assert_eq!(a.fuse().fused, 1);
+        assert_eq!(a.health().stuck, 0);
+
+        // A prior around (35, 35), readings from the start towards (30, 5): a
+        // lone vehicle is its own majority, so the filter widens, the estimate
+        // is inconsistent (P(D) reported 0) for QUIET_STEPS steps, and it moves
+        // towards the readings.
+        let mut c = config(0, 1, Strategy::Single, 3);
+        c.prior = Prior::Gaussian {
+            mean: crate::filter::State::<2>::new(35.0, 35.0),
+            std: crate::filter::State::<2>::new(1.0, 1.0),
+        };
+        let mut a = Box::new(TestAgent::new(&c, BearingSensor::bounded(0.1).unwrap()).unwrap());
+        let from = a.kinematics().position;
+        let to = Vector2::new(30.0f32, 5.0);
+        let z = (to[1] - from[1]).atan2(to[0] - from[0]);
+        let mut widened = None;
+        for step in 0..4u32 {
+            a.sense(z + 1e-3 * step as f32).unwrap();
+            if a.fuse().widened {
+                widened.get_or_insert(step);
+            }
+            if widened.is_some_and(|w| step - w < crate::monitor::QUIET_STEPS) {
+                assert!(!a.health().consistent, "step {step}");
+                assert_eq!(a.p_in_d(2.0), 0.0);
+            }
+            a.advance(Vector2::zeros());
+        }
+        assert!(widened.is_some(), "never widened");
+        assert!(a.health().widenings >= 1);
+        let est = a.filter().position_estimate();
+        assert!(est[1] < 20.0, "the estimate stayed at the prior: {est:?}");
+        for _ in 0..crate::monitor::QUIET_STEPS {
+            a.advance(Vector2::zeros());
+        }
+        assert!(a.health().consistent);
+    }
+
     #[test]
     fn rejoin_jumps_forward_braking_and_keeps_the_fused_record() {
         let sensor = BearingSensor::bounded(0.1).unwrap();

@@ -35,6 +35,7 @@ pub mod capacity;
 pub mod filter;
 pub mod info;
 pub mod math;
+pub mod monitor;
 pub mod msg;
 pub mod optimize;
 pub mod penalty;

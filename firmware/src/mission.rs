@@ -30,6 +30,7 @@ use core::cell::Cell;
 use cosearch_config::{init_paper_agent, paper, BuildError, ParamError};
 use cosearch_core::agent::{AgentError, Strategy};
 use cosearch_core::capacity::flight;
+use cosearch_core::monitor::Health;
 use cosearch_core::rng::{stream, stream_seed};
 use cosearch_core::seal::TeamKey;
 use cosearch_core::vehicle::Kinematics;
@@ -98,6 +99,8 @@ pub struct StepReport {
     pub min_separation_m: f32,
     /// Most planner rounds any vehicle took.
     pub rounds: u8,
+    /// What vehicle 0's consistency monitor says after the step's fusion.
+    pub health: Health,
 }
 
 /// The mission's end.
@@ -214,14 +217,33 @@ pub fn vehicle<'a, M: Motion>(
     .map_err(MissionError::Vehicle)
 }
 
+/// What [`observe`] reads from a vehicle.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Observed {
+    /// MMSE estimate, metres.
+    pub estimate: [f32; 2],
+    /// P(target within D) as the vehicle reports it.
+    pub p_in_d: f32,
+    /// Planner rounds of the step.
+    pub rounds: u8,
+    /// What the consistency monitor says.
+    pub health: Health,
+}
+
 /// What the mission reads from a vehicle after it advanced: its MMSE estimate, the
-/// P(target within D) around it (0 if the filter cannot say) and the planner
+/// P(target within D) around it (0 if the filter cannot say or its consistency
+/// monitor finds it inconsistent), what that monitor says, and the planner
 /// rounds of the step.
-pub fn observe<M: Motion>(v: &MissionVehicle<'_, M>) -> ([f32; 2], f32, u8) {
-    let f = v.agent().filter();
-    let est = f.position_estimate();
-    let p = f.prob_near_estimate(paper::D_SIDE).unwrap_or(0.0);
-    ([est[0], est[1]], p, v.agent().planner().rounds())
+pub fn observe<M: Motion>(v: &MissionVehicle<'_, M>) -> Observed {
+    let est = v.agent().filter().position_estimate();
+    // 0 while the consistency monitor finds the estimate inconsistent.
+    let p = v.agent().p_in_d(paper::D_SIDE);
+    Observed {
+        estimate: [est[0], est[1]],
+        p_in_d: p,
+        rounds: v.agent().planner().rounds(),
+        health: v.agent().health(),
+    }
 }
 
 /// Polling rounds (1 ms of the mission clock each) before a mission counts as hung.
@@ -290,7 +312,7 @@ pub fn fly_with<M: Motion>(
         vehicles.push(v).map_err(|_| MissionError::Team)?;
     }
     // Vehicle 0's estimate and planner rounds when it finished each step.
-    let mut seen: [Option<([f32; 2], f32, u8)>; MAX_STEPS] = [None; MAX_STEPS];
+    let mut seen: [Option<Observed>; MAX_STEPS] = [None; MAX_STEPS];
     let mut reported = 0u32;
     let mut closest = f32::INFINITY;
     let mut closest_any = f32::INFINITY;
@@ -324,7 +346,13 @@ pub fn fly_with<M: Motion>(
         // A step is reported once every vehicle has flown it.
         let done = vehicles.iter().map(|v| v.step()).min().unwrap_or(0);
         while reported < done.min(paper::STEPS) {
-            let Some((estimate, p_in_d, plan_rounds)) = seen[reported as usize] else {
+            let Some(Observed {
+                estimate,
+                p_in_d,
+                rounds: plan_rounds,
+                health,
+            }) = seen[reported as usize]
+            else {
                 return Err(MissionError::Hung);
             };
             reported += 1;
@@ -343,6 +371,7 @@ pub fn fly_with<M: Motion>(
                 p_in_d,
                 min_separation_m: sep,
                 rounds: plan_rounds,
+                health,
             };
             on_step(&report);
             last = Some(report);

@@ -80,6 +80,18 @@ pub struct BatchSummary {
     pub localized_fraction: f64,
     /// Time to localize over the runs that did.
     pub time_to_localize: MeanCi,
+    /// Fraction of runs that reported P(D) >= threshold with the target
+    /// outside D at some step.
+    #[serde(default)]
+    pub wrongly_localized_fraction: f64,
+    /// Fraction of runs whose last step reported P(D) >= threshold with the
+    /// target outside D.
+    #[serde(default)]
+    pub wrongly_localized_at_end_fraction: f64,
+    /// Fraction of runs in which the lead's consistency monitor widened its
+    /// filter or set a sender's readings aside.
+    #[serde(default)]
+    pub monitor_acted_fraction: f64,
     /// Smallest separation over all runs, metres.
     pub min_separation_m: f64,
 }
@@ -132,6 +144,11 @@ impl BatchSummary {
             error_m: (0..steps).map(|k| mean_at(k, &|s| &s.error_m)).collect(),
             localized_fraction: localized.len() as f64 / runs.len().max(1) as f64,
             time_to_localize: MeanCi::of(&localized),
+            wrongly_localized_fraction: share(&runs, |s| s.wrongly_localized),
+            wrongly_localized_at_end_fraction: share(&runs, |s| s.wrongly_localized_at_end),
+            monitor_acted_fraction: share(&runs, |s| {
+                s.widenings > 0 || !s.suspect_vehicles.is_empty()
+            }),
             min_separation_m: runs
                 .iter()
                 .map(|r| f(r.summary.min_separation_m))
@@ -206,7 +223,7 @@ pub fn run_batch(
                 bar.inc(1);
                 Ok(RunRecord {
                     run: r,
-                    summary: MissionSummary::of(&trace, s.localization.p_threshold),
+                    summary: MissionSummary::of(&trace, &s.localization),
                 })
             })
             .collect()
@@ -284,11 +301,6 @@ pub struct CompareRow {
 
 /// The comparison as a Markdown table.
 pub fn compare_markdown(rows: &[CompareRow]) -> String {
-    let ci = |m: &MeanCi, digits: usize| match (m.mean, m.ci95) {
-        (Some(a), Some(b)) => format!("{a:.digits$} ± {b:.digits$}"),
-        (Some(a), None) => format!("{a:.digits$}"),
-        _ => "-".into(),
-    };
     let mut s = String::from(
         "| strategy | runs | final error [m] | final P(D) | localized | time to localize | min separation [m] |\n\
          | --- | ---: | ---: | ---: | ---: | ---: | ---: |\n",
@@ -304,6 +316,56 @@ pub fn compare_markdown(rows: &[CompareRow]) -> String {
             100.0 * b.localized_fraction,
             ci(&b.time_to_localize, 1),
             b.min_separation_m
+        );
+    }
+    s
+}
+
+/// `mean ± ci95` to `digits` decimals, the mean alone, or "-".
+fn ci(m: &MeanCi, digits: usize) -> String {
+    match (m.mean, m.ci95) {
+        (Some(a), Some(b)) => format!("{a:.digits$} ± {b:.digits$}"),
+        (Some(a), None) => format!("{a:.digits$}"),
+        _ => "-".into(),
+    }
+}
+
+/// The fraction of `runs` whose summary has `it`.
+fn share(runs: &[&RunRecord], it: impl Fn(&MissionSummary) -> bool) -> f64 {
+    runs.iter().filter(|r| it(&r.summary)).count() as f64 / runs.len().max(1) as f64
+}
+
+/// One row of the consistency monitor's table in `cosearch faults`: a fault
+/// the monitor is for, flown with the monitor off or on.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct MonitorRow {
+    /// The fault, in words.
+    pub fault: String,
+    /// Whether the monitor was on.
+    pub monitor: bool,
+    /// The batch summary.
+    pub summary: BatchSummary,
+}
+
+/// The monitor's table as Markdown: each fault before (monitor off) and
+/// after (on).
+pub fn monitor_markdown(rows: &[MonitorRow]) -> String {
+    let mut s = String::from(
+        "| fault | monitor | runs | localized | P(D) >= 0.9 with the target outside D: at some step | at the end | final error [m] | monitor acted |\n\
+         | --- | --- | ---: | ---: | ---: | ---: | ---: | ---: |\n",
+    );
+    for r in rows {
+        let b = &r.summary;
+        s += &format!(
+            "| {} | {} | {} | {:.0}% | {:.0}% | {:.0}% | {} | {:.0}% |\n",
+            r.fault,
+            if r.monitor { "on" } else { "off" },
+            b.runs,
+            100.0 * b.localized_fraction,
+            100.0 * b.wrongly_localized_fraction,
+            100.0 * b.wrongly_localized_at_end_fraction,
+            ci(&b.final_error_m, 2),
+            100.0 * b.monitor_acted_fraction,
         );
     }
     s
@@ -338,11 +400,7 @@ pub fn faults_markdown(rows: &[FaultRow]) -> String {
             Some(l) => format!("{l}"),
             None => format!("{} (+ a failure, a stuck sensor)", b.scenario),
         };
-        let p = match (b.p_in_d_final.mean, b.p_in_d_final.ci95) {
-            (Some(a), Some(c)) => format!("{a:.3} ± {c:.3}"),
-            (Some(a), None) => format!("{a:.3}"),
-            _ => "-".into(),
-        };
+        let p = ci(&b.p_in_d_final, 3);
         s += &format!(
             "| {level} | {} | {} / {} / {} | {} | {p} | {:.0}% | {:.3} |\n",
             pct(r.radio_loss),

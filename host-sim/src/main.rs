@@ -557,7 +557,7 @@ fn mission(s: &Scenario, seed: Option<u64>, out: &Path) -> Result<String, InputE
     let seed = seed.unwrap_or(s.seed);
     let trace =
         world::run_mission(s, seed, s.target.position).map_err(|e| InputError(e.to_string()))?;
-    let summary = MissionSummary::of(&trace, s.localization.p_threshold);
+    let summary = MissionSummary::of(&trace, &s.localization);
     std::fs::create_dir_all(out).map_err(io_error(out))?;
     write_json(&out.join("trace.json"), &trace)?;
     write_json(&out.join("summary.json"), &summary)?;
@@ -573,6 +573,7 @@ fn mission(s: &Scenario, seed: Option<u64>, out: &Path) -> Result<String, InputE
             .map_or("never".to_string(), |t| t.to_string()),
         summary.min_separation_m
     );
+    text += &monitor_line(&summary);
     for f in ["trace.json", "summary.json"]
         .iter()
         .map(|f| out.join(f))
@@ -581,6 +582,18 @@ fn mission(s: &Scenario, seed: Option<u64>, out: &Path) -> Result<String, InputE
         text += &format!("wrote {}\n", f.display());
     }
     Ok(text)
+}
+
+/// What the lead's consistency monitor did, as a line (empty when it stayed
+/// quiet).
+fn monitor_line(m: &MissionSummary) -> String {
+    if m.widenings == 0 && m.stuck_vehicles.is_empty() && m.suspect_vehicles.is_empty() {
+        return String::new();
+    }
+    format!(
+        "monitor: widened {} times, inconsistent {} steps, stuck vehicles {:?}, suspect vehicles {:?}\n",
+        m.widenings, m.inconsistent_steps, m.stuck_vehicles, m.suspect_vehicles
+    )
 }
 
 /// `cosearch team`: the mission as a team of processes, `run`'s outputs and
@@ -594,7 +607,7 @@ fn team_mission(
     let seed = seed.unwrap_or(s.seed);
     let flown =
         team::fly(s, seed, s.target.position, options, &out.join("team")).map_err(InputError)?;
-    let summary = MissionSummary::of(&flown.trace, s.localization.p_threshold);
+    let summary = MissionSummary::of(&flown.trace, &s.localization);
     write_json(&out.join("trace.json"), &flown.trace)?;
     write_json(&out.join("summary.json"), &summary)?;
     write_json(&out.join("team.json"), &flown.team)?;
@@ -618,6 +631,7 @@ fn team_mission(
         flown.team.min_separation_all_m,
         flown.team.vehicles.iter().map(|v| v.processes - 1).sum::<u32>(),
     );
+    text += &monitor_line(&summary);
     for f in ["trace.json", "summary.json", "team.json"]
         .iter()
         .map(|f| out.join(f))
@@ -646,9 +660,24 @@ fn faults(levels: &[f32], series: &Series) -> Result<String, InputError> {
         });
     }
     let table = batch::faults_markdown(&rows);
-    series.write("faults", table, &rows, |dir| {
+    let table = series.write("faults", table, &rows, |dir| {
         figures::write_faults(&rows, dir)
-    })
+    })?;
+    let mut monitor = Vec::new();
+    for (fault, s) in Scenario::monitor_cases()? {
+        for on in [false, true] {
+            let mut s = s.clone();
+            s.filter.monitor = on;
+            monitor.push(batch::MonitorRow {
+                fault: fault.clone(),
+                monitor: on,
+                summary: series.summary(&s, &s.name)?,
+            });
+        }
+    }
+    let monitor_table = batch::monitor_markdown(&monitor);
+    let monitor_table = series.write("monitor", monitor_table, &monitor, |_| Ok(Vec::new()))?;
+    Ok(format!("{table}\n{monitor_table}"))
 }
 
 /// `cosearch compare`: one batch per preset, on the same seeds and targets.

@@ -84,6 +84,9 @@ pub struct Scenario {
     /// Faulty sensor readings.
     #[serde(default)]
     pub sensor_faults: SensorFaults,
+    /// A prior that excludes the truth (none by default).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub wrong_prior: Option<WrongPrior>,
     /// Each vehicle's simulated autopilot in a team of processes (`cosearch
     /// team`, `cosearch world`); `run` and `batch` fly perfect ones.
     #[serde(default, skip_serializing_if = "AutopilotSim::is_perfect")]
@@ -662,6 +665,42 @@ pub struct SensorFaults {
     /// Sensors that freeze from a step on.
     #[serde(default)]
     pub stuck: Vec<StuckSensor>,
+    /// Sensors whose readings are off by a fixed angle from a step on.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub bias: Vec<BiasedSensor>,
+}
+
+/// A sensor that, from a step on, reads the true bearing plus a fixed offset
+/// (a misaligned mount, a compass error), wrapped into [-pi, pi).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BiasedSensor {
+    /// Vehicle id.
+    pub vehicle: usize,
+    /// First step whose reading is off.
+    #[serde(default)]
+    pub at_step: u32,
+    /// The offset, radians.
+    pub radians: f32,
+}
+
+/// A prior that excludes the truth: every vehicle's prior is a Gaussian
+/// centred `offset` away from the target (clamped into the field), with
+/// standard deviation `std` on each axis, whatever the `[prior]` section says.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct WrongPrior {
+    /// The prior's centre less the target, metres.
+    pub offset: [f32; 2],
+    /// Its standard deviation on each axis, metres.
+    pub std: f32,
+}
+
+impl WrongPrior {
+    /// The prior's centre for the target at `target` in `field`.
+    pub fn mean(&self, target: [f32; 2], field: &Field) -> [f32; 2] {
+        [0, 1].map(|a| (target[a] + self.offset[a]).clamp(field.lo[a], field.hi[a]))
+    }
 }
 
 /// A sensor that, from a step on, repeats its last reading before that step.
@@ -683,6 +722,7 @@ impl SensorFaults {
             nan: 0.1 * level,
             inf: 0.1 * level,
             stuck: Vec::new(),
+            bias: Vec::new(),
         }
     }
 }
@@ -764,6 +804,49 @@ impl Scenario {
         }];
         s.validate()?;
         Ok(s)
+    }
+
+    /// The faults the consistency monitor is for, on `paper-4-pairwise` flown
+    /// 20 steps, each named: every sensor stuck from step 2; vehicle 1's
+    /// sensor off by 0.3 rad (3 sigma, 17 degrees); a prior 18 m from the
+    /// target with a standard deviation of 1.5 m. The monitor is on in each
+    /// (`filter.monitor`).
+    pub fn monitor_cases() -> Result<Vec<(String, Self)>, InputError> {
+        let base = || -> Result<Self, InputError> {
+            let mut s = Self::preset("paper-4-pairwise")?;
+            s.steps = 20;
+            Ok(s)
+        };
+        let mut stuck = base()?;
+        stuck.sensor_faults.stuck = (0..4)
+            .map(|vehicle| StuckSensor {
+                vehicle,
+                at_step: 2,
+            })
+            .collect();
+        let mut bias = base()?;
+        bias.sensor_faults.bias = vec![BiasedSensor {
+            vehicle: 1,
+            at_step: 0,
+            radians: 0.3,
+        }];
+        let mut prior = base()?;
+        prior.wrong_prior = Some(WrongPrior {
+            offset: [-18.0, 0.0],
+            std: 1.5,
+        });
+        let cases = [
+            ("every sensor stuck from step 2", stuck),
+            ("vehicle 1's sensor off by 0.3 rad", bias),
+            ("a prior 18 m from the target, std 1.5 m", prior),
+        ];
+        cases
+            .into_iter()
+            .map(|(name, mut s)| {
+                s.name = format!("paper-4-pairwise: {name}");
+                s.validate().map(|()| (name.to_owned(), s))
+            })
+            .collect()
     }
 
     /// A preset by name.
@@ -1025,6 +1108,28 @@ impl Scenario {
                 &format!("sensor_faults.stuck[{k}].vehicle"),
                 format!("no vehicle {} in a team of {n}", st.vehicle),
             ));
+        }
+        for (k, b) in f.bias.iter().enumerate() {
+            if b.vehicle >= n {
+                return Err(bad(
+                    &format!("sensor_faults.bias[{k}].vehicle"),
+                    format!("no vehicle {} in a team of {n}", b.vehicle),
+                ));
+            }
+            if !(b.radians.is_finite() && b.radians.abs() <= std::f32::consts::PI) {
+                return Err(bad(
+                    &format!("sensor_faults.bias[{k}].radians"),
+                    "must be finite and within [-pi, pi]",
+                ));
+            }
+        }
+        if let Some(w) = &self.wrong_prior {
+            if !(w.offset.iter().all(|x| x.is_finite()) && w.std.is_finite() && w.std > 0.0) {
+                return Err(bad(
+                    "wrong_prior",
+                    "offset must be finite and std finite and > 0",
+                ));
+            }
         }
         Ok(())
     }

@@ -1,6 +1,7 @@
 //! Mission and batch summaries: the numbers a reader compares strategies by.
 
 use crate::radio::rejections_json;
+use crate::scenario::LocalizationSpec;
 use crate::world::Trace;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -24,6 +25,14 @@ pub struct MissionSummary {
     pub entropy_nats: Vec<f32>,
     /// First step with P(D) >= the threshold, or null.
     pub time_to_localize: Option<u32>,
+    /// Whether some step reported P(D) >= the threshold while the target lay
+    /// outside D: localized, confidently and wrongly.
+    #[serde(default)]
+    pub wrongly_localized: bool,
+    /// Whether the last step reported P(D) >= the threshold with the target
+    /// outside D.
+    #[serde(default)]
+    pub wrongly_localized_at_end: bool,
     /// Smallest separation among live vehicles over the mission, metres.
     pub min_separation_m: f32,
     /// Algorithm-1 rounds per step.
@@ -32,12 +41,27 @@ pub struct MissionSummary {
     /// zeros included).
     #[serde(default)]
     pub rejected_frames: BTreeMap<String, u32>,
+    /// Steps the lead's consistency monitor found its estimate inconsistent.
+    #[serde(default)]
+    pub inconsistent_steps: u32,
+    /// Times the lead's monitor widened its filter.
+    #[serde(default)]
+    pub widenings: u16,
+    /// Vehicles the lead found stuck at some step.
+    #[serde(default)]
+    pub stuck_vehicles: Vec<usize>,
+    /// Vehicles whose readings the lead set aside at some step.
+    #[serde(default)]
+    pub suspect_vehicles: Vec<usize>,
 }
 
 impl MissionSummary {
-    /// Summarizes a trace; `p_threshold` is the P(D) that counts as localized.
-    pub fn of(trace: &Trace, p_threshold: f32) -> Self {
+    /// Summarizes a trace by the localization criterion `loc`.
+    pub fn of(trace: &Trace, loc: &LocalizationSpec) -> Self {
         let steps = &trace.steps;
+        let p_threshold = loc.p_threshold;
+        let h = 0.5 * loc.d_side;
+        let outside = |e: [f32; 2]| (0..2).any(|a| (e[a] - trace.target[a]).abs() > h);
         Self {
             scenario: trace.scenario.clone(),
             seed: trace.seed,
@@ -50,6 +74,12 @@ impl MissionSummary {
                 .iter()
                 .find(|s| s.p_in_d >= p_threshold)
                 .map(|s| s.step),
+            wrongly_localized: steps
+                .iter()
+                .any(|s| s.p_in_d >= p_threshold && outside(s.estimate)),
+            wrongly_localized_at_end: steps
+                .last()
+                .is_some_and(|s| s.p_in_d >= p_threshold && outside(s.estimate)),
             min_separation_m: steps
                 .iter()
                 .map(|s| s.min_separation_m)
@@ -62,8 +92,18 @@ impl MissionSummary {
                 }
                 all
             },
+            inconsistent_steps: steps.iter().filter(|s| !s.consistent).count() as u32,
+            widenings: steps.iter().map(|s| s.widenings).max().unwrap_or(0),
+            stuck_vehicles: union(steps.iter().map(|s| &s.stuck)),
+            suspect_vehicles: union(steps.iter().map(|s| &s.suspect)),
         }
     }
+}
+
+/// The sorted union of the id lists.
+fn union<'a>(lists: impl Iterator<Item = &'a Vec<usize>>) -> Vec<usize> {
+    let set: std::collections::BTreeSet<usize> = lists.flatten().copied().collect();
+    set.into_iter().collect()
 }
 
 /// Mean and 95% confidence half-width (normal approximation, 1.96 standard errors).

@@ -571,6 +571,10 @@ fn build_trace(s: &Scenario, seed: u64, target: [f32; 2], lines: &[Vec<Report>])
             entropy_nats: lead.entropy_nats,
             error_m: distance(estimate, target),
             p_in_d: lead.p_in_d,
+            consistent: lead.consistent,
+            stuck: crate::world::ids(lead.stuck),
+            suspect: crate::world::ids(lead.suspect),
+            widenings: u16::try_from(lead.widenings).unwrap_or(u16::MAX),
             planner_rounds: here.iter().flatten().map(|l| l.rounds).max().unwrap_or(0),
             min_separation_m: if min_sep.is_finite() {
                 min_sep

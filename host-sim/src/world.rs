@@ -28,7 +28,8 @@
 use crate::radio::{rejections_json, DelayQueue, Radio};
 use crate::scenario::{Scenario, SensorFaults, StrategyName, MAX_PARTICLES, MAX_TEAM};
 use cosearch_core::agent::{AgentConfig, Strategy};
-use cosearch_core::filter::State;
+use cosearch_core::filter::{Prior, State};
+use cosearch_core::monitor::Health;
 use cosearch_core::msg::Message;
 use cosearch_core::rng::{stream, stream_seed};
 use cosearch_core::seal::Rejections;
@@ -96,6 +97,17 @@ fn faulty_reading(
     last: Option<f32>,
     draw: f32,
 ) -> (Option<f32>, Option<SensorFault>) {
+    let bias: f32 = faults
+        .bias
+        .iter()
+        .filter(|b| b.vehicle == vehicle && step >= b.at_step)
+        .map(|b| b.radians)
+        .sum();
+    let z = if bias == 0.0 {
+        z
+    } else {
+        cosearch_core::math::wrap_angle(z + bias)
+    };
     let stuck = faults
         .stuck
         .iter()
@@ -147,8 +159,21 @@ pub struct StepRecord {
     pub entropy_nats: f32,
     /// Estimate error, metres.
     pub error_m: f32,
-    /// P(theta in D), D centred on the estimate.
+    /// P(theta in D), D centred on the estimate: 0 while the lead's
+    /// consistency monitor finds its estimate inconsistent.
     pub p_in_d: f32,
+    /// Whether the lead's consistency monitor trusts its estimate.
+    #[serde(default = "yes")]
+    pub consistent: bool,
+    /// Vehicles whose latest reading the lead found stuck (absent when none).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub stuck: Vec<usize>,
+    /// Vehicles whose readings the lead sets aside (absent when none).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub suspect: Vec<usize>,
+    /// Times the lead's monitor widened its filter so far (absent when none).
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub widenings: u16,
     /// Most Algorithm-1 rounds any vehicle took part in.
     pub planner_rounds: u8,
     /// Smallest separation among live vehicles after moving, metres.
@@ -156,6 +181,19 @@ pub struct StepRecord {
     /// Frames the vehicles rejected this step, by reason (absent when none).
     #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
     pub rejected_frames: BTreeMap<String, u32>,
+}
+
+fn yes() -> bool {
+    true
+}
+
+fn is_zero(n: &u16) -> bool {
+    *n == 0
+}
+
+/// The ids whose bit is set in `mask`.
+pub(crate) fn ids(mask: u32) -> Vec<usize> {
+    (0..32).filter(|i| mask & (1 << i) != 0).collect()
 }
 
 /// The lead vehicle's particle set at a step, for the snapshot figures.
@@ -262,6 +300,10 @@ fn fly<'s>(
             entropy_nats: seen.entropy_nats,
             error_m: (Vector2::from(seen.estimate) - Vector2::from(target)).norm(),
             p_in_d: seen.p_in_d,
+            consistent: seen.health.consistent,
+            stuck: ids(seen.health.stuck),
+            suspect: ids(seen.health.suspect),
+            widenings: seen.health.widenings,
             planner_rounds: rounds,
             min_separation_m: if min_sep.is_finite() {
                 min_sep
@@ -319,6 +361,7 @@ struct Seen {
     estimate: [f32; 2],
     entropy_nats: f32,
     p_in_d: f32,
+    health: Health,
     snapshot: Option<Snapshot>,
 }
 
@@ -346,6 +389,13 @@ impl<'s> Mission<'s> {
                 .map_err(werr)?;
             digests.push(own.team_digest(n, core_strategy, seed));
             // Configured where it lives: a sim agent is too large for the stack.
+            let mut config = config;
+            if let Some(w) = &s.wrong_prior {
+                config.prior = Prior::Gaussian {
+                    mean: State::<2>::from(w.mean(target, &s.field)),
+                    std: State::<2>::new(w.std, w.std),
+                };
+            }
             let mut agent = Box::new(SimAgent::empty(sensor.clone()));
             agent.init(&config).map_err(werr)?;
             agents.push(agent);
@@ -531,14 +581,17 @@ impl<'s> Mission<'s> {
     /// fusion of step `t`, with its particles on a snapshot step.
     fn observe(&self, t: u32, alive: &[bool]) -> Result<Seen, WorldError> {
         let lead = alive.iter().position(|&live| live).unwrap_or(0);
-        let filter = self.agents[lead].filter();
+        let agent = &self.agents[lead];
+        let filter = agent.filter();
         let est = filter.position_estimate();
         let mut scratch = Box::new(cosearch_core::FilterScratch::<MAX_PARTICLES>::new());
         let loc = &self.s.localization;
         let entropy_nats = filter
             .entropy(loc.entropy_cell, &mut scratch)
             .map_err(werr)?;
-        let p_in_d = filter.prob_near_estimate(loc.d_side).map_err(werr)?;
+        // 0 while the monitor finds the estimate inconsistent (the scenario
+        // checks d_side, which the filter would refuse otherwise).
+        let p_in_d = agent.p_in_d(loc.d_side);
         let snapshot = SNAPSHOT_STEPS.contains(&(t + 1)).then(|| Snapshot {
             step: t + 1,
             particles: filter.states().iter().map(|p| [p[0], p[1]]).collect(),
@@ -548,6 +601,7 @@ impl<'s> Mission<'s> {
             estimate: [est[0], est[1]],
             entropy_nats,
             p_in_d,
+            health: agent.health(),
             snapshot,
         })
     }

@@ -289,7 +289,7 @@ proptest! {
         roughening in prop_oneof![2 => 0.0f32..1.0, 1 => nasty()],
         prior in prior_strategy(),
     ) {
-        let cfg = FilterConfig { resampler: Resampler::Systematic, neff_fraction, roughening };
+        let cfg = FilterConfig { resampler: Resampler::Systematic, neff_fraction, roughening, monitor: true };
         let cfg_ok = neff_fraction > 0.0 && neff_fraction <= 1.0 && roughening.is_finite() && roughening >= 0.0;
         let mut rng = Rng::new(seed);
         match Pf::new(field(), cfg, n, &prior, &mut rng) {
@@ -1148,7 +1148,9 @@ proptest! {
         // one if z is not.
         let bad = u8::from(!(z.is_finite() && p.iter().all(|x| x.is_finite()))) + u8::from(!z.is_finite());
         let r = a.fuse();
-        prop_assert_eq!(u32::from(r.fused + r.rejected), 2);
+        // Each is fused, rejected, or kept out by the consistency monitor (a
+        // reading no particle predicts sets its sender aside).
+        prop_assert_eq!(u32::from(r.fused + r.rejected + r.set_aside + r.stuck), 2);
         prop_assert!(r.rejected >= bad, "{r:?}");
         if bad == 2 {
             prop_assert!(!r.resampled);

@@ -31,6 +31,7 @@ mod error;
 pub mod resample;
 mod roughen;
 mod summary;
+mod widen;
 
 pub use domain::Domain;
 pub use error::FilterError;
@@ -80,6 +81,9 @@ pub struct FilterConfig {
     pub neff_fraction: f32,
     /// Gordon roughening constant K >= 0 (0 turns roughening off).
     pub roughening: f32,
+    /// Whether the agent that owns the filter runs the consistency monitor
+    /// over what it fuses ([`crate::monitor`]).
+    pub monitor: bool,
 }
 
 impl Default for FilterConfig {
@@ -88,6 +92,7 @@ impl Default for FilterConfig {
             resampler: Resampler::Residual,
             neff_fraction: DEFAULT_NEFF_FRACTION,
             roughening: DEFAULT_ROUGHENING,
+            monitor: true,
         }
     }
 }

@@ -85,11 +85,13 @@ pub mod quadrature;
 mod scratch;
 mod session;
 mod single;
+mod tail;
 
 pub use memo::MiMemo;
 pub use quadrature::Quadrature;
 pub use scratch::MiScratch;
 pub use session::MiSession;
+pub use tail::Surprise;
 
 /// Default work capacity of [`MiScratch`] (floats, 8 KiB): the fast single MI on up
 /// to 661 bins, the fast pairwise term on a 64-bin pair grid at sigma = 0.1 (1 344,
@@ -123,6 +125,8 @@ pub enum MiError {
     QuadratureMismatch,
     /// A vehicle position is NaN or infinite.
     NonFinitePosition,
+    /// A reading is NaN or infinite.
+    NonFiniteMeasurement,
     /// Team size outside what the call supports (1..=3 for the joint MI, >= 1 otherwise).
     TeamSize,
     /// Vehicle index not in the team, or a pair of one vehicle with itself.
@@ -160,6 +164,7 @@ impl fmt::Display for MiError {
                 f.write_str("quadrature was tabulated for a different noise model")
             }
             Self::NonFinitePosition => f.write_str("vehicle position is not finite"),
+            Self::NonFiniteMeasurement => f.write_str("reading is not finite"),
             Self::TeamSize => f.write_str("team size not supported by this MI call"),
             Self::VehicleIndex => f.write_str("vehicle index out of range or paired with itself"),
             Self::KernelTooWide { taps, capacity } => write!(

@@ -85,6 +85,13 @@ fn run() -> Result<bool, String> {
             "step {}: error {} m, P(D) {}, separation {} m",
             r.step, r.error_m, r.p_in_d, r.min_separation_m
         );
+        let h = r.health;
+        if !h.consistent || h.stuck != 0 || h.suspect != 0 {
+            println!(
+                "step {}: monitor: consistent {}, widened {} times, stuck {:#b}, suspect {:#b}",
+                r.step, h.consistent, h.widenings, h.stuck, h.suspect
+            );
+        }
     })
     .map_err(fail)?;
     let e = outcome.last.estimate;

@@ -27,7 +27,9 @@ use crate::autopilot::MavAutopilot;
 use crate::bearing::SerialBearing;
 use crate::runtime::{Event, SealConfig, Vehicle, VehicleError};
 use config::{ConfigError, VehicleConfig};
+use cosearch_core::agent::FuseReport;
 use cosearch_core::capacity::flight;
+use cosearch_core::monitor::Health;
 use cosearch_core::seal::Rejections;
 use cosearch_core::vehicle::Kinematics;
 use cosearch_core::{FilterScratch, FlightAgent};
@@ -143,6 +145,7 @@ struct Seen {
     estimate: [f32; 2],
     entropy_nats: f32,
     p_in_d: f32,
+    health: Health,
     particles: Option<(Vec<[f32; 2]>, Vec<f32>)>,
 }
 
@@ -166,7 +169,8 @@ fn observe(
         estimate: [est[0], est[1]],
         // Checked positive by the configuration: these cannot fail.
         entropy_nats: f.entropy(r.entropy_cell, scratch).unwrap_or(f32::NAN),
-        p_in_d: f.prob_near_estimate(r.d_side).unwrap_or(0.0),
+        p_in_d: agent.p_in_d(r.d_side),
+        health: agent.health(),
         particles,
     }
 }
@@ -246,8 +250,14 @@ pub fn run(path: &Path, out: &mut impl io::Write) -> Result<(), ProcessError> {
             Ok(Event::Waiting) => std::thread::sleep(Duration::from_millis(1)),
             Ok(Event::Sensed { z, .. }) => now.z = Some(z),
             Ok(Event::NoMeasurement { .. }) => now.z = None,
-            Ok(Event::Fused { step, heard, .. }) => {
+            Ok(Event::Fused {
+                step,
+                heard,
+                report: fused,
+                ..
+            }) => {
                 now.heard = heard;
+                log_monitor(id, step, &fused, &vehicle.agent().health());
                 let snapshot = c.report.snapshot_steps.contains(&(step + 1));
                 now.seen = Some(observe(vehicle.agent(), &c, snapshot, &mut scratch));
             }
@@ -279,6 +289,10 @@ pub fn run(path: &Path, out: &mut impl io::Write) -> Result<(), ProcessError> {
                         estimate_bits: seen.estimate.map(f32::to_bits),
                         entropy_nats: seen.entropy_nats,
                         p_in_d: seen.p_in_d,
+                        consistent: seen.health.consistent,
+                        stuck: seen.health.stuck,
+                        suspect: seen.health.suspect,
+                        widenings: u32::from(seen.health.widenings),
                         heard: so_far.heard,
                         rounds: vehicle.agent().planner().rounds(),
                         rejected: report::rejections_by_name(vehicle.rejected()),
@@ -380,6 +394,29 @@ pub fn run(path: &Path, out: &mut impl io::Write) -> Result<(), ProcessError> {
             }
             Err(e) => eprintln!("cosearch-vehicle {id}: step {step}: {e}"),
         }
+    }
+}
+
+/// Logs what the consistency monitor did in `step`'s fusion, if anything.
+fn log_monitor(id: usize, step: u32, fused: &FuseReport, health: &Health) {
+    if fused.widened {
+        eprintln!(
+            "cosearch-vehicle {id}: step {step}: monitor: readings the filter could not predict; \
+             widened it ({} times so far)",
+            health.widenings
+        );
+    }
+    if fused.stuck > 0 {
+        eprintln!(
+            "cosearch-vehicle {id}: step {step}: monitor: {} stuck readings not fused (vehicles {:#b})",
+            fused.stuck, health.stuck
+        );
+    }
+    if fused.set_aside > 0 {
+        eprintln!(
+            "cosearch-vehicle {id}: step {step}: monitor: {} readings of suspect vehicles {:#b} set aside",
+            fused.set_aside, health.suspect
+        );
     }
 }
 

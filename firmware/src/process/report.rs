@@ -18,6 +18,14 @@ pub fn rejections_by_name(r: &Rejections) -> BTreeMap<String, u32> {
         .collect()
 }
 
+fn yes() -> bool {
+    true
+}
+
+fn is_zero(n: &u32) -> bool {
+    *n == 0
+}
+
 /// One step as this vehicle saw and flew it.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct StepLine {
@@ -45,8 +53,21 @@ pub struct StepLine {
     pub estimate_bits: [u32; 2],
     /// Histogram entropy of the posterior, nats.
     pub entropy_nats: f32,
-    /// P(target within D), D centred on the estimate.
+    /// P(target within D), D centred on the estimate: 0 while the consistency
+    /// monitor finds the estimate inconsistent.
     pub p_in_d: f32,
+    /// Whether the consistency monitor trusts the estimate.
+    #[serde(default = "yes")]
+    pub consistent: bool,
+    /// Teammates (and self) whose latest reading was stuck, bit per id.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub stuck: u32,
+    /// Vehicles whose readings are set aside, bit per id.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub suspect: u32,
+    /// Times the monitor widened the filter so far.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub widenings: u32,
     /// Teammates heard this step.
     pub heard: u8,
     /// Algorithm-1 rounds this vehicle took part in.

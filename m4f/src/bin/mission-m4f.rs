@@ -224,6 +224,22 @@ mod bare {
         r.map(|_| n).map_err(mi_error)
     }
 
+    /// Instructions of the consistency monitor's test of one reading (the
+    /// predictive tail mass) against the prior, N = 1000, Q = 256.
+    fn surprise_instructions(agent: &MissionAgent) -> Result<u32, MissionError> {
+        let mi_error = |e| MissionError::Agent(AgentError::Mi(e));
+        let quad =
+            Quadrature::<{ flight::BINS }>::new(agent.sensor().noise(), paper::PARAMS.mi.bins)
+                .map_err(mi_error)?;
+        let mi = Mi::new(agent.sensor(), &quad, MiMethod::Fast).map_err(mi_error)?;
+        let mut scratch = MiScratch::<{ flight::PARTICLES }, { flight::WORK }>::new();
+        let at = agent.kinematics().position;
+        let t0 = ticks();
+        let r = mi.surprise(agent.filter(), at, 0.7, &mut scratch);
+        let n = instructions(t0, ticks());
+        r.map(|_| n).map_err(mi_error)
+    }
+
     /// Sealing by vehicle 1, then opening by vehicle 0, of a 4-vehicle proposal
     /// with the mission's key and digest: (seal, open) instructions.
     fn frame_instructions() -> Result<(u32, u32), MissionError> {
@@ -326,6 +342,10 @@ mod bare {
             "ICOUNT single_mi_instructions {=u32}",
             single_mi_instructions(&agents[0])?
         );
+        defmt::println!(
+            "ICOUNT surprise_instructions {=u32}",
+            surprise_instructions(&agents[0])?
+        );
         let (seal, open) = frame_instructions()?;
         defmt::println!("ICOUNT seal_frame_instructions {=u32}", seal);
         defmt::println!("ICOUNT open_frame_instructions {=u32}", open);
@@ -360,6 +380,17 @@ mod bare {
                 r.p_in_d,
                 r.min_separation_m
             );
+            let h = r.health;
+            if !h.consistent || h.stuck != 0 || h.suspect != 0 {
+                defmt::warn!(
+                    "step {=u32}: monitor: consistent {=bool}, widened {=u16} times, stuck {=u32:b}, suspect {=u32:b}",
+                    r.step,
+                    h.consistent,
+                    h.widenings,
+                    h.stuck,
+                    h.suspect
+                );
+            }
         })?;
         watchdog::stop();
         mark(0);
