@@ -2,6 +2,7 @@
 //! for the cross-crate property and accuracy tests in `tests/tests/`.
 
 pub mod filter_ref;
+pub mod grid_ref;
 
 /// MI scratch work no call on up to `particles` particles and grids of up to
 /// `qmax` bins can outgrow, whatever the noise width: the fast pairwise sweep's at

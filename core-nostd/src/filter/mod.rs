@@ -47,7 +47,7 @@ pub type State<const D: usize> = SVector<f32, D>;
 /// Default Neff threshold as a fraction of n: resample when Neff < n / 2 (the paper).
 pub const DEFAULT_NEFF_FRACTION: f32 = 0.5;
 /// Default Gordon roughening constant K.
-pub const DEFAULT_ROUGHENING: f32 = 0.2;
+pub const DEFAULT_ROUGHENING: f32 = 0.7;
 
 /// Prior distribution the particles are drawn from.
 #[derive(Debug, Clone, Copy, PartialEq)]
