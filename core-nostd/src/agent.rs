@@ -49,7 +49,7 @@ use crate::planner::{
 };
 use crate::rng::Rng;
 use crate::seal::Reject;
-use crate::sensor::Sensor;
+use crate::sensor::{NoiseModel, Sensor};
 use crate::vehicle::{Dynamics, Kinematics, VehicleError};
 use core::fmt;
 use nalgebra::Vector2;
@@ -255,8 +255,9 @@ pub struct Agent<
     inbox: heapless::Vec<Measurement, INBOX>,
     /// The consistency monitor over what is fused.
     monitor: Monitor<V>,
-    /// Bit d of entry j: sender j's measurement of step `step - d` was fused (or
-    /// refused by the filter), so it is never fused again.
+    /// Bit d of entry j: sender j's measurement of step `step - d` was fused
+    /// (or refused by the filter, or kept out by the monitor as stuck or
+    /// suspect), so it is never fused again.
     fused: [u64; V],
     joint_control: Option<Vector2<f32>>,
 }
@@ -398,6 +399,12 @@ impl<
             Strategy::Single => mi.single_work_floats(),
             Strategy::Pairwise => mi.single_work_floats().max(mi.pair_work_floats()),
             Strategy::Joint => mi.joint_work_floats(n, config.particles),
+        };
+        // The consistency monitor's test of a reading takes the fast path's work.
+        let needed = if config.filter.monitor {
+            needed.max(mi.tail_work_floats())
+        } else {
+            needed
         };
         if needed > WORK {
             return Err(AgentError::Mi(MiError::ScratchTooSmall {
@@ -889,16 +896,16 @@ impl<
             if let Some(f) = self.fused.get_mut(usize::from(m.vehicle)) {
                 *f |= 1u64.checked_shl(age).unwrap_or(0);
             }
-            if judgement.stuck & bit(k) != 0 {
+            let at = Vector2::from(m.position);
+            let finite = m.z.is_finite() && at.iter().all(|c| c.is_finite());
+            if finite && judgement.stuck & bit(k) != 0 {
                 report.stuck += 1;
                 continue;
             }
-            if judgement.set_aside & bit(usize::from(m.vehicle)) != 0 {
+            if finite && judgement.set_aside & bit(usize::from(m.vehicle)) != 0 {
                 report.set_aside += 1;
                 continue;
             }
-            let at = Vector2::from(m.position);
-            let finite = m.z.is_finite() && at.iter().all(|c| c.is_finite());
             let sensor = &self.sensor;
             let ok = finite
                 && self
@@ -938,9 +945,13 @@ impl<
         };
         let mut tested = [(usize::MAX, calm); INBOX];
         let mi = Mi::new(&self.sensor, &self.quad, MiMethod::Fast);
+        let dom = self.sensor.noise().domain();
         for (k, (m, slot)) in inbox.iter().zip(tested.iter_mut()).enumerate() {
             let finite = m.z.is_finite() && m.position.iter().all(|c| c.is_finite());
-            if !finite {
+            // A reading outside a bounded Z is one the filter refuses anyway
+            // (zero density): nothing to judge.
+            let in_z = dom.periodic || (m.z >= dom.lo && m.z < dom.hi);
+            if !(finite && in_z) {
                 continue;
             }
             let sender = usize::from(m.vehicle);
@@ -963,6 +974,7 @@ impl<
                 .iter()
                 .copied()
                 .filter(|&(sender, _)| sender != usize::MAX),
+            self.n,
             self.step,
         );
         judged.widen = j.widen;
@@ -973,7 +985,7 @@ impl<
     /// What the consistency monitor says about this vehicle's estimate
     /// ([`crate::monitor`]); with the monitor off, always consistent.
     pub fn health(&self) -> Health {
-        self.monitor.health(self.step)
+        self.monitor.health()
     }
 
     /// P(theta in D) for the square D of side `side` centred on the estimate,

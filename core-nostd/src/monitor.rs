@@ -15,7 +15,9 @@
 //!   moved neither does the geometry. It is not fused (fusing it would count
 //!   one reading twice, or a frozen one as new); the sender is reported stuck
 //!   until a reading differs. The check assumes readings carry their noise at
-//!   a resolution finer than it, as every sensor driver here does.
+//!   a resolution finer than it (the bearing line protocol's decimals must
+//!   resolve far below sigma); a coarsely quantized sensor would lose the
+//!   readings that happen to repeat.
 //! - **Surprise.** `s = min(-ln u, SURPRISE_CAP)`, with `u` the reading's
 //!   predictive tail mass (`Mi::surprise`), uniform on (0, 1] while the model
 //!   holds, so `s` is then exponential with mean 1. A one-sided CUSUM,
@@ -78,11 +80,11 @@ pub const WIDEN_SHARE: f32 = 0.5;
 pub const QUIET_STEPS: u32 = 3;
 
 /// What the monitor says about a vehicle's estimate.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
 pub struct Health {
     /// Whether the estimate can be trusted: no widening within the last
-    /// [`QUIET_STEPS`] steps.
+    /// [`QUIET_STEPS`] fusions' steps.
     pub consistent: bool,
     /// Senders whose latest reading repeated the one before (bit per id).
     pub stuck: u32,
@@ -140,6 +142,8 @@ pub struct Monitor<const V: usize> {
     senders: [Sender; V],
     stuck: u32,
     suspect: u32,
+    /// The step of the last fusion judged, and of the last widening.
+    judged_at: u32,
     widened_at: Option<u32>,
     widenings: u16,
 }
@@ -172,22 +176,29 @@ fn bit(i: usize) -> u32 {
 }
 
 impl<const V: usize> Monitor<V> {
+    /// Senders are bits of a u32.
+    const CAPACITY_OK: () = assert!(V <= 32);
+
     /// A monitor that has seen nothing.
     pub const fn new() -> Self {
+        let () = Self::CAPACITY_OK;
         Self {
             senders: [Sender::NEW; V],
             stuck: 0,
             suspect: 0,
+            judged_at: 0,
             widened_at: None,
             widenings: 0,
         }
     }
 
-    /// The verdict at agent step `step`.
-    pub fn health(&self, step: u32) -> Health {
+    /// The verdict after the last fusion: the estimate is inconsistent from a
+    /// widening's step through the [`QUIET_STEPS`] - 1 steps after it, however
+    /// long after its fusion it is read.
+    pub fn health(&self) -> Health {
         let quiet = self
             .widened_at
-            .is_none_or(|at| step.wrapping_sub(at) >= QUIET_STEPS);
+            .is_none_or(|at| self.judged_at.wrapping_sub(at) >= QUIET_STEPS);
         Health {
             consistent: quiet,
             stuck: self.stuck,
@@ -213,13 +224,16 @@ impl<const V: usize> Monitor<V> {
         stuck
     }
 
-    /// Judges one fusion from each tested reading's `(sender, surprise)`, in
-    /// order, at agent step `step` (see the module docs), and counts a widening.
+    /// Judges one fusion of a team of `team` vehicles from each tested
+    /// reading's `(sender, surprise)`, in order, at agent step `step` (see the
+    /// module docs), and counts a widening.
     pub fn judge(
         &mut self,
         tested: impl Iterator<Item = (usize, Surprise)>,
+        team: usize,
         step: u32,
     ) -> Judgement {
+        self.judged_at = step;
         let mut seen = 0u32;
         for (sender, x) in tested {
             let Some(s) = self.senders.get_mut(sender) else {
@@ -249,16 +263,26 @@ impl<const V: usize> Monitor<V> {
         // Whom the filter can no longer trust: the alarmed, and the suspect
         // not yet released. More than half of those tested, and it is the
         // filter (trusting a minority would let it fit their readings alone).
+        // One reading is a majority only in a team of one: in a larger team
+        // a fusion that tested one sender (the others' frames lost) cannot
+        // tell a faulty sender from a wrong filter.
         let distrusted = (self.suspect | alarmed) & !released;
         let tested_now = seen.count_ones();
-        let majority = tested_now > 0 && 2 * (distrusted & seen).count_ones() > tested_now;
-        self.suspect = if majority { 0 } else { distrusted };
+        let majority =
+            (tested_now >= 2 || team == 1) && 2 * (distrusted & seen).count_ones() > tested_now;
         if majority {
-            for s in &mut self.senders {
-                s.restart();
+            // The senders tested start afresh; one not heard this fusion keeps
+            // its record and its suspicion.
+            for (j, s) in self.senders.iter_mut().enumerate() {
+                if seen & bit(j) != 0 {
+                    s.restart();
+                }
             }
+            self.suspect = distrusted & !seen;
             self.widened_at = Some(step);
             self.widenings = self.widenings.saturating_add(1);
+        } else {
+            self.suspect = distrusted;
         }
         Judgement {
             widen: majority,
@@ -282,9 +306,9 @@ mod tests {
         assert!(!m.repeats(2, 0.5), "another sender's reading is its own");
         assert!(m.repeats(1, 0.5));
         assert!(m.repeats(1, 0.5));
-        assert_eq!(m.health(0).stuck, 0b10);
+        assert_eq!(m.health().stuck, 0b10);
         assert!(!m.repeats(1, 0.51));
-        assert_eq!(m.health(0).stuck, 0);
+        assert_eq!(m.health().stuck, 0);
         assert!(
             !m.repeats(9, 0.5) && !m.repeats(9, 0.5),
             "beyond V: never judged"
@@ -306,7 +330,7 @@ mod tests {
                 tail: 1.0 - rng.uniform(),
                 rank: rng.uniform(),
             });
-            widened += u32::from(m.judge(us.into_iter().enumerate(), step).widen);
+            widened += u32::from(m.judge(us.into_iter().enumerate(), 4, step).widen);
         }
         assert!(widened <= 4, "widened {widened} times");
     }
@@ -322,7 +346,7 @@ mod tests {
         ];
         let mut step = 0;
         // Sender 0 sees tail masses of 1e-7 (16 nats): alarmed on the first.
-        let j = m.judge(readings.iter().copied().enumerate(), step);
+        let j = m.judge(readings.iter().copied().enumerate(), 4, step);
         assert_eq!(
             j,
             Judgement {
@@ -330,14 +354,14 @@ mod tests {
                 set_aside: 0b1
             }
         );
-        let h = m.health(step);
+        let h = m.health();
         assert!(h.suspect == 0b1 && h.consistent && h.widenings == 0);
         // It stays suspect until its sum falls to RELEASE.
         readings[0] = with_tail(0.5);
         let mut released = None;
         for _ in 0..20 {
             step += 1;
-            let j = m.judge(readings.iter().copied().enumerate(), step);
+            let j = m.judge(readings.iter().copied().enumerate(), 4, step);
             assert!(!j.widen);
             if j.set_aside == 0 {
                 released = Some(step);
@@ -345,7 +369,7 @@ mod tests {
             }
         }
         assert!(released.is_some());
-        assert!(m.health(step).consistent);
+        assert!(m.health().consistent);
         // Three of four surprised at once: the filter is wrong.
         step += 1;
         let three = [
@@ -354,7 +378,7 @@ mod tests {
             with_tail(1e-7),
             with_tail(0.5),
         ];
-        let j = m.judge(three.into_iter().enumerate(), step);
+        let j = m.judge(three.into_iter().enumerate(), 4, step);
         assert_eq!(
             j,
             Judgement {
@@ -362,10 +386,13 @@ mod tests {
                 set_aside: 0
             }
         );
-        let h = m.health(step);
+        let h = m.health();
         assert!(!h.consistent && h.widenings == 1 && h.suspect == 0);
-        assert!(!m.health(step + QUIET_STEPS - 1).consistent);
-        assert!(m.health(step + QUIET_STEPS).consistent);
+        for k in 1..=QUIET_STEPS {
+            let quiet = [with_tail(0.5); 4];
+            m.judge(quiet.into_iter().enumerate(), 4, step + k);
+            assert_eq!(m.health().consistent, k == QUIET_STEPS, "{k}");
+        }
     }
 
     #[test]
@@ -384,7 +411,7 @@ mod tests {
         };
         let mut first = None;
         for step in 0..20 {
-            let j = m.judge([biased, fair, fair, fair].into_iter().enumerate(), step);
+            let j = m.judge([biased, fair, fair, fair].into_iter().enumerate(), 4, step);
             if j.set_aside == 0b1 {
                 first.get_or_insert(step);
             }
@@ -395,11 +422,11 @@ mod tests {
         let bad = with_tail(1e-7);
         let fair = with_tail(0.5);
         assert!(
-            !m.judge([bad, bad, fair, fair].into_iter().enumerate(), 0)
+            !m.judge([bad, bad, fair, fair].into_iter().enumerate(), 4, 0)
                 .widen
         );
-        assert_eq!(m.health(0).suspect, 0b11);
-        let j = m.judge([fair, fair, bad, fair].into_iter().enumerate(), 1);
+        assert_eq!(m.health().suspect, 0b11);
+        let j = m.judge([fair, fair, bad, fair].into_iter().enumerate(), 4, 1);
         assert!(j.widen && j.set_aside == 0, "{j:?}");
         assert_eq!(side_score(0.5), 0.0);
         assert!(
@@ -418,7 +445,31 @@ mod tests {
             tail: f32::NAN,
             rank: f32::NAN,
         };
-        assert!(m.judge([(0, nan)].into_iter(), 4).widen);
-        assert!(!m.health(4).consistent);
+        assert!(m.judge([(0, nan)].into_iter(), 1, 4).widen);
+        assert!(!m.health().consistent);
+        // In a team of four, one sender tested alone (the others' frames
+        // lost) is set aside, never taken for the majority.
+        let mut m = Monitor::<4>::new();
+        let j = m.judge([(2, nan)].into_iter(), 4, 0);
+        assert_eq!(
+            j,
+            Judgement {
+                widen: false,
+                set_aside: 0b100
+            }
+        );
+        // A widening the others make keeps the suspicion of one not heard.
+        let bad = Surprise {
+            tail: 1e-7,
+            rank: 0.5,
+        };
+        let j = m.judge([(0, bad), (1, bad), (3, bad)].into_iter(), 4, 1);
+        assert_eq!(
+            j,
+            Judgement {
+                widen: true,
+                set_aside: 0b100
+            }
+        );
     }
 }

@@ -89,7 +89,7 @@ pub struct BatchSummary {
     #[serde(default)]
     pub wrongly_localized_at_end_fraction: f64,
     /// Fraction of runs in which the lead's consistency monitor widened its
-    /// filter or set a sender's readings aside.
+    /// filter, set a sender's readings aside or found one stuck.
     #[serde(default)]
     pub monitor_acted_fraction: f64,
     /// Smallest separation over all runs, metres.
@@ -147,7 +147,7 @@ impl BatchSummary {
             wrongly_localized_fraction: share(&runs, |s| s.wrongly_localized),
             wrongly_localized_at_end_fraction: share(&runs, |s| s.wrongly_localized_at_end),
             monitor_acted_fraction: share(&runs, |s| {
-                s.widenings > 0 || !s.suspect_vehicles.is_empty()
+                s.widenings > 0 || !s.suspect_vehicles.is_empty() || !s.stuck_vehicles.is_empty()
             }),
             min_separation_m: runs
                 .iter()

@@ -115,11 +115,14 @@ impl WorldSetup {
                 ))
             }
         };
-        if s.sensor_faults != Default::default() || !s.failures.is_empty() || !s.restarts.is_empty()
+        if s.sensor_faults != Default::default()
+            || s.wrong_prior.is_some()
+            || !s.failures.is_empty()
+            || !s.restarts.is_empty()
         {
             return Err(
-                "a team of processes simulates no sensor faults, failures or restarts: \
-                 use --kill and --restart"
+                "a team of processes simulates no sensor faults, wrong priors, failures or \
+                 restarts: use --kill and --restart"
                     .into(),
             );
         }

@@ -496,8 +496,9 @@ impl<'s> Mission<'s> {
             let draw = self.fault_draws.uniform();
             let last = self.last_reading[i];
             let (z, fault) = faulty_reading(&s.sensor_faults, i, t + 1, truth, last, draw);
+            // The sensor's own last reading, a bias included: what it freezes on.
             if fault.is_none() {
-                self.last_reading[i] = Some(truth);
+                self.last_reading[i] = z;
             }
             measurements.push(MeasurementRecord {
                 vehicle: i,

@@ -12,6 +12,26 @@ use crate::filter::ParticleFilter;
 use crate::sensor::{NoiseModel, Sensor};
 use nalgebra::Vector2;
 
+/// What [`Mi::fast_predictive`] computed besides the density.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct FastPredictive {
+    /// `sum_k w_k f(psi_k)`, the floor under the whole grid.
+    pub floor: f32,
+    /// `sum_k w_k c(psi_k)`.
+    pub h_cond: f32,
+    /// The bins the density covers (`lo > hi`: none).
+    pub lo: usize,
+    pub hi: usize,
+}
+
+/// The density [`Mi::fast_predictive`] wrote: bins `lo..=hi` of the third `q`
+/// floats of `work` (empty when `lo > hi`).
+pub(super) fn predictive_window(work: &[f32], q: usize, lo: usize, hi: usize) -> &[f32] {
+    work.get(2 * q..3 * q)
+        .and_then(|d| d.get(lo..=hi))
+        .unwrap_or(&[])
+}
+
 impl<S: Sensor, const QMAX: usize, const TAPS: usize> Mi<'_, S, QMAX, TAPS> {
     pub(super) fn single_fast<const N: usize, const D: usize, const W: usize>(
         &self,
@@ -19,6 +39,33 @@ impl<S: Sensor, const QMAX: usize, const TAPS: usize> Mi<'_, S, QMAX, TAPS> {
         at: &Vector2<f32>,
         scratch: &mut MiScratch<N, W>,
     ) -> MiResult {
+        let quad = self.quad;
+        let q = quad.bins();
+        let p = self.fast_predictive(filter, at, scratch);
+        let density = predictive_window(&scratch.work, q, p.lo, p.hi);
+        let floor_only = neg_p_ln_p(p.floor);
+        let mut sum = AxisSum::new();
+        for b in 0..q {
+            sum.push(match b.checked_sub(p.lo).and_then(|i| density.get(i)) {
+                Some(&d) => neg_p_ln_p(p.floor + d),
+                None => floor_only,
+            });
+        }
+        let correct = quad.end_corrected();
+        MiResult::new(sum.integral(quad.bin_width(), correct), p.h_cond)
+    }
+
+    /// The fast path's predictive density of a vehicle at `at` (the deposit
+    /// convolved with the kernel): written to bins `lo..=hi` of the third Q
+    /// floats of the work (read back with [`predictive_window`]), with the
+    /// floor and `H(z | theta)` it goes with. The single MI and the
+    /// consistency monitor's surprise share it. Needs `3 Q + 64` work floats.
+    pub(super) fn fast_predictive<const N: usize, const D: usize, const W: usize>(
+        &self,
+        filter: &ParticleFilter<N, D>,
+        at: &Vector2<f32>,
+        scratch: &mut MiScratch<N, W>,
+    ) -> FastPredictive {
         let quad = self.quad;
         let noise = self.noise();
         let q = quad.bins();
@@ -36,18 +83,14 @@ impl<S: Sensor, const QMAX: usize, const TAPS: usize> Mi<'_, S, QMAX, TAPS> {
         });
         // Outside the deposit's reach the density is the floor alone.
         let (lo, hi) = dep.support(quad).unwrap_or((1, 0));
-        let density = density.get_mut(lo..=hi).unwrap_or(&mut []);
-        dep.convolve_into(quad, lo, density);
-        let floor_only = neg_p_ln_p(floor);
-        let mut sum = AxisSum::new();
-        for b in 0..q {
-            sum.push(match b.checked_sub(lo).and_then(|i| density.get(i)) {
-                Some(&d) => neg_p_ln_p(floor + d),
-                None => floor_only,
-            });
+        let window = density.get_mut(lo..=hi).unwrap_or(&mut []);
+        dep.convolve_into(quad, lo, window);
+        FastPredictive {
+            floor,
+            h_cond,
+            lo,
+            hi,
         }
-        let correct = quad.end_corrected();
-        MiResult::new(sum.integral(quad.bin_width(), correct), h_cond)
     }
 
     pub(super) fn single_direct<const N: usize, const D: usize, const W: usize>(

@@ -30,9 +30,8 @@
 //! Invariants: both results are in [0, 1]; `Err` for a non-finite position or
 //! reading and for scratch too small, with nothing changed.
 
-use super::predict::for_each_prediction;
-use super::quadrature::Deposit;
-use super::{check_position, check_work, split_mut, Mi, MiError, MiScratch, CHUNK};
+use super::single::predictive_window;
+use super::{check_position, check_work, Mi, MiError, MiScratch, CHUNK};
 use crate::filter::ParticleFilter;
 use crate::math;
 use crate::sensor::{NoiseModel, Sensor};
@@ -59,30 +58,34 @@ impl<S: Sensor, const QMAX: usize, const TAPS: usize> Mi<'_, S, QMAX, TAPS> {
         }
         check_work::<W>(self.tail_work_floats())?;
         let quad = self.quad;
-        let noise = self.noise();
         let q = quad.bins();
-        let (mass, rest) = split_mut(&mut scratch.work, q);
-        let (var, rest) = split_mut(rest, q);
-        let (density, rest) = split_mut(rest, q);
-        let batch = split_mut(rest, CHUNK).0;
-        let mut dep = Deposit::new(mass, var);
-        let mut floor = 0.0f32;
-        for_each_prediction(self.sensor, &at, filter, batch, |w, psi| {
-            dep.put(quad, psi, w);
-            floor += w * noise.floor(psi);
-        });
-        let (lo, hi) = dep.support(quad).unwrap_or((1, 0));
-        density.fill(0.0);
-        if let Some(window) = density.get_mut(lo..=hi) {
-            dep.convolve_into(quad, lo, window);
-        }
+        let p = self.fast_predictive(filter, &at, scratch);
+        let density = predictive_window(&scratch.work, q, p.lo, p.hi);
         // The deposit's second-order correction can leave a bin a hair below 0.
-        let at_bin = |b: usize| floor + density.get(b).map_or(0.0, |&d| math::max0(d));
+        let at_bin = |b: usize| {
+            let d = b.checked_sub(p.lo).and_then(|i| density.get(i)).copied();
+            p.floor + d.map_or(0.0, math::max0)
+        };
+        let floor = p.floor;
         let dom = quad.domain();
-        let x = math::floor((z - dom.lo) * (1.0 / quad.bin_width()));
-        let z_bin = math::clamp(x, 0.0, (q - 1) as f32) as usize;
+        // On a periodic Z a reading is wrapped into it first (as the noise
+        // model's density does), about Z's middle.
+        let z = if dom.periodic {
+            let mid = dom.lo + 0.5 * dom.width();
+            mid + self.noise().offset(z, mid)
+        } else {
+            z
+        };
+        let x = (z - dom.lo) * (1.0 / quad.bin_width());
+        // x >= 0 here, so truncation is the floor.
+        let z_bin = if x > 0.0 {
+            (x as usize).min(q.saturating_sub(1))
+        } else {
+            0
+        };
         // A reading outside Z (a bounded sensor's cut) is as likely as the floor.
-        let p_z = if (x >= 0.0 && x < q as f32) || dom.periodic {
+        let inside = x >= 0.0 && x < q as f32;
+        let p_z = if inside || dom.periodic {
             at_bin(z_bin)
         } else {
             floor
@@ -112,7 +115,7 @@ impl<S: Sensor, const QMAX: usize, const TAPS: usize> Mi<'_, S, QMAX, TAPS> {
             below += at_bin(b);
             b = (b + 1) % q.max(1);
         }
-        let within = math::clamp((z - dom.lo) * (1.0 / quad.bin_width()) - x, 0.0, 1.0);
+        let within = math::clamp(x - z_bin as f32, 0.0, 1.0);
         below += within * at_bin(z_bin);
         let h = quad.bin_width();
         Ok(Surprise {

@@ -209,8 +209,10 @@ mod bare {
         (u64::from(measured) * 1000 / (2 * u64::from(ITERATIONS))) as u32
     }
 
-    /// One fast single MI at N = 1000, Q = 256 on `agent`'s filter (its prior).
-    fn single_mi_instructions(agent: &MissionAgent) -> Result<u32, MissionError> {
+    /// Instructions of one fast single MI and of the consistency monitor's
+    /// test of one reading (`Mi::surprise`), on vehicle 0's prior, N = 1000,
+    /// Q = 256.
+    fn mi_instructions(agent: &MissionAgent) -> Result<(u32, u32), MissionError> {
         let mi_error = |e| MissionError::Agent(AgentError::Mi(e));
         let quad =
             Quadrature::<{ flight::BINS }>::new(agent.sensor().noise(), paper::PARAMS.mi.bins)
@@ -219,25 +221,12 @@ mod bare {
         let mut scratch = MiScratch::<{ flight::PARTICLES }, { flight::WORK }>::new();
         let at = agent.kinematics().position;
         let t0 = ticks();
-        let r = mi.single(agent.filter(), at, &mut scratch);
-        let n = instructions(t0, ticks());
-        r.map(|_| n).map_err(mi_error)
-    }
-
-    /// Instructions of the consistency monitor's test of one reading (the
-    /// predictive tail mass) against the prior, N = 1000, Q = 256.
-    fn surprise_instructions(agent: &MissionAgent) -> Result<u32, MissionError> {
-        let mi_error = |e| MissionError::Agent(AgentError::Mi(e));
-        let quad =
-            Quadrature::<{ flight::BINS }>::new(agent.sensor().noise(), paper::PARAMS.mi.bins)
-                .map_err(mi_error)?;
-        let mi = Mi::new(agent.sensor(), &quad, MiMethod::Fast).map_err(mi_error)?;
-        let mut scratch = MiScratch::<{ flight::PARTICLES }, { flight::WORK }>::new();
-        let at = agent.kinematics().position;
-        let t0 = ticks();
-        let r = mi.surprise(agent.filter(), at, 0.7, &mut scratch);
-        let n = instructions(t0, ticks());
-        r.map(|_| n).map_err(mi_error)
+        let single = mi.single(agent.filter(), at, &mut scratch);
+        let t1 = ticks();
+        let surprise = mi.surprise(agent.filter(), at, 0.7, &mut scratch);
+        let t2 = ticks();
+        single.and(surprise).map_err(mi_error)?;
+        Ok((instructions(t0, t1), instructions(t1, t2)))
     }
 
     /// Sealing by vehicle 1, then opening by vehicle 0, of a 4-vehicle proposal
@@ -338,14 +327,9 @@ mod bare {
             );
             return recover(&mut agents[0]);
         }
-        defmt::println!(
-            "ICOUNT single_mi_instructions {=u32}",
-            single_mi_instructions(&agents[0])?
-        );
-        defmt::println!(
-            "ICOUNT surprise_instructions {=u32}",
-            surprise_instructions(&agents[0])?
-        );
+        let (single, surprise) = mi_instructions(&agents[0])?;
+        defmt::println!("ICOUNT single_mi_instructions {=u32}", single);
+        defmt::println!("ICOUNT surprise_instructions {=u32}", surprise);
         let (seal, open) = frame_instructions()?;
         defmt::println!("ICOUNT seal_frame_instructions {=u32}", seal);
         defmt::println!("ICOUNT open_frame_instructions {=u32}", open);
