@@ -14,7 +14,7 @@
 
 use cosearch_sim::batch::run_target;
 use cosearch_sim::scenario::Scenario;
-use cosearch_sim::world::run_mission;
+use cosearch_sim::world::{run_mission, StepRecord, Trace};
 use cosearch_tests::grid_ref::GridPosterior;
 use cosearch_tests::mi_ref::RefNoise;
 
@@ -54,20 +54,8 @@ fn hold_missions(missions: &[(&str, u64)], edit: &(impl Fn(&mut Scenario) + Sync
     for &(preset, seed) in missions {
         let mut s = Scenario::preset(preset).expect("preset");
         edit(&mut s);
-        let noise = RefNoise::Bounded {
-            sigma: f64::from(s.sensor.sigma),
-        };
-        let (lo, hi) = (s.field.lo.map(f64::from), s.field.hi.map(f64::from));
         let side = f64::from(s.localization.d_side);
-        let target = run_target(&s, seed);
-        let trace = run_mission(&s, seed, target).expect("mission");
-        let mut grid = GridPosterior::uniform(lo, hi, CELL);
-        for st in &trace.steps {
-            for m in &st.measurements {
-                if let Some(z) = m.z {
-                    assert!(grid.update(&noise, m.from.map(f64::from), f64::from(z)));
-                }
-            }
+        with_exact(&s, seed, |_, st, grid| {
             let est = st.estimate.map(f64::from);
             let exact = grid.mass_in_square(est, side);
             let (mean, cov) = grid.moments();
@@ -77,9 +65,29 @@ fn hold_missions(missions: &[(&str, u64)], edit: &(impl Fn(&mut Scenario) + Sync
                 p_error: f64::from(st.p_in_d) - exact,
                 offset_sd: off / sd,
             });
-        }
+        });
     }
     out
+}
+
+/// Flies `s` with world seed `seed` against the target a batch draws for it,
+/// and after each step calls `f` with the trace, the step and the exact
+/// posterior of every bearing so far.
+fn with_exact(s: &Scenario, seed: u64, mut f: impl FnMut(&Trace, &StepRecord, &GridPosterior)) {
+    let noise = RefNoise::Bounded {
+        sigma: f64::from(s.sensor.sigma),
+    };
+    let (lo, hi) = (s.field.lo.map(f64::from), s.field.hi.map(f64::from));
+    let trace = run_mission(s, seed, run_target(s, seed)).expect("mission");
+    let mut grid = GridPosterior::uniform(lo, hi, CELL);
+    for st in &trace.steps {
+        for m in &st.measurements {
+            if let Some(z) = m.z {
+                assert!(grid.update(&noise, m.from.map(f64::from), f64::from(z)));
+            }
+        }
+        f(&trace, st, &grid);
+    }
 }
 
 /// Mean |error|, its 95th percentile, the mean signed error, and the largest
@@ -135,23 +143,11 @@ fn kernel_widths_for_p_in_d() {
     let mut err = vec![Vec::new(); widths.len()];
     for preset in ["paper-2-pairwise", "paper-4-pairwise"] {
         let s = Scenario::preset(preset).expect("preset");
-        let noise = RefNoise::Bounded {
-            sigma: f64::from(s.sensor.sigma),
-        };
-        let (lo, hi) = (s.field.lo.map(f64::from), s.field.hi.map(f64::from));
         let side = f64::from(s.localization.d_side);
         for seed in SEEDS {
-            let target = run_target(&s, seed);
-            let trace = run_mission(&s, seed, target).expect("mission");
-            let mut grid = GridPosterior::uniform(lo, hi, CELL);
-            for st in &trace.steps {
-                for m in &st.measurements {
-                    if let Some(z) = m.z {
-                        grid.update(&noise, m.from.map(f64::from), f64::from(z));
-                    }
-                }
+            with_exact(&s, seed, |trace, st, grid| {
                 let Some(snap) = trace.snapshots.iter().find(|x| x.step == st.step) else {
-                    continue;
+                    return;
                 };
                 let est = st.estimate.map(f64::from);
                 let exact = grid.mass_in_square(est, side);
@@ -189,7 +185,7 @@ fn kernel_widths_for_p_in_d() {
                         / sw;
                     err[k].push((p - exact).abs());
                 }
-            }
+            });
         }
     }
     for (c, e) in widths.iter().zip(&err) {
@@ -207,7 +203,7 @@ fn kernel_widths_for_p_in_d() {
 /// Experiment (issue 21): the filter's settings against the exact posterior,
 /// the table of docs/ARCHITECTURE.md, "P(D) against the exact posterior".
 #[test]
-#[ignore = "an experiment: run with --ignored --nocapture (about 6 minutes)"]
+#[ignore = "an experiment: run with --ignored --nocapture (about 4.5 minutes)"]
 fn filter_settings_for_p_in_d() {
     use cosearch_config::ResamplerName;
     let settings: [(&str, f32, f32, Option<ResamplerName>); 8] = [
