@@ -946,12 +946,15 @@ impl<
         let mut tested = [(usize::MAX, calm); INBOX];
         let mi = Mi::new(&self.sensor, &self.quad, MiMethod::Fast);
         let dom = self.sensor.noise().domain();
+        let censor = self.sensor.noise().censor();
         for (k, (m, slot)) in inbox.iter().zip(tested.iter_mut()).enumerate() {
             let finite = m.z.is_finite() && m.position.iter().all(|c| c.is_finite());
             // A reading outside a bounded Z is one the filter refuses anyway
-            // (zero density): nothing to judge.
+            // (zero density): nothing to judge. Nor is "no return": it repeats
+            // by nature and has no density to rank.
             let in_z = dom.periodic || (m.z >= dom.lo && m.z < dom.hi);
-            if !(finite && in_z) {
+            let no_return = censor.is_some_and(|c| !(m.z < c));
+            if !(finite && in_z) || no_return {
                 continue;
             }
             let sender = usize::from(m.vehicle);
@@ -1276,12 +1279,12 @@ mod tests {
         assert_eq!(size_of::<ParticleFilter<1000>>(), 12_040);
         assert_eq!(size_of::<MiScratch<1000, 1344>>(), 11_396);
         assert_eq!(size_of::<MiMemo<256>>(), 5_128);
-        assert_eq!(size_of::<Quadrature<256, 32>>(), 320);
+        assert_eq!(size_of::<Quadrature<256, 32>>(), 328);
         assert_eq!(size_of::<BearingSensor>(), 1_072);
         assert_eq!(size_of::<Planner<4>>(), 640);
         assert_eq!(
             size_of::<Agent<BearingSensor, 1000, 4, 256, 32, 1344, 256>>(),
-            32_272
+            32_288
         );
     }
 

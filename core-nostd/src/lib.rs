@@ -55,4 +55,6 @@ pub use filter::{
 };
 pub use info::{Mi, MiError, MiMethod, MiResult, MiScratch, MiSession, Quadrature};
 pub use rng::Rng;
-pub use sensor::{BearingSensor, NoiseModel, Sensor, SensorError};
+pub use sensor::{
+    AnySensor, BearingSensor, NoiseModel, RangeConfig, RangeScale, RangeSensor, Sensor, SensorError,
+};

@@ -18,6 +18,7 @@ pub const fn full_work(particles: usize, qmax: usize) -> usize {
     }
 }
 pub mod mi_ref;
+pub mod range_ref;
 
 use cosearch_core::msg::Message;
 use cosearch_core::planner::Proposal;

@@ -66,6 +66,15 @@
 //! ([`Mi::single_work_floats`], [`Mi::pair_work_floats`],
 //! [`Mi::joint_work_floats`]) is an `Err`, never a truncation.
 //!
+//! A noise model with a "no return" outcome (the range sensor's,
+//! [`NoiseModel::censor`]) is a mixed measurement: a density on the returned
+//! bins and a point mass. Its entropies add the point mass's `-A ln A` (and, for
+//! a pair, the two densities of one return and one "no return" and the mass of
+//! two) to the grid's integral; `H(z | theta)` takes the model's own
+//! conditional entropy, which counts the atom the same way, so their difference
+//! is the MI of the mixed measurement. The joint MI of three refuses such a
+//! model ([`MiError::Censored`]).
+//!
 //! Invariants: results are finite for finite inputs; `mi >= 0`; an `Err` is
 //! returned for a non-finite vehicle position, a bad team size or index, or a
 //! [`Quadrature`] built for a different noise model.
@@ -139,6 +148,10 @@ pub enum MiError {
         /// The table's capacity.
         capacity: usize,
     },
+    /// The call does not take a noise model's "no return" outcome
+    /// ([`NoiseModel::censor`]): the joint MI of three vehicles, or the surprise
+    /// of a "no return" reading (which has no density to rank).
+    Censored,
     /// The [`MiScratch`] work is too small for the call ([`Mi::single_work_floats`],
     /// [`Mi::pair_work_floats`], [`Mi::joint_work_floats`]).
     ScratchTooSmall {
@@ -166,6 +179,7 @@ impl fmt::Display for MiError {
             Self::NonFinitePosition => f.write_str("vehicle position is not finite"),
             Self::NonFiniteMeasurement => f.write_str("reading is not finite"),
             Self::TeamSize => f.write_str("team size not supported by this MI call"),
+            Self::Censored => f.write_str("this MI call does not take a 'no return' outcome"),
             Self::VehicleIndex => f.write_str("vehicle index out of range or paired with itself"),
             Self::KernelTooWide { taps, capacity } => write!(
                 f,
@@ -423,6 +437,9 @@ impl<'a, S: Sensor, const QMAX: usize, const TAPS: usize> Mi<'a, S, QMAX, TAPS> 
             [a] => self.single_in(filter, *a, scratch),
             [a, b] => self.pair_in(filter, *a, *b, scratch),
             [a, b, c] => {
+                if self.noise().censor().is_some() {
+                    return Err(MiError::Censored);
+                }
                 check_work::<W>(self.joint_work_floats(3, filter.len()))?;
                 Ok(self.joint3(filter, [a, b, c], scratch))
             }

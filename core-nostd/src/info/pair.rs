@@ -10,6 +10,7 @@ use super::entropy::{neg_p_ln_p, row_integral, AxisSum};
 use super::predict::{for_each_pair_prediction, for_each_prediction_and_word};
 use super::quadrature::Deposit;
 use super::scratch::PairSide;
+use super::single::grid_entropy;
 use super::{cut, split_mut, Mi, MiResult, MiScratch, CHUNK};
 use crate::filter::{FilterScratch, ParticleFilter};
 use crate::sensor::{NoiseModel, Sensor};
@@ -41,18 +42,24 @@ impl<S: Sensor, const QMAX: usize, const TAPS: usize> Mi<'_, S, QMAX, TAPS> {
             },
         );
         let (hw, correct) = (self.quad.bin_width(), self.quad.end_corrected());
-        let mut rows = AxisSum::new();
-        for qa in 0..q {
+        let returned = self.quad.returned_bins();
+        let cells = &mut cells[..returned.min(q)];
+        let censored = noise.censor().is_some();
+        // Row qa of the returned bins, then (for a censored model) the row of
+        // "no return" at a: each row's density along b over the returned bins,
+        // plus its cell of "no return" at b.
+        let mut row_of = |qa: Option<usize>| {
             cells.fill(0.0);
-            let mut row_floor = 0.0f32;
+            let (mut row_floor, mut row_none) = (0.0f32, 0.0f32);
             for_each_pair_prediction(
                 self.sensor,
                 [a, b],
                 filter,
                 [batch_a, batch_b],
                 |w, pa, pb| {
-                    let r = w * self.density_at(qa, pa);
+                    let r = w * qa.map_or_else(|| noise.atom(pa), |qa| self.density_at(qa, pa));
                     row_floor += r * noise.floor(pb);
+                    row_none += r * noise.atom(pb);
                     for (qb, cell) in cells.iter_mut().enumerate() {
                         *cell += r * self.peak_at(qb, pb);
                     }
@@ -62,9 +69,14 @@ impl<S: Sensor, const QMAX: usize, const TAPS: usize> Mi<'_, S, QMAX, TAPS> {
             for &p in cells.iter() {
                 row.push(neg_p_ln_p(row_floor + p));
             }
-            rows.push(row.integral(hw, correct));
+            row.integral(hw, correct) + neg_p_ln_p(row_none)
+        };
+        let mut rows = AxisSum::new();
+        for qa in 0..returned {
+            rows.push(row_of(Some(qa)));
         }
-        MiResult::new(rows.integral(hw, correct), h_cond)
+        let none = if censored { row_of(None) } else { 0.0 };
+        MiResult::new(rows.integral(hw, correct) + none, h_cond)
     }
 
     /// The first vehicle's side of the fast pairwise path from `a`, kept in `scratch`
@@ -234,6 +246,7 @@ impl<S: Sensor, const QMAX: usize, const TAPS: usize> Mi<'_, S, QMAX, TAPS> {
         let (hw, correct) = (quad.bin_width(), quad.end_corrected());
         let mut out = AxisSum::new();
         let mut closed = 0usize;
+        let returned = quad.returned_bins();
         let mut close = |qa: usize, rows: &mut [f32]| {
             // Row qa of the ring and its marginal: there for every qa < Q.
             // H >= 1 (Q >= MIN_BINS); `max` spares the division-by-zero path.
@@ -241,11 +254,15 @@ impl<S: Sensor, const QMAX: usize, const TAPS: usize> Mi<'_, S, QMAX, TAPS> {
             let (Some(row), Some(&ma)) = (rows.get_mut(from..from + q), marg_a.get(qa)) else {
                 return;
             };
-            let base = ma + c;
-            for (v, &mb) in row.iter_mut().zip(cut(&marg_b[..], q)) {
-                *v = neg_p_ln_p(*v + base + mb);
+            // Only the returned bins are readings (all Q but for a censored model).
+            if qa < returned {
+                let base = ma + c;
+                let row = &mut row[..returned.min(q)];
+                for (v, &mb) in row.iter_mut().zip(cut(&marg_b[..], q)) {
+                    *v = neg_p_ln_p(*v + base + mb);
+                }
+                out.push(row_integral(row, hw, correct));
             }
-            out.push(row_integral(row, hw, correct));
             row.fill(0.0);
         };
         // A periodic Z starts R bins early, so the rows of the first bins have every
@@ -317,7 +334,57 @@ impl<S: Sensor, const QMAX: usize, const TAPS: usize> Mi<'_, S, QMAX, TAPS> {
             close(closed, rows);
             closed += 1;
         }
-        MiResult::new(out.integral(hw, correct), h_cond)
+        let none = if noise.censor().is_some() {
+            self.pair_no_return(filter, words, work)
+        } else {
+            0.0
+        };
+        MiResult::new(out.integral(hw, correct) + none, h_cond)
+    }
+
+    /// The fast pairwise path's "no return" terms for a censored model: the
+    /// entropy of `p(z_a, none_b)` over the returned a-bins, of `p(none_a, z_b)`
+    /// over the returned b-bins, and `-P ln P` of `P = p(none_a, none_b)`. Each
+    /// 1-D density is a deposit of the particles' packed coordinates (`words`,
+    /// as the sweep left them) weighted by the other side's atom, convolved as
+    /// in the single MI. Needs `5 Q` work floats.
+    fn pair_no_return<const N: usize, const D: usize>(
+        &self,
+        filter: &ParticleFilter<N, D>,
+        words: &[u32],
+        work: &mut [f32],
+    ) -> f32 {
+        let quad = self.pair_quad;
+        let noise = self.noise();
+        let q = quad.bins();
+        let (ma, rest) = split_mut(work, q);
+        let (va, rest) = split_mut(rest, q);
+        let (mb, rest) = split_mut(rest, q);
+        let (vb, rest) = split_mut(rest, q);
+        let density = split_mut(rest, q).0;
+        let mut dep_a = Deposit::new(ma, va);
+        let mut dep_b = Deposit::new(mb, vb);
+        let (mut floor_a, mut floor_b, mut both) = (0.0f32, 0.0f32, 0.0f32);
+        for (&w, &word) in filter.weights().iter().zip(words) {
+            if !(w > 0.0) {
+                continue;
+            }
+            let (xa, xb) = (word as u16, (word >> 16) as u16);
+            let (pa, pb) = (quad.packed_measurement(xa), quad.packed_measurement(xb));
+            let (ta, tb) = (noise.atom(pa), noise.atom(pb));
+            dep_a.put_packed(quad, xa, w * tb);
+            dep_b.put_packed(quad, xb, w * ta);
+            floor_a += w * noise.floor(pa) * tb;
+            floor_b += w * noise.floor(pb) * ta;
+            both += w * ta * tb;
+        }
+        let side = |dep: &Deposit<'_>, floor: f32, density: &mut [f32]| {
+            let (lo, hi) = dep.support(quad).unwrap_or((1, 0));
+            let window = density.get_mut(lo..=hi).unwrap_or(&mut []);
+            dep.convolve_into(quad, lo, window);
+            grid_entropy(quad, floor, window, lo)
+        };
+        side(&dep_a, floor_a, density) + side(&dep_b, floor_b, density) + neg_p_ln_p(both)
     }
 }
 

@@ -30,7 +30,16 @@
 //! (one multiply per tap for both) and sums each output bin's offsets in
 //! increasing order, so its bits do not depend on how the cells are fetched.
 //!
-//! Invariants: `4 <= Q <= QMAX`; `R < TAPS`; all table entries finite.
+//! A noise model with a "no return" outcome ([`NoiseModel::censor`], the range
+//! sensor's maximum range c) is gridded so that c falls on a bin edge: the
+//! first `Q_r` bins, up to c, are readings (the returned bins), and the rest
+//! extend the grid at least 8 sigma beyond c, only so that predictions beyond
+//! c (clamped to the grid's top) deposit their kernels where they belong. The
+//! entropy sums read the returned bins only; the outcome itself is a point
+//! mass the MI paths add from the model's [`NoiseModel::atom`].
+//!
+//! Invariants: `4 <= Q <= QMAX`; `R < TAPS`; all table entries finite; `Q_r = Q`
+//! without a censor, else `2 <= Q_r` and `Q - Q_r > R`.
 
 use super::MiError;
 use crate::math;
@@ -51,7 +60,12 @@ pub const MIN_BINS: usize = 4;
 #[derive(Debug, Clone)]
 pub struct Quadrature<const QMAX: usize, const TAPS: usize = QMAX> {
     q: usize,
+    /// Bins that are readings: Q, or those below the censoring point (Q fits 16 bits).
+    returned: u16,
+    /// The grid's span (the model's, or extended to whole bins past its censor).
     domain: MeasurementDomain,
+    /// The top of the model's own domain, to recognize it (the rest is the grid's).
+    model_hi: f32,
     h: f32,
     /// `1 / h`, so placing a prediction on the grid takes no division.
     inv_h: f32,
@@ -78,13 +92,16 @@ impl<const QMAX: usize, const TAPS: usize> Quadrature<QMAX, TAPS> {
     /// Zeros, held only by an agent not yet built (`Agent::empty`), which refuses
     /// every call that would read it.
     pub(crate) const fn unset() -> Self {
+        const NONE: MeasurementDomain = MeasurementDomain {
+            lo: 0.0,
+            hi: 0.0,
+            periodic: false,
+        };
         Self {
             q: 0,
-            domain: MeasurementDomain {
-                lo: 0.0,
-                hi: 0.0,
-                periodic: false,
-            },
+            returned: 0,
+            domain: NONE,
+            model_hi: 0.0,
             h: 0.0,
             inv_h: 0.0,
             sigma: 0.0,
@@ -107,7 +124,25 @@ impl<const QMAX: usize, const TAPS: usize> Quadrature<QMAX, TAPS> {
                 capacity: QMAX,
             });
         }
-        let domain = noise.domain();
+        let model = noise.domain();
+        let (domain, returned) = match noise.censor() {
+            None => (model, q),
+            Some(c) => {
+                // Whole bins up to c, so the grid's top is at or beyond the model's.
+                let share = (c - model.lo) / model.width();
+                let returned = (q as f32 * share) as usize;
+                if !(share > 0.0 && share < 1.0) || returned < 2 {
+                    return Err(MiError::InvalidBins {
+                        requested: q,
+                        capacity: QMAX,
+                    });
+                }
+                let h = (c - model.lo) / returned as f32;
+                let hi = model.lo + q as f32 * h;
+                let grid = MeasurementDomain { hi, ..model };
+                (grid, returned)
+            }
+        };
         let h = domain.width() / q as f32;
         let sigma = noise.sigma();
         let cap = if domain.periodic {
@@ -117,6 +152,14 @@ impl<const QMAX: usize, const TAPS: usize> Quadrature<QMAX, TAPS> {
         };
         let want = math::ceil_to_usize(REACH_SIGMAS * sigma / h);
         let radius = want.min(cap);
+        // Beyond a censor, the kernel of a prediction clamped to the top must not
+        // reach the returned bins.
+        if returned < q && q - returned <= radius {
+            return Err(MiError::InvalidBins {
+                requested: q,
+                capacity: QMAX,
+            });
+        }
         if radius >= TAPS {
             return Err(MiError::KernelTooWide {
                 taps: radius + 1,
@@ -138,7 +181,9 @@ impl<const QMAX: usize, const TAPS: usize> Quadrature<QMAX, TAPS> {
         }
         Ok(Self {
             q,
+            returned: returned as u16,
             domain,
+            model_hi: model.hi,
             h,
             inv_h: 1.0 / h,
             sigma,
@@ -165,6 +210,12 @@ impl<const QMAX: usize, const TAPS: usize> Quadrature<QMAX, TAPS> {
         self.q.min(QMAX)
     }
 
+    /// Bins that are readings, `Q_r`: all Q but for a censored model (see the
+    /// module docs).
+    pub fn returned_bins(&self) -> usize {
+        usize::from(self.returned).min(self.bins())
+    }
+
     /// Bin width h.
     pub fn bin_width(&self) -> f32 {
         self.h
@@ -186,7 +237,8 @@ impl<const QMAX: usize, const TAPS: usize> Quadrature<QMAX, TAPS> {
         !self.domain.periodic && self.h <= END_CORRECTION_MAX_H * self.sigma
     }
 
-    /// The measurement domain the grid covers.
+    /// The span the grid covers: the model's measurement domain, extended to a
+    /// whole bin count past a censor.
     pub fn domain(&self) -> MeasurementDomain {
         self.domain
     }
@@ -194,7 +246,10 @@ impl<const QMAX: usize, const TAPS: usize> Quadrature<QMAX, TAPS> {
     /// Whether this grid was tabulated for `noise`.
     pub(super) fn matches(&self, noise: &impl NoiseModel) -> bool {
         self.sigma == noise.sigma()
-            && self.domain == noise.domain()
+            && MeasurementDomain {
+                hi: self.model_hi,
+                ..self.domain
+            } == noise.domain()
             && self.signature == (noise.peak(0.0), noise.floor(0.0))
     }
 

@@ -2,12 +2,14 @@
 //! path (cloud-in-cell deposit convolved with the tabulated kernel).
 //!
 //! Invariant: both paths share `H(z | theta)` exactly (the same per-particle
-//! sums); only `H(z)` differs, by the deposit's third-order residual.
+//! sums); only `H(z)` differs, by the deposit's third-order residual. A model's
+//! "no return" outcome adds `-A ln A` to `H(z)`, `A = sum_k w_k atom(psi_k)`,
+//! and its density is summed over the returned bins only.
 
 use super::entropy::{neg_p_ln_p, AxisSum};
 use super::predict::for_each_prediction;
 use super::quadrature::Deposit;
-use super::{split_mut, Mi, MiResult, MiScratch, CHUNK};
+use super::{split_mut, Mi, MiResult, MiScratch, Quadrature, CHUNK};
 use crate::filter::ParticleFilter;
 use crate::sensor::{NoiseModel, Sensor};
 use nalgebra::Vector2;
@@ -19,6 +21,8 @@ pub(super) struct FastPredictive {
     pub floor: f32,
     /// `sum_k w_k c(psi_k)`.
     pub h_cond: f32,
+    /// `sum_k w_k atom(psi_k)`, the probability of "no return".
+    pub atom: f32,
     /// The bins the density covers (`lo > hi`: none).
     pub lo: usize,
     pub hi: usize,
@@ -32,6 +36,32 @@ pub(super) fn predictive_window(work: &[f32], q: usize, lo: usize, hi: usize) ->
         .unwrap_or(&[])
 }
 
+/// `-int p ln p dz` over the returned bins of `quad` (all of them but for a
+/// censored model), for the density `floor + density[b - lo]` (the floor alone
+/// outside the window that starts at bin `lo`).
+pub(super) fn grid_entropy<const QMAX: usize, const TAPS: usize>(
+    quad: &Quadrature<QMAX, TAPS>,
+    floor: f32,
+    density: &[f32],
+    lo: usize,
+) -> f32 {
+    let floor_only = neg_p_ln_p(floor);
+    let mut sum = AxisSum::new();
+    for b in 0..quad.returned_bins() {
+        sum.push(match b.checked_sub(lo).and_then(|i| density.get(i)) {
+            Some(&d) => neg_p_ln_p(floor + d),
+            None => floor_only,
+        });
+    }
+    sum.integral(quad.bin_width(), quad.end_corrected())
+}
+
+/// The first `n` floats of `s` (all of it if shorter).
+fn cut_mut(s: &mut [f32], n: usize) -> &mut [f32] {
+    let n = n.min(s.len());
+    &mut s[..n]
+}
+
 impl<S: Sensor, const QMAX: usize, const TAPS: usize> Mi<'_, S, QMAX, TAPS> {
     pub(super) fn single_fast<const N: usize, const D: usize, const W: usize>(
         &self,
@@ -43,16 +73,8 @@ impl<S: Sensor, const QMAX: usize, const TAPS: usize> Mi<'_, S, QMAX, TAPS> {
         let q = quad.bins();
         let p = self.fast_predictive(filter, at, scratch);
         let density = predictive_window(&scratch.work, q, p.lo, p.hi);
-        let floor_only = neg_p_ln_p(p.floor);
-        let mut sum = AxisSum::new();
-        for b in 0..q {
-            sum.push(match b.checked_sub(p.lo).and_then(|i| density.get(i)) {
-                Some(&d) => neg_p_ln_p(p.floor + d),
-                None => floor_only,
-            });
-        }
-        let correct = quad.end_corrected();
-        MiResult::new(sum.integral(quad.bin_width(), correct), p.h_cond)
+        let h_z = grid_entropy(quad, p.floor, density, p.lo) + neg_p_ln_p(p.atom);
+        MiResult::new(h_z, p.h_cond)
     }
 
     /// The fast path's predictive density of a vehicle at `at` (the deposit
@@ -74,12 +96,13 @@ impl<S: Sensor, const QMAX: usize, const TAPS: usize> Mi<'_, S, QMAX, TAPS> {
         let (density, rest) = split_mut(rest, q);
         let batch = split_mut(rest, CHUNK).0;
         let mut dep = Deposit::new(mass, var);
-        let (mut floor, mut h_cond) = (0.0f32, 0.0f32);
+        let (mut floor, mut h_cond, mut atom) = (0.0f32, 0.0f32, 0.0f32);
         for_each_prediction(self.sensor, at, filter, batch, |w, psi| {
             dep.put(quad, psi, w);
             let (f, c) = noise.floor_and_entropy(psi);
             floor += w * f;
             h_cond += w * c;
+            atom += w * noise.atom(psi);
         });
         // Outside the deposit's reach the density is the floor alone.
         let (lo, hi) = dep.support(quad).unwrap_or((1, 0));
@@ -88,6 +111,7 @@ impl<S: Sensor, const QMAX: usize, const TAPS: usize> Mi<'_, S, QMAX, TAPS> {
         FastPredictive {
             floor,
             h_cond,
+            atom,
             lo,
             hi,
         }
@@ -104,19 +128,17 @@ impl<S: Sensor, const QMAX: usize, const TAPS: usize> Mi<'_, S, QMAX, TAPS> {
         let (density, rest) = split_mut(&mut scratch.work, q);
         let batch = split_mut(rest, CHUNK).0;
         density.fill(0.0);
-        let (mut floor, mut h_cond) = (0.0f32, 0.0f32);
+        let (mut floor, mut h_cond, mut atom) = (0.0f32, 0.0f32, 0.0f32);
+        let returned = cut_mut(density, self.quad.returned_bins());
         for_each_prediction(self.sensor, at, filter, batch, |w, psi| {
             floor += w * noise.floor(psi);
             h_cond += w * noise.conditional_entropy(psi);
-            for (b, d) in density.iter_mut().enumerate() {
+            atom += w * noise.atom(psi);
+            for (b, d) in returned.iter_mut().enumerate() {
                 *d += w * self.peak_at(b, psi);
             }
         });
-        let mut sum = AxisSum::new();
-        for &p in density.iter() {
-            sum.push(neg_p_ln_p(floor + p));
-        }
-        let correct = self.quad.end_corrected();
-        MiResult::new(sum.integral(self.quad.bin_width(), correct), h_cond)
+        let h_z = grid_entropy(self.quad, floor, returned, 0) + neg_p_ln_p(atom);
+        MiResult::new(h_z, h_cond)
     }
 }

@@ -27,6 +27,10 @@
 //! the density taken constant across each bin. It too is uniform while the
 //! model holds.
 //!
+//! For a model with a "no return" outcome, a return is ranked among the
+//! returns (the returned bins, the predictive density given a return) and a
+//! "no return" reading is refused ([`MiError::Censored`]): it has no density.
+//!
 //! Invariants: both results are in [0, 1]; `Err` for a non-finite position or
 //! reading and for scratch too small, with nothing changed.
 
@@ -57,8 +61,13 @@ impl<S: Sensor, const QMAX: usize, const TAPS: usize> Mi<'_, S, QMAX, TAPS> {
             return Err(MiError::NonFiniteMeasurement);
         }
         check_work::<W>(self.tail_work_floats())?;
+        if self.noise().censor().is_some_and(|c| !(z < c)) {
+            return Err(MiError::Censored);
+        }
         let quad = self.quad;
         let q = quad.bins();
+        // The bins that are readings: a return is ranked among returns.
+        let ret = quad.returned_bins();
         let p = self.fast_predictive(filter, &at, scratch);
         let density = predictive_window(&scratch.work, q, p.lo, p.hi);
         // The deposit's second-order correction can leave a bin a hair below 0.
@@ -79,12 +88,12 @@ impl<S: Sensor, const QMAX: usize, const TAPS: usize> Mi<'_, S, QMAX, TAPS> {
         let x = (z - dom.lo) * (1.0 / quad.bin_width());
         // x >= 0 here, so truncation is the floor.
         let z_bin = if x > 0.0 {
-            (x as usize).min(q.saturating_sub(1))
+            (x as usize).min(ret.saturating_sub(1))
         } else {
             0
         };
         // A reading outside Z (a bounded sensor's cut) is as likely as the floor.
-        let inside = x >= 0.0 && x < q as f32;
+        let inside = x >= 0.0 && x < ret as f32;
         let p_z = if inside || dom.periodic {
             at_bin(z_bin)
         } else {
@@ -95,7 +104,7 @@ impl<S: Sensor, const QMAX: usize, const TAPS: usize> Mi<'_, S, QMAX, TAPS> {
         // (the first of them) is where the rank starts.
         let (mut tail, mut total) = (0.0f32, 0.0f32);
         let (mut least, mut least_p) = (0, f32::INFINITY);
-        for b in 0..q {
+        for b in 0..ret {
             let p = at_bin(b);
             total += p;
             if p < least_p {
@@ -110,16 +119,17 @@ impl<S: Sensor, const QMAX: usize, const TAPS: usize> Mi<'_, S, QMAX, TAPS> {
         // The mass from just after the least likely bin round to z's bin, and
         // of that one the share below z (the density constant across a bin).
         let mut below = 0.0f32;
-        let mut b = (least + 1) % q.max(1);
+        let mut b = (least + 1) % ret.max(1);
         while b != z_bin {
             below += at_bin(b);
-            b = (b + 1) % q.max(1);
+            b = (b + 1) % ret.max(1);
         }
         let within = math::clamp(x - z_bin as f32, 0.0, 1.0);
         below += within * at_bin(z_bin);
         let h = quad.bin_width();
         Ok(Surprise {
-            tail: math::clamp(tail * h, 0.0, 1.0),
+            // Given a return: divided by its probability (exactly 1 without a censor).
+            tail: math::clamp(tail * h / (1.0 - p.atom).max(f32::MIN_POSITIVE), 0.0, 1.0),
             rank: if total > 0.0 {
                 math::clamp(below / total, 0.0, 1.0)
             } else {

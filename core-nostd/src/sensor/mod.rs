@@ -19,11 +19,24 @@
 //! - [`WrappedGaussian`]: `g = (1 - eps) sum_m N(2 pi m, sigma^2)` wrapped onto the
 //!   circle, `f = eps / (2 pi)` (clutter). `c` is a constant, computed once.
 //!
+//! A range sensor ([`RangeSensor`], module `range`) adds a third shape, the
+//! censored Gaussian ([`CensoredGaussian`]): readings below the maximum range
+//! are `g = (1 - miss) N(0, sigma^2)`, floor 0, and everything beyond it is one
+//! outcome, "no return", whose probability [`NoiseModel::atom`] the MI engine
+//! adds as a point mass next to its grid ([`NoiseModel::censor`]). [`AnySensor`]
+//! picks a bearing or a range sensor at run time.
+//!
 //! Invariants: constructors reject `sigma <= 0`, non-finite values, a `sigma` whose
 //! square or inverse square overflows f32, and `eps` outside
 //! [0, 1) with a [`SensorError`]; densities are finite and > 0 on Z for finite
 //! inputs (the bounded model's floor can underflow to 0 far from the ends of Z;
 //! log-likelihoods are then `-inf`, which the filter accepts).
+
+mod any;
+mod range;
+
+pub use any::{AnyNoise, AnySensor};
+pub use range::{CensoredGaussian, RangeConfig, RangeScale, RangeSensor};
 
 use crate::filter::State;
 use crate::math::{self, PI, TAU};
@@ -40,6 +53,9 @@ pub enum SensorError {
     InvalidSigma,
     /// The outlier weight must be finite and in [0, 1).
     InvalidOutlier,
+    /// A range sensor's span: its maximum range must be finite and well beyond
+    /// its altitude and its noise (see [`RangeSensor::new`]).
+    InvalidRange,
 }
 
 impl fmt::Display for SensorError {
@@ -49,6 +65,9 @@ impl fmt::Display for SensorError {
                 "noise sigma must be finite and > 0, with sigma^2 and 1 / sigma^2 finite",
             ),
             Self::InvalidOutlier => f.write_str("outlier weight must be finite and in [0, 1)"),
+            Self::InvalidRange => {
+                f.write_str("maximum range must be finite and at least 4 sigma beyond the altitude")
+            }
         }
     }
 }
@@ -94,6 +113,20 @@ pub trait NoiseModel {
     /// Draws z from `p(. | psi)`.
     fn sample(&self, psi: f32, rng: &mut Rng) -> f32;
 
+    /// The reading that means "no return", for a model with that outcome
+    /// ([`CensoredGaussian`]): readings at or above it are that one outcome, of
+    /// probability [`NoiseModel::atom`], and readings below it are densities on
+    /// the grid. `None` (the default): every reading in Z is a density.
+    fn censor(&self) -> Option<f32> {
+        None
+    }
+
+    /// Probability of "no return" given `psi` (0 for a model without one).
+    fn atom(&self, psi: f32) -> f32 {
+        let _ = psi;
+        0.0
+    }
+
     /// `(floor(psi), conditional_entropy(psi))` at once (one table lookup where the
     /// model tabulates both).
     fn floor_and_entropy(&self, psi: f32) -> (f32, f32) {
@@ -138,14 +171,14 @@ pub trait NoiseModel {
 
 /// `N(d; 0, sigma^2)` and its second derivative, shared by both bearing models.
 #[derive(Debug, Clone, Copy, PartialEq)]
-struct Gaussian {
+pub(crate) struct Gaussian {
     sigma: f32,
     inv_two_var: f32,
     norm: f32,
 }
 
 impl Gaussian {
-    fn new(sigma: f32) -> Result<Self, SensorError> {
+    pub(crate) fn new(sigma: f32) -> Result<Self, SensorError> {
         if !(sigma.is_finite() && sigma > 0.0) {
             return Err(SensorError::InvalidSigma);
         }
@@ -163,12 +196,12 @@ impl Gaussian {
         })
     }
 
-    fn pdf(&self, d: f32) -> f32 {
+    pub(crate) fn pdf(&self, d: f32) -> f32 {
         self.norm * math::exp(-d * d * self.inv_two_var)
     }
 
     /// d^2/dd^2 of the pdf: `pdf(d) (d^2 - sigma^2) / sigma^4`.
-    fn curvature(&self, d: f32) -> f32 {
+    pub(crate) fn curvature(&self, d: f32) -> f32 {
         let s2 = self.sigma * self.sigma;
         self.pdf(d) * (d * d - s2) / (s2 * s2)
     }
