@@ -80,6 +80,18 @@ pub struct BatchSummary {
     pub localized_fraction: f64,
     /// Time to localize over the runs that did.
     pub time_to_localize: MeanCi,
+    /// Seconds to the first step within 1 m of the target (the runs'
+    /// `time_to_1m_s`), over the runs that reach 1 m only.
+    #[serde(default)]
+    pub time_to_1m_s: MeanCi,
+    /// Fraction of all runs that reach 1 m at some step.
+    #[serde(default)]
+    pub reached_1m_fraction: f64,
+    /// Fraction of all runs within 1 m by 60, 120 and 240 s of flight (a
+    /// run's `time_to_1m_s` at most that many seconds; a run that never
+    /// reaches 1 m counts as not within).
+    #[serde(default)]
+    pub within_1m_by_s: WithinBy,
     /// Fraction of runs that reported P(D) >= threshold with the target
     /// outside D at some step.
     #[serde(default)]
@@ -94,6 +106,41 @@ pub struct BatchSummary {
     pub monitor_acted_fraction: f64,
     /// Smallest separation over all runs, metres.
     pub min_separation_m: f64,
+}
+
+/// Fractions of a batch's runs within 1 m of the target by a time of flight
+/// (`within_1m_by_s`), keyed by the seconds in JSON: `{"60": .., "120": .., "240": ..}`.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct WithinBy {
+    /// By 60 s.
+    #[serde(rename = "60")]
+    pub s60: f64,
+    /// By 120 s.
+    #[serde(rename = "120")]
+    pub s120: f64,
+    /// By 240 s.
+    #[serde(rename = "240")]
+    pub s240: f64,
+}
+
+impl WithinBy {
+    /// Of runs whose times to 1 m are `times` (`None`: never), over all of them.
+    pub fn of(times: &[Option<f32>]) -> Self {
+        let by = |limit: f32| {
+            // k * dt rounded in f32 may land a hair past a limit it equals
+            // exactly (200 * 0.3 s is 60.000004 s): such a run is on time.
+            let within = times
+                .iter()
+                .filter(|t| t.is_some_and(|t| t <= limit * (1.0 + 1e-6)))
+                .count();
+            within as f64 / times.len().max(1) as f64
+        };
+        Self {
+            s60: by(60.0),
+            s120: by(120.0),
+            s240: by(240.0),
+        }
+    }
 }
 
 /// The files a batch directory holds.
@@ -134,6 +181,8 @@ impl BatchSummary {
             .iter()
             .filter_map(|r| r.summary.time_to_localize.map(f64::from))
             .collect();
+        let to_1m: Vec<Option<f32>> = runs.iter().map(|r| r.summary.time_to_1m_s).collect();
+        let reached_1m: Vec<f64> = to_1m.iter().flatten().map(|&t| f(t)).collect();
         Self {
             scenario: name.to_owned(),
             seed,
@@ -144,6 +193,9 @@ impl BatchSummary {
             error_m: (0..steps).map(|k| mean_at(k, &|s| &s.error_m)).collect(),
             localized_fraction: localized.len() as f64 / runs.len().max(1) as f64,
             time_to_localize: MeanCi::of(&localized),
+            time_to_1m_s: MeanCi::of(&reached_1m),
+            reached_1m_fraction: reached_1m.len() as f64 / runs.len().max(1) as f64,
+            within_1m_by_s: WithinBy::of(&to_1m),
             wrongly_localized_fraction: share(&runs, |s| s.wrongly_localized),
             wrongly_localized_at_end_fraction: share(&runs, |s| s.wrongly_localized_at_end),
             monitor_acted_fraction: share(&runs, |s| {
@@ -223,7 +275,7 @@ pub fn run_batch(
                 bar.inc(1);
                 Ok(RunRecord {
                     run: r,
-                    summary: MissionSummary::of(&trace, &s.localization),
+                    summary: MissionSummary::of(&trace, &s.localization, s.dt),
                 })
             })
             .collect()
@@ -302,19 +354,21 @@ pub struct CompareRow {
 /// The comparison as a Markdown table.
 pub fn compare_markdown(rows: &[CompareRow]) -> String {
     let mut s = String::from(
-        "| strategy | runs | final error [m] | final P(D) | localized | time to localize | min separation [m] |\n\
-         | --- | ---: | ---: | ---: | ---: | ---: | ---: |\n",
+        "| strategy | runs | final error [m] | final P(D) | localized | time to localize | time to 1 m [s] | within 1 m by 60 s | min separation [m] |\n\
+         | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |\n",
     );
     for r in rows {
         let b = &r.summary;
         s += &format!(
-            "| {} | {} | {} | {} | {:.0}% | {} | {:.2} |\n",
+            "| {} | {} | {} | {} | {:.0}% | {} | {} | {:.0}% | {:.2} |\n",
             r.preset,
             b.runs,
             ci(&b.final_error_m, 2),
             ci(&b.p_in_d_final, 3),
             100.0 * b.localized_fraction,
             ci(&b.time_to_localize, 1),
+            ci(&b.time_to_1m_s, 1),
+            100.0 * b.within_1m_by_s.s60,
             b.min_separation_m
         );
     }
@@ -446,6 +500,87 @@ mod tests {
         // The same shard twice is refused.
         let twice = [refs[0], refs[0]];
         assert!(merge(&twice).unwrap_err().0.contains("two shards"));
+    }
+
+    /// Runs whose errors first drop to 1 m at the given steps (`None`:
+    /// never) of a `steps`-step mission of steps `dt` long.
+    fn reaching(at: &[Option<u32>], steps: u32, dt: f32) -> Vec<RunRecord> {
+        use crate::summary::synthetic::{trace, LOC};
+        at.iter()
+            .enumerate()
+            .map(|(r, k)| {
+                let errors: Vec<f32> = (1..=steps)
+                    .map(|i| if k.is_some_and(|k| i >= k) { 0.5 } else { 4.0 })
+                    .collect();
+                RunRecord {
+                    run: r as u64,
+                    summary: MissionSummary::of(&trace(&errors, &[]), &LOC, dt),
+                }
+            })
+            .collect()
+    }
+
+    #[test]
+    fn within_1m_fractions_are_over_all_runs() {
+        // dt 10 s: within 1 m at 30 s, at 100 s, never.
+        let runs = reaching(&[Some(3), Some(10), None], 30, 10.0);
+        let t: Vec<Option<f32>> = runs.iter().map(|r| r.summary.time_to_1m_s).collect();
+        assert_eq!(t, [Some(30.0), Some(100.0), None]);
+        let b = BatchSummary::of("x", 1, &runs);
+        let w = b.within_1m_by_s;
+        assert_eq!((w.s60, w.s120, w.s240), (1.0 / 3.0, 2.0 / 3.0, 2.0 / 3.0));
+        assert_eq!(b.reached_1m_fraction, 2.0 / 3.0);
+        // The mean is over the runs that got there.
+        assert_eq!(b.time_to_1m_s, MeanCi::of(&[30.0, 100.0]));
+        assert_eq!(b.time_to_1m_s.mean, Some(65.0));
+        // In JSON, keyed by the seconds in rising order.
+        let json = serde_json::to_string(&b).unwrap();
+        let w = format!(
+            "\"within_1m_by_s\":{{\"60\":{},\"120\":{},\"240\":{}}}",
+            1.0f64 / 3.0,
+            2.0f64 / 3.0,
+            2.0f64 / 3.0
+        );
+        assert!(json.contains(&w), "{json}");
+        // A run on a limit counts, k * dt rounding included (200 * 0.3 s).
+        let runs = reaching(&[Some(200), Some(201), Some(400), Some(800)], 800, 0.3);
+        assert!(runs[0].summary.time_to_1m_s.unwrap() > 60.0);
+        let w = BatchSummary::of("x", 1, &runs).within_1m_by_s;
+        assert_eq!((w.s60, w.s120, w.s240), (0.25, 0.75, 1.0));
+        // No run gets there: no mean, nothing within.
+        let b = BatchSummary::of("x", 1, &reaching(&[None, None], 5, 1.0));
+        assert_eq!(b.time_to_1m_s, MeanCi::default());
+        assert_eq!(b.within_1m_by_s, WithinBy::default());
+        assert_eq!(b.reached_1m_fraction, 0.0);
+    }
+
+    /// Batch summaries written before the fields still read.
+    #[test]
+    fn old_batch_summaries_deserialize() {
+        let b = BatchSummary::of("x", 1, &reaching(&[Some(1)], 3, 1.0));
+        let mut json = serde_json::to_value(&b).unwrap();
+        let obj = json.as_object_mut().unwrap();
+        for key in ["time_to_1m_s", "reached_1m_fraction", "within_1m_by_s"] {
+            assert!(obj.remove(key).is_some(), "{key}");
+        }
+        let old: BatchSummary = serde_json::from_value(json).unwrap();
+        assert_eq!(old.time_to_1m_s, MeanCi::default());
+        assert_eq!(old.within_1m_by_s, WithinBy::default());
+    }
+
+    #[test]
+    fn the_compare_table_has_the_time_to_1m() {
+        let rows = [CompareRow {
+            preset: "p".into(),
+            summary: BatchSummary::of("p", 1, &reaching(&[Some(3), Some(10), None], 30, 10.0)),
+        }];
+        let table = compare_markdown(&rows);
+        let lines: Vec<&str> = table.lines().collect();
+        assert!(lines[0].contains("| time to 1 m [s] | within 1 m by 60 s |"));
+        let cols = |l: &str| l.matches('|').count();
+        assert!(lines.iter().all(|l| cols(l) == cols(lines[0])), "{table}");
+        // 65 ± 1.96 * 49.5 / sqrt(2) s; one run of three by 60 s.
+        assert!(lines[2].contains("| 65.0 ± 68.6 | 33% |"), "{table}");
     }
 
     #[test]

@@ -557,20 +557,24 @@ fn mission(s: &Scenario, seed: Option<u64>, out: &Path) -> Result<String, InputE
     let seed = seed.unwrap_or(s.seed);
     let trace =
         world::run_mission(s, seed, s.target.position).map_err(|e| InputError(e.to_string()))?;
-    let summary = MissionSummary::of(&trace, &s.localization);
+    let summary = MissionSummary::of(&trace, &s.localization, s.dt);
     std::fs::create_dir_all(out).map_err(io_error(out))?;
     write_json(&out.join("trace.json"), &trace)?;
     write_json(&out.join("summary.json"), &summary)?;
     let files = figures::write_all(&trace, [s.field.lo, s.field.hi], s.localization.d_side, out)
         .map_err(|e| InputError(format!("figures: {e}")))?;
     let mut text = format!(
-        "{}: final error {:.2} m, P(D) {:.3}, localized at step {}, min separation {:.2} m\n",
+        "{}: final error {:.2} m, P(D) {:.3}, localized at step {}, within 1 m after {}, \
+         min separation {:.2} m\n",
         s.name,
         summary.final_error_m,
         summary.p_in_d.last().copied().unwrap_or(0.0),
         summary
             .time_to_localize
             .map_or("never".to_string(), |t| t.to_string()),
+        summary
+            .time_to_1m_s
+            .map_or("never".to_string(), |t| format!("{t:.1} s")),
         summary.min_separation_m
     );
     text += &monitor_line(&summary);
@@ -607,7 +611,7 @@ fn team_mission(
     let seed = seed.unwrap_or(s.seed);
     let flown =
         team::fly(s, seed, s.target.position, options, &out.join("team")).map_err(InputError)?;
-    let summary = MissionSummary::of(&flown.trace, &s.localization);
+    let summary = MissionSummary::of(&flown.trace, &s.localization, s.dt);
     write_json(&out.join("trace.json"), &flown.trace)?;
     write_json(&out.join("summary.json"), &summary)?;
     write_json(&out.join("team.json"), &flown.team)?;

@@ -547,6 +547,16 @@ fn build_trace(s: &Scenario, seed: u64, target: [f32; 2], lines: &[Vec<Report>])
                 weights: w.clone(),
             });
         }
+        let measurements: Vec<MeasurementRecord> = here
+            .iter()
+            .flatten()
+            .map(|l| MeasurementRecord {
+                vehicle: l.vehicle,
+                from: l.position,
+                z: l.z,
+                fault: None,
+            })
+            .collect();
         trace.steps.push(StepRecord {
             step: k,
             positions,
@@ -557,16 +567,8 @@ fn build_trace(s: &Scenario, seed: u64, target: [f32; 2], lines: &[Vec<Report>])
                 .map(|i| here[i].map_or([0.0, 0.0], |l| l.control))
                 .collect(),
             alive,
-            measurements: here
-                .iter()
-                .flatten()
-                .map(|l| MeasurementRecord {
-                    vehicle: l.vehicle,
-                    from: l.position,
-                    z: l.z,
-                    fault: None,
-                })
-                .collect(),
+            signal: crate::world::signal_in(&measurements),
+            measurements,
             estimate,
             entropy_nats: lead.entropy_nats,
             error_m: distance(estimate, target),

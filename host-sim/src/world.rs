@@ -153,6 +153,10 @@ pub struct StepRecord {
     pub alive: Vec<bool>,
     /// Measurements taken this step.
     pub measurements: Vec<MeasurementRecord>,
+    /// Whether some vehicle's sensor returned a signal this step
+    /// ([`signal_in`]). True when absent, as in traces written before the field.
+    #[serde(default = "yes")]
+    pub signal: bool,
     /// MMSE estimate of the lead vehicle (lowest live id).
     pub estimate: [f32; 2],
     /// Histogram entropy of the lead's posterior, nats.
@@ -185,6 +189,18 @@ pub struct StepRecord {
 
 fn yes() -> bool {
     true
+}
+
+/// Whether the step's `measurements` hold a signal: at least one reading taken
+/// by some vehicle (a finite `z`; a dropout, NaN or infinite reading is none).
+///
+/// The one place a step's [`StepRecord::signal`] is decided, for `run`'s and
+/// `team`'s traces alike. Every sensor today is a bearing sensor, which always
+/// returns a signal, so a step with a reading has one. A sensor that can return
+/// "no signal" (a range sensor with no return) decides it here too: such a
+/// reading is not a signal.
+pub fn signal_in(measurements: &[MeasurementRecord]) -> bool {
+    measurements.iter().any(|m| m.z.is_some())
 }
 
 fn is_zero(n: &u16) -> bool {
@@ -295,6 +311,7 @@ fn fly<'s>(
             velocities: kin.iter().map(|k| [k.velocity[0], k.velocity[1]]).collect(),
             controls: controls.iter().map(|u| [u[0], u[1]]).collect(),
             alive,
+            signal: signal_in(&measurements),
             measurements,
             estimate: seen.estimate,
             entropy_nats: seen.entropy_nats,
@@ -945,6 +962,42 @@ mod tests {
             .unwrap_err()
             .0
             .starts_with("misconfigured[0].d_min"));
+    }
+
+    /// A step has a signal when some vehicle took a reading: every step of a
+    /// bearing mission, none when every reading is missing or NaN, and every
+    /// step while one vehicle still reads.
+    #[test]
+    fn a_step_has_a_signal_when_some_vehicle_took_a_reading() {
+        use crate::scenario::StuckSensor;
+        use crate::summary::MissionSummary;
+        let s = small("paper-2-single");
+        let t = run_mission(&s, 5, [30.0, 30.0]).unwrap();
+        assert!(t.steps.iter().all(|st| st.signal));
+        let m = MissionSummary::of(&t, &s.localization, s.dt);
+        assert_eq!(m.time_to_first_signal_s, Some(s.dt));
+        let blind: [fn(&mut SensorFaults); 2] = [|f| f.dropout = 1.0, |f| f.nan = 1.0];
+        for fault in blind {
+            let mut b = s.clone();
+            fault(&mut b.sensor_faults);
+            b.validate().unwrap();
+            let t = run_mission(&b, 5, [30.0, 30.0]).unwrap();
+            assert!(t.steps.iter().all(|st| !st.signal), "{:?}", b.sensor_faults);
+            let m = MissionSummary::of(&t, &b.localization, b.dt);
+            assert_eq!(m.time_to_first_signal_s, None);
+        }
+        // Vehicle 0's sensor stuck before its first reading: no reading from
+        // it, ever; vehicle 1's readings are the signal.
+        let mut one = s.clone();
+        one.sensor_faults.stuck.push(StuckSensor {
+            vehicle: 0,
+            at_step: 1,
+        });
+        let t = run_mission(&one, 5, [30.0, 30.0]).unwrap();
+        for st in &t.steps {
+            assert_eq!(st.measurements[0].z, None);
+            assert!(st.signal);
+        }
     }
 
     #[test]

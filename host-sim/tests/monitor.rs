@@ -37,7 +37,7 @@ fn fly(s: &Scenario, on: bool) -> Vec<MissionSummary> {
         .map(|r| {
             let seed = run_seed(s.seed, r);
             let t = run_mission(&s, seed, s.target.position).expect("mission");
-            MissionSummary::of(&t, &s.localization)
+            MissionSummary::of(&t, &s.localization, s.dt)
         })
         .collect()
 }
