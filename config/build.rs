@@ -103,7 +103,7 @@ impl Preset {
     dt: {dt},
     field: Field {{ lo: {lo}, hi: {hi} }},
     prior: {prior},
-    sensor: SensorSpec {{ model: {model}, sigma: {sigma}, outlier: {outlier} }},
+    sensor: SensorSpec {{ model: {model}, sigma: {sigma}, outlier: {outlier}, range: None }},
     dynamics: DynamicsSpec {{ u_max: {u_max}, v_max: {v_max} }},
     filter: FilterSpec {{
         particles: {particles},

@@ -22,7 +22,8 @@ mod params;
 
 pub use params::{
     CoreError, DynamicsSpec, Field, FilterSpec, MethodName, MiSpec, ParamError, Params,
-    PlannerSpec, PriorSpec, Problem, ResamplerName, SensorModel, SensorSpec,
+    PlannerSpec, PriorSpec, Problem, RangeScaleName, RangeSpec, ResamplerName, SensorModel,
+    SensorSpec,
 };
 
 use core::fmt;
@@ -36,7 +37,7 @@ use cosearch_core::planner::{Mode, PlannerConfig};
 use cosearch_core::rng::{stream, stream_seed};
 use cosearch_core::seal::ConfigDigest;
 use cosearch_core::vehicle::{Dynamics, Kinematics};
-use cosearch_core::{BearingSensor, FlightAgent};
+use cosearch_core::{AnySensor, BearingSensor, FlightAgent, RangeConfig, RangeScale, RangeSensor};
 use nalgebra::Vector2;
 use params::{core_refused, refuse};
 
@@ -80,14 +81,43 @@ impl Params {
         .map_err(|e| core_refused("dt/dynamics.u_max/dynamics.v_max", CoreError::Vehicle(e)))
     }
 
-    /// The bearing sensor.
+    /// The bearing sensor (the flight missions' sensor); `Err` for a range model.
     pub fn sensor(&self) -> Result<BearingSensor, ParamError> {
         let s = &self.sensor;
         match s.model {
             SensorModel::Bounded => BearingSensor::bounded(s.sigma),
             SensorModel::Wrapped => BearingSensor::wrapped(s.sigma, s.outlier),
+            SensorModel::Range => {
+                return Err(refuse(
+                    "sensor.model",
+                    "this build flies bearing sensors only (\"bounded\" or \"wrapped\")",
+                ))
+            }
         }
         .map_err(|e| core_refused("sensor.sigma/sensor.outlier", CoreError::Sensor(e)))
+    }
+
+    /// The sensor, bearing or range, as the hosts fly it.
+    pub fn any_sensor(&self) -> Result<AnySensor, ParamError> {
+        let s = &self.sensor;
+        match (s.model, s.range) {
+            (SensorModel::Range, Some(r)) => RangeSensor::new(RangeConfig {
+                sigma: s.sigma,
+                scale: match r.scale {
+                    RangeScaleName::Metres => RangeScale::Metres,
+                    RangeScaleName::Log => RangeScale::Log,
+                },
+                max_range: r.max_range,
+                altitude: r.altitude,
+                miss: r.miss,
+            })
+            .map(AnySensor::from)
+            .map_err(|e| core_refused("sensor.sigma/sensor.range", CoreError::Sensor(e))),
+            (SensorModel::Range, None) => {
+                Err(refuse("sensor.range", "is needed by model = \"range\""))
+            }
+            _ => self.sensor().map(AnySensor::from),
+        }
     }
 
     /// The filter's configuration.

@@ -73,7 +73,7 @@ pub enum PriorSpec {
     },
 }
 
-/// Bearing noise models.
+/// Sensor models: two bearing noise models and range-only sensing.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 #[cfg_attr(feature = "serde", derive(Deserialize))]
 #[serde(rename_all = "kebab-case")]
@@ -82,19 +82,53 @@ pub enum SensorModel {
     Bounded,
     /// Wrapped Gaussian with outlier weight.
     Wrapped,
+    /// Range-only with a maximum range (core `RangeSensor`); its parameters are
+    /// the `[sensor.range]` table.
+    Range,
 }
 
-/// Bearing sensor.
+/// The sensor.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 #[cfg_attr(feature = "serde", derive(Deserialize))]
 #[serde(deny_unknown_fields)]
 pub struct SensorSpec {
     /// Noise model.
     pub model: SensorModel,
-    /// Bearing noise standard deviation, radians.
+    /// Noise standard deviation: radians for bearings; metres for range, or
+    /// the relative error on `range.scale = "log"`.
     pub sigma: f32,
-    /// Outlier weight (wrapped model only; 0 for the bounded one).
+    /// Outlier weight (wrapped model only; 0 for the others).
     pub outlier: f32,
+    /// The range sensor's parameters (model `"range"` only).
+    #[cfg_attr(feature = "serde", serde(default))]
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub range: Option<RangeSpec>,
+}
+
+/// How a range sensor's noise scales.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[cfg_attr(feature = "serde", derive(Deserialize))]
+#[serde(rename_all = "kebab-case")]
+pub enum RangeScaleName {
+    /// `sigma` metres at any distance.
+    Metres,
+    /// Proportional to distance: readings are `ln` of metres.
+    Log,
+}
+
+/// A range sensor's parameters beyond its `sigma`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[cfg_attr(feature = "serde", derive(Deserialize))]
+#[serde(deny_unknown_fields)]
+pub struct RangeSpec {
+    /// Noise scale.
+    pub scale: RangeScaleName,
+    /// Largest slant range that returns, metres.
+    pub max_range: f32,
+    /// Flight height above the target's surface, metres.
+    pub altitude: f32,
+    /// Probability a return within range is missed.
+    pub miss: f32,
 }
 
 /// Dynamics bounds.
@@ -325,7 +359,7 @@ impl Params {
         self.check_planner()?;
         self.dynamics()?;
         self.planner_config()?;
-        self.sensor()?;
+        self.any_sensor()?;
         Ok(())
     }
 
@@ -364,6 +398,12 @@ impl Params {
             self.sensor.model == SensorModel::Wrapped || o == 0.0,
             "sensor.outlier",
             "applies to model = \"wrapped\" only",
+        )?;
+        let range = self.sensor.model == SensorModel::Range;
+        check(
+            range == self.sensor.range.is_some(),
+            "sensor.range",
+            "is needed by model = \"range\" and by no other",
         )
     }
 

@@ -3,8 +3,10 @@
 //! All default values live in one file, `presets/paper.toml` (the paper's scenario
 //! and the values it leaves open). The presets `paper-{2,3,4}-{single,pairwise}`
 //! and `paper-{2,3}-joint` are that file with the team cut to n vehicles and the
-//! strategy set; `cosearch presets --show NAME` prints one as TOML to start a
-//! custom scenario from. Unknown keys and bad values are rejected with a message
+//! strategy set; the range-only presets `range-{2,4}-{single,pairwise,lawnmower}`
+//! are `presets/range.toml` laid over it (one hectare, a range sensor, a small
+//! multirotor's dynamics) the same way. `cosearch presets --show NAME` prints
+//! one as TOML to start a custom scenario from. Unknown keys and bad values are rejected with a message
 //! naming the field and the reason.
 //!
 //! The vehicle sections (`dt`, `[field]`, `[prior]`, `[sensor]`, `[dynamics]`,
@@ -22,6 +24,19 @@ use serde::{Deserialize, Serialize};
 
 /// The file every preset starts from.
 pub const PAPER_TOML: &str = include_str!("../../presets/paper.toml");
+
+/// The range-only presets' changes to [`PAPER_TOML`].
+pub const RANGE_TOML: &str = include_str!("../../presets/range.toml");
+
+/// Team sizes and strategies of the range-only presets.
+const RANGE_PRESETS: [(usize, &str); 6] = [
+    (2, "pairwise"),
+    (4, "pairwise"),
+    (2, "single"),
+    (4, "single"),
+    (2, "lawnmower"),
+    (4, "lawnmower"),
+];
 
 /// Largest team the simulator runs.
 pub const MAX_TEAM: usize = sim::TEAM;
@@ -737,6 +752,15 @@ impl Scenario {
         Self::from_toml(PAPER_TOML).expect("presets/paper.toml is valid")
     }
 
+    /// The range-only scenario: `presets/paper.toml` with `presets/range.toml`'s
+    /// values in place of its own.
+    pub fn range() -> Self {
+        let mut base: toml::Table = PAPER_TOML.parse().expect("presets/paper.toml is TOML");
+        let overlay: toml::Table = RANGE_TOML.parse().expect("presets/range.toml is TOML");
+        overlay_table(&mut base, overlay);
+        Self::from_toml(&base.to_string()).expect("presets/range.toml is valid")
+    }
+
     /// Parses and validates TOML.
     pub fn from_toml(text: &str) -> Result<Self, InputError> {
         let s: Scenario = toml::from_str(text).map_err(|e| {
@@ -768,6 +792,9 @@ impl Scenario {
             }
         }
         names.push(FAULTS_PRESET.into());
+        for (n, strategy) in RANGE_PRESETS {
+            names.push(format!("range-{n}-{strategy}"));
+        }
         names
     }
 
@@ -863,11 +890,15 @@ impl Scenario {
         if name == FAULTS_PRESET {
             return Self::faults_preset();
         }
-        let rest = name.strip_prefix("paper-").ok_or_else(unknown)?;
+        let (family, rest) = name.split_once('-').ok_or_else(unknown)?;
         let (n, strategy) = rest.split_once('-').ok_or_else(unknown)?;
         let n: usize = n.parse().map_err(|_| unknown())?;
         let strategy = StrategyName::parse(strategy).ok_or_else(unknown)?;
-        let mut s = Self::paper();
+        let mut s = match family {
+            "paper" => Self::paper(),
+            "range" => Self::range(),
+            _ => return Err(unknown()),
+        };
         s.name = name.to_owned();
         s.team.starts.truncate(n);
         s.strategy = strategy;
@@ -1144,8 +1175,21 @@ fn finite_pos(name: &str, v: f32) -> Result<(), InputError> {
 }
 
 /// Floats of MI scratch work the parameters' sensor and pair grid need.
+/// `base` with each of `overlay`'s keys put in place of its own, tables
+/// merged key by key.
+fn overlay_table(base: &mut toml::Table, overlay: toml::Table) {
+    for (key, value) in overlay {
+        match (base.get_mut(&key), value) {
+            (Some(toml::Value::Table(b)), toml::Value::Table(o)) => overlay_table(b, o),
+            (_, value) => {
+                base.insert(key, value);
+            }
+        }
+    }
+}
+
 fn pair_work_floats(params: &Params) -> Result<usize, InputError> {
-    let sensor = params.sensor().map_err(|e| InputError(e.to_string()))?;
+    let sensor = params.any_sensor().map_err(|e| InputError(e.to_string()))?;
     let quad = cosearch_core::Quadrature::<MAX_BINS>::new(
         cosearch_core::Sensor::noise(&sensor),
         params.mi.pair_bins,

@@ -25,6 +25,7 @@
 use crate::scenario::Scenario;
 use crate::server::{TeamTiming, WorldReport, WorldSetup};
 use crate::world::{MeasurementRecord, Snapshot, StepRecord, Trace};
+use cosearch_core::AnySensor;
 use cosearch_firmware::process::report::{Report, StepLine};
 use nalgebra::Vector2;
 use serde::Serialize;
@@ -199,6 +200,7 @@ pub fn fly(
     dir: &Path,
 ) -> Result<TeamRun, String> {
     let n = s.team.starts.len();
+    let sensor = s.params().any_sensor().map_err(|e| e.to_string())?;
     for a in options.kills.iter().chain(&options.restarts) {
         if a.vehicle >= n {
             return Err(format!("vehicle {} is not on the team", a.vehicle));
@@ -263,7 +265,7 @@ pub fn fly(
             }
         }
     }
-    let trace = build_trace(s, seed, target, &lines);
+    let trace = build_trace(s, &sensor, seed, target, &lines);
     let team = TeamFile {
         scenario: s.name.clone(),
         seed,
@@ -474,7 +476,13 @@ fn closest_pass(world: &WorldReport) -> f32 {
 }
 
 /// The trace `run` would write, from the vehicles' step reports.
-fn build_trace(s: &Scenario, seed: u64, target: [f32; 2], lines: &[Vec<Report>]) -> Trace {
+fn build_trace(
+    s: &Scenario,
+    sensor: &AnySensor,
+    seed: u64,
+    target: [f32; 2],
+    lines: &[Vec<Report>],
+) -> Trace {
     let n = lines.len();
     // Each vehicle's first report of each step, and its cumulative rejections
     // at the step before (restarts count from zero again).
@@ -567,7 +575,7 @@ fn build_trace(s: &Scenario, seed: u64, target: [f32; 2], lines: &[Vec<Report>])
                 .map(|i| here[i].map_or([0.0, 0.0], |l| l.control))
                 .collect(),
             alive,
-            signal: crate::world::signal_in(&measurements),
+            signal: crate::world::signal_in(&measurements, sensor),
             measurements,
             estimate,
             entropy_nats: lead.entropy_nats,

@@ -34,13 +34,13 @@ use cosearch_core::msg::Message;
 use cosearch_core::rng::{stream, stream_seed};
 use cosearch_core::seal::Rejections;
 use cosearch_core::vehicle::{Dynamics, Kinematics};
-use cosearch_core::{BearingSensor, Rng, Sensor};
+use cosearch_core::{AnySensor, Rng, Sensor};
 use nalgebra::Vector2;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 
 /// The simulator's agent: core's [`sim`](cosearch_core::capacity::sim) capacity set.
-pub type SimAgent = cosearch_core::SimAgent<BearingSensor>;
+pub type SimAgent = cosearch_core::SimAgent<AnySensor>;
 
 /// What went wrong building or running a mission.
 #[derive(Debug, Clone, PartialEq)]
@@ -89,8 +89,11 @@ pub enum SensorFault {
 /// The reading vehicle `vehicle` reports at step `step` (1-based) when its true
 /// one is `z`: the faults of `faults`, drawn from `draw` (one draw per live
 /// vehicle and step, whichever faults fire), and `last`, its last real reading.
+/// A bias shifts a bearing round the circle and a range sensor's returns (not
+/// its "no return").
 fn faulty_reading(
     faults: &SensorFaults,
+    sensor: &AnySensor,
     vehicle: usize,
     step: u32,
     z: f32,
@@ -103,8 +106,10 @@ fn faulty_reading(
         .filter(|b| b.vehicle == vehicle && step >= b.at_step)
         .map(|b| b.radians)
         .sum();
-    let z = if bias == 0.0 {
+    let z = if bias == 0.0 || !sensor.is_return(z) {
         z
+    } else if let Some(range) = sensor.as_range() {
+        (z + bias).min(range.no_return())
     } else {
         cosearch_core::math::wrap_angle(z + bias)
     };
@@ -192,15 +197,15 @@ fn yes() -> bool {
 }
 
 /// Whether the step's `measurements` hold a signal: at least one reading taken
-/// by some vehicle (a finite `z`; a dropout, NaN or infinite reading is none).
+/// by some vehicle (a finite `z`; a dropout, NaN or infinite reading is none)
+/// that `sensor` returned (a range sensor's "no return" is none).
 ///
 /// The one place a step's [`StepRecord::signal`] is decided, for `run`'s and
-/// `team`'s traces alike. Every sensor today is a bearing sensor, which always
-/// returns a signal, so a step with a reading has one. A sensor that can return
-/// "no signal" (a range sensor with no return) decides it here too: such a
-/// reading is not a signal.
-pub fn signal_in(measurements: &[MeasurementRecord]) -> bool {
-    measurements.iter().any(|m| m.z.is_some())
+/// `team`'s traces alike.
+pub fn signal_in(measurements: &[MeasurementRecord], sensor: &AnySensor) -> bool {
+    measurements
+        .iter()
+        .any(|m| m.z.is_some_and(|z| sensor.is_return(z)))
 }
 
 fn is_zero(n: &u16) -> bool {
@@ -311,7 +316,7 @@ fn fly<'s>(
             velocities: kin.iter().map(|k| [k.velocity[0], k.velocity[1]]).collect(),
             controls: controls.iter().map(|u| [u[0], u[1]]).collect(),
             alive,
-            signal: signal_in(&measurements),
+            signal: signal_in(&measurements, &mission.sensor),
             measurements,
             estimate: seen.estimate,
             entropy_nats: seen.entropy_nats,
@@ -350,7 +355,7 @@ fn step_rejections(before: &Rejections, after: &Rejections) -> BTreeMap<String, 
 /// A mission under way: the team, the world's random streams and the radio.
 struct Mission<'s> {
     s: &'s Scenario,
-    sensor: BearingSensor,
+    sensor: AnySensor,
     dynamics: Dynamics,
     target: State<2>,
     agents: Vec<Box<SimAgent>>,
@@ -387,7 +392,7 @@ impl<'s> Mission<'s> {
     fn new(s: &'s Scenario, seed: u64, target: [f32; 2]) -> Result<Self, WorldError> {
         s.validate().map_err(werr)?;
         let params = s.params();
-        let sensor = params.sensor().map_err(werr)?;
+        let sensor = params.any_sensor().map_err(werr)?;
         let dynamics = params.dynamics().map_err(werr)?;
         let n = s.team.starts.len();
         let core_strategy = match s.strategy {
@@ -512,7 +517,8 @@ impl<'s> Mission<'s> {
                 .sample(&kin[i].position, &self.target, &mut self.sensors[i]);
             let draw = self.fault_draws.uniform();
             let last = self.last_reading[i];
-            let (z, fault) = faulty_reading(&s.sensor_faults, i, t + 1, truth, last, draw);
+            let (z, fault) =
+                faulty_reading(&s.sensor_faults, &self.sensor, i, t + 1, truth, last, draw);
             // The sensor's own last reading, a bias included: what it freezes on.
             if fault.is_none() {
                 self.last_reading[i] = z;
@@ -784,10 +790,16 @@ struct Baseline {
 impl Baseline {
     fn new(s: &Scenario, seed: u64) -> Self {
         let n = s.team.starts.len();
-        // Lawnmower: the field split into n vertical strips, each swept in lanes 4 m apart.
+        // Lawnmower: the field split into n vertical strips, each swept in lanes 4 m
+        // apart, or for a range sensor 1.5 times its reach on the ground apart
+        // (every point comes within 0.75 of the reach of a lane).
         let [x0, y0] = s.field.lo;
         let [x1, y1] = s.field.hi;
-        let lane = 4.0f32;
+        let lane = s.sensor.range.map_or(4.0f32, |r| {
+            1.5 * (r.max_range * r.max_range - r.altitude * r.altitude)
+                .max(1.0)
+                .sqrt()
+        });
         let waypoints = (0..n)
             .map(|i| {
                 let (a, b) = (

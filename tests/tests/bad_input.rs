@@ -48,7 +48,9 @@ use cosearch_core::penalty::{BetaSchedule, CollisionPenalty, PenaltyError};
 use cosearch_core::planner::{
     centralized, Mode, PlanError, Planner, PlannerConfig, Proposal, TeamObjective,
 };
-use cosearch_core::sensor::{BoundedGaussian, NoiseModel, WrappedGaussian};
+use cosearch_core::sensor::{
+    BoundedGaussian, NoiseModel, RangeConfig, RangeScale, RangeSensor, WrappedGaussian,
+};
 use cosearch_core::vehicle::{segment_separation, ControlBox, Dynamics, Kinematics, VehicleError};
 use cosearch_core::{
     BearingSensor, Domain, FilterConfig, FilterError, Mi, MiError, MiMethod, MiScratch,
@@ -528,6 +530,71 @@ proptest! {
                 let zz = s.sample(&at, &t, &mut Rng::new(1));
                 prop_assert!((-PI..PI).contains(&zz));
             }
+        }
+    }
+}
+
+proptest! {
+    #![proptest_config(cases(64))]
+
+    /// A range sensor is refused with a typed error, or is finite everywhere:
+    /// its densities, entropies and atoms, its samples in `[lo, c]`, and a grid
+    /// that is refused with a typed error or gives finite MI on a cloud.
+    #[test]
+    fn range_sensors_reject_bad_parameters_or_are_finite_everywhere(
+        sigma in mixed_pos(10.0), max_range in mixed_pos(500.0), altitude in mixed(-5.0, 50.0),
+        miss in prop_oneof![2 => 0.0f32..1.0, 1 => nasty()], log in any::<bool>(),
+        x in mixed(1e3, 1e3), z in mixed(-10.0, 600.0), seed in any::<u64>(),
+    ) {
+        let scale = if log { RangeScale::Log } else { RangeScale::Metres };
+        let config = RangeConfig { sigma, scale, max_range, altitude, miss };
+        let s = match RangeSensor::new(config) {
+            Ok(s) => s,
+            Err(e) => {
+                prop_assert!(matches!(
+                    e,
+                    SensorError::InvalidSigma | SensorError::InvalidRange | SensorError::InvalidOutlier
+                ));
+                return Ok(());
+            }
+        };
+        let m = s.noise();
+        let mut rng = Rng::new(seed);
+        let t = State::<2>::new(20.0, 20.0);
+        let at = Vector2::new(x, 5.0);
+        let psi = s.predict(&at, &t);
+        if x.is_finite() {
+            prop_assert!(psi.is_finite());
+            let (f, c) = m.floor_and_entropy(psi);
+            prop_assert!(f == 0.0 && c.is_finite(), "floor {f} entropy {c}");
+            let a = m.atom(psi);
+            prop_assert!((miss..=1.0).contains(&a), "atom {a}");
+            let zz = s.sample(&at, &t, &mut rng);
+            prop_assert!(zz >= m.domain().lo && zz <= s.no_return(), "sample {zz}");
+            if z.is_finite() {
+                let ll = s.log_likelihood(z, &at, &t);
+                prop_assert!(ll != f32::INFINITY && !ll.is_nan(), "ll {ll}");
+            }
+        }
+        for d in [0.0, 0.5 * sigma, 3.0 * sigma] {
+            prop_assert!(m.peak(d).is_finite() && m.peak_curvature(d).is_finite());
+        }
+        match Quadrature::<256>::new(m, 256) {
+            Ok(quad) => {
+                let f = ordinary_filter(CAP, seed);
+                let mut scratch = Box::new(MiScratch::<CAP, 16384>::new());
+                for method in [MiMethod::Fast, MiMethod::Direct] {
+                    let mi = Mi::new(&s, &quad, method).unwrap();
+                    let r = mi.single(&f, Vector2::new(10.0, 10.0), &mut scratch).unwrap();
+                    prop_assert!(r.mi.is_finite() && r.h_z.is_finite(), "{r:?}");
+                    let r = mi.pair(&f, Vector2::new(10.0, 10.0), Vector2::new(30.0, 5.0), &mut scratch);
+                    match r {
+                        Ok(r) => prop_assert!(r.mi.is_finite(), "{r:?}"),
+                        Err(e) => prop_assert!(matches!(e, MiError::ScratchTooSmall { .. }), "{e:?}"),
+                    }
+                }
+            }
+            Err(e) => prop_assert!(matches!(e, MiError::InvalidBins { .. } | MiError::KernelTooWide { .. }), "{e:?}"),
         }
     }
 }

@@ -20,9 +20,9 @@
 //!
 //! Measured maxima (`--nocapture` prints them), Q = 256: one vehicle, fast /
 //! direct, 3.0e-5 / 1.1e-5 (metres) and 5.5e-5 / 3.5e-5 (log); a pair, fast /
-//! direct, 8.2e-5 / 4.7e-6 and 1.1e-4 / 9.3e-5; the 64-bin pair grid, fast,
-//! 5.1e-3 (metres, x = 0.67) and 2.2e-2 (log, x = 0.65), within 2 (0.02 x^2 +
-//! x^3 / 50).
+//! direct, 8.2e-5 / 4.7e-6 and 1.1e-4 / 9.3e-5; coarser pair grids, fast,
+//! 128 bins 1.0e-3 (metres, x = 0.33) and 5.2e-3 (log, x = 0.32), 64 bins
+//! 5.1e-3 (x = 0.67) and 2.2e-2 (x = 0.65), within 2 (0.02 x^2 + x^3 / 50).
 
 use cosearch_core::{
     Mi, MiMethod, MiScratch, NoiseModel, Quadrature, RangeConfig, RangeScale, RangeSensor, Rng,
@@ -116,7 +116,7 @@ fn pairwise_mi_matches_the_f64_reference() {
     let mut scratch = Box::new(Scratch::new());
     let mut rng = Rng::new(0x9a17);
     for (sensor, reference, name) in sensors() {
-        let mut worst = [0.0f64; 3];
+        let mut worst = [0.0f64; 4];
         for case in 0..10 {
             let n = [150usize, 1, 200, 60][case % 4];
             let cloud = r::random_cloud(&mut rng, n);
@@ -124,14 +124,13 @@ fn pairwise_mi_matches_the_f64_reference() {
             let rc = RefCloud::from_filter(&*filter);
             let (a, b) = (r::random_vehicle(&mut rng), r::random_vehicle(&mut rng));
             let (i_ref, _, _) = reference.pair(&rc, r::widen(a), r::widen(b));
-            for (k, (q, method)) in [
+            let runs = [
                 (256, MiMethod::Fast),
                 (256, MiMethod::Direct),
+                (128, MiMethod::Fast),
                 (64, MiMethod::Fast),
-            ]
-            .into_iter()
-            .enumerate()
-            {
+            ];
+            for (k, (q, method)) in runs.into_iter().enumerate() {
                 let quad = Quadrature::<QMAX>::new(sensor.noise(), q).unwrap();
                 let x = x_of(&quad, &sensor);
                 let mi = Mi::new(&sensor, &quad, method).unwrap();
@@ -148,8 +147,8 @@ fn pairwise_mi_matches_the_f64_reference() {
             }
         }
         println!(
-            "pair {name}: fast 256 {:.2e}, direct 256 {:.2e}, fast 64 {:.2e}",
-            worst[0], worst[1], worst[2]
+            "pair {name}: fast 256 {:.2e}, direct 256 {:.2e}, fast 128 {:.2e}, fast 64 {:.2e}",
+            worst[0], worst[1], worst[2], worst[3]
         );
     }
 }

@@ -298,7 +298,15 @@ impl RangeSensor {
     fn psi(&self, vehicle: &Vector2<f32>, x: f32, y: f32) -> f32 {
         let (dx, dy) = (x - vehicle[0], y - vehicle[1]);
         let h = self.config.altitude;
-        let d = math::sqrt(dx * dx + dy * dy + h * h);
+        let squares = dx * dx + dy * dy + h * h;
+        let d = if squares.is_finite() {
+            math::sqrt(squares)
+        } else {
+            // Squares beyond f32 (a vehicle ~1e19 m off): scaled by the largest part.
+            let m = dx.abs().max(dy.abs()).max(h);
+            let (a, b, c) = (dx / m, dy / m, h / m);
+            m * math::sqrt(a * a + b * b + c * c)
+        };
         let psi = match self.config.scale {
             RangeScale::Metres => d,
             RangeScale::Log => math::ln(d.max(MIN_LOG_RANGE)),
@@ -415,6 +423,51 @@ mod tests {
         let near = State::<2>::new(3.0, 0.0);
         let ll = s.log_likelihood(s.no_return(), &vehicle, &near);
         assert!((ll - 0.02f32.ln()).abs() < 1e-4, "{ll}");
+    }
+
+    /// "No return" is negative information: fused into a uniform cloud over a
+    /// hectare, it leaves the particles within range with the miss
+    /// probability's share of their weight and those beyond it untouched.
+    #[test]
+    fn no_return_moves_the_weight_out_of_range() {
+        extern crate std;
+        use crate::filter::{Domain, FilterConfig, FilterScratch, ParticleFilter};
+        use std::boxed::Box;
+        use std::vec::Vec;
+        let s = sensor(RangeScale::Metres);
+        let states: Vec<State<2>> = (0..900)
+            .map(|i| {
+                State::<2>::new(
+                    (i % 30) as f32 * 100.0 / 29.0,
+                    (i / 30) as f32 * 100.0 / 29.0,
+                )
+            })
+            .collect();
+        let domain = Domain::new([0.0, 0.0], [100.0, 100.0]).unwrap();
+        let weights = [1.0f32; 900];
+        let mut f: Box<ParticleFilter<900>> = Box::new(
+            ParticleFilter::from_particles(domain, FilterConfig::default(), &states, &weights)
+                .unwrap(),
+        );
+        let mut scratch = Box::new(FilterScratch::new());
+        let at = Vector2::new(50.0, 50.0);
+        let z = s.no_return();
+        f.update(|x| s.log_likelihood(z, &at, x), &mut scratch)
+            .unwrap();
+        let slant = |x: &State<2>| ((x[0] - 50.0).powi(2) + (x[1] - 50.0).powi(2) + 4.0).sqrt();
+        let (mut near, mut far) = (Vec::new(), Vec::new());
+        for (x, &w) in f.states().iter().zip(f.weights()) {
+            if slant(x) < 25.0 {
+                near.push(w);
+            } else if slant(x) > 36.0 {
+                far.push(w);
+            }
+        }
+        let (w_near, w_far) = (near[0], far[0]);
+        assert!(near.iter().all(|&w| (w / w_near - 1.0).abs() < 1e-4));
+        assert!(far.iter().all(|&w| (w / w_far - 1.0).abs() < 1e-4));
+        // The ratio is the likelihood ratio of "no return": miss against 1.
+        assert!((w_near / w_far - 0.02).abs() < 1e-5, "{}", w_near / w_far);
     }
 
     #[test]
