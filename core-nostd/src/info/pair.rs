@@ -59,7 +59,9 @@ impl<S: Sensor, const QMAX: usize, const TAPS: usize> Mi<'_, S, QMAX, TAPS> {
                 |w, pa, pb| {
                     let r = w * qa.map_or_else(|| noise.atom(pa), |qa| self.density_at(qa, pa));
                     row_floor += r * noise.floor(pb);
-                    row_none += r * noise.atom(pb);
+                    if censored {
+                        row_none += r * noise.atom(pb);
+                    }
                     for (qb, cell) in cells.iter_mut().enumerate() {
                         *cell += r * self.peak_at(qb, pb);
                     }

@@ -97,12 +97,16 @@ impl<S: Sensor, const QMAX: usize, const TAPS: usize> Mi<'_, S, QMAX, TAPS> {
         let batch = split_mut(rest, CHUNK).0;
         let mut dep = Deposit::new(mass, var);
         let (mut floor, mut h_cond, mut atom) = (0.0f32, 0.0f32, 0.0f32);
+        // Known at compile time for a concrete model: nothing added without a censor.
+        let censored = noise.censor().is_some();
         for_each_prediction(self.sensor, at, filter, batch, |w, psi| {
             dep.put(quad, psi, w);
             let (f, c) = noise.floor_and_entropy(psi);
             floor += w * f;
             h_cond += w * c;
-            atom += w * noise.atom(psi);
+            if censored {
+                atom += w * noise.atom(psi);
+            }
         });
         // Outside the deposit's reach the density is the floor alone.
         let (lo, hi) = dep.support(quad).unwrap_or((1, 0));
@@ -130,10 +134,13 @@ impl<S: Sensor, const QMAX: usize, const TAPS: usize> Mi<'_, S, QMAX, TAPS> {
         density.fill(0.0);
         let (mut floor, mut h_cond, mut atom) = (0.0f32, 0.0f32, 0.0f32);
         let returned = cut_mut(density, self.quad.returned_bins());
+        let censored = noise.censor().is_some();
         for_each_prediction(self.sensor, at, filter, batch, |w, psi| {
             floor += w * noise.floor(psi);
             h_cond += w * noise.conditional_entropy(psi);
-            atom += w * noise.atom(psi);
+            if censored {
+                atom += w * noise.atom(psi);
+            }
             for (b, d) in returned.iter_mut().enumerate() {
                 *d += w * self.peak_at(b, psi);
             }

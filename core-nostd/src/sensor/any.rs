@@ -5,7 +5,7 @@
 //! what the sensor it wraps does (the same calls on the same values), so a
 //! mission flies the same bits through it as through the concrete sensor.
 
-use super::{BearingNoise, BearingSensor, CensoredGaussian, MeasurementDomain, NoiseModel};
+use super::{BearingNoise, BearingSensor, CensoredGaussian};
 use super::{RangeSensor, Sensor};
 use crate::filter::State;
 use crate::rng::Rng;
@@ -22,56 +22,7 @@ pub enum AnyNoise {
     Range(CensoredGaussian),
 }
 
-macro_rules! noise {
-    ($self:ident, $m:ident => $e:expr) => {
-        match $self {
-            AnyNoise::Bearing($m) => $e,
-            AnyNoise::Range($m) => $e,
-        }
-    };
-}
-
-impl NoiseModel for AnyNoise {
-    fn domain(&self) -> MeasurementDomain {
-        noise!(self, m => m.domain())
-    }
-    fn sigma(&self) -> f32 {
-        noise!(self, m => m.sigma())
-    }
-    fn peak(&self, d: f32) -> f32 {
-        noise!(self, m => m.peak(d))
-    }
-    fn peak_curvature(&self, d: f32) -> f32 {
-        noise!(self, m => m.peak_curvature(d))
-    }
-    fn floor(&self, psi: f32) -> f32 {
-        noise!(self, m => m.floor(psi))
-    }
-    fn conditional_entropy(&self, psi: f32) -> f32 {
-        noise!(self, m => m.conditional_entropy(psi))
-    }
-    fn floor_and_entropy(&self, psi: f32) -> (f32, f32) {
-        noise!(self, m => m.floor_and_entropy(psi))
-    }
-    fn sample(&self, psi: f32, rng: &mut Rng) -> f32 {
-        noise!(self, m => m.sample(psi, rng))
-    }
-    fn censor(&self) -> Option<f32> {
-        noise!(self, m => m.censor())
-    }
-    fn atom(&self, psi: f32) -> f32 {
-        noise!(self, m => m.atom(psi))
-    }
-    fn offset(&self, z: f32, psi: f32) -> f32 {
-        noise!(self, m => m.offset(z, psi))
-    }
-    fn density(&self, z: f32, psi: f32) -> f32 {
-        noise!(self, m => m.density(z, psi))
-    }
-    fn log_density(&self, z: f32, psi: f32) -> f32 {
-        noise!(self, m => m.log_density(z, psi))
-    }
-}
+super::noise_model_enum!(AnyNoise { Bearing, Range });
 
 /// Which sensor an [`AnySensor`] is.
 #[allow(clippy::large_enum_variant)]
@@ -177,7 +128,7 @@ impl Sensor for AnySensor {
 
 #[cfg(test)]
 mod tests {
-    use super::super::{RangeConfig, RangeScale};
+    use super::super::{NoiseModel, RangeConfig, RangeScale};
     use super::*;
 
     #[test]

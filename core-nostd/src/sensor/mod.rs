@@ -484,41 +484,56 @@ pub enum BearingNoise {
     Wrapped(WrappedGaussian),
 }
 
-macro_rules! delegate {
-    ($self:ident, $m:ident => $e:expr) => {
-        match $self {
-            BearingNoise::Bounded($m) => $e,
-            BearingNoise::Wrapped($m) => $e,
+/// Implements [`NoiseModel`] for an enum of noise models, every method handed
+/// to the variant's own (so the enum computes exactly the variant's bits).
+macro_rules! noise_model_enum {
+    ($ty:ident { $($variant:ident),+ }) => {
+        impl $crate::sensor::NoiseModel for $ty {
+            fn domain(&self) -> $crate::sensor::MeasurementDomain {
+                match self { $($ty::$variant(m) => m.domain()),+ }
+            }
+            fn sigma(&self) -> f32 {
+                match self { $($ty::$variant(m) => m.sigma()),+ }
+            }
+            fn peak(&self, d: f32) -> f32 {
+                match self { $($ty::$variant(m) => m.peak(d)),+ }
+            }
+            fn peak_curvature(&self, d: f32) -> f32 {
+                match self { $($ty::$variant(m) => m.peak_curvature(d)),+ }
+            }
+            fn floor(&self, psi: f32) -> f32 {
+                match self { $($ty::$variant(m) => m.floor(psi)),+ }
+            }
+            fn conditional_entropy(&self, psi: f32) -> f32 {
+                match self { $($ty::$variant(m) => m.conditional_entropy(psi)),+ }
+            }
+            fn floor_and_entropy(&self, psi: f32) -> (f32, f32) {
+                match self { $($ty::$variant(m) => m.floor_and_entropy(psi)),+ }
+            }
+            fn sample(&self, psi: f32, rng: &mut $crate::rng::Rng) -> f32 {
+                match self { $($ty::$variant(m) => m.sample(psi, rng)),+ }
+            }
+            fn censor(&self) -> Option<f32> {
+                match self { $($ty::$variant(m) => m.censor()),+ }
+            }
+            fn atom(&self, psi: f32) -> f32 {
+                match self { $($ty::$variant(m) => m.atom(psi)),+ }
+            }
+            fn offset(&self, z: f32, psi: f32) -> f32 {
+                match self { $($ty::$variant(m) => m.offset(z, psi)),+ }
+            }
+            fn density(&self, z: f32, psi: f32) -> f32 {
+                match self { $($ty::$variant(m) => m.density(z, psi)),+ }
+            }
+            fn log_density(&self, z: f32, psi: f32) -> f32 {
+                match self { $($ty::$variant(m) => m.log_density(z, psi)),+ }
+            }
         }
     };
 }
+pub(crate) use noise_model_enum;
 
-impl NoiseModel for BearingNoise {
-    fn domain(&self) -> MeasurementDomain {
-        delegate!(self, m => m.domain())
-    }
-    fn sigma(&self) -> f32 {
-        delegate!(self, m => m.sigma())
-    }
-    fn peak(&self, d: f32) -> f32 {
-        delegate!(self, m => m.peak(d))
-    }
-    fn peak_curvature(&self, d: f32) -> f32 {
-        delegate!(self, m => m.peak_curvature(d))
-    }
-    fn floor(&self, psi: f32) -> f32 {
-        delegate!(self, m => m.floor(psi))
-    }
-    fn conditional_entropy(&self, psi: f32) -> f32 {
-        delegate!(self, m => m.conditional_entropy(psi))
-    }
-    fn floor_and_entropy(&self, psi: f32) -> (f32, f32) {
-        delegate!(self, m => m.floor_and_entropy(psi))
-    }
-    fn sample(&self, psi: f32, rng: &mut Rng) -> f32 {
-        delegate!(self, m => m.sample(psi, rng))
-    }
-}
+noise_model_enum!(BearingNoise { Bounded, Wrapped });
 
 /// A sensor: a noise-free prediction from vehicle and target plus a noise model.
 pub trait Sensor {
