@@ -45,10 +45,12 @@ impl<S: Sensor, const QMAX: usize, const TAPS: usize> Mi<'_, S, QMAX, TAPS> {
         let returned = self.quad.returned_bins();
         let cells = &mut cells[..returned.min(q)];
         let censored = noise.censor().is_some();
-        // Row qa of the returned bins, then (for a censored model) the row of
-        // "no return" at a: each row's density along b over the returned bins,
-        // plus its cell of "no return" at b.
-        let mut row_of = |qa: Option<usize>| {
+        // Row qa of the returned bins, then (for a censored model) row `returned`:
+        // "no return" at a. Each row is its density along b over the returned
+        // bins, plus its cell of "no return" at b.
+        let mut rows = AxisSum::new();
+        let mut none = 0.0f32;
+        for qa in 0..returned + usize::from(censored) {
             cells.fill(0.0);
             let (mut row_floor, mut row_none) = (0.0f32, 0.0f32);
             for_each_pair_prediction(
@@ -57,7 +59,12 @@ impl<S: Sensor, const QMAX: usize, const TAPS: usize> Mi<'_, S, QMAX, TAPS> {
                 filter,
                 [batch_a, batch_b],
                 |w, pa, pb| {
-                    let r = w * qa.map_or_else(|| noise.atom(pa), |qa| self.density_at(qa, pa));
+                    let at_a = if qa < returned {
+                        self.density_at(qa, pa)
+                    } else {
+                        noise.atom(pa)
+                    };
+                    let r = w * at_a;
                     row_floor += r * noise.floor(pb);
                     if censored {
                         row_none += r * noise.atom(pb);
@@ -71,13 +78,13 @@ impl<S: Sensor, const QMAX: usize, const TAPS: usize> Mi<'_, S, QMAX, TAPS> {
             for &p in cells.iter() {
                 row.push(neg_p_ln_p(row_floor + p));
             }
-            row.integral(hw, correct) + neg_p_ln_p(row_none)
-        };
-        let mut rows = AxisSum::new();
-        for qa in 0..returned {
-            rows.push(row_of(Some(qa)));
+            let value = row.integral(hw, correct) + neg_p_ln_p(row_none);
+            if qa < returned {
+                rows.push(value);
+            } else {
+                none = value;
+            }
         }
-        let none = if censored { row_of(None) } else { 0.0 };
         MiResult::new(rows.integral(hw, correct) + none, h_cond)
     }
 

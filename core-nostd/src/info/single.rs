@@ -82,6 +82,8 @@ impl<S: Sensor, const QMAX: usize, const TAPS: usize> Mi<'_, S, QMAX, TAPS> {
     /// floats of the work (read back with [`predictive_window`]), with the
     /// floor and `H(z | theta)` it goes with. The single MI and the
     /// consistency monitor's surprise share it. Needs `3 Q + 64` work floats.
+    /// Never inlined: one copy serves both (the flight image has little flash).
+    #[inline(never)]
     pub(super) fn fast_predictive<const N: usize, const D: usize, const W: usize>(
         &self,
         filter: &ParticleFilter<N, D>,

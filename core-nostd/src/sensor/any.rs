@@ -22,7 +22,7 @@ pub enum AnyNoise {
     Range(CensoredGaussian),
 }
 
-super::noise_model_enum!(AnyNoise { Bearing, Range });
+super::noise_model_enum!(AnyNoise { Bearing, Range } + censored);
 
 /// Which sensor an [`AnySensor`] is.
 #[allow(clippy::large_enum_variant)]

@@ -484,35 +484,21 @@ pub enum BearingNoise {
     Wrapped(WrappedGaussian),
 }
 
-/// Implements [`NoiseModel`] for an enum of noise models, every method handed
-/// to the variant's own (so the enum computes exactly the variant's bits).
+/// Implements [`NoiseModel`] for an enum of noise models, each method handed
+/// to the variant's own (so the enum computes exactly the variant's bits). With
+/// `+ censored` it also hands over what a censored model overrides (`censor`,
+/// `atom`, `density`, `log_density`, `offset`); without, those keep the trait's
+/// defaults, which build on the rest, so the enum's likelihood is one copy in
+/// flash rather than one per variant.
 macro_rules! noise_model_enum {
     ($ty:ident { $($variant:ident),+ }) => {
         impl $crate::sensor::NoiseModel for $ty {
-            fn domain(&self) -> $crate::sensor::MeasurementDomain {
-                match self { $($ty::$variant(m) => m.domain()),+ }
-            }
-            fn sigma(&self) -> f32 {
-                match self { $($ty::$variant(m) => m.sigma()),+ }
-            }
-            fn peak(&self, d: f32) -> f32 {
-                match self { $($ty::$variant(m) => m.peak(d)),+ }
-            }
-            fn peak_curvature(&self, d: f32) -> f32 {
-                match self { $($ty::$variant(m) => m.peak_curvature(d)),+ }
-            }
-            fn floor(&self, psi: f32) -> f32 {
-                match self { $($ty::$variant(m) => m.floor(psi)),+ }
-            }
-            fn conditional_entropy(&self, psi: f32) -> f32 {
-                match self { $($ty::$variant(m) => m.conditional_entropy(psi)),+ }
-            }
-            fn floor_and_entropy(&self, psi: f32) -> (f32, f32) {
-                match self { $($ty::$variant(m) => m.floor_and_entropy(psi)),+ }
-            }
-            fn sample(&self, psi: f32, rng: &mut $crate::rng::Rng) -> f32 {
-                match self { $($ty::$variant(m) => m.sample(psi, rng)),+ }
-            }
+            $crate::sensor::noise_model_enum!(@peak $ty { $($variant),+ });
+        }
+    };
+    ($ty:ident { $($variant:ident),+ } + censored) => {
+        impl $crate::sensor::NoiseModel for $ty {
+            $crate::sensor::noise_model_enum!(@peak $ty { $($variant),+ });
             fn censor(&self) -> Option<f32> {
                 match self { $($ty::$variant(m) => m.censor()),+ }
             }
@@ -528,6 +514,32 @@ macro_rules! noise_model_enum {
             fn log_density(&self, z: f32, psi: f32) -> f32 {
                 match self { $($ty::$variant(m) => m.log_density(z, psi)),+ }
             }
+        }
+    };
+    (@peak $ty:ident { $($variant:ident),+ }) => {
+        fn domain(&self) -> $crate::sensor::MeasurementDomain {
+            match self { $($ty::$variant(m) => m.domain()),+ }
+        }
+        fn sigma(&self) -> f32 {
+            match self { $($ty::$variant(m) => m.sigma()),+ }
+        }
+        fn peak(&self, d: f32) -> f32 {
+            match self { $($ty::$variant(m) => m.peak(d)),+ }
+        }
+        fn peak_curvature(&self, d: f32) -> f32 {
+            match self { $($ty::$variant(m) => m.peak_curvature(d)),+ }
+        }
+        fn floor(&self, psi: f32) -> f32 {
+            match self { $($ty::$variant(m) => m.floor(psi)),+ }
+        }
+        fn conditional_entropy(&self, psi: f32) -> f32 {
+            match self { $($ty::$variant(m) => m.conditional_entropy(psi)),+ }
+        }
+        fn floor_and_entropy(&self, psi: f32) -> (f32, f32) {
+            match self { $($ty::$variant(m) => m.floor_and_entropy(psi)),+ }
+        }
+        fn sample(&self, psi: f32, rng: &mut $crate::rng::Rng) -> f32 {
+            match self { $($ty::$variant(m) => m.sample(psi, rng)),+ }
         }
     };
 }
