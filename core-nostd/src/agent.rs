@@ -385,6 +385,10 @@ impl<
         if config.strategy == Strategy::Joint && n > 3 {
             return Err(AgentError::JointTeamTooLarge);
         }
+        // The joint MI of three does not take a "no return" (`MiError::Censored`).
+        if config.strategy == Strategy::Joint && n == 3 && self.sensor.noise().censor().is_some() {
+            return Err(AgentError::Mi(MiError::Censored));
+        }
         config
             .dynamics
             .check(&config.start)
@@ -1563,6 +1567,21 @@ mod tests {
             BearingSensor::bounded(0.1).unwrap(),
         );
         assert_eq!(too_big.unwrap_err(), AgentError::JointTeamTooLarge);
+        // The joint MI of three takes no "no return": a range sensor is refused.
+        let range = || {
+            crate::sensor::RangeSensor::new(crate::sensor::RangeConfig {
+                sigma: 1.0,
+                scale: crate::sensor::RangeScale::Metres,
+                max_range: 30.0,
+                altitude: 2.0,
+                miss: 0.02,
+            })
+            .unwrap()
+        };
+        type RangeAgent = Agent<crate::sensor::RangeSensor, 300, 4, 64>;
+        let e = RangeAgent::new(&config(0, 3, Strategy::Joint, 1), range()).unwrap_err();
+        assert_eq!(e, AgentError::Mi(MiError::Censored));
+        assert!(RangeAgent::new(&config(0, 2, Strategy::Joint, 1), range()).is_ok());
     }
 
     #[test]

@@ -1045,6 +1045,12 @@ impl Scenario {
         if self.team.starts.len() > 3 {
             return Err(bad("strategy", "joint supports teams of up to 3"));
         }
+        if self.team.starts.len() == 3 && self.sensor.range.is_some() {
+            return Err(bad(
+                "strategy",
+                "joint of three does not take a range sensor's \"no return\": use pairwise",
+            ));
+        }
         // Every vehicle solves the joint problem alone, from its own copy of the
         // team's states and measurements: they agree only if all arrive.
         let lossy = self.radio.may_lose()
@@ -1174,7 +1180,6 @@ fn finite_pos(name: &str, v: f32) -> Result<(), InputError> {
     }
 }
 
-/// Floats of MI scratch work the parameters' sensor and pair grid need.
 /// `base` with each of `overlay`'s keys put in place of its own, tables
 /// merged key by key.
 fn overlay_table(base: &mut toml::Table, overlay: toml::Table) {
@@ -1188,6 +1193,7 @@ fn overlay_table(base: &mut toml::Table, overlay: toml::Table) {
     }
 }
 
+/// Floats of MI scratch work the parameters' sensor and pair grid need.
 fn pair_work_floats(params: &Params) -> Result<usize, InputError> {
     let sensor = params.any_sensor().map_err(|e| InputError(e.to_string()))?;
     let quad = cosearch_core::Quadrature::<MAX_BINS>::new(
@@ -1246,6 +1252,17 @@ mod tests {
             lossy(&mut j);
             assert!(j.validate().unwrap_err().0.starts_with("strategy"));
         }
+    }
+
+    #[test]
+    fn the_joint_strategy_of_three_refuses_a_range_sensor() {
+        let mut s = Scenario::preset("range-4-pairwise").unwrap();
+        s.team.starts.truncate(3);
+        s.strategy = StrategyName::Joint;
+        let e = s.validate().unwrap_err();
+        assert!(e.0.contains("range sensor"), "{e}");
+        s.team.starts.truncate(2);
+        s.validate().unwrap();
     }
 
     #[test]

@@ -200,7 +200,9 @@ pub fn fly(
     dir: &Path,
 ) -> Result<TeamRun, String> {
     let n = s.team.starts.len();
-    let sensor = s.params().any_sensor().map_err(|e| e.to_string())?;
+    // The vehicle processes fly bearings: a range model is refused here, before
+    // anything is written or started.
+    let sensor = AnySensor::from(s.params().sensor().map_err(|e| e.to_string())?);
     for a in options.kills.iter().chain(&options.restarts) {
         if a.vehicle >= n {
             return Err(format!("vehicle {} is not on the team", a.vehicle));

@@ -790,16 +790,18 @@ struct Baseline {
 impl Baseline {
     fn new(s: &Scenario, seed: u64) -> Self {
         let n = s.team.starts.len();
-        // Lawnmower: the field split into n vertical strips, each swept in lanes 4 m
-        // apart, or for a range sensor 1.5 times its reach on the ground apart
-        // (every point comes within 0.75 of the reach of a lane).
+        // Lawnmower: the field split into n vertical strips, each swept in lanes at
+        // most 4 m apart, or for a range sensor at most 1.5 times its reach on the
+        // ground apart: the fewest lanes that space, evenly over the field's
+        // height, so every point is within half a spacing (0.75 reach) of a lane.
         let [x0, y0] = s.field.lo;
         let [x1, y1] = s.field.hi;
-        let lane = s.sensor.range.map_or(4.0f32, |r| {
+        let widest = s.sensor.range.map_or(4.0f32, |r| {
             1.5 * (r.max_range * r.max_range - r.altitude * r.altitude)
                 .max(1.0)
                 .sqrt()
         });
+        let lane = (y1 - y0) / ((y1 - y0) / widest).ceil().max(1.0);
         let waypoints = (0..n)
             .map(|i| {
                 let (a, b) = (
@@ -880,6 +882,36 @@ mod tests {
 
     fn small(preset: &str) -> Scenario {
         crate::scenario::small_preset(preset, 300, 4)
+    }
+
+    /// The lawnmower's lanes leave no point of the field further than half
+    /// their spacing from a lane: 2 m for bearings, 0.75 of the range sensor's
+    /// reach on the ground.
+    #[test]
+    fn lawnmower_lanes_cover_the_field() {
+        for (preset, most) in [
+            ("paper-4-lawnmower", 2.0f32),
+            ("range-4-lawnmower", 0.75 * (30.0f32 * 30.0 - 4.0).sqrt()),
+            ("range-2-lawnmower", 0.75 * (30.0f32 * 30.0 - 4.0).sqrt()),
+        ] {
+            let s = Scenario::preset(preset).unwrap();
+            let b = Baseline::new(&s, 1);
+            let [_, y0] = s.field.lo;
+            let [_, y1] = s.field.hi;
+            for k in 0..=200 {
+                let y = y0 + (y1 - y0) * k as f32 / 200.0;
+                let nearest = b
+                    .waypoints
+                    .iter()
+                    .flatten()
+                    .map(|w| (w[1] - y).abs())
+                    .fold(f32::INFINITY, f32::min);
+                assert!(
+                    nearest <= most + 1e-3,
+                    "{preset}: y {y} is {nearest} m from a lane"
+                );
+            }
+        }
     }
 
     #[test]

@@ -553,7 +553,7 @@ proptest! {
             Err(e) => {
                 prop_assert!(matches!(
                     e,
-                    SensorError::InvalidSigma | SensorError::InvalidRange | SensorError::InvalidOutlier
+                    SensorError::InvalidSigma | SensorError::InvalidRange | SensorError::InvalidMiss
                 ));
                 return Ok(());
             }
@@ -594,7 +594,7 @@ proptest! {
                     }
                 }
             }
-            Err(e) => prop_assert!(matches!(e, MiError::InvalidBins { .. } | MiError::KernelTooWide { .. }), "{e:?}"),
+            Err(e) => prop_assert!(matches!(e, MiError::CensorGrid { .. } | MiError::KernelTooWide { .. }), "{e:?}"),
         }
     }
 }

@@ -148,6 +148,13 @@ pub enum MiError {
         /// The table's capacity.
         capacity: usize,
     },
+    /// A grid too coarse for a censored model ([`NoiseModel::censor`]): it must
+    /// hold at least 2 bins of returns and, beyond the censor, more bins than the
+    /// kernel reaches.
+    CensorGrid {
+        /// Bins asked for.
+        requested: usize,
+    },
     /// The call does not take a noise model's "no return" outcome
     /// ([`NoiseModel::censor`]): the joint MI of three vehicles, or the surprise
     /// of a "no return" reading (which has no density to rank).
@@ -180,6 +187,11 @@ impl fmt::Display for MiError {
             Self::NonFiniteMeasurement => f.write_str("reading is not finite"),
             Self::TeamSize => f.write_str("team size not supported by this MI call"),
             Self::Censored => f.write_str("this MI call does not take a 'no return' outcome"),
+            Self::CensorGrid { requested } => write!(
+                f,
+                "{requested} bins cannot hold the returns and the kernel's reach past the \
+                 maximum range: use more bins"
+            ),
             Self::VehicleIndex => f.write_str("vehicle index out of range or paired with itself"),
             Self::KernelTooWide { taps, capacity } => write!(
                 f,

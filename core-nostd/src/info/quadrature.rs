@@ -132,10 +132,7 @@ impl<const QMAX: usize, const TAPS: usize> Quadrature<QMAX, TAPS> {
                 let share = (c - model.lo) / model.width();
                 let returned = (q as f32 * share) as usize;
                 if !(share > 0.0 && share < 1.0) || returned < 2 {
-                    return Err(MiError::InvalidBins {
-                        requested: q,
-                        capacity: QMAX,
-                    });
+                    return Err(MiError::CensorGrid { requested: q });
                 }
                 let h = (c - model.lo) / returned as f32;
                 let hi = model.lo + q as f32 * h;
@@ -155,10 +152,7 @@ impl<const QMAX: usize, const TAPS: usize> Quadrature<QMAX, TAPS> {
         // Beyond a censor, the kernel of a prediction clamped to the top must not
         // reach the returned bins.
         if returned < q && q - returned <= radius {
-            return Err(MiError::InvalidBins {
-                requested: q,
-                capacity: QMAX,
-            });
+            return Err(MiError::CensorGrid { requested: q });
         }
         if radius >= TAPS {
             return Err(MiError::KernelTooWide {

@@ -92,8 +92,11 @@ impl<S: Sensor, const QMAX: usize, const TAPS: usize> Mi<'_, S, QMAX, TAPS> {
         } else {
             0
         };
-        // A reading outside Z (a bounded sensor's cut) is as likely as the floor.
-        let inside = x >= 0.0 && x < ret as f32;
+        // A reading outside Z (a bounded sensor's cut) is as likely as the floor. A
+        // censored model's return is below its censor (checked above), whatever
+        // rounding makes of x there.
+        let censored = self.noise().censor().is_some();
+        let inside = x >= 0.0 && (x < ret as f32 || censored);
         let p_z = if inside || dom.periodic {
             at_bin(z_bin)
         } else {
@@ -250,6 +253,60 @@ mod tests {
                 "from {at:?}: KS {tail} (tail), {rank} (rank)"
             );
         }
+    }
+
+    /// A range sensor's returns, drawn from the filter's own predictive, have
+    /// uniform tails and ranks among the returns (the tail divided by the
+    /// probability of a return), with the maximum range cutting through the
+    /// cloud; a return just below the cut is as likely as its bin, and "no
+    /// return" is refused.
+    #[test]
+    fn range_returns_from_the_prediction_have_uniform_tails_and_ranks() {
+        use crate::sensor::{RangeConfig, RangeScale, RangeSensor};
+        let sensor = RangeSensor::new(RangeConfig {
+            sigma: 1.0,
+            scale: RangeScale::Metres,
+            max_range: 30.0,
+            altitude: 2.0,
+            miss: 0.02,
+        })
+        .unwrap();
+        let mut rng = Rng::new(17);
+        let domain = Domain::new([0.0, 0.0], [40.0, 40.0]).unwrap();
+        let prior = Prior::Uniform {
+            lo: State::<2>::new(0.0, 0.0),
+            hi: State::<2>::new(40.0, 40.0),
+        };
+        let f = Box::new(Pf::new(domain, FilterConfig::default(), 1000, &prior, &mut rng).unwrap());
+        let quad = Quadrature::<256>::new(sensor.noise(), 256).unwrap();
+        let mi = Mi::new(&sensor, &quad, crate::MiMethod::Fast).unwrap();
+        let mut scratch = Box::new(MiScratch::<1000, 1024>::new());
+        let at = Vector2::new(35.0, 5.0);
+        let mut draws = Vec::new();
+        while draws.len() < 2000 {
+            let k = rng.below(1000) as usize;
+            let z = sensor.sample(&at, &f.states()[k], &mut rng);
+            if sensor.is_return(z) {
+                draws.push(mi.surprise(&f, at, z, &mut scratch).unwrap());
+            } else {
+                assert_eq!(mi.surprise(&f, at, z, &mut scratch), Err(MiError::Censored));
+            }
+        }
+        let tail = ks_uniform(draws.iter().map(|d| d.tail).collect());
+        let rank = ks_uniform(draws.iter().map(|d| d.rank).collect());
+        assert!(
+            tail < 0.05 && rank < 0.05,
+            "KS {tail} (tail), {rank} (rank)"
+        );
+        let c = sensor.no_return();
+        let edge = mi
+            .surprise(&f, at, f32::from_bits(c.to_bits() - 1), &mut scratch)
+            .unwrap();
+        let near = mi.surprise(&f, at, c - 1e-3, &mut scratch).unwrap();
+        assert!(
+            edge.tail > 0.0 && (edge.tail - near.tail).abs() < 0.05,
+            "{edge:?} {near:?}"
+        );
     }
 
     #[test]

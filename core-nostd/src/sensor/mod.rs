@@ -53,9 +53,12 @@ pub enum SensorError {
     InvalidSigma,
     /// The outlier weight must be finite and in [0, 1).
     InvalidOutlier,
-    /// A range sensor's span: its maximum range must be finite and well beyond
-    /// its altitude and its noise (see [`RangeSensor::new`]).
+    /// A range sensor's span: its altitude finite and >= 0, its maximum range
+    /// finite and at least 4 sigma beyond the smallest prediction (the altitude,
+    /// or its `ln`; see [`RangeSensor::new`]).
     InvalidRange,
+    /// A range sensor's miss probability must be finite and in [0, 1).
+    InvalidMiss,
 }
 
 impl fmt::Display for SensorError {
@@ -65,9 +68,11 @@ impl fmt::Display for SensorError {
                 "noise sigma must be finite and > 0, with sigma^2 and 1 / sigma^2 finite",
             ),
             Self::InvalidOutlier => f.write_str("outlier weight must be finite and in [0, 1)"),
-            Self::InvalidRange => {
-                f.write_str("maximum range must be finite and at least 4 sigma beyond the altitude")
-            }
+            Self::InvalidRange => f.write_str(
+                "altitude must be finite and >= 0, and the maximum range finite and at least \
+                 4 sigma beyond it",
+            ),
+            Self::InvalidMiss => f.write_str("miss probability must be finite and in [0, 1)"),
         }
     }
 }

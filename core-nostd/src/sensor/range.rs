@@ -69,7 +69,7 @@ impl CensoredGaussian {
     pub fn new(sigma: f32, lo: f32, censor: f32, miss: f32) -> Result<Self, SensorError> {
         let gauss = Gaussian::new(sigma)?;
         if !(miss.is_finite() && (0.0..1.0).contains(&miss)) {
-            return Err(SensorError::InvalidOutlier);
+            return Err(SensorError::InvalidMiss);
         }
         if !(lo.is_finite() && censor.is_finite() && censor - lo >= 4.0 * sigma) {
             return Err(SensorError::InvalidRange);
@@ -302,10 +302,24 @@ impl RangeSensor {
         let d = if squares.is_finite() {
             math::sqrt(squares)
         } else {
-            // Squares beyond f32 (a vehicle ~1e19 m off): scaled by the largest part.
+            // Squares beyond f32 (a vehicle ~1e19 m off): scaled by the largest
+            // part, and saturated at f32::MAX so a finite position never gives an
+            // infinite prediction (the MI grid would read +inf as its bottom bin),
+            // even where the difference itself overflows. NaN stays NaN (`max`
+            // passes it over, the division keeps it).
             let m = dx.abs().max(dy.abs()).max(h);
-            let (a, b, c) = (dx / m, dy / m, h / m);
-            m * math::sqrt(a * a + b * b + c * c)
+            if m == f32::INFINITY {
+                f32::MAX
+            } else {
+                let (a, b, c) = (dx / m, dy / m, h / m);
+                let d = m * math::sqrt(a * a + b * b + c * c);
+                // Not `min`, which would turn NaN into f32::MAX.
+                if d == f32::INFINITY {
+                    f32::MAX
+                } else {
+                    d
+                }
+            }
         };
         let psi = match self.config.scale {
             RangeScale::Metres => d,
@@ -470,6 +484,24 @@ mod tests {
         assert!((w_near / w_far - 0.02).abs() < 1e-5, "{}", w_near / w_far);
     }
 
+    /// A vehicle so far off that the squares, or the differences, overflow f32
+    /// still predicts a finite range: the largest, every particle out of range.
+    #[test]
+    fn far_vehicles_predict_finite_ranges() {
+        let s = sensor(RangeScale::Metres);
+        let t = State::<2>::new(1.0, 1.0);
+        for v in [
+            Vector2::new(3e38, 3e38),
+            Vector2::new(-3.4e38, 0.0),
+            Vector2::new(2e19, 0.0),
+        ] {
+            let psi = s.predict(&v, &(-t));
+            assert!(psi.is_finite() && psi > 1e19, "{v:?}: {psi}");
+            assert_eq!(s.noise().atom(psi), 1.0);
+        }
+        assert!(s.predict(&Vector2::new(f32::NAN, 0.0), &t).is_nan());
+    }
+
     #[test]
     fn bad_parameters_are_typed_errors() {
         let ok = RangeConfig {
@@ -517,13 +549,13 @@ mod tests {
                 },
                 SensorError::InvalidRange,
             ),
-            (RangeConfig { miss: 1.0, ..ok }, SensorError::InvalidOutlier),
+            (RangeConfig { miss: 1.0, ..ok }, SensorError::InvalidMiss),
             (
                 RangeConfig {
                     miss: f32::NAN,
                     ..ok
                 },
-                SensorError::InvalidOutlier,
+                SensorError::InvalidMiss,
             ),
         ];
         for (c, e) in cases {
