@@ -40,7 +40,8 @@ use crate::filter::{FilterConfig, FilterError, ParticleFilter, Prior};
 use crate::info::{
     Mi, MiError, MiMemo, MiMethod, MiScratch, MiSession, Quadrature, Surprise, DEFAULT_WORK,
 };
-use crate::monitor::{Health, Monitor, WIDEN_SHARE};
+use crate::mask::{self, bit};
+use crate::monitor::{Health, Judgement, Monitor, WIDEN_SHARE};
 use crate::msg::{Measurement, Message, ProposalWire, Query, Sighting, Sightings};
 #[cfg(feature = "joint")]
 use crate::planner::centralized;
@@ -889,7 +890,7 @@ impl<
         }
         let inbox = core::mem::take(&mut self.inbox);
         let judgement = self.judge(&inbox);
-        if judgement.widen {
+        if judgement.verdict.widen {
             self.filter
                 .widen(WIDEN_SHARE, &mut self.rng, self.mi_scratch.filter_scratch());
             report.widened = true;
@@ -906,7 +907,7 @@ impl<
                 report.stuck += 1;
                 continue;
             }
-            if finite && judgement.set_aside & bit(usize::from(m.vehicle)) != 0 {
+            if finite && judgement.verdict.set_aside & bit(usize::from(m.vehicle)) != 0 {
                 report.set_aside += 1;
                 continue;
             }
@@ -984,8 +985,7 @@ impl<
             self.n,
             self.step,
         );
-        judged.widen = j.widen;
-        judged.set_aside = j.set_aside;
+        judged.verdict = j;
         judged
     }
 
@@ -1220,7 +1220,7 @@ impl<
         // vehicle in every step skipped) or learned of from a witness, no
         // teammate is planned around.
         self.jumped_to = step;
-        self.unwitnessed = team_mask(self.n) & !bit(self.id);
+        self.unwitnessed = mask::team(self.n) & !bit(self.id);
         self.learned = 0;
         self.standing_down = false;
         self.stood_down = 0;
@@ -1229,28 +1229,14 @@ impl<
     }
 }
 
-/// One fusion's handling of its readings ([`Agent::fuse`]).
+/// One fusion's handling of its readings ([`Agent::fuse`]): the monitor's
+/// judgement of the senders, and which readings repeat their sender's last.
 #[derive(Debug, Clone, Copy, Default)]
 struct Judged {
     /// Bit k: the inbox's reading k is stuck.
     stuck: u32,
-    /// Senders whose readings are not fused.
-    set_aside: u32,
-    /// Widen before fusing.
-    widen: bool,
-}
-
-/// Bit of vehicle `i` in a team mask (0 from `i` = 32 on).
-fn bit(i: usize) -> u32 {
-    u32::try_from(i)
-        .ok()
-        .and_then(|i| 1u32.checked_shl(i))
-        .unwrap_or(0)
-}
-
-/// The bits of a team of `n`.
-fn team_mask(n: usize) -> u32 {
-    (0..n).fold(0, |m, i| m | bit(i))
+    /// Widen first, and the senders whose readings are not fused.
+    verdict: Judgement,
 }
 
 /// The largest jump [`Agent::rejoin`] takes: 65 536 steps (18 hours at the

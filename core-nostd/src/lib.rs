@@ -34,6 +34,7 @@ pub mod agent;
 pub mod capacity;
 pub mod filter;
 pub mod info;
+pub mod mask;
 pub mod math;
 pub mod monitor;
 pub mod msg;

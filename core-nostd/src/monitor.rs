@@ -54,6 +54,7 @@
 //! last [`QUIET_STEPS`] steps. A sender id beyond `V` is never judged.
 
 use crate::info::Surprise;
+use crate::mask::bit;
 use crate::math;
 
 /// The surprise CUSUM's allowance: what a reading may carry for free (nats).
@@ -166,13 +167,6 @@ fn side_score(rank: f32) -> f32 {
     }
     let r = math::clamp(rank, 1e-6, 1.0 - 1e-6);
     math::clamp(LOGIT_TO_UNIT * math::ln(r / (1.0 - r)), -3.0, 3.0)
-}
-
-fn bit(i: usize) -> u32 {
-    u32::try_from(i)
-        .ok()
-        .and_then(|i| 1u32.checked_shl(i))
-        .unwrap_or(0)
 }
 
 impl<const V: usize> Monitor<V> {

@@ -6,10 +6,10 @@
 //! proposals are ignored); once a plan is agreed the vehicle never switches to
 //! another in the same step.
 
-use super::proposal::{bit, team_mask};
 use super::{
     braked_states, head, Mode, PlanError, PlannerConfig, Proposal, Staleness, TeamObjective,
 };
+use crate::mask::{bit, team as team_mask};
 use crate::vehicle::{ControlBox, Dynamics, Kinematics};
 use nalgebra::Vector2;
 

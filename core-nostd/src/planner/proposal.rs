@@ -5,6 +5,7 @@
 //! inside its team ([`Proposal::from_wire`]); a mask bit i is vehicle i, and bits
 //! of vehicles outside a team of 32 do not exist (they read 0).
 
+use crate::mask::bit;
 use crate::msg::ProposalWire;
 use crate::vehicle::Kinematics;
 use nalgebra::Vector2;
@@ -75,16 +76,6 @@ pub struct Staleness {
     pub stale: u32,
     /// States of vehicles presumed failed.
     pub lost: u32,
-}
-
-/// The bits of a team of `n` (all 32 from n = 32 on).
-pub(super) fn team_mask(n: usize) -> u32 {
-    1u32.checked_shl(n as u32).map_or(u32::MAX, |b| b - 1)
-}
-
-/// Bit of vehicle `i` in a [`Staleness`] mask (0 outside the mask's 32 vehicles).
-pub(super) fn bit(i: usize) -> u32 {
-    1u32.checked_shl(i as u32).unwrap_or(0)
 }
 
 impl<const V: usize> From<&Proposal<V>> for ProposalWire<V> {

@@ -9,8 +9,8 @@
 //! Invariant: the repair is deterministic (every vehicle acting on the same
 //! proposal repairs it alike) and ends within `REPAIR_NODES` candidates.
 
-use super::proposal::bit;
 use super::{head, head_mut, next_states, Planner, PlannerConfig};
+use crate::mask::bit;
 use crate::optimize::{maximize_blocks, OptimizerConfig};
 use crate::penalty::CollisionPenalty;
 use crate::vehicle::{Dynamics, Kinematics};

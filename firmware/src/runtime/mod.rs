@@ -583,14 +583,6 @@ pub struct Vehicle<'a, A, B, L, P, T, const V: usize> {
     epoch: u64,
 }
 
-/// The bit of vehicle `id` in a team mask (0 outside 32).
-pub(super) fn bit(id: usize) -> u32 {
-    u32::try_from(id)
-        .ok()
-        .and_then(|i| 1u32.checked_shl(i))
-        .unwrap_or(0)
-}
-
 impl<'a, A, B, L, P, T, const V: usize> Vehicle<'a, A, B, L, P, T, V>
 where
     A: TeamAgent<V>,

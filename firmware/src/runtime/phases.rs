@@ -6,12 +6,13 @@
 //! in that order, once per step (poll repeatedly).
 
 use super::flight::Flight;
-use super::{bit, Event, FailsafeAction, FailsafeReason, Phase, TeamAgent, Vehicle, VehicleError};
+use super::{Event, FailsafeAction, FailsafeReason, Phase, TeamAgent, Vehicle, VehicleError};
 use crate::autopilot::Autopilot;
 use crate::autopilot::{Fix, Setpoint, Status};
 use crate::bearing::{BearingError, BearingSource};
 use crate::link::Link;
 use crate::time::TimeBase;
+use cosearch_core::mask::bit;
 use cosearch_core::math;
 use cosearch_core::msg::{Message, Out};
 use cosearch_core::vehicle::{Dynamics, Kinematics};

@@ -13,12 +13,13 @@
 //! the agent; an authenticated frame two or more steps ahead (within
 //! `MAX_REJOIN_STEPS`) also notes its sender's step, for the rejoin.
 
-use super::{bit, phases::State, Event, TeamAgent, Vehicle, VehicleError, RX_PER_POLL, SEALED_MAX};
+use super::{phases::State, Event, TeamAgent, Vehicle, VehicleError, RX_PER_POLL, SEALED_MAX};
 use crate::autopilot::Autopilot;
 use crate::bearing::BearingSource;
 use crate::link::Link;
 use crate::time::TimeBase;
 use cosearch_core::agent::{AgentError, MAX_REJOIN_STEPS};
+use cosearch_core::mask::{self, bit};
 use cosearch_core::msg::{Heartbeat, Message};
 use cosearch_core::seal::Reject;
 
@@ -261,7 +262,7 @@ where
     }
 
     pub(super) fn all_heard(&self) -> bool {
-        let team = (0..self.config.team).fold(0u32, |acc, i| acc | bit(i));
+        let team = mask::team(self.config.team);
         // Teammates presumed failed are not waited for: a dead vehicle would
         // cost every step its whole collection timeout.
         let need = team & !bit(self.agent.id()) & !self.agent.presumed_lost();
